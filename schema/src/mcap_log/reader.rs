@@ -1,0 +1,427 @@
+//! The log reader: streams a durian MCAP log in file (= log time) order,
+//! one whole chunk at a time, so a file cut off mid-write yields exactly the
+//! messages of its complete chunks and then says that it was truncated.
+
+use super::{
+    LogError, LogMessage, SCHEMA_END, SCHEMA_FRAME, SCHEMA_OBSERVABLES, SCHEMA_RESULT, SCHEMA_RUN,
+    log_time,
+};
+use crate::v1::{Frame, Observables, Result as AnalysisResult, RunEnd, RunInfo};
+use mcap::{
+    records::Record,
+    sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions},
+};
+use prost::Message;
+use std::{
+    collections::{HashMap, VecDeque},
+    fs::File,
+    io::{BufReader, Read},
+    path::{Path, PathBuf},
+};
+
+/// One message with where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Entry {
+    pub topic: String,
+    pub log_time: u64,
+    pub message: LogMessage,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Run,
+    Observables,
+    Frame,
+    Result,
+    End,
+}
+
+impl Kind {
+    fn of_schema(name: &str) -> Option<(Kind, &'static str)> {
+        Some(match name {
+            SCHEMA_RUN => (Kind::Run, SCHEMA_RUN),
+            SCHEMA_OBSERVABLES => (Kind::Observables, SCHEMA_OBSERVABLES),
+            SCHEMA_FRAME => (Kind::Frame, SCHEMA_FRAME),
+            SCHEMA_RESULT => (Kind::Result, SCHEMA_RESULT),
+            SCHEMA_END => (Kind::End, SCHEMA_END),
+            _ => return None,
+        })
+    }
+}
+
+struct ChannelInfo {
+    topic: String,
+    kind: Kind,
+    schema: &'static str,
+}
+
+/// Reads a durian log. See the module documentation of [`super`] for the layout.
+pub struct LogReader {
+    path: PathBuf,
+    file: BufReader<File>,
+    file_len: u64,
+    bytes_read: u64,
+    reader: LinearReader,
+    /// Schema id to (name, encoding).
+    schemas: HashMap<u16, (String, String)>,
+    channels: HashMap<u16, ChannelInfo>,
+    pending: VecDeque<Entry>,
+    run_info: Option<RunInfo>,
+    metadata_run: Option<std::collections::BTreeMap<String, String>>,
+    /// Messages earlier than this strain are skipped (chunks wholly before it
+    /// are not even decompressed).
+    seek: Option<(f64, u64)>,
+    footer_seen: bool,
+    complete: bool,
+    truncation: Option<String>,
+    finished: bool,
+}
+
+impl LogReader {
+    /// Opens a log and reads up to its first message, so that a file that is
+    /// empty, not MCAP or not durian's is refused here with a clear error.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
+        let path = path.as_ref().to_path_buf();
+        let io_err = |source| LogError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut file = File::open(&path).map_err(io_err)?;
+        let file_len = file.metadata().map_err(io_err)?.len();
+        if file_len == 0 {
+            return Err(LogError::Empty { path });
+        }
+        let mut magic = [0u8; 8];
+        let got = read_up_to(&mut file, &mut magic).map_err(io_err)?;
+        if got < magic.len() || magic != *mcap::MAGIC {
+            return Err(LogError::NotMcap { path });
+        }
+        let file = BufReader::with_capacity(1 << 20, File::open(&path).map_err(io_err)?);
+        let limit = usize::try_from(file_len).unwrap_or(usize::MAX);
+        let reader = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_emit_chunks(true)
+                // A damaged length field must not make us allocate more than the file.
+                .with_record_length_limit(limit),
+        );
+        let mut log = Self {
+            path,
+            file,
+            file_len,
+            bytes_read: 0,
+            reader,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            pending: VecDeque::new(),
+            run_info: None,
+            metadata_run: None,
+            seek: None,
+            footer_seen: false,
+            complete: false,
+            truncation: None,
+            finished: false,
+        };
+        log.fill()?;
+        if let Some(Entry {
+            message: LogMessage::Run(run),
+            ..
+        }) = log.pending.front()
+        {
+            log.run_info = Some(run.clone());
+        }
+        Ok(log)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The run's parameters: the first message of every durian log.
+    pub fn run_info(&self) -> Result<&RunInfo, LogError> {
+        self.run_info.as_ref().ok_or_else(|| LogError::NoRunInfo {
+            path: self.path.clone(),
+        })
+    }
+
+    /// The `durian.run` metadata record, once it has been read.
+    pub fn run_metadata(&self) -> Option<&std::collections::BTreeMap<String, String>> {
+        self.metadata_run.as_ref()
+    }
+
+    /// True once the footer has been read: the file was finished properly.
+    pub fn is_complete(&self) -> bool {
+        self.complete
+    }
+
+    /// Why reading stopped early, if it did: the file was cut off or damaged
+    /// after its last complete chunk.
+    pub fn truncation(&self) -> Option<&str> {
+        self.truncation.as_deref()
+    }
+
+    /// Skips forward to the first message at or after `strain` (the run info
+    /// and the end record are still delivered). Whole chunks before it are
+    /// skipped without being decompressed.
+    pub fn seek_strain(&mut self, strain: f64) -> Result<(), LogError> {
+        let run = self.run_info()?;
+        if run.shear_rate <= 0.0 {
+            return Err(LogError::Seek {
+                path: self.path.clone(),
+                strain,
+                why: "the run has no shear, so strain does not advance".into(),
+            });
+        }
+        let time = (strain - run.initial_strain) / run.shear_rate;
+        // A little slack for rounding: messages are filtered by their strain below.
+        let ns = log_time(time).saturating_sub(1_000);
+        self.seek = Some((strain, ns));
+        let skip = |e: &Entry| skipped_by(Some((strain, ns)), e);
+        self.pending.retain(|e| !skip(e));
+        Ok(())
+    }
+
+    /// The next message, `None` at the end of the data (check
+    /// [`truncation`](Self::truncation) to learn whether the end was clean).
+    pub fn next_entry(&mut self) -> Option<Result<Entry, LogError>> {
+        loop {
+            if let Some(entry) = self.pending.pop_front() {
+                return Some(Ok(entry));
+            }
+            if self.finished {
+                return None;
+            }
+            if let Err(e) = self.fill() {
+                self.finished = true;
+                return Some(Err(e));
+            }
+        }
+    }
+
+    /// Reads records until at least one message is pending or the file ends.
+    fn fill(&mut self) -> Result<(), LogError> {
+        while self.pending.is_empty() && !self.finished {
+            let event = match self.reader.next_event() {
+                None => {
+                    self.finished = true;
+                    // The sans-io reader ends cleanly only after the end magic.
+                    if self.footer_seen {
+                        self.complete = true;
+                    } else {
+                        self.truncated("the file ends before its footer");
+                    }
+                    break;
+                }
+                Some(Err(e)) => {
+                    self.finished = true;
+                    self.truncated(&e.to_string());
+                    break;
+                }
+                Some(Ok(event)) => event,
+            };
+            match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    let read = read_up_to(&mut self.file, buf).map_err(|source| LogError::Io {
+                        path: self.path.clone(),
+                        source,
+                    })?;
+                    self.bytes_read += read as u64;
+                    self.reader.notify_read(read);
+                }
+                LinearReadEvent::Record { data, opcode } => {
+                    let record = match mcap::parse_record(opcode, data) {
+                        Ok(r) => r.into_owned(),
+                        Err(e) => {
+                            self.finished = true;
+                            self.truncated(&format!("unreadable record: {e}"));
+                            break;
+                        }
+                    };
+                    self.record(record)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn truncated(&mut self, why: &str) {
+        if self.truncation.is_none() && !self.complete {
+            self.truncation = Some(format!(
+                "{}: truncated or damaged near byte {} of {} ({why}); read up to its last complete chunk",
+                self.path.display(),
+                self.bytes_read,
+                self.file_len
+            ));
+        }
+    }
+
+    fn record(&mut self, record: Record<'static>) -> Result<(), LogError> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
+            }
+            Record::Channel(channel) => self.channel(channel)?,
+            Record::Message { header, data } => {
+                let entry = self.decode(header.channel_id, header.log_time, &data)?;
+                if !skipped_by(self.seek, &entry) {
+                    self.pending.push_back(entry);
+                }
+            }
+            Record::Chunk { header, data } => {
+                // A chunk wholly before the seek point is still read for the
+                // schemas and channels it declares, but its messages are not
+                // decoded. The first chunk (time 0) holds the run info.
+                let skip = self.seek.is_some_and(|(_, ns)| {
+                    header.message_end_time < ns && header.message_start_time > 0
+                });
+                self.chunk(header, &data, skip)?;
+            }
+            Record::Metadata(m) if m.name == super::METADATA_RUN => {
+                self.metadata_run = Some(m.metadata);
+            }
+            Record::Footer(_) => self.footer_seen = true,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn channel(&mut self, channel: mcap::records::Channel) -> Result<(), LogError> {
+        let (schema, encoding) = self
+            .schemas
+            .get(&channel.schema_id)
+            .cloned()
+            .unwrap_or_default();
+        let known = (encoding == "protobuf" && channel.message_encoding == "protobuf")
+            .then(|| Kind::of_schema(&schema))
+            .flatten();
+        let Some((kind, schema_name)) = known else {
+            return Err(LogError::Foreign {
+                path: self.path.clone(),
+                topic: channel.topic,
+                schema,
+                encoding,
+            });
+        };
+        self.channels.insert(
+            channel.id,
+            ChannelInfo {
+                topic: channel.topic,
+                kind,
+                schema: schema_name,
+            },
+        );
+        Ok(())
+    }
+
+    /// Decodes a whole chunk before yielding any of it: a chunk that fails
+    /// (bad CRC, corrupt compression) counts as the point of truncation.
+    fn chunk(
+        &mut self,
+        header: mcap::records::ChunkHeader,
+        data: &[u8],
+        skip_messages: bool,
+    ) -> Result<(), LogError> {
+        let mut entries = Vec::new();
+        let records = match mcap::read::ChunkReader::new(header, data) {
+            Ok(r) => r,
+            Err(e) => {
+                self.finished = true;
+                self.truncated(&format!("unreadable chunk: {e}"));
+                return Ok(());
+            }
+        };
+        for record in records {
+            match record {
+                Ok(Record::Schema { header, .. }) => {
+                    self.schemas
+                        .insert(header.id, (header.name, header.encoding));
+                }
+                Ok(Record::Channel(channel)) => self.channel(channel)?,
+                Ok(Record::Message { header, data }) if !skip_messages => {
+                    let entry = self.decode(header.channel_id, header.log_time, &data)?;
+                    if !skipped_by(self.seek, &entry) {
+                        entries.push(entry);
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    self.finished = true;
+                    self.truncated(&format!("damaged chunk: {e}"));
+                    return Ok(());
+                }
+            }
+        }
+        for entry in &entries {
+            if let (None, LogMessage::Run(run)) = (&self.run_info, &entry.message) {
+                self.run_info = Some(run.clone());
+            }
+        }
+        self.pending.extend(entries);
+        Ok(())
+    }
+
+    fn decode(&self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<Entry, LogError> {
+        let Some(channel) = self.channels.get(&channel_id) else {
+            return Err(LogError::Foreign {
+                path: self.path.clone(),
+                topic: format!("<channel {channel_id}>"),
+                schema: "<undeclared>".into(),
+                encoding: String::new(),
+            });
+        };
+        let err = |source| LogError::Decode {
+            path: self.path.clone(),
+            topic: channel.topic.clone(),
+            schema: channel.schema,
+            source,
+        };
+        let message = match channel.kind {
+            Kind::Run => LogMessage::Run(RunInfo::decode(data).map_err(err)?),
+            Kind::Observables => LogMessage::Observables(Observables::decode(data).map_err(err)?),
+            Kind::Frame => LogMessage::Frame(Frame::decode(data).map_err(err)?),
+            Kind::Result => LogMessage::Result(AnalysisResult::decode(data).map_err(err)?),
+            Kind::End => LogMessage::End(RunEnd::decode(data).map_err(err)?),
+        };
+        Ok(Entry {
+            topic: channel.topic.clone(),
+            log_time,
+            message,
+        })
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<Entry, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_entry()
+    }
+}
+
+fn skipped_by(seek: Option<(f64, u64)>, entry: &Entry) -> bool {
+    let Some((strain, ns)) = seek else {
+        return false;
+    };
+    match &entry.message {
+        LogMessage::Run(_) | LogMessage::End(_) => false,
+        m => {
+            entry.log_time < ns
+                || m.strain()
+                    .is_some_and(|s| s < strain - 1e-12 * strain.abs().max(1.0))
+        }
+    }
+}
+
+/// `read` until `buf` is full or the file ends (short reads are not EOF).
+fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match r.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(filled)
+}

@@ -1,0 +1,300 @@
+//! The layout of a frame in shared memory.
+//!
+//! A live frame is one iceoryx2 sample: a [`FrameHeader`] as the user header
+//! and a slice of [`Particle`]s as the payload. The types are `#[repr(C)]`
+//! with explicit type names, so every process that links this crate agrees on
+//! them, and they convert losslessly to and from the protobuf [`Frame`].
+
+use crate::v1::Frame;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Longest run id or drag name a shared-memory header carries.
+pub const MAX_NAME: usize = 64;
+
+/// A fixed-capacity UTF-8 string that can live in shared memory.
+#[repr(C)]
+#[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("durian.v1.shm.Name")]
+pub struct Name {
+    len: u32,
+    bytes: [u8; MAX_NAME],
+}
+
+impl Name {
+    pub fn new(s: &str) -> Result<Self, ShmError> {
+        if s.len() > MAX_NAME {
+            return Err(ShmError::NameTooLong(s.to_owned()));
+        }
+        let mut bytes = [0u8; MAX_NAME];
+        bytes[..s.len()].copy_from_slice(s.as_bytes());
+        Ok(Self {
+            len: s.len() as u32,
+            bytes,
+        })
+    }
+
+    pub fn as_str(&self) -> &str {
+        let len = (self.len as usize).min(MAX_NAME);
+        // A header written by another process is only trusted as far as UTF-8 goes.
+        std::str::from_utf8(&self.bytes[..len]).unwrap_or("<invalid utf-8>")
+    }
+}
+
+impl Default for Name {
+    fn default() -> Self {
+        Self {
+            len: 0,
+            bytes: [0; MAX_NAME],
+        }
+    }
+}
+
+impl std::fmt::Debug for Name {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+/// Everything of a frame but its particles; field meanings as in `Frame`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("durian.v1.shm.FrameHeader")]
+pub struct FrameHeader {
+    pub step: u64,
+    /// Number of particles in the payload slice.
+    pub n: u64,
+    pub time: f64,
+    pub strain: f64,
+    pub tilt: f64,
+    pub lx: f64,
+    pub ly: f64,
+    pub shear_rate: f64,
+    pub sigma_xx: f64,
+    pub sigma_xy: f64,
+    pub sigma_yy: f64,
+    pub energy: f64,
+    pub dissipation: f64,
+    pub run_id: Name,
+    pub drag: Name,
+}
+
+/// One particle of a frame; field meanings as in the `Frame` columns.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("durian.v1.shm.Particle")]
+pub struct Particle {
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub ux: f64,
+    pub uy: f64,
+    pub radius: f64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ShmError {
+    #[error("name {0:?} is longer than the {MAX_NAME} bytes a shared-memory header holds")]
+    NameTooLong(String),
+    #[error("frame column `{column}` has {len} entries but the frame has {n} particles")]
+    ColumnLength {
+        column: &'static str,
+        len: usize,
+        n: usize,
+    },
+    #[error("the shared-memory slice holds {slice} particles but the header says {header}")]
+    SliceLength { slice: usize, header: u64 },
+}
+
+/// Writes `frame` into a header and a particle slice of exactly `frame.x.len()`
+/// entries (e.g. a loaned iceoryx2 sample), without allocating.
+pub fn write_shm(
+    frame: &Frame,
+    header: &mut FrameHeader,
+    particles: &mut [Particle],
+) -> Result<(), ShmError> {
+    let n = frame.x.len();
+    let columns: [(&'static str, &[f64]); 7] = [
+        ("x", &frame.x),
+        ("y", &frame.y),
+        ("vx", &frame.vx),
+        ("vy", &frame.vy),
+        ("ux", &frame.ux),
+        ("uy", &frame.uy),
+        ("radius", &frame.radius),
+    ];
+    for (column, values) in columns {
+        if values.len() != n {
+            return Err(ShmError::ColumnLength {
+                column,
+                len: values.len(),
+                n,
+            });
+        }
+    }
+    if particles.len() != n {
+        return Err(ShmError::SliceLength {
+            slice: particles.len(),
+            header: n as u64,
+        });
+    }
+    *header = FrameHeader {
+        step: frame.step,
+        n: n as u64,
+        time: frame.time,
+        strain: frame.strain,
+        tilt: frame.tilt,
+        lx: frame.lx,
+        ly: frame.ly,
+        shear_rate: frame.shear_rate,
+        sigma_xx: frame.sigma_xx,
+        sigma_xy: frame.sigma_xy,
+        sigma_yy: frame.sigma_yy,
+        energy: frame.energy,
+        dissipation: frame.dissipation,
+        run_id: Name::new(&frame.run_id)?,
+        drag: Name::new(&frame.drag)?,
+    };
+    for (i, p) in particles.iter_mut().enumerate() {
+        *p = Particle {
+            x: frame.x[i],
+            y: frame.y[i],
+            vx: frame.vx[i],
+            vy: frame.vy[i],
+            ux: frame.ux[i],
+            uy: frame.uy[i],
+            radius: frame.radius[i],
+        };
+    }
+    Ok(())
+}
+
+/// Fills `frame` from shared memory, reusing its column buffers.
+pub fn read_shm(
+    header: &FrameHeader,
+    particles: &[Particle],
+    frame: &mut Frame,
+) -> Result<(), ShmError> {
+    if particles.len() as u64 != header.n {
+        return Err(ShmError::SliceLength {
+            slice: particles.len(),
+            header: header.n,
+        });
+    }
+    frame.run_id.clear();
+    frame.run_id.push_str(header.run_id.as_str());
+    frame.drag.clear();
+    frame.drag.push_str(header.drag.as_str());
+    frame.step = header.step;
+    frame.time = header.time;
+    frame.strain = header.strain;
+    frame.tilt = header.tilt;
+    frame.lx = header.lx;
+    frame.ly = header.ly;
+    frame.shear_rate = header.shear_rate;
+    frame.sigma_xx = header.sigma_xx;
+    frame.sigma_xy = header.sigma_xy;
+    frame.sigma_yy = header.sigma_yy;
+    frame.energy = header.energy;
+    frame.dissipation = header.dissipation;
+    macro_rules! column {
+        ($($field:ident),*) => {$(
+            frame.$field.clear();
+            frame.$field.extend(particles.iter().map(|p| p.$field));
+        )*};
+    }
+    column!(x, y, vx, vy, ux, uy, radius);
+    Ok(())
+}
+
+/// A frame as an owned header and particle vector (tests, and small copies).
+pub fn to_shm(frame: &Frame) -> Result<(FrameHeader, Vec<Particle>), ShmError> {
+    let mut header = FrameHeader::default();
+    let mut particles = vec![Particle::default(); frame.x.len()];
+    write_shm(frame, &mut header, &mut particles)?;
+    Ok((header, particles))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_frame(n: usize) -> Frame {
+        let col = |k: f64| {
+            (0..n)
+                .map(|i| k * (i as f64 + 0.25).sin())
+                .collect::<Vec<_>>()
+        };
+        Frame {
+            run_id: "run-α-42".into(),
+            step: 123_456_789_012,
+            time: 1234.5,
+            strain: 1.2345,
+            tilt: -19.75,
+            lx: 40.0,
+            ly: 40.0,
+            shear_rate: 1e-3,
+            drag: "pair".into(),
+            sigma_xx: 1e-3,
+            sigma_xy: f64::MIN_POSITIVE,
+            sigma_yy: -0.0,
+            energy: 3.0,
+            dissipation: f64::EPSILON,
+            x: col(20.0),
+            y: col(-20.0),
+            vx: col(1e-5),
+            vy: col(-3e-7),
+            ux: col(1e3),
+            uy: col(-1e-12),
+            radius: (0..n).map(|i| if i % 2 == 0 { 0.5 } else { 0.7 }).collect(),
+        }
+    }
+
+    #[test]
+    fn round_trip_is_lossless() {
+        let frame = sample_frame(1240);
+        let (header, particles) = to_shm(&frame).unwrap();
+        assert_eq!(header.n, 1240);
+        let mut back = Frame::default();
+        read_shm(&header, &particles, &mut back).unwrap();
+        assert_eq!(back, frame);
+        // Bit-for-bit, including the sign of zero.
+        assert_eq!(back.sigma_yy.to_bits(), frame.sigma_yy.to_bits());
+    }
+
+    #[test]
+    fn reading_reuses_buffers_and_overwrites_stale_data() {
+        let mut back = sample_frame(50);
+        let frame = sample_frame(7);
+        let (header, particles) = to_shm(&frame).unwrap();
+        read_shm(&header, &particles, &mut back).unwrap();
+        assert_eq!(back, frame);
+    }
+
+    #[test]
+    fn inconsistent_frames_are_refused() {
+        let mut frame = sample_frame(10);
+        frame.vy.pop();
+        assert_eq!(
+            to_shm(&frame).unwrap_err(),
+            ShmError::ColumnLength {
+                column: "vy",
+                len: 9,
+                n: 10
+            }
+        );
+        let mut frame = sample_frame(3);
+        frame.run_id = "x".repeat(MAX_NAME + 1);
+        assert!(matches!(to_shm(&frame), Err(ShmError::NameTooLong(_))));
+        let (header, particles) = to_shm(&sample_frame(4)).unwrap();
+        assert!(read_shm(&header, &particles[..3], &mut Frame::default()).is_err());
+    }
+
+    #[test]
+    fn layout_is_stable() {
+        // Other processes map these bytes: the sizes are part of the contract.
+        assert_eq!(std::mem::size_of::<Particle>(), 56);
+        assert_eq!(std::mem::size_of::<Name>(), 68);
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 13 * 8 + 2 * 68);
+    }
+}
