@@ -1,1 +1,45 @@
-fn main() {}
+//! `durian`: the command-line front of the project. Each subcommand is a thin
+//! layer over a library crate.
+
+mod inspect;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "durian",
+    version,
+    about = "Durian's bubble model under shear: simulate, analyse, inspect"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print what a log holds: run info, channels, strain range, completeness.
+    Inspect {
+        /// The MCAP log (e.g. runs/NAME/frames.mcap).
+        file: PathBuf,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect { file, json } => inspect::run(&file, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("durian: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -17,9 +17,11 @@
 //! with strain (`strain = initial_strain + shear_rate * time`), which is what
 //! seeking to a strain relies on.
 
+mod inspect;
 mod reader;
 mod writer;
 
+pub use inspect::{ChannelSummary, Inspection, inspect};
 pub use reader::{Entry, LogReader};
 pub use writer::{LogWriter, WriterOptions, WriterStats};
 
@@ -140,11 +142,10 @@ impl fmt::Display for Compression {
 /// Everything that can go wrong with a log; each names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: the file is empty, not an MCAP log")]
     Empty { path: PathBuf },
@@ -159,13 +160,12 @@ pub enum LogError {
         schema: String,
         encoding: String,
     },
-    #[error("{path}: message on {topic:?} does not decode as {schema}: {source}")]
+    #[error("{path}: message on {topic:?} does not decode as {schema}: {error}")]
     Decode {
         path: PathBuf,
         topic: String,
         schema: &'static str,
-        #[source]
-        source: prost::DecodeError,
+        error: prost::DecodeError,
     },
     #[error("{path}: the log holds no RunInfo (no /durian/run message)")]
     NoRunInfo { path: PathBuf },
@@ -175,11 +175,10 @@ pub enum LogError {
         strain: f64,
         why: String,
     },
-    #[error("{path}: MCAP error: {source}")]
+    #[error("{path}: MCAP error: {error}")]
     Mcap {
         path: PathBuf,
-        #[source]
-        source: mcap::McapError,
+        error: mcap::McapError,
     },
     #[error("{path}: the log writer stopped: {why}")]
     WriterStopped { path: PathBuf, why: String },

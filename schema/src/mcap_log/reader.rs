@@ -60,7 +60,8 @@ pub struct LogReader {
     path: PathBuf,
     file: BufReader<File>,
     file_len: u64,
-    bytes_read: u64,
+    /// End of the last record read whole (the magic counts as read).
+    good_bytes: u64,
     reader: LinearReader,
     /// Schema id to (name, encoding).
     schemas: HashMap<u16, (String, String)>,
@@ -82,9 +83,9 @@ impl LogReader {
     /// empty, not MCAP or not durian's is refused here with a clear error.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref().to_path_buf();
-        let io_err = |source| LogError::Io {
+        let io_err = |error| LogError::Io {
             path: path.clone(),
-            source,
+            error,
         };
         let mut file = File::open(&path).map_err(io_err)?;
         let file_len = file.metadata().map_err(io_err)?.len();
@@ -108,7 +109,7 @@ impl LogReader {
             path,
             file,
             file_len,
-            bytes_read: 0,
+            good_bytes: mcap::MAGIC.len() as u64,
             reader,
             schemas: HashMap::new(),
             channels: HashMap::new(),
@@ -221,14 +222,15 @@ impl LogReader {
             match event {
                 LinearReadEvent::ReadRequest(need) => {
                     let buf = self.reader.insert(need);
-                    let read = read_up_to(&mut self.file, buf).map_err(|source| LogError::Io {
+                    let read = read_up_to(&mut self.file, buf).map_err(|error| LogError::Io {
                         path: self.path.clone(),
-                        source,
+                        error,
                     })?;
-                    self.bytes_read += read as u64;
                     self.reader.notify_read(read);
                 }
                 LinearReadEvent::Record { data, opcode } => {
+                    // Opcode, length, body.
+                    let record_len = 1 + 8 + data.len() as u64;
                     let record = match mcap::parse_record(opcode, data) {
                         Ok(r) => r.into_owned(),
                         Err(e) => {
@@ -238,6 +240,9 @@ impl LogReader {
                         }
                     };
                     self.record(record)?;
+                    if !self.finished {
+                        self.good_bytes += record_len;
+                    }
                 }
             }
         }
@@ -247,9 +252,9 @@ impl LogReader {
     fn truncated(&mut self, why: &str) {
         if self.truncation.is_none() && !self.complete {
             self.truncation = Some(format!(
-                "{}: truncated or damaged near byte {} of {} ({why}); read up to its last complete chunk",
+                "{}: truncated or damaged after byte {} of {} ({why}); read up to its last complete chunk",
                 self.path.display(),
-                self.bytes_read,
+                self.good_bytes,
                 self.file_len
             ));
         }
@@ -370,11 +375,11 @@ impl LogReader {
                 encoding: String::new(),
             });
         };
-        let err = |source| LogError::Decode {
+        let err = |error| LogError::Decode {
             path: self.path.clone(),
             topic: channel.topic.clone(),
             schema: channel.schema,
-            source,
+            error,
         };
         let message = match channel.kind {
             Kind::Run => LogMessage::Run(RunInfo::decode(data).map_err(err)?),

@@ -69,9 +69,9 @@ pub struct LogWriter {
 impl LogWriter {
     pub fn create(path: impl AsRef<Path>, options: WriterOptions) -> Result<Self, LogError> {
         let path = path.as_ref().to_path_buf();
-        let file = File::create(&path).map_err(|source| LogError::Io {
+        let file = File::create(&path).map_err(|error| LogError::Io {
             path: path.clone(),
-            source,
+            error,
         })?;
         let (tx, rx) = mpsc::sync_channel(options.queue.max(1));
         let (spare_tx, spare_frames) = mpsc::sync_channel(options.queue.max(1) + 2);
@@ -79,9 +79,9 @@ impl LogWriter {
         let thread = std::thread::Builder::new()
             .name("durian-log".into())
             .spawn(move || write_loop(&thread_path, file, options, rx, spare_tx))
-            .map_err(|source| LogError::Io {
+            .map_err(|error| LogError::Io {
                 path: path.clone(),
-                source,
+                error,
             })?;
         Ok(Self {
             path,
@@ -194,9 +194,9 @@ fn write_loop(
     rx: Receiver<Command>,
     spare_tx: SyncSender<Frame>,
 ) -> Result<WriterStats, LogError> {
-    let mcap_err = |source| LogError::Mcap {
+    let mcap_err = |error| LogError::Mcap {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let compression = match options.compression {
         Compression::Zstd => Some(mcap::Compression::Zstd),
@@ -287,11 +287,11 @@ fn write_loop(
     let file = writer.into_inner();
     let file = file.into_inner().map_err(|e| LogError::Io {
         path: path.to_path_buf(),
-        source: e.into_error(),
+        error: e.into_error(),
     })?;
-    file.sync_all().map_err(|source| LogError::Io {
+    file.sync_all().map_err(|error| LogError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     stats.file_bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
     stats.busy += start.elapsed();

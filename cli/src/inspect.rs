@@ -1,0 +1,81 @@
+//! `durian inspect FILE`.
+
+use durian_schema::mcap_log;
+use std::path::Path;
+
+pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
+    let report = mcap_log::inspect(file)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("file      {} ({})", report.path, human_bytes(report.bytes));
+    match &report.truncation {
+        None if report.complete => println!("status    complete"),
+        None => println!("status    incomplete"),
+        Some(why) => println!("status    TRUNCATED: {why}"),
+    }
+    if let Some(run) = &report.run {
+        println!(
+            "run       {}  N={}  L={}x{}  phi={}  drag={}  contact={} (k={})",
+            run.run_id, run.n, run.lx, run.ly, run.phi, run.drag, run.contact, run.k
+        );
+        println!(
+            "          shear rate {}  target strain {}  dt {} ({})  mass {}  seed {}  threads {}",
+            run.shear_rate,
+            run.target_strain,
+            run.dt,
+            run.integrator,
+            run.mass,
+            run.seed,
+            run.threads
+        );
+        println!(
+            "          frames every {} strain ({} steps), observables every {} steps; durian {}",
+            run.frame_strain, run.frame_interval, run.observable_interval, run.software_version
+        );
+    } else {
+        println!("run       (no RunInfo read)");
+    }
+    match &report.end {
+        Some(end) => println!(
+            "end       {} at strain {} (step {}){}",
+            end.reason,
+            end.strain,
+            end.step,
+            if end.message.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", end.message)
+            }
+        ),
+        None => println!("end       none recorded (the writer was stopped before the run ended)"),
+    }
+    println!("channels");
+    for c in &report.channels {
+        let range = c
+            .strain_range
+            .map(|(a, b)| format!("strain {a:.6} .. {b:.6}"))
+            .unwrap_or_default();
+        println!("  {:<32} {:>10} messages  {range}", c.topic, c.messages);
+    }
+    if let Some((a, b)) = report.strain_range {
+        println!("strain    {a:.6} .. {b:.6}");
+    }
+    Ok(())
+}
+
+fn human_bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut value = n as f64;
+    let mut unit = 0;
+    while value >= 1024.0 && unit < UNITS.len() - 1 {
+        value /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{n} B")
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
+    }
+}
