@@ -1,1 +1,95 @@
+//! Helpers for durian's end-to-end tests: the `durian` binary, scratch
+//! directories, and a Python with the independent readers the tests use.
 
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// A fresh scratch directory under the build's temporary folder.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = target_tmp()
+        .join("e2e")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create scratch dir");
+    dir
+}
+
+/// The `durian` binary of this build (cargo builds every workspace binary
+/// before it runs any test of `cargo test --workspace`).
+pub fn durian_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>/durian
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .join("durian");
+    assert!(
+        bin.exists(),
+        "{} is missing: run the tests with `cargo test --workspace --release`",
+        bin.display()
+    );
+    bin
+}
+
+/// `target/tmp` of this build, found from the test executable
+/// (`target/<profile>/deps/<test>`).
+pub fn target_tmp() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let target = exe.ancestors().nth(3).expect("target dir");
+    target.join("tmp")
+}
+
+/// A Python interpreter with `tests/python/requirements.txt` installed.
+///
+/// `DURIAN_PYTHON` names one explicitly; otherwise a virtual environment is
+/// made (once, then reused) under the build's temporary folder, so nothing is
+/// assumed about the machine's own Python packages.
+pub fn python() -> PathBuf {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            if let Some(p) = std::env::var_os("DURIAN_PYTHON") {
+                return PathBuf::from(p);
+            }
+            let requirements = python_dir().join("requirements.txt");
+            let wanted = std::fs::read_to_string(&requirements).expect("requirements.txt");
+            let venv = target_tmp().join("py-venv");
+            let stamp = venv.join("durian-requirements.txt");
+            let python = venv.join("bin").join("python");
+            if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
+                return python;
+            }
+            let _ = std::fs::remove_dir_all(&venv);
+            run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
+            run(Command::new(&python)
+                .args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--quiet",
+                    "--disable-pip-version-check",
+                    "-r",
+                ])
+                .arg(&requirements));
+            std::fs::write(&stamp, wanted).expect("write venv stamp");
+            python
+        })
+        .clone()
+}
+
+/// The folder of the Python helpers (`tests/python`).
+pub fn python_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("python")
+}
+
+fn run(cmd: &mut Command) {
+    let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

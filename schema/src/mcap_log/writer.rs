@@ -9,7 +9,7 @@ use std::{
     fs::File,
     io::BufWriter,
     path::{Path, PathBuf},
-    sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError},
+    sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender},
     thread::JoinHandle,
     time::{Duration, Instant},
 };
@@ -24,6 +24,10 @@ pub struct WriterOptions {
     pub flush_interval: Duration,
     /// Messages that may wait in the queue before `send` blocks.
     pub queue: usize,
+    /// Compressor level (zstd 1-19, lz4 0-16; 0 is the library default).
+    /// Frames are mostly f64 mantissas that barely compress, so the fastest
+    /// level loses almost nothing (see the notes of `cargo bench --bench log`).
+    pub compression_level: u32,
 }
 
 impl Default for WriterOptions {
@@ -33,6 +37,7 @@ impl Default for WriterOptions {
             chunk_size: 4 << 20,
             flush_interval: Duration::from_secs(1),
             queue: 32,
+            compression_level: 1,
         }
     }
 }
@@ -49,11 +54,6 @@ pub struct WriterStats {
     pub busy: Duration,
 }
 
-enum Command {
-    Write(LogMessage),
-    Finish,
-}
-
 /// Writes a durian MCAP log from a background thread.
 ///
 /// Dropping it without [`finish`](Self::finish) still finishes the file (the
@@ -61,7 +61,7 @@ enum Command {
 /// without its summary.
 pub struct LogWriter {
     path: PathBuf,
-    tx: Option<SyncSender<Command>>,
+    tx: Option<SyncSender<Option<LogMessage>>>,
     spare_frames: Receiver<Frame>,
     thread: Option<JoinHandle<Result<WriterStats, LogError>>>,
 }
@@ -99,7 +99,7 @@ impl LogWriter {
     /// disk or the compressor cannot keep up.
     pub fn send(&mut self, message: LogMessage) -> Result<(), LogError> {
         let tx = self.tx.as_ref().expect("send after finish");
-        if tx.send(Command::Write(message)).is_err() {
+        if tx.send(Some(message)).is_err() {
             // The thread stopped early: its result says why.
             return Err(self
                 .join()
@@ -115,16 +115,13 @@ impl LogWriter {
     /// A frame whose column buffers can be reused (one the writer has
     /// finished with), so a steady producer does not allocate per frame.
     pub fn spare_frame(&self) -> Frame {
-        match self.spare_frames.try_recv() {
-            Ok(frame) => frame,
-            Err(TryRecvError::Empty | TryRecvError::Disconnected) => Frame::default(),
-        }
+        self.spare_frames.try_recv().unwrap_or_default()
     }
 
     /// Writes the remaining messages, the summary and the footer.
     pub fn finish(mut self) -> Result<WriterStats, LogError> {
         if let Some(tx) = self.tx.take() {
-            let _ = tx.send(Command::Finish);
+            let _ = tx.send(None);
         }
         self.join()
     }
@@ -148,10 +145,10 @@ impl LogWriter {
 
 impl Drop for LogWriter {
     fn drop(&mut self) {
-        if self.thread.is_some() {
-            if let Err(e) = self.join() {
-                eprintln!("durian: {e}");
-            }
+        if self.thread.is_some()
+            && let Err(e) = self.join()
+        {
+            eprintln!("durian: {e}");
         }
     }
 }
@@ -191,7 +188,7 @@ fn write_loop(
     path: &Path,
     file: File,
     options: WriterOptions,
-    rx: Receiver<Command>,
+    rx: Receiver<Option<LogMessage>>,
     spare_tx: SyncSender<Frame>,
 ) -> Result<WriterStats, LogError> {
     let mcap_err = |error| LogError::Mcap {
@@ -206,6 +203,9 @@ fn write_loop(
     let mut writer = mcap::WriteOptions::new()
         .compression(compression)
         .chunk_size(Some(options.chunk_size))
+        .compression_level(options.compression_level)
+        // One compressor thread: the simulator needs the other cores.
+        .compression_threads(0)
         .library(format!("durian {}", crate::SOFTWARE_VERSION))
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(mcap_err)?;
@@ -219,6 +219,7 @@ fn write_loop(
     let mut last_flush = Instant::now();
     let mut dirty = false;
     loop {
+        // `None` (or a dropped LogWriter) asks to finish the file.
         let command = match rx.recv_timeout(options.flush_interval) {
             Ok(c) => c,
             Err(RecvTimeoutError::Timeout) => {
@@ -229,13 +230,9 @@ fn write_loop(
                 }
                 continue;
             }
-            // The LogWriter was dropped: finish the file all the same.
-            Err(RecvTimeoutError::Disconnected) => Command::Finish,
+            Err(RecvTimeoutError::Disconnected) => None,
         };
-        let message = match command {
-            Command::Write(m) => m,
-            Command::Finish => break,
-        };
+        let Some(message) = command else { break };
         let start = Instant::now();
         let channel_id = channels.id(&mut writer, &message).map_err(mcap_err)?;
         buf.clear();
