@@ -72,6 +72,7 @@ pub struct LogReader {
     /// Messages earlier than this strain are skipped (chunks wholly before it
     /// are not even decompressed).
     seek: Option<(f64, u64)>,
+    topics: Option<Vec<String>>,
     footer_seen: bool,
     complete: bool,
     truncation: Option<String>,
@@ -117,6 +118,7 @@ impl LogReader {
             run_info: None,
             metadata_run: None,
             seek: None,
+            topics: None,
             footer_seen: false,
             complete: false,
             truncation: None,
@@ -179,6 +181,26 @@ impl LogReader {
         let skip = |e: &Entry| skipped_by(Some((strain, ns)), e);
         self.pending.retain(|e| !skip(e));
         Ok(())
+    }
+
+    /// Delivers only the messages of these topics (e.g. `[TOPIC_FRAMES]`);
+    /// the others are not decoded. The run info is still read for
+    /// [`run_info`](Self::run_info).
+    pub fn only_topics(&mut self, topics: &[&str]) {
+        self.topics = Some(topics.iter().map(|t| t.to_string()).collect());
+        let keep = self.topics.clone();
+        self.pending
+            .retain(|e| keep.as_ref().is_none_or(|t| t.contains(&e.topic)));
+    }
+
+    fn wanted(&self, channel_id: u16) -> bool {
+        match (&self.topics, self.channels.get(&channel_id)) {
+            (Some(topics), Some(c)) => {
+                topics.contains(&c.topic)
+                    || (self.run_info.is_none() && matches!(c.kind, Kind::Run))
+            }
+            _ => true,
+        }
     }
 
     /// The next message, `None` at the end of the data (check
@@ -267,7 +289,7 @@ impl LogReader {
                     .insert(header.id, (header.name, header.encoding));
             }
             Record::Channel(channel) => self.channel(channel)?,
-            Record::Message { header, data } => {
+            Record::Message { header, data } if self.wanted(header.channel_id) => {
                 let entry = self.decode(header.channel_id, header.log_time, &data)?;
                 if !skipped_by(self.seek, &entry) {
                     self.pending.push_back(entry);
@@ -343,7 +365,9 @@ impl LogReader {
                         .insert(header.id, (header.name, header.encoding));
                 }
                 Ok(Record::Channel(channel)) => self.channel(channel)?,
-                Ok(Record::Message { header, data }) if !skip_messages => {
+                Ok(Record::Message { header, data })
+                    if !skip_messages && self.wanted(header.channel_id) =>
+                {
                     let entry = self.decode(header.channel_id, header.log_time, &data)?;
                     if !skipped_by(self.seek, &entry) {
                         entries.push(entry);
@@ -362,7 +386,12 @@ impl LogReader {
                 self.run_info = Some(run.clone());
             }
         }
-        self.pending.extend(entries);
+        let topics = &self.topics;
+        self.pending.extend(
+            entries
+                .into_iter()
+                .filter(|e| topics.as_ref().is_none_or(|t| t.contains(&e.topic))),
+        );
         Ok(())
     }
 

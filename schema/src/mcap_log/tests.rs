@@ -351,3 +351,20 @@ fn frames_are_recycled_by_the_writer() {
     );
     writer.finish().unwrap();
 }
+
+#[test]
+fn topic_filter_delivers_only_those_topics() {
+    let written = messages(100, 4);
+    let path = tmp("filter.mcap");
+    write_log(&path, &written, small_chunks());
+    let mut reader = LogReader::open(&path).unwrap();
+    reader.only_topics(&[TOPIC_FRAMES]);
+    let read: Vec<LogMessage> = reader.by_ref().map(|e| e.unwrap().message).collect();
+    let expected: Vec<LogMessage> = written
+        .iter()
+        .filter(|m| matches!(m, LogMessage::Frame(_)))
+        .cloned()
+        .collect();
+    assert_eq!(read, expected);
+    assert_eq!(reader.run_info().unwrap(), &run_info());
+}

@@ -1,0 +1,75 @@
+//! Contact laws between overlapping disks: `delta = r / (R_i + R_j) - 1 < 0`.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactLaw {
+    /// `U = k delta^2` (the thesis).
+    #[default]
+    Harmonic,
+    /// `U = k |delta|^(5/2)`.
+    Hertz,
+}
+
+impl ContactLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            ContactLaw::Harmonic => "harmonic",
+            ContactLaw::Hertz => "hertz",
+        }
+    }
+
+    /// For a pair at distance `d < s = R_i + R_j`: the pair energy and the
+    /// factor `g` such that the force on i is `g * (r_j - r_i)` (g < 0: repulsion).
+    #[inline(always)]
+    pub fn pair(self, k: f64, d: f64, s: f64) -> (f64, f64) {
+        let overlap = 1.0 - d / s; // |delta| > 0
+        match self {
+            ContactLaw::Harmonic => (k * overlap * overlap, -2.0 * k * overlap / (s * d)),
+            ContactLaw::Hertz => {
+                let root = overlap.sqrt();
+                (
+                    k * overlap * overlap * root,
+                    -2.5 * k * overlap * root / (s * d),
+                )
+            }
+        }
+    }
+
+    /// Largest stiffness `d^2U/dr^2` of one contact at overlap `overlap`
+    /// and contact distance `s`, for the time-step bound.
+    pub fn stiffness(self, k: f64, overlap: f64, s: f64) -> f64 {
+        match self {
+            ContactLaw::Harmonic => 2.0 * k / (s * s),
+            ContactLaw::Hertz => 3.75 * k * overlap.max(0.0).sqrt() / (s * s),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn force_is_minus_the_derivative_of_the_energy() {
+        for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+            let (k, s) = (1.3, 1.2);
+            for d in [0.7, 1.0, 1.1, 1.19] {
+                let h = 1e-6;
+                let du = (law.pair(k, d + h, s).0 - law.pair(k, d - h, s).0) / (2.0 * h);
+                // Force on i along (r_j - r_i)/d is g*d; it equals -dU/d(r_i) . unit = +dU/dd.
+                let (_, g) = law.pair(k, d, s);
+                assert!((g * d - du).abs() < 1e-8 * du.abs().max(1e-3), "{law:?} {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn harmonic_magnitude_matches_the_physics_page() {
+        let (k, s, d) = (1.0, 1.2, 1.1);
+        let (_, g) = ContactLaw::Harmonic.pair(k, d, s);
+        let delta: f64 = d / s - 1.0;
+        assert!(((g * d).abs() - 2.0 * k * delta.abs() / s).abs() < 1e-15);
+    }
+}
