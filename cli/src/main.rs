@@ -2,6 +2,7 @@
 //! layer over a library crate.
 
 mod inspect;
+mod sim;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -20,6 +21,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one simulation into a run directory (log: DIR/frames.mcap).
+    Sim(sim::SimArgs),
     /// Print what a log holds: run info, channels, strain range, completeness.
     Inspect {
         /// The MCAP log (e.g. runs/NAME/frames.mcap).
@@ -34,6 +37,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect { file, json } => inspect::run(&file, json),
+        Command::Sim(args) => sim::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

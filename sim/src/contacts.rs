@@ -60,7 +60,10 @@ mod tests {
                 let du = (law.pair(k, d + h, s).0 - law.pair(k, d - h, s).0) / (2.0 * h);
                 // Force on i along (r_j - r_i)/d is g*d; it equals -dU/d(r_i) . unit = +dU/dd.
                 let (_, g) = law.pair(k, d, s);
-                assert!((g * d - du).abs() < 1e-8 * du.abs().max(1e-3), "{law:?} {d}");
+                assert!(
+                    (g * d - du).abs() < 1e-8 * du.abs().max(1e-3),
+                    "{law:?} {d}"
+                );
             }
         }
     }

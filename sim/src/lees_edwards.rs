@@ -152,9 +152,18 @@ mod tests {
     #[test]
     fn wrapping_moves_by_lattice_vectors_only() {
         let c = Cell::new(10.0, 12.0, 0.3);
-        for (x, y) in [(4.9, 6.1), (-5.1, -6.2), (14.0, 30.0), (0.0, -6.0), (5.0, 0.0)] {
+        for (x, y) in [
+            (4.9, 6.1),
+            (-5.1, -6.2),
+            (14.0, 30.0),
+            (0.0, -6.0),
+            (5.0, 0.0),
+        ] {
             let (wx, wy) = c.wrap(x, y);
-            assert!((-5.0..5.0).contains(&wx) && (-6.0..6.0).contains(&wy), "{wx} {wy}");
+            assert!(
+                (-5.0..5.0).contains(&wx) && (-6.0..6.0).contains(&wy),
+                "{wx} {wy}"
+            );
             let n2 = ((y - wy) / c.ly).round();
             let n1 = ((x - wx - n2 * c.tilt) / c.lx).round();
             assert!((x - wx - n1 * c.lx - n2 * c.tilt).abs() < 1e-12);

@@ -1,1 +1,25 @@
-//! placeholder
+//! Durian's bubble model: soft bidisperse disks with harmonic (or Hertzian)
+//! repulsion and viscous drag (mean or pair), sheared through Lees-Edwards
+//! boundaries. See `../shared/PHYSICS.md` for the model and conventions.
+//!
+//! Reading order: [`lees_edwards`] (the sheared cell), [`contacts`] (pair
+//! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),
+//! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`],
+//! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`].
+
+pub mod checkpoint;
+pub mod contacts;
+pub mod drag;
+pub mod forces;
+pub mod lees_edwards;
+pub mod mean_drag;
+pub mod neighbors;
+pub mod packing;
+pub mod pair_drag;
+pub mod params;
+pub mod run;
+pub mod run_dir;
+pub mod system;
+
+pub use params::SimParams;
+pub use run::{Control, LogSink, Outcome, Simulation, Sink};

@@ -1,0 +1,138 @@
+//! Mean drag: `F^D_i = -b (v_i - gdot y_i x^)`, massless, so
+//! `dr_i/dt = gdot y_i x^ + F_i / b` and the non-affine velocity is `F_i / b`.
+//! Integrated by forward Euler or by Heun's predictor-corrector (the thesis's
+//! first-order predictor-corrector, second-order accurate).
+
+use crate::drag::{DragLaw, Evaluation, Instability, move_particles};
+use crate::system::{System, ordered_sum};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    Euler,
+    Heun,
+}
+
+pub struct MeanDrag {
+    pub integrator: Integrator,
+    // Heun's predictor state, kept to avoid allocating per step.
+    xp: Vec<f64>,
+    yp: Vec<f64>,
+    ym: Vec<f64>,
+    vxm: Vec<f64>,
+    vym: Vec<f64>,
+    ux0: Vec<f64>,
+    uy0: Vec<f64>,
+}
+
+impl MeanDrag {
+    pub fn new(integrator: Integrator) -> Self {
+        Self {
+            integrator,
+            xp: Vec::new(),
+            yp: Vec::new(),
+            ym: Vec::new(),
+            vxm: Vec::new(),
+            vym: Vec::new(),
+            ux0: Vec::new(),
+            uy0: Vec::new(),
+        }
+    }
+}
+
+impl DragLaw for MeanDrag {
+    fn name(&self) -> &'static str {
+        "mean"
+    }
+
+    fn integrator(&self) -> &'static str {
+        match self.integrator {
+            Integrator::Euler => "euler",
+            Integrator::Heun => "heun",
+        }
+    }
+
+    fn evaluate(
+        &mut self,
+        sys: &mut System,
+        _gdot: f64,
+        _step: u64,
+    ) -> Result<Evaluation, Instability> {
+        let totals = sys.forces(None);
+        let inv_b = 1.0 / sys.b;
+        for i in 0..sys.n() {
+            sys.vx[i] = sys.fx[i] * inv_b;
+            sys.vy[i] = sys.fy[i] * inv_b;
+        }
+        let (vx, vy) = (&sys.vx, &sys.vy);
+        let dissipation = sys.b * ordered_sum(sys.n(), |i| vx[i] * vx[i] + vy[i] * vy[i]);
+        Ok(Evaluation {
+            totals,
+            dissipation,
+            ..Default::default()
+        })
+    }
+
+    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+        match self.integrator {
+            Integrator::Euler => {
+                let vx = std::mem::take(&mut sys.vx);
+                let vy = std::mem::take(&mut sys.vy);
+                let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
+                sys.vx = vx;
+                sys.vy = vy;
+                moved
+            }
+            Integrator::Heun => self.heun(sys, gdot, dt, strain_next),
+        }
+    }
+}
+
+impl MeanDrag {
+    fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+        let n = sys.n();
+        let inv_b = 1.0 / sys.b;
+        // Predictor: an Euler step, unwrapped (minimum images cope), at the
+        // end-of-step strain. Its non-affine displacement goes into u so that
+        // the neighbour list sees it; the corrector starts from the saved u.
+        self.xp.clone_from(&sys.x);
+        self.yp.clone_from(&sys.y);
+        let (x0, y0) = (std::mem::take(&mut sys.x), std::mem::take(&mut sys.y));
+        self.ux0.clone_from(&sys.ux);
+        self.uy0.clone_from(&sys.uy);
+        let cell0 = sys.cell;
+        for i in 0..n {
+            self.xp[i] = x0[i] + dt * (gdot * y0[i] + sys.vx[i]);
+            self.yp[i] = y0[i] + dt * sys.vy[i];
+            sys.ux[i] += dt * sys.vx[i];
+            sys.uy[i] += dt * sys.vy[i];
+        }
+        sys.x = std::mem::take(&mut self.xp);
+        sys.y = std::mem::take(&mut self.yp);
+        sys.cell.set_strain(strain_next);
+        sys.forces(None);
+        // Corrector: the mean of the two velocities, the affine flow at the mean y.
+        self.vxm.resize(n, 0.0);
+        self.vym.resize(n, 0.0);
+        self.ym.resize(n, 0.0);
+        for i in 0..n {
+            self.vxm[i] = 0.5 * (sys.vx[i] + sys.fx[i] * inv_b);
+            self.vym[i] = 0.5 * (sys.vy[i] + sys.fy[i] * inv_b);
+            self.ym[i] = 0.5 * (y0[i] + sys.y[i]);
+        }
+        self.xp = std::mem::replace(&mut sys.x, x0);
+        self.yp = std::mem::replace(&mut sys.y, y0);
+        sys.ux.clone_from(&self.ux0);
+        sys.uy.clone_from(&self.uy0);
+        sys.cell = cell0;
+        move_particles(
+            sys,
+            gdot,
+            dt,
+            strain_next,
+            (&self.vxm, &self.vym),
+            Some(&self.ym),
+        )
+    }
+}

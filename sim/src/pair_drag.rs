@@ -1,0 +1,314 @@
+//! Pair drag: `F^D_i = -b sum_j (v_i - v_j)` over the particles j touching i,
+//! with the image velocity `v_j +- gdot ly x^` for contacts across the
+//! sheared boundary. Writing `v_i = gdot y_i x^ + w_i`, the relative
+//! velocity of a contact is `w_i - w_j - gdot dy_ij x^` (`dy_ij` the
+//! minimum-image separation), so the shear enters only through the contacts.
+//!
+//! Each step solves, for the non-affine velocities w (both components),
+//!
+//! `(m/dt + eps b) w_i + b sum_j (w_i - w_j) = F_i + b gdot sum_j dy_ij x^ + (m/dt) w_i_old`
+//!
+//! by preconditioned conjugate gradients, warm-started from the last step.
+//! - Massless (`m = 0`): the contact-network Laplacian is singular (rattlers,
+//!   loose clusters, the global translation). The regularisation `eps` is a
+//!   weak mean drag `eps b (v_i - gdot y_i x^)` on every particle: rattlers
+//!   and floating clusters then follow the affine flow instead of having an
+//!   undefined velocity; it changes the rheology by O(eps).
+//! - Finite mass: the velocity update is implicit in the drag (backward
+//!   Euler), so it is stable at any dt for the drag part; the elastic force
+//!   is explicit. The affine-acceleration term `-m gdot w_y x^` is kept.
+//!   Positions then advance with the new velocity (semi-implicit Euler).
+
+use crate::drag::{DragLaw, Evaluation, Instability, move_particles};
+use crate::system::{System, ordered_sum};
+
+pub struct PairDrag {
+    pub mass: f64,
+    pub dt: f64,
+    pub regularization: f64,
+    /// Largest allowed force-balance residual, in force units.
+    pub tolerance: f64,
+    pub max_iterations: u32,
+    slots: Vec<f64>,
+    net: Network,
+    scratch: Scratch,
+    rhs_x: Vec<f64>,
+    rhs_y: Vec<f64>,
+    old_x: Vec<f64>,
+    old_y: Vec<f64>,
+}
+
+/// The contact network of one step, CSR: the contacts of i are
+/// `j[off[i]..off[i + 1]]` with minimum-image y separations `dy`.
+#[derive(Default)]
+struct Network {
+    off: Vec<u32>,
+    j: Vec<u32>,
+    dy: Vec<f64>,
+}
+
+impl Network {
+    fn range(&self, i: usize) -> std::ops::Range<usize> {
+        self.off[i] as usize..self.off[i + 1] as usize
+    }
+
+    /// `q = (shift I + b L) p`.
+    fn apply(&self, shift: f64, b: f64, p: &[f64], q: &mut [f64]) {
+        for (i, qi) in q.iter_mut().enumerate() {
+            let r = self.range(i);
+            let degree = r.len() as f64;
+            let mut s = 0.0;
+            for &j in &self.j[r] {
+                s += p[j as usize];
+            }
+            *qi = shift * p[i] + b * (degree * p[i] - s);
+        }
+    }
+}
+
+#[derive(Default)]
+struct Scratch {
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+    diag: Vec<f64>,
+}
+
+/// Jacobi-preconditioned conjugate gradients for `(shift I + b L) w = rhs`,
+/// from the warm start in `w`, until the largest residual is at most `tol`.
+/// Returns the true final residual and the iterations.
+fn solve(
+    net: &Network,
+    s: &mut Scratch,
+    (shift, b): (f64, f64),
+    (tol, max_iterations): (f64, u32),
+    w: &mut [f64],
+    rhs: &[f64],
+) -> (f64, u32) {
+    let n = w.len();
+    for v in [&mut s.r, &mut s.z, &mut s.p, &mut s.q, &mut s.diag] {
+        v.resize(n, 0.0);
+    }
+    for i in 0..n {
+        s.diag[i] = shift + b * net.range(i).len() as f64;
+    }
+    net.apply(shift, b, w, &mut s.q);
+    let mut rmax: f64 = 0.0;
+    for i in 0..n {
+        s.r[i] = rhs[i] - s.q[i];
+        rmax = rmax.max(s.r[i].abs());
+        s.z[i] = s.r[i] / s.diag[i];
+        s.p[i] = s.z[i];
+    }
+    let mut rz = ordered_sum(n, |i| s.r[i] * s.z[i]);
+    let mut it = 0;
+    while rmax > tol && it < max_iterations {
+        net.apply(shift, b, &s.p, &mut s.q);
+        let pq = ordered_sum(n, |i| s.p[i] * s.q[i]);
+        if pq <= 0.0 {
+            break;
+        }
+        let alpha = rz / pq;
+        rmax = 0.0;
+        for i in 0..n {
+            w[i] += alpha * s.p[i];
+            s.r[i] -= alpha * s.q[i];
+            rmax = rmax.max(s.r[i].abs());
+            s.z[i] = s.r[i] / s.diag[i];
+        }
+        let rz_new = ordered_sum(n, |i| s.r[i] * s.z[i]);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for i in 0..n {
+            s.p[i] = s.z[i] + beta * s.p[i];
+        }
+        it += 1;
+    }
+    // The true residual, not the recursively updated one.
+    net.apply(shift, b, w, &mut s.q);
+    let true_max = (0..n).map(|i| (rhs[i] - s.q[i]).abs()).fold(0.0, f64::max);
+    (true_max, it)
+}
+
+impl PairDrag {
+    pub fn new(mass: f64, dt: f64, regularization: f64, tolerance: f64) -> Self {
+        Self {
+            mass,
+            dt,
+            regularization,
+            tolerance,
+            max_iterations: 20_000,
+            slots: Vec::new(),
+            net: Network::default(),
+            scratch: Scratch::default(),
+            rhs_x: Vec::new(),
+            rhs_y: Vec::new(),
+            old_x: Vec::new(),
+            old_y: Vec::new(),
+        }
+    }
+
+    /// The diagonal shift `m/dt + eps b` of the velocity system.
+    fn shift(&self, b: f64) -> f64 {
+        if self.mass > 0.0 {
+            self.mass / self.dt
+        } else {
+            self.regularization * b
+        }
+    }
+
+    fn contact_network(&mut self, sys: &System) {
+        let nl = &sys.neighbors;
+        let net = &mut self.net;
+        net.off.clear();
+        net.j.clear();
+        net.dy.clear();
+        net.off.push(0);
+        for i in 0..sys.n() {
+            let first = nl.offsets[i] as usize;
+            for (slot, &j) in nl.of(i).iter().enumerate() {
+                let dy = self.slots[first + slot];
+                if !dy.is_nan() {
+                    net.j.push(j);
+                    net.dy.push(dy);
+                }
+            }
+            net.off.push(net.j.len() as u32);
+        }
+    }
+
+    /// Largest error of the force balance (drag, elastic force, inertia and
+    /// regularisation) of the velocities now in `sys`, for the step just
+    /// evaluated. `w_old` are the velocities before it (finite mass).
+    pub fn force_balance_residual(&self, sys: &System, gdot: f64) -> f64 {
+        let shift = self.shift(sys.b);
+        let inertia = if self.mass > 0.0 {
+            self.mass / self.dt
+        } else {
+            0.0
+        };
+        let net = &self.net;
+        let mut worst: f64 = 0.0;
+        for i in 0..sys.n() {
+            let (mut dx, mut dy) = (0.0, 0.0);
+            for c in net.range(i) {
+                let j = net.j[c] as usize;
+                dx += sys.vx[i] - sys.vx[j] - gdot * net.dy[c];
+                dy += sys.vy[i] - sys.vy[j];
+            }
+            let ex = sys.fx[i] - sys.b * dx - shift * sys.vx[i] + inertia * self.old_x[i]
+                - self.mass * gdot * self.old_y[i];
+            let ey = sys.fy[i] - sys.b * dy - shift * sys.vy[i] + inertia * self.old_y[i];
+            worst = worst.max(ex.abs()).max(ey.abs());
+        }
+        worst
+    }
+}
+
+impl DragLaw for PairDrag {
+    fn name(&self) -> &'static str {
+        "pair"
+    }
+
+    fn integrator(&self) -> &'static str {
+        if self.mass > 0.0 {
+            "semi-implicit"
+        } else {
+            "euler"
+        }
+    }
+
+    fn evaluate(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        step: u64,
+    ) -> Result<Evaluation, Instability> {
+        sys.refresh_neighbors();
+        self.slots.resize(sys.neighbors.list.len(), f64::NAN);
+        let mut slots = std::mem::take(&mut self.slots);
+        let totals = sys.forces(Some(&mut slots));
+        self.slots = slots;
+        self.contact_network(sys);
+        let b = sys.b;
+        let shift = self.shift(b);
+        let inertia = if self.mass > 0.0 {
+            self.mass / self.dt
+        } else {
+            0.0
+        };
+        let n = sys.n();
+        // The old velocities: the warm start, and the inertia of finite mass.
+        self.old_x.clone_from(&sys.vx);
+        self.old_y.clone_from(&sys.vy);
+        self.rhs_x.resize(n, 0.0);
+        self.rhs_y.resize(n, 0.0);
+        for i in 0..n {
+            let affine: f64 = self.net.dy[self.net.range(i)].iter().sum();
+            self.rhs_x[i] = sys.fx[i] + b * gdot * affine + inertia * self.old_x[i]
+                - self.mass * gdot * self.old_y[i];
+            self.rhs_y[i] = sys.fy[i] + inertia * self.old_y[i];
+        }
+        let mut wx = std::mem::take(&mut sys.vx);
+        let mut wy = std::mem::take(&mut sys.vy);
+        let limits = (self.tolerance, self.max_iterations);
+        let (rx, ix) = solve(
+            &self.net,
+            &mut self.scratch,
+            (shift, b),
+            limits,
+            &mut wx,
+            &self.rhs_x,
+        );
+        let (ry, iy) = solve(
+            &self.net,
+            &mut self.scratch,
+            (shift, b),
+            limits,
+            &mut wy,
+            &self.rhs_y,
+        );
+        sys.vx = wx;
+        sys.vy = wy;
+        let residual = rx.max(ry);
+        let iterations = ix + iy;
+        if !(residual <= self.tolerance * 10.0) {
+            return Err(Instability::Solver {
+                step,
+                residual,
+                iterations,
+            });
+        }
+        // Q = b sum over contacts (each once) |w_i - w_j - gdot dy x^|^2.
+        let (vx, vy) = (&sys.vx, &sys.vy);
+        let net = &self.net;
+        let dissipation = b * ordered_sum(n, |i| {
+            let mut s = 0.0;
+            for c in net.range(i) {
+                let j = net.j[c] as usize;
+                if j > i {
+                    let ex = vx[i] - vx[j] - gdot * net.dy[c];
+                    let ey = vy[i] - vy[j];
+                    s += ex * ex + ey * ey;
+                }
+            }
+            s
+        });
+        Ok(Evaluation {
+            totals,
+            dissipation,
+            residual,
+            iterations,
+        })
+    }
+
+    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+        let vx = std::mem::take(&mut sys.vx);
+        let vy = std::mem::take(&mut sys.vy);
+        let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
+        sys.vx = vx;
+        sys.vy = vy;
+        moved
+    }
+}

@@ -1,0 +1,335 @@
+//! The parameters of a run: the `[sim]` table of a launch file or the flags
+//! of `durian sim`, checked and resolved into what the run loop needs.
+
+use crate::contacts::ContactLaw;
+use crate::mean_drag::Integrator;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Drag {
+    #[default]
+    Mean,
+    Pair,
+}
+
+/// Everything a user can set. Units as in PHYSICS.md (lengths in small
+/// diameters, times in tau_D = b/k).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimParams {
+    /// Number of particles (give `n` or `l`).
+    pub n: Option<u64>,
+    /// Side of the square cell (give `n` or `l`).
+    pub l: Option<f64>,
+    pub phi: f64,
+    pub drag: Drag,
+    pub contact: ContactLaw,
+    pub k: f64,
+    pub b: f64,
+    /// Particle mass (pair drag); 0 is the massless limit.
+    pub mass: f64,
+    /// Time step; default 0.1 (mean drag) or 0.05 (pair drag), scaled down
+    /// above gdot = 1e-3 as the thesis does.
+    pub dt: Option<f64>,
+    /// Mean drag: "heun" (default, the thesis's predictor-corrector) or "euler".
+    pub integrator: Option<Integrator>,
+    pub shear_rate: f64,
+    /// Target total strain.
+    pub strain: f64,
+    /// Number of steps instead of a target strain (required without shear).
+    pub steps: Option<u64>,
+    pub seed: u64,
+    /// Worker threads; default: the machine's cores. Results do not depend on it.
+    pub threads: Option<usize>,
+    /// Strain between frames.
+    pub frame_strain: f64,
+    /// Steps between frames (overrides frame_strain; required without shear).
+    pub frame_interval: Option<u64>,
+    /// Steps between observables.
+    pub observable_interval: u64,
+    /// Verlet skin.
+    pub skin: f64,
+    /// Strain between checkpoints (0: none).
+    pub checkpoint_strain: f64,
+    /// Pair drag, massless: the weak mean drag that regularises rattlers.
+    pub regularization: f64,
+    /// Pair drag: largest force-balance residual of the velocity solve.
+    pub tolerance: f64,
+    /// FIRE stops when the largest force is below this.
+    pub relax_tolerance: f64,
+    pub radius_small: f64,
+    pub radius_large: f64,
+    pub fraction_large: f64,
+    /// Start from this packing instead of a random one: a durian log (its
+    /// last frame) or a checkpoint file.
+    pub packing: Option<PathBuf>,
+    /// Log compression: zstd, lz4 or none.
+    pub compression: String,
+    /// Run id (default: derived from the parameters and the start time).
+    pub run_id: Option<String>,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self {
+            n: None,
+            l: None,
+            phi: 0.9,
+            drag: Drag::Mean,
+            contact: ContactLaw::Harmonic,
+            k: 1.0,
+            b: 1.0,
+            mass: 0.0,
+            dt: None,
+            integrator: None,
+            shear_rate: 1e-3,
+            strain: 1.5,
+            steps: None,
+            seed: 1,
+            threads: None,
+            frame_strain: 1e-3,
+            frame_interval: None,
+            observable_interval: 1,
+            skin: 0.3,
+            checkpoint_strain: 0.1,
+            regularization: 1e-4,
+            tolerance: 1e-11,
+            relax_tolerance: 1e-11,
+            radius_small: 0.5,
+            radius_large: 0.7,
+            fraction_large: 0.5,
+            packing: None,
+            compression: "zstd".into(),
+            run_id: None,
+        }
+    }
+}
+
+/// A parameter that cannot be used, with the key it came from.
+#[derive(Debug, thiserror::Error)]
+#[error("sim.{key} = {value}: {why}")]
+pub struct ParamError {
+    pub key: &'static str,
+    pub value: String,
+    pub why: String,
+}
+
+fn bad(key: &'static str, value: impl ToString, why: impl Into<String>) -> ParamError {
+    ParamError {
+        key,
+        value: value.to_string(),
+        why: why.into(),
+    }
+}
+
+/// Parameters checked and completed.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub params: SimParams,
+    pub n: usize,
+    pub l: f64,
+    pub dt: f64,
+    pub integrator: Integrator,
+    pub threads: usize,
+    /// Steps from the start to the target.
+    pub steps: u64,
+    pub frame_interval: u64,
+    pub checkpoint_interval: u64,
+}
+
+impl SimParams {
+    pub fn resolve(&self) -> Result<Resolved, ParamError> {
+        let p = self;
+        let positive = |key: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v, "must be a positive number"))
+            }
+        };
+        if !(p.phi > 0.0 && p.phi < 1.0) {
+            return Err(bad("phi", p.phi, "a packing fraction must lie in (0, 1)"));
+        }
+        positive("k", p.k)?;
+        positive("b", p.b)?;
+        positive("radius_small", p.radius_small)?;
+        positive("radius_large", p.radius_large)?;
+        positive("skin", p.skin)?;
+        positive("tolerance", p.tolerance)?;
+        positive("relax_tolerance", p.relax_tolerance)?;
+        if !(0.0..=1.0).contains(&p.fraction_large) {
+            return Err(bad(
+                "fraction_large",
+                p.fraction_large,
+                "must lie in [0, 1]",
+            ));
+        }
+        if !(p.mass >= 0.0 && p.mass.is_finite()) {
+            return Err(bad("mass", p.mass, "must be zero (massless) or positive"));
+        }
+        if p.mass > 0.0 && p.drag == Drag::Mean {
+            return Err(bad(
+                "mass",
+                p.mass,
+                "mean drag is integrated massless (first order); mass applies to pair drag",
+            ));
+        }
+        if !(p.shear_rate >= 0.0 && p.shear_rate.is_finite()) {
+            return Err(bad(
+                "shear_rate",
+                p.shear_rate,
+                "must be zero or positive (flow along +x)",
+            ));
+        }
+        if !(p.regularization >= 0.0) {
+            return Err(bad(
+                "regularization",
+                p.regularization,
+                "must be zero or positive",
+            ));
+        }
+        if p.drag == Drag::Pair && p.mass == 0.0 && p.regularization == 0.0 {
+            return Err(bad(
+                "regularization",
+                0,
+                "massless pair drag needs a positive regularisation: rattlers have no defined velocity otherwise",
+            ));
+        }
+        if p.integrator.is_some() && p.drag == Drag::Pair {
+            return Err(bad(
+                "integrator",
+                format!("{:?}", p.integrator.unwrap()).to_lowercase(),
+                "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
+            ));
+        }
+        if p.observable_interval == 0 {
+            return Err(bad("observable_interval", 0, "must be at least 1"));
+        }
+        let radii_area = |n: f64| {
+            let large = (n * p.fraction_large).round();
+            std::f64::consts::PI
+                * (large * p.radius_large.powi(2) + (n - large) * p.radius_small.powi(2))
+        };
+        let (n, l) = match (p.n, p.l) {
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    "n",
+                    p.n.unwrap(),
+                    "give either n or l (with phi), not both",
+                ));
+            }
+            (Some(n), None) => {
+                if n < 2 {
+                    return Err(bad("n", n, "need at least 2 particles"));
+                }
+                (n as usize, (radii_area(n as f64) / p.phi).sqrt())
+            }
+            (None, l) => {
+                let l = l.unwrap_or(0.0);
+                let l = if p.l.is_none() {
+                    // Default: the thesis's smallest system, N = 1240.
+                    (radii_area(1240.0) / p.phi).sqrt()
+                } else {
+                    positive("l", l)?;
+                    l
+                };
+                // The n whose packing fraction in an l x l cell is closest to phi.
+                let per = radii_area(2.0) / 2.0;
+                let n = ((p.phi * l * l / per).round() as usize).max(2);
+                (n, l)
+            }
+        };
+        let reach = 2.0 * p.radius_large.max(p.radius_small) + p.skin;
+        if l < 2.0 * reach {
+            return Err(bad(
+                "l",
+                l,
+                format!(
+                    "the cell must be at least twice the interaction range plus skin ({:.2}) wide",
+                    2.0 * reach
+                ),
+            ));
+        }
+        let gdot = p.shear_rate;
+        let dt = match p.dt {
+            Some(dt) => {
+                positive("dt", dt)?;
+                dt
+            }
+            None => {
+                let base = if p.drag == Drag::Mean { 0.1 } else { 0.05 };
+                if gdot > 1e-3 {
+                    base * 1e-3 / gdot
+                } else {
+                    base
+                }
+            }
+        };
+        let strain_per_step = gdot * dt;
+        let steps = match p.steps {
+            Some(s) => s,
+            None => {
+                if gdot == 0.0 {
+                    return Err(bad(
+                        "steps",
+                        "none",
+                        "without shear the run needs a number of steps",
+                    ));
+                }
+                if !(p.strain > 0.0 && p.strain.is_finite()) {
+                    return Err(bad(
+                        "strain",
+                        p.strain,
+                        "the target strain must be positive",
+                    ));
+                }
+                (p.strain / strain_per_step).round() as u64
+            }
+        };
+        let frame_interval = match p.frame_interval {
+            Some(0) => return Err(bad("frame_interval", 0, "must be at least 1")),
+            Some(f) => f,
+            None => {
+                if gdot == 0.0 {
+                    return Err(bad(
+                        "frame_interval",
+                        "none",
+                        "without shear, frames need a step interval",
+                    ));
+                }
+                positive("frame_strain", p.frame_strain)?;
+                ((p.frame_strain / strain_per_step).round() as u64).max(1)
+            }
+        };
+        let checkpoint_interval = if p.checkpoint_strain > 0.0 && gdot > 0.0 {
+            // Checkpoints fall on frames, so a resumed log continues a frame boundary.
+            let per = (p.checkpoint_strain / strain_per_step / frame_interval as f64)
+                .round()
+                .max(1.0) as u64;
+            per * frame_interval
+        } else {
+            0
+        };
+        let threads = match p.threads {
+            Some(0) => return Err(bad("threads", 0, "must be at least 1")),
+            Some(t) => t,
+            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        };
+        p.compression
+            .parse::<durian_schema::mcap_log::Compression>()
+            .map_err(|why| bad("compression", &p.compression, why))?;
+        Ok(Resolved {
+            params: p.clone(),
+            n,
+            l,
+            dt,
+            integrator: p.integrator.unwrap_or(Integrator::Heun),
+            threads,
+            steps,
+            frame_interval,
+            checkpoint_interval,
+        })
+    }
+}

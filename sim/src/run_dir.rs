@@ -1,0 +1,120 @@
+//! A run directory: `frames.mcap` (the log) and `checkpoint.bin` (the
+//! latest checkpoint), created by [`start`] and continued by [`resume`].
+
+use crate::SimParams;
+use crate::checkpoint;
+use crate::run::{Control, LogSink, Outcome, RunError, Simulation, Sink, Tee};
+use durian_schema::mcap_log::{Compression, LogMessage, LogReader, LogWriter, WriterOptions};
+use std::path::{Path, PathBuf};
+
+pub const LOG: &str = "frames.mcap";
+pub const CHECKPOINT: &str = "checkpoint.bin";
+
+fn writer(path: &Path, compression: &str) -> Result<LogWriter, RunError> {
+    let compression: Compression = compression.parse().map_err(RunError::Setup)?;
+    Ok(LogWriter::create(
+        path,
+        WriterOptions {
+            compression,
+            ..Default::default()
+        },
+    )?)
+}
+
+fn create_dir(dir: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(dir).map_err(|e| RunError::Setup(format!("{}: {e}", dir.display())))
+}
+
+/// Runs `sim` into `dir`, with `extra` sinks beside the log.
+pub fn start(
+    sim: &mut Simulation,
+    dir: &Path,
+    control: &mut Control,
+    extra: &mut [&mut dyn Sink],
+) -> Result<Outcome, RunError> {
+    create_dir(dir)?;
+    let mut log = LogSink {
+        writer: writer(&dir.join(LOG), &sim.res.params.compression)?,
+    };
+    control.checkpoint = Some(dir.join(CHECKPOINT));
+    let outcome = sim.run(
+        &mut Tee {
+            first: &mut log,
+            rest: extra,
+        },
+        control,
+    );
+    // Finish the log whatever happened to the run: it holds all there is.
+    let finished = log.writer.finish();
+    let outcome = outcome?;
+    finished?;
+    Ok(outcome)
+}
+
+/// The parameters of a fresh run (for callers that then choose a directory).
+pub fn prepare(params: &SimParams) -> Result<Simulation, RunError> {
+    Simulation::prepare(params)
+}
+
+/// Continues the run in `dir` from its checkpoint. The new log holds the
+/// old log's messages up to the checkpoint, then the continuation; it
+/// replaces the old log only once it is finished, so nothing recorded is
+/// ever lost.
+pub fn resume(
+    dir: &Path,
+    control: &mut Control,
+    extra: &mut [&mut dyn Sink],
+) -> Result<Outcome, RunError> {
+    let ck_path = dir.join(CHECKPOINT);
+    let ck = checkpoint::read(&ck_path)?;
+    let old_path = dir.join(LOG);
+    let mut old = LogReader::open(&old_path)?;
+    let info = old.run_info()?.clone();
+    if info.run_id != ck.header.run_id {
+        return Err(RunError::Setup(format!(
+            "{} belongs to run {} but {} to run {}",
+            ck_path.display(),
+            ck.header.run_id,
+            old_path.display(),
+            info.run_id
+        )));
+    }
+    let step = ck.header.step;
+    let params: SimParams = serde_json::from_value(ck.header.params.clone())
+        .map_err(|e| RunError::Setup(format!("{}: parameters: {e}", ck_path.display())))?;
+    let new_path: PathBuf = dir.join(format!("{LOG}.resuming"));
+    let mut log = LogSink {
+        writer: writer(&new_path, &params.compression)?,
+    };
+    while let Some(entry) = old.next_entry() {
+        let message = entry?.message;
+        let keep = match &message {
+            LogMessage::Run(_) => true,
+            LogMessage::Observables(o) => o.step < step,
+            LogMessage::Frame(f) => f.step < step,
+            // Results belong to analyzers' own logs; an old end record is replaced.
+            LogMessage::Result(_) | LogMessage::End(_) => false,
+        };
+        if keep {
+            log.writer.send(message)?;
+        }
+    }
+    if let Some(why) = old.truncation() {
+        eprintln!("durian: {why}");
+    }
+    let mut sim = Simulation::from_checkpoint(ck, info)?;
+    control.checkpoint = Some(ck_path);
+    let outcome = sim.run(
+        &mut Tee {
+            first: &mut log,
+            rest: extra,
+        },
+        control,
+    );
+    let finished = log.writer.finish();
+    let outcome = outcome?;
+    finished?;
+    std::fs::rename(&new_path, &old_path)
+        .map_err(|e| RunError::Setup(format!("{}: {e}", old_path.display())))?;
+    Ok(outcome)
+}

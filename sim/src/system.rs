@@ -1,0 +1,145 @@
+//! The state of a packing: positions, radii, the cell, and what every drag
+//! law needs around them.
+
+use crate::contacts::ContactLaw;
+use crate::forces::{self, Config, Totals};
+use crate::lees_edwards::Cell;
+use crate::neighbors::Neighbors;
+
+#[derive(Clone, Debug)]
+pub struct System {
+    pub cell: Cell,
+    /// Positions, wrapped into `[-lx/2, lx/2) x [-ly/2, ly/2)` between steps.
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub radius: Vec<f64>,
+    /// Cumulative non-affine displacement, integrated step by step.
+    pub ux: Vec<f64>,
+    pub uy: Vec<f64>,
+    /// Non-affine velocity at the current step (set by the drag law).
+    pub vx: Vec<f64>,
+    pub vy: Vec<f64>,
+    /// Elastic force at the current step.
+    pub fx: Vec<f64>,
+    pub fy: Vec<f64>,
+    pub law: ContactLaw,
+    pub k: f64,
+    pub b: f64,
+    pub neighbors: Neighbors,
+    pub threads: usize,
+}
+
+impl System {
+    pub fn new(
+        cell: Cell,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        radius: Vec<f64>,
+        law: ContactLaw,
+        k: f64,
+        b: f64,
+        skin: f64,
+    ) -> Self {
+        let n = x.len();
+        let mut s = System {
+            cell,
+            x,
+            y,
+            radius,
+            ux: vec![0.0; n],
+            uy: vec![0.0; n],
+            vx: vec![0.0; n],
+            vy: vec![0.0; n],
+            fx: vec![0.0; n],
+            fy: vec![0.0; n],
+            law,
+            k,
+            b,
+            neighbors: Neighbors::new(skin),
+            threads: 1,
+        };
+        s.wrap_all();
+        s
+    }
+
+    pub fn n(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn wrap_all(&mut self) {
+        for i in 0..self.x.len() {
+            let (x, y) = self.cell.wrap(self.x[i], self.y[i]);
+            self.x[i] = x;
+            self.y[i] = y;
+        }
+    }
+
+    /// Rebuilds the Verlet list if displacements require it.
+    pub fn refresh_neighbors(&mut self) -> bool {
+        if self.neighbors.needs_rebuild(&self.cell, &self.ux, &self.uy) {
+            self.neighbors.build(
+                &self.cell,
+                &self.x,
+                &self.y,
+                &self.radius,
+                &self.ux,
+                &self.uy,
+            );
+            true
+        } else {
+            false
+        }
+    }
+
+    pub fn config(&self) -> Config<'_> {
+        Config {
+            cell: &self.cell,
+            x: &self.x,
+            y: &self.y,
+            radius: &self.radius,
+            law: self.law,
+            k: self.k,
+            neighbors: &self.neighbors,
+        }
+    }
+
+    /// Elastic forces at the current positions into `fx`, `fy`.
+    pub fn forces(&mut self, slots: Option<&mut [f64]>) -> Totals {
+        self.refresh_neighbors();
+        let mut fx = std::mem::take(&mut self.fx);
+        let mut fy = std::mem::take(&mut self.fy);
+        let t = forces::compute(&self.config(), &mut fx, &mut fy, slots, self.threads);
+        self.fx = fx;
+        self.fy = fy;
+        t
+    }
+
+    pub fn energy(&mut self) -> f64 {
+        self.refresh_neighbors();
+        forces::energy(&self.config())
+    }
+
+    /// Packing fraction.
+    pub fn phi(&self) -> f64 {
+        let a: f64 = self
+            .radius
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum();
+        a / self.cell.area()
+    }
+}
+
+/// Sum in a fixed order (blocks of `forces::BLOCK`, then the blocks), so
+/// scalar reductions do not depend on the thread count.
+pub fn ordered_sum(n: usize, term: impl Fn(usize) -> f64) -> f64 {
+    let mut total = 0.0;
+    for start in (0..n).step_by(forces::BLOCK) {
+        let mut s = 0.0;
+        for i in start..(start + forces::BLOCK).min(n) {
+            s += term(i);
+        }
+        total += s;
+    }
+    total
+}
