@@ -22,7 +22,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
-    Sim(sim::SimArgs),
+    Sim(Box<sim::SimArgs>),
     /// Print what a log holds: run info, channels, strain range, completeness.
     Inspect {
         /// The MCAP log (e.g. runs/NAME/frames.mcap).

@@ -131,6 +131,7 @@ impl SyntheticRun {
             gamma: f.dissipation / f.shear_rate,
             contacts: 2 * f.x.len() as u64,
             max_overlap: 0.05,
+            ..Default::default()
         }
     }
 

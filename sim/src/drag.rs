@@ -10,6 +10,8 @@ pub struct Evaluation {
     pub totals: Totals,
     /// Dissipation rate Q.
     pub dissipation: f64,
+    /// Pair drag: `sum f^D_a r_b` over contacts (xx, xy, yy), not yet divided by the area.
+    pub drag_virial: [f64; 3],
     /// Largest force-balance residual of the velocity solve (pair drag), 0 otherwise.
     pub residual: f64,
     /// Solver iterations spent on this step (pair drag).

@@ -49,9 +49,9 @@ pub struct Config<'a> {
     pub neighbors: &'a Neighbors,
 }
 
-/// Per-neighbour-slot contact geometry, for pair drag: the y component of the
-/// minimum-image separation where the pair overlaps, NaN elsewhere.
-pub type ContactSlots = [f64];
+/// Per-neighbour-slot contact geometry, for pair drag: the minimum-image
+/// separation `(dx, dy)` where the pair overlaps, NaN elsewhere.
+pub type ContactSlots = [[f64; 2]];
 
 /// Computes the force on every particle into `fx`, `fy`, and returns the
 /// totals. `slots` (one entry per neighbour-list entry) receives the contact
@@ -61,13 +61,14 @@ pub fn compute(
     fx: &mut [f64],
     fy: &mut [f64],
     mut slots: Option<&mut ContactSlots>,
-    threads: usize,
+    pool: Option<&rayon::ThreadPool>,
 ) -> Totals {
     let n = c.x.len();
-    let run_block = |start: usize, fx: &mut [f64], fy: &mut [f64], slots: Option<&mut [f64]>| {
-        block(c, start, fx, fy, slots)
-    };
-    if threads <= 1 || n <= BLOCK {
+    let run_block =
+        |start: usize, fx: &mut [f64], fy: &mut [f64], slots: Option<&mut ContactSlots>| {
+            block(c, start, fx, fy, slots)
+        };
+    let Some(pool) = pool.filter(|_| n > BLOCK) else {
         let mut total = Totals::default();
         for (b, (fxb, fyb)) in fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
@@ -77,28 +78,38 @@ pub fn compute(
             total = total.add(run_block(start, fxb, fyb, s));
         }
         return total;
-    }
-    let slot_chunks: Vec<Option<&mut [f64]>> = match slots {
+    };
+    let slot_chunks: Vec<Option<&mut ContactSlots>> = match slots {
         Some(s) => split_slots(c.neighbors, s, n),
         None => (0..n.div_ceil(BLOCK)).map(|_| None).collect(),
     };
-    let partial: Vec<Totals> = fx
-        .par_chunks_mut(BLOCK)
-        .zip(fy.par_chunks_mut(BLOCK))
-        .zip(slot_chunks)
-        .enumerate()
-        .map(|(b, ((fxb, fyb), s))| run_block(b * BLOCK, fxb, fyb, s))
-        .collect();
+    let partial: Vec<Totals> = pool.install(|| {
+        fx.par_chunks_mut(BLOCK)
+            .zip(fy.par_chunks_mut(BLOCK))
+            .zip(slot_chunks)
+            .enumerate()
+            .map(|(b, ((fxb, fyb), s))| run_block(b * BLOCK, fxb, fyb, s))
+            .collect()
+    });
     partial.into_iter().fold(Totals::default(), Totals::add)
 }
 
-fn slot_range<'s>(nl: &Neighbors, s: &'s mut [f64], start: usize, len: usize) -> &'s mut [f64] {
+fn slot_range<'s>(
+    nl: &Neighbors,
+    s: &'s mut ContactSlots,
+    start: usize,
+    len: usize,
+) -> &'s mut ContactSlots {
     let a = nl.offsets[start] as usize;
     let b = nl.offsets[start + len] as usize;
     &mut s[a..b]
 }
 
-fn split_slots<'s>(nl: &Neighbors, mut s: &'s mut [f64], n: usize) -> Vec<Option<&'s mut [f64]>> {
+fn split_slots<'s>(
+    nl: &Neighbors,
+    mut s: &'s mut ContactSlots,
+    n: usize,
+) -> Vec<Option<&'s mut ContactSlots>> {
     let mut out = Vec::with_capacity(n.div_ceil(BLOCK));
     let mut consumed = 0usize;
     for start in (0..n).step_by(BLOCK) {
@@ -117,7 +128,7 @@ fn block(
     start: usize,
     fx: &mut [f64],
     fy: &mut [f64],
-    mut slots: Option<&mut [f64]>,
+    mut slots: Option<&mut ContactSlots>,
 ) -> Totals {
     let (x, y, radius) = (c.x, c.y, c.radius);
     let cell = c.cell;
@@ -136,7 +147,7 @@ fn block(
             let r2 = dx * dx + dy * dy;
             let in_contact = r2 < s * s;
             if let Some(sl) = slots.as_deref_mut() {
-                sl[first + slot - slot0] = if in_contact { dy } else { f64::NAN };
+                sl[first + slot - slot0] = if in_contact { [dx, dy] } else { [f64::NAN; 2] };
             }
             if !in_contact {
                 continue;
@@ -166,5 +177,5 @@ pub fn energy(c: &Config) -> f64 {
     let n = c.x.len();
     let mut fx = vec![0.0; n];
     let mut fy = vec![0.0; n];
-    compute(c, &mut fx, &mut fy, None, 1).energy
+    compute(c, &mut fx, &mut fy, None, None).energy
 }

@@ -7,6 +7,10 @@
 //! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`],
 //! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`].
 
+// Index loops over several parallel columns (x, y, vx, ...) read better
+// than zipped iterators in numerical kernels.
+#![allow(clippy::needless_range_loop)]
+
 pub mod checkpoint;
 pub mod contacts;
 pub mod drag;

@@ -1,9 +1,8 @@
 //! Initial packings: bidisperse disks placed at random from a seed, then
 //! relaxed by FIRE to a mechanically stable state before the shear starts.
 
-use crate::contacts::ContactLaw;
 use crate::lees_edwards::Cell;
-use crate::system::{System, ordered_sum};
+use crate::system::{Model, System, ordered_sum};
 use durian_schema::rng::Rng;
 
 /// Radii of `n` particles: the first `round(n * fraction_large)` large, the
@@ -22,20 +21,12 @@ pub fn side_for(radii: &[f64], phi: f64) -> f64 {
 }
 
 /// Uniformly random positions in an unsheared square cell of side `l`.
-pub fn random_system(
-    radii: Vec<f64>,
-    l: f64,
-    seed: u64,
-    law: ContactLaw,
-    k: f64,
-    b: f64,
-    skin: f64,
-) -> System {
+pub fn random_system(radii: Vec<f64>, l: f64, seed: u64, model: Model) -> System {
     let mut rng = Rng::new(seed);
     let n = radii.len();
     let x: Vec<f64> = (0..n).map(|_| (rng.uniform() - 0.5) * l).collect();
     let y: Vec<f64> = (0..n).map(|_| (rng.uniform() - 0.5) * l).collect();
-    System::new(Cell::new(l, l, 0.0), x, y, radii, law, k, b, skin)
+    System::new(Cell::new(l, l, 0.0), x, y, radii, model)
 }
 
 #[derive(Clone, Debug)]

@@ -29,7 +29,7 @@ pub struct PairDrag {
     /// Largest allowed force-balance residual, in force units.
     pub tolerance: f64,
     pub max_iterations: u32,
-    slots: Vec<f64>,
+    slots: Vec<[f64; 2]>,
     net: Network,
     scratch: Scratch,
     rhs_x: Vec<f64>,
@@ -39,11 +39,12 @@ pub struct PairDrag {
 }
 
 /// The contact network of one step, CSR: the contacts of i are
-/// `j[off[i]..off[i + 1]]` with minimum-image y separations `dy`.
+/// `j[off[i]..off[i + 1]]` with minimum-image separations `dx`, `dy`.
 #[derive(Default)]
 struct Network {
     off: Vec<u32>,
     j: Vec<u32>,
+    dx: Vec<f64>,
     dy: Vec<f64>,
 }
 
@@ -163,14 +164,16 @@ impl PairDrag {
         let net = &mut self.net;
         net.off.clear();
         net.j.clear();
+        net.dx.clear();
         net.dy.clear();
         net.off.push(0);
         for i in 0..sys.n() {
             let first = nl.offsets[i] as usize;
             for (slot, &j) in nl.of(i).iter().enumerate() {
-                let dy = self.slots[first + slot];
-                if !dy.is_nan() {
+                let [dx, dy] = self.slots[first + slot];
+                if !dx.is_nan() {
                     net.j.push(j);
+                    net.dx.push(dx);
                     net.dy.push(dy);
                 }
             }
@@ -226,7 +229,7 @@ impl DragLaw for PairDrag {
         step: u64,
     ) -> Result<Evaluation, Instability> {
         sys.refresh_neighbors();
-        self.slots.resize(sys.neighbors.list.len(), f64::NAN);
+        self.slots.resize(sys.neighbors.list.len(), [f64::NAN; 2]);
         let mut slots = std::mem::take(&mut self.slots);
         let totals = sys.forces(Some(&mut slots));
         self.slots = slots;
@@ -273,31 +276,44 @@ impl DragLaw for PairDrag {
         sys.vy = wy;
         let residual = rx.max(ry);
         let iterations = ix + iy;
-        if !(residual <= self.tolerance * 10.0) {
+        if residual.is_nan() || residual > self.tolerance * 10.0 {
             return Err(Instability::Solver {
                 step,
                 residual,
                 iterations,
             });
         }
-        // Q = b sum over contacts (each once) |w_i - w_j - gdot dy x^|^2.
+        // Over contacts, each once: Q = b sum |w_i - w_j - gdot dy x^|^2 and
+        // the drag virial sum f^D_a r_b with f^D = -b (relative velocity).
         let (vx, vy) = (&sys.vx, &sys.vy);
         let net = &self.net;
-        let dissipation = b * ordered_sum(n, |i| {
+        let per_pair = |i: usize, what: usize| {
             let mut s = 0.0;
             for c in net.range(i) {
                 let j = net.j[c] as usize;
                 if j > i {
                     let ex = vx[i] - vx[j] - gdot * net.dy[c];
                     let ey = vy[i] - vy[j];
-                    s += ex * ex + ey * ey;
+                    s += match what {
+                        0 => ex * ex + ey * ey,
+                        1 => -b * ex * net.dx[c],
+                        2 => -b * ex * net.dy[c],
+                        _ => -b * ey * net.dy[c],
+                    };
                 }
             }
             s
-        });
+        };
+        let dissipation = b * ordered_sum(n, |i| per_pair(i, 0));
+        let drag_virial = [
+            ordered_sum(n, |i| per_pair(i, 1)),
+            ordered_sum(n, |i| per_pair(i, 2)),
+            ordered_sum(n, |i| per_pair(i, 3)),
+        ];
         Ok(Evaluation {
             totals,
             dissipation,
+            drag_virial,
             residual,
             iterations,
         })

@@ -140,6 +140,15 @@ pub struct Resolved {
 }
 
 impl SimParams {
+    pub fn model(&self) -> crate::system::Model {
+        crate::system::Model {
+            law: self.contact,
+            k: self.k,
+            b: self.b,
+            skin: self.skin,
+        }
+    }
+
     pub fn resolve(&self) -> Result<Resolved, ParamError> {
         let p = self;
         let positive = |key: &'static str, v: f64| {
@@ -183,7 +192,7 @@ impl SimParams {
                 "must be zero or positive (flow along +x)",
             ));
         }
-        if !(p.regularization >= 0.0) {
+        if p.regularization.is_nan() || p.regularization < 0.0 {
             return Err(bad(
                 "regularization",
                 p.regularization,
@@ -197,10 +206,10 @@ impl SimParams {
                 "massless pair drag needs a positive regularisation: rattlers have no defined velocity otherwise",
             ));
         }
-        if p.integrator.is_some() && p.drag == Drag::Pair {
+        if let (Some(integrator), Drag::Pair) = (p.integrator, p.drag) {
             return Err(bad(
                 "integrator",
-                format!("{:?}", p.integrator.unwrap()).to_lowercase(),
+                format!("{integrator:?}").to_lowercase(),
                 "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
             ));
         }

@@ -210,9 +210,7 @@ impl Simulation {
                     p.radius_large,
                     p.fraction_large,
                 );
-                let mut sys =
-                    packing::random_system(radii, res.l, p.seed, p.contact, p.k, p.b, p.skin);
-                sys.threads = res.threads;
+                let mut sys = packing::random_system(radii, res.l, p.seed, p.model());
                 let relax = packing::relax(&mut sys, p.relax_tolerance, 2_000_000, false);
                 if relax.max_force > p.relax_tolerance {
                     return Err(RunError::Setup(format!(
@@ -228,7 +226,7 @@ impl Simulation {
             }
         };
         let mut sys = sys;
-        sys.threads = res.threads;
+        sys.set_threads(res.threads);
         let law = drag_law(&res);
         let info = run_info(&res, &sys, law.as_ref(), initial_strain, packing_note);
         Ok(Self {
@@ -254,16 +252,13 @@ impl Simulation {
             ck.x,
             ck.y,
             ck.radius,
-            p.contact,
-            p.k,
-            p.b,
-            p.skin,
+            p.model(),
         );
         sys.ux = ck.ux;
         sys.uy = ck.uy;
         sys.vx = ck.vx;
         sys.vy = ck.vy;
-        sys.threads = res.threads;
+        sys.set_threads(res.threads);
         let law = drag_law(&res);
         Ok(Self {
             res,
@@ -302,10 +297,12 @@ impl Simulation {
         let builds0 = self.sys.neighbors.builds;
         let end = loop {
             let step = self.step;
-            if ck_every > 0 && step > first_step && step % ck_every == 0 {
-                if let Some(path) = &control.checkpoint {
-                    self.checkpoint(path)?;
-                }
+            if let Some(path) = &control.checkpoint
+                && ck_every > 0
+                && step > first_step
+                && step.is_multiple_of(ck_every)
+            {
+                self.checkpoint(path)?;
             }
             let eval = match self.law.evaluate(&mut self.sys, gdot, step) {
                 Ok(e) => e,
@@ -315,18 +312,18 @@ impl Simulation {
                 break self.end_record("failed", e.to_string());
             }
             let last = step >= total;
-            if step % obs_every == 0 || last {
+            if step.is_multiple_of(obs_every) || last {
                 sink.observables(&self.observables(&eval))
                     .map_err(sink_err)?;
             }
-            if step % frame_every == 0 || last {
+            if step.is_multiple_of(frame_every) || last {
                 self.fill_frame(&eval);
                 sink.frame(&self.frame).map_err(sink_err)?;
             }
             if last {
                 break self.end_record("completed", String::new());
             }
-            if step % 16 == 0 && (control.stop)() {
+            if step.is_multiple_of(16) && (control.stop)() {
                 break self.end_record("interrupted", "stopped by a signal".into());
             }
             let next = self.strain_at(step + 1);
@@ -405,6 +402,9 @@ impl Simulation {
             },
             contacts: e.totals.contacts,
             max_overlap: e.totals.max_overlap,
+            sigma_drag_xx: e.drag_virial[0] / area,
+            sigma_drag_xy: e.drag_virial[1] / area,
+            sigma_drag_yy: e.drag_virial[2] / area,
         }
     }
 
@@ -534,7 +534,7 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
     if bytes.starts_with(b"DURIANCK") {
         let ck = checkpoint::read(path)?;
         let cell = Cell::new(ck.header.lx, ck.header.ly, ck.header.strain);
-        let sys = System::new(cell, ck.x, ck.y, ck.radius, p.contact, p.k, p.b, p.skin);
+        let sys = System::new(cell, ck.x, ck.y, ck.radius, p.model());
         let note = format!("checkpoint {} (step {})", path.display(), ck.header.step);
         return Ok((sys, ck.header.strain, note));
     }
@@ -560,7 +560,7 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
         path.display()
     );
     let strain = f.strain;
-    let sys = System::new(cell, f.x, f.y, f.radius, p.contact, p.k, p.b, p.skin);
+    let sys = System::new(cell, f.x, f.y, f.radius, p.model());
     Ok((sys, strain, note))
 }
 

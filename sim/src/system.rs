@@ -6,6 +6,16 @@ use crate::forces::{self, Config, Totals};
 use crate::lees_edwards::Cell;
 use crate::neighbors::Neighbors;
 
+/// The interaction parameters of a system.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Model {
+    pub law: ContactLaw,
+    pub k: f64,
+    pub b: f64,
+    /// Verlet skin.
+    pub skin: f64,
+}
+
 #[derive(Clone, Debug)]
 pub struct System {
     pub cell: Cell,
@@ -26,20 +36,13 @@ pub struct System {
     pub k: f64,
     pub b: f64,
     pub neighbors: Neighbors,
-    pub threads: usize,
+    /// Worker threads for the force loop; `None` runs on the calling thread.
+    pub pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 impl System {
-    pub fn new(
-        cell: Cell,
-        x: Vec<f64>,
-        y: Vec<f64>,
-        radius: Vec<f64>,
-        law: ContactLaw,
-        k: f64,
-        b: f64,
-        skin: f64,
-    ) -> Self {
+    pub fn new(cell: Cell, x: Vec<f64>, y: Vec<f64>, radius: Vec<f64>, model: Model) -> Self {
+        let Model { law, k, b, skin } = model;
         let n = x.len();
         let mut s = System {
             cell,
@@ -56,10 +59,23 @@ impl System {
             k,
             b,
             neighbors: Neighbors::new(skin),
-            threads: 1,
+            pool: None,
         };
         s.wrap_all();
         s
+    }
+
+    /// Uses `threads` worker threads (1: the calling thread only).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.pool = (threads > 1).then(|| {
+            std::sync::Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("durian-force-{i}"))
+                    .build()
+                    .expect("thread pool"),
+            )
+        });
     }
 
     pub fn n(&self) -> usize {
@@ -104,11 +120,17 @@ impl System {
     }
 
     /// Elastic forces at the current positions into `fx`, `fy`.
-    pub fn forces(&mut self, slots: Option<&mut [f64]>) -> Totals {
+    pub fn forces(&mut self, slots: Option<&mut forces::ContactSlots>) -> Totals {
         self.refresh_neighbors();
         let mut fx = std::mem::take(&mut self.fx);
         let mut fy = std::mem::take(&mut self.fy);
-        let t = forces::compute(&self.config(), &mut fx, &mut fy, slots, self.threads);
+        let t = forces::compute(
+            &self.config(),
+            &mut fx,
+            &mut fy,
+            slots,
+            self.pool.as_deref(),
+        );
         self.fx = fx;
         self.fy = fy;
         t

@@ -1,0 +1,331 @@
+//! The physics of the simulator, each test able to fail: forces against
+//! the energy, Newton's third law, Lees-Edwards across the flip, affine
+//! advection, relaxation, the dissipation sum rule, pair-drag force balance,
+//! determinism.
+
+use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
+use durian_sim::contacts::ContactLaw;
+use durian_sim::drag::DragLaw;
+use durian_sim::lees_edwards::Cell;
+use durian_sim::mean_drag::{Integrator, MeanDrag};
+use durian_sim::pair_drag::PairDrag;
+use durian_sim::params::Drag;
+use durian_sim::run::{Control, Sink, SinkError};
+use durian_sim::system::{Model, System};
+use durian_sim::{SimParams, Simulation, packing};
+
+/// A dense random (unrelaxed) configuration: many overlaps of all sizes.
+fn dense(n: usize, strain: f64, law: ContactLaw, seed: u64) -> System {
+    let radii = packing::bidisperse_radii(n, 0.5, 0.7, 0.5);
+    let l = packing::side_for(&radii, 0.9);
+    let model = Model {
+        law,
+        k: 1.0,
+        b: 1.0,
+        skin: 0.3,
+    };
+    let mut sys = packing::random_system(radii, l, seed, model);
+    sys.cell.set_strain(strain);
+    sys.wrap_all();
+    sys
+}
+
+/// The strains of the tilts -0.49, 0, 0.3 and 0.5 (of L), and just after the flip.
+const STRAINS: [f64; 5] = [-0.49, 0.0, 0.3, 0.5, 0.5 + 1e-7];
+
+#[test]
+fn forces_are_minus_the_energy_gradient() {
+    for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+        for strain in STRAINS {
+            let mut sys = dense(150, strain, law, 3);
+            sys.forces(None);
+            let (fx, fy) = (sys.fx.clone(), sys.fy.clone());
+            let h = 1e-6;
+            let mut checked = 0;
+            for i in (0..sys.n()).step_by(7) {
+                for axis in 0..2 {
+                    fn coord(s: &mut System, axis: usize) -> &mut Vec<f64> {
+                        if axis == 0 { &mut s.x } else { &mut s.y }
+                    }
+                    coord(&mut sys, axis)[i] += h;
+                    let up = sys.energy();
+                    coord(&mut sys, axis)[i] -= 2.0 * h;
+                    let down = sys.energy();
+                    coord(&mut sys, axis)[i] += h;
+                    let numeric = -(up - down) / (2.0 * h);
+                    let analytic = if axis == 0 { fx[i] } else { fy[i] };
+                    assert!(
+                        (numeric - analytic).abs() < 1e-6 * analytic.abs().max(1e-2),
+                        "{law:?} strain {strain} particle {i} axis {axis}: {numeric} vs {analytic}"
+                    );
+                    checked += (analytic != 0.0) as usize;
+                }
+            }
+            assert!(checked > 20, "the configuration has contacts");
+        }
+    }
+}
+
+#[test]
+fn newtons_third_law() {
+    for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+        for strain in STRAINS {
+            let mut sys = dense(400, strain, law, 5);
+            let t = sys.forces(None);
+            assert!(t.contacts > 400);
+            let sx: f64 = sys.fx.iter().sum();
+            let sy: f64 = sys.fy.iter().sum();
+            let scale: f64 = sys.fx.iter().map(|f| f.abs()).sum();
+            assert!(
+                sx.abs() < 1e-13 * scale && sy.abs() < 1e-13 * scale,
+                "{sx} {sy} of {scale}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_flip_changes_nothing_physical() {
+    for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+        let mut before = dense(400, 0.5, law, 9);
+        assert_eq!(before.cell.tilt, before.cell.lx / 2.0);
+        let tb = before.forces(None);
+        // The same lattice of images, described with the flipped Bravais vector.
+        let mut after = before.clone();
+        after.cell.tilt = -after.cell.lx / 2.0;
+        after.wrap_all();
+        after.neighbors = durian_sim::neighbors::Neighbors::new(0.3);
+        let ta = after.forces(None);
+        assert_eq!(ta.contacts, tb.contacts);
+        assert!((ta.energy - tb.energy).abs() < 1e-12 * tb.energy);
+        for (a, b) in [
+            (ta.virial_xx, tb.virial_xx),
+            (ta.virial_xy, tb.virial_xy),
+            (ta.virial_yy, tb.virial_yy),
+        ] {
+            assert!((a - b).abs() < 1e-12 * tb.virial_xx.abs(), "{a} {b}");
+        }
+        for i in 0..before.n() {
+            assert!((before.fx[i] - after.fx[i]).abs() < 1e-12);
+            assert!((before.fy[i] - after.fy[i]).abs() < 1e-12);
+        }
+    }
+}
+
+/// Frames and observables collected in memory.
+#[derive(Default)]
+struct Collect {
+    info: Option<RunInfo>,
+    observables: Vec<Observables>,
+    frames: Vec<Frame>,
+    end: Option<RunEnd>,
+}
+
+impl Sink for Collect {
+    fn run_info(&mut self, info: &RunInfo) -> Result<(), SinkError> {
+        self.info = Some(info.clone());
+        Ok(())
+    }
+    fn observables(&mut self, o: &Observables) -> Result<(), SinkError> {
+        self.observables.push(*o);
+        Ok(())
+    }
+    fn frame(&mut self, f: &Frame) -> Result<(), SinkError> {
+        self.frames.push(f.clone());
+        Ok(())
+    }
+    fn end(&mut self, e: &RunEnd) -> Result<(), SinkError> {
+        self.end = Some(e.clone());
+        Ok(())
+    }
+}
+
+#[test]
+fn a_dilute_gas_is_carried_by_the_affine_flow() {
+    for (drag, law) in [
+        (
+            Drag::Mean,
+            Box::new(MeanDrag::new(Integrator::Heun)) as Box<dyn DragLaw>,
+        ),
+        (Drag::Mean, Box::new(MeanDrag::new(Integrator::Euler))),
+        (Drag::Pair, Box::new(PairDrag::new(0.0, 0.1, 1e-4, 1e-12))),
+    ] {
+        let l = 30.0;
+        let n = 25;
+        let (x0, y0): (Vec<f64>, Vec<f64>) = (0..n)
+            .map(|i| (-14.0 + 5.9 * (i % 5) as f64, -14.0 + 5.9 * (i / 5) as f64))
+            .unzip();
+        let mut sys = System::new(
+            Cell::new(l, l, 0.0),
+            x0.clone(),
+            y0.clone(),
+            vec![0.5; n],
+            Model {
+                law: ContactLaw::Harmonic,
+                k: 1.0,
+                b: 1.0,
+                skin: 0.3,
+            },
+        );
+        let mut law = law;
+        let (gdot, dt) = (1e-2, 0.1);
+        // Strain 2.3: four flips.
+        for step in 0..2300u64 {
+            let e = law.evaluate(&mut sys, gdot, step).unwrap();
+            assert_eq!(e.totals.contacts, 0);
+            law.advance(&mut sys, gdot, dt, gdot * dt * (step + 1) as f64);
+        }
+        let strain = sys.cell.strain;
+        assert!((strain - 2.3).abs() < 1e-12);
+        for i in 0..n {
+            assert_eq!((sys.ux[i], sys.uy[i]), (0.0, 0.0), "{drag:?}");
+            assert_eq!(sys.y[i], y0[i]);
+            // x advanced by strain * y, modulo the cell.
+            let expected = x0[i] + strain * y0[i];
+            let d = sys.x[i] - expected;
+            assert!(
+                (d - l * (d / l).round()).abs() < 1e-9,
+                "{drag:?} particle {i}: {d}"
+            );
+        }
+    }
+}
+
+#[test]
+fn relaxation_lowers_the_energy_to_a_force_free_packing() {
+    let mut sys = dense(300, 0.0, ContactLaw::Harmonic, 11);
+    let e0 = sys.forces(None).energy;
+    let r = packing::relax(&mut sys, 1e-11, 1_000_000, true);
+    assert!(r.energies.len() > 100);
+    assert!(r.energies[0] < e0);
+    for w in r.energies.windows(2) {
+        assert!(w[1] <= w[0] * (1.0 + 1e-13), "{} -> {}", w[0], w[1]);
+    }
+    assert!(r.max_force <= 1e-11, "{}", r.max_force);
+    sys.forces(None);
+    let worst = sys
+        .fx
+        .iter()
+        .chain(&sys.fy)
+        .fold(0.0f64, |m, f| m.max(f.abs()));
+    assert!(worst <= 1e-11);
+    // Jammed (phi = 0.9 > 0.84): a packing with contacts and stored energy, not a gas.
+    assert!(r.energy > 0.0 && sys.forces(None).contacts > 300);
+}
+
+fn params(drag: Drag, n: u64, gdot: f64, strain: f64) -> SimParams {
+    SimParams {
+        n: Some(n),
+        drag,
+        shear_rate: gdot,
+        strain,
+        threads: Some(1),
+        checkpoint_strain: 0.0,
+        run_id: Some("test".into()),
+        ..Default::default()
+    }
+}
+
+fn run(p: &SimParams) -> Collect {
+    let mut sim = Simulation::prepare(p).unwrap();
+    let mut c = Collect::default();
+    let out = sim.run(&mut c, &Control::default()).unwrap();
+    assert_eq!(out.end.reason, "completed", "{}", out.end.message);
+    c
+}
+
+/// Power balance per run: sum Q dt = sum gdot L^2 sigma_tot dt - (U_end - U_0)
+/// (trapezoid), and the steady-state sum rule <Gamma> = L^2 <sigma_tot>, with
+/// sigma_tot = sigma_xy + sigma_drag_xy (the drag part is zero for mean drag).
+fn sum_rule(c: &Collect, from_strain: f64) -> (f64, f64, f64) {
+    let info = c.info.as_ref().unwrap();
+    let area = info.lx * info.ly;
+    let obs = &c.observables;
+    let dt = info.dt;
+    let mut q = 0.0;
+    let mut w = 0.0;
+    for pair in obs.windows(2) {
+        q += 0.5 * (pair[0].dissipation + pair[1].dissipation) * dt;
+        let total = |o: &Observables| o.sigma_xy + o.sigma_drag_xy;
+        w += 0.5 * (total(&pair[0]) + total(&pair[1])) * area * info.shear_rate * dt;
+    }
+    let du = obs.last().unwrap().energy - obs[0].energy;
+    let balance = (q - (w - du)) / q;
+    let steady: Vec<&Observables> = obs.iter().filter(|o| o.strain >= from_strain).collect();
+    let gamma = steady.iter().map(|o| o.gamma).sum::<f64>() / steady.len() as f64;
+    let virial = steady
+        .iter()
+        .map(|o| (o.sigma_xy + o.sigma_drag_xy) * area)
+        .sum::<f64>()
+        / steady.len() as f64;
+    (balance, gamma, virial)
+}
+
+#[test]
+fn mean_drag_dissipation_sum_rule() {
+    let c = run(&params(Drag::Mean, 600, 1e-2, 1.5));
+    let (balance, gamma, virial) = sum_rule(&c, 0.5);
+    assert!(balance.abs() < 5e-3, "power balance off by {balance}");
+    let rel = (gamma - virial) / virial;
+    assert!(
+        rel.abs() < 0.02,
+        "<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}: {rel}"
+    );
+}
+
+#[test]
+fn pair_drag_dissipation_sum_rule() {
+    let c = run(&params(Drag::Pair, 600, 1e-2, 1.5));
+    let (balance, gamma, virial) = sum_rule(&c, 0.5);
+    let elastic: f64 = c
+        .observables
+        .iter()
+        .filter(|o| o.strain >= 0.5)
+        .map(|o| o.sigma_xy)
+        .sum::<f64>()
+        / c.observables.iter().filter(|o| o.strain >= 0.5).count() as f64;
+    eprintln!(
+        "PD balance {balance}, <Gamma> {gamma}, L^2<sigma_tot> {virial}, L^2<sigma_xy> elastic only {}",
+        elastic * c.info.as_ref().unwrap().lx.powi(2)
+    );
+    assert!(balance.abs() < 5e-3, "power balance off by {balance}");
+    let rel = (gamma - virial) / virial;
+    assert!(
+        rel.abs() < 0.02,
+        "<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}: {rel}"
+    );
+}
+
+#[test]
+fn pair_drag_velocities_balance_the_forces() {
+    for mass in [0.0, 0.05] {
+        let mut sys = dense(400, 0.3, ContactLaw::Harmonic, 13);
+        packing::relax(&mut sys, 1e-6, 100_000, false);
+        let mut law = PairDrag::new(mass, 0.05, 1e-4, 1e-12);
+        for step in 0..30 {
+            let e = law.evaluate(&mut sys, 1e-3, step).unwrap();
+            let residual = law.force_balance_residual(&sys, 1e-3);
+            assert!(
+                residual <= 1e-11,
+                "mass {mass} step {step}: residual {residual}"
+            );
+            assert!(e.iterations > 0 || step > 0);
+            law.advance(&mut sys, 1e-3, 0.05, 0.3 + 1e-3 * 0.05 * (step + 1) as f64);
+        }
+    }
+}
+
+#[test]
+fn trajectories_are_identical_across_runs_and_thread_counts() {
+    for drag in [Drag::Mean, Drag::Pair] {
+        let mut p = params(drag, 700, 1e-3, 0.02);
+        let a = run(&p);
+        let b = run(&p);
+        p.threads = Some(2);
+        let c = run(&p);
+        assert_eq!(a.frames, b.frames, "{drag:?}: run to run");
+        assert_eq!(a.frames, c.frames, "{drag:?}: 1 vs 2 threads");
+        assert_eq!(a.observables, c.observables);
+        assert!(a.frames.len() > 10);
+    }
+}
