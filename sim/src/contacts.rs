@@ -20,19 +20,20 @@ impl ContactLaw {
         }
     }
 
-    /// For a pair at distance `d < s = R_i + R_j`: the pair energy and the
-    /// factor `g` such that the force on i is `g * (r_j - r_i)` (g < 0: repulsion).
+    /// For a pair at distance `d < s = R_i + R_j`: the pair energy, the
+    /// factor `g` such that the force on i is `g * (r_j - r_i)` (g < 0:
+    /// repulsion), and the overlap `|delta|`. One division: `q = 1/(s d)`
+    /// gives both `1/s = d q` and `1/d = s q`.
     #[inline(always)]
-    pub fn pair(self, k: f64, d: f64, s: f64) -> (f64, f64) {
-        let overlap = 1.0 - d / s; // |delta| > 0
+    pub fn pair(self, k: f64, d: f64, s: f64) -> (f64, f64, f64) {
+        let q = 1.0 / (s * d);
+        let overlap = 1.0 - d * d * q; // |delta| > 0
         match self {
-            ContactLaw::Harmonic => (k * overlap * overlap, -2.0 * k * overlap / (s * d)),
+            ContactLaw::Harmonic => (k * overlap * overlap, -2.0 * k * overlap * q, overlap),
             ContactLaw::Hertz => {
                 let root = overlap.sqrt();
-                (
-                    k * overlap * overlap * root,
-                    -2.5 * k * overlap * root / (s * d),
-                )
+                let o32 = overlap * root;
+                (k * overlap * o32, -2.5 * k * o32 * q, overlap)
             }
         }
     }
@@ -59,7 +60,7 @@ mod tests {
                 let h = 1e-6;
                 let du = (law.pair(k, d + h, s).0 - law.pair(k, d - h, s).0) / (2.0 * h);
                 // Force on i along (r_j - r_i)/d is g*d; it equals -dU/d(r_i) . unit = +dU/dd.
-                let (_, g) = law.pair(k, d, s);
+                let (_, g, _) = law.pair(k, d, s);
                 assert!(
                     (g * d - du).abs() < 1e-8 * du.abs().max(1e-3),
                     "{law:?} {d}"
@@ -71,7 +72,7 @@ mod tests {
     #[test]
     fn harmonic_magnitude_matches_the_physics_page() {
         let (k, s, d) = (1.0, 1.2, 1.1);
-        let (_, g) = ContactLaw::Harmonic.pair(k, d, s);
+        let (_, g, _) = ContactLaw::Harmonic.pair(k, d, s);
         let delta: f64 = d / s - 1.0;
         assert!(((g * d).abs() - 2.0 * k * delta.abs() / s).abs() < 1e-15);
     }

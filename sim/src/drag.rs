@@ -78,17 +78,18 @@ pub fn move_particles(
 ) -> f64 {
     let (vx, vy) = v;
     let mut max2: f64 = 0.0;
+    sys.cell.set_strain(strain_next);
+    let cell = sys.cell;
     for i in 0..sys.n() {
         let ym = y_mid.map_or(sys.y[i], |m| m[i]);
         let dux = dt * vx[i];
         let duy = dt * vy[i];
-        sys.x[i] += dt * gdot * ym + dux;
-        sys.y[i] += duy;
+        let (x, y) = cell.wrap(sys.x[i] + dt * gdot * ym + dux, sys.y[i] + duy);
+        sys.x[i] = x;
+        sys.y[i] = y;
         sys.ux[i] += dux;
         sys.uy[i] += duy;
         max2 = max2.max(dux * dux + duy * duy);
     }
-    sys.cell.set_strain(strain_next);
-    sys.wrap_all();
     max2.sqrt()
 }

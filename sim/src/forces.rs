@@ -1,9 +1,12 @@
 //! Elastic forces, energy and virial stress over the Verlet list.
 //!
-//! Each particle sums the forces of its own (index-sorted) neighbours, so the
-//! work splits over particles with no shared writes, and the result is the
-//! same bit for bit on any number of threads. Scalar totals are summed per
-//! fixed block of particles and the blocks in order, for the same reason.
+//! Two passes. The pair pass computes each pair of the half list once and
+//! stores its force in a per-entry array; the gather pass sums, for every
+//! particle, the entries where it is the lower member minus those where it
+//! is the higher one, in index order. Both passes split into fixed blocks
+//! with no shared writes, so the result is the same bit for bit on any
+//! number of threads. Scalar totals are summed per block and the blocks in
+//! order, for the same reason.
 
 use crate::contacts::ContactLaw;
 use crate::lees_edwards::Cell;
@@ -43,131 +46,194 @@ pub struct Config<'a> {
     pub cell: &'a Cell,
     pub x: &'a [f64],
     pub y: &'a [f64],
-    pub radius: &'a [f64],
     pub law: ContactLaw,
     pub k: f64,
     pub neighbors: &'a Neighbors,
 }
 
-/// Per-neighbour-slot contact geometry, for pair drag: the minimum-image
-/// separation `(dx, dy)` where the pair overlaps, NaN elsewhere.
-pub type ContactSlots = [[f64; 2]];
+/// Per-entry results of the pair pass: the force on the lower member i,
+/// `[fx, fy]` (zero where the pair does not touch), and, for pair drag, the
+/// minimum-image separation `[dx, dy]` of touching pairs (NaN elsewhere).
+#[derive(Clone, Debug, Default)]
+pub struct PairBuffers {
+    pub force: Vec<[f64; 2]>,
+    pub separation: Vec<[f64; 2]>,
+}
 
 /// Computes the force on every particle into `fx`, `fy`, and returns the
-/// totals. `slots` (one entry per neighbour-list entry) receives the contact
-/// geometry when given.
+/// totals. With `separations`, also records the contact geometry.
 pub fn compute(
     c: &Config,
+    buffers: &mut PairBuffers,
+    separations: bool,
     fx: &mut [f64],
     fy: &mut [f64],
-    mut slots: Option<&mut ContactSlots>,
     pool: Option<&rayon::ThreadPool>,
 ) -> Totals {
     let n = c.x.len();
-    let run_block =
-        |start: usize, fx: &mut [f64], fy: &mut [f64], slots: Option<&mut ContactSlots>| {
-            block(c, start, fx, fy, slots)
+    let nl = c.neighbors;
+    let entries = nl.list.len();
+    buffers.force.resize(entries, [0.0; 2]);
+    if separations {
+        buffers.separation.resize(entries, [f64::NAN; 2]);
+    }
+    let pool = pool.filter(|_| n > BLOCK);
+    // Pass 1: pairs, by blocks of lower members.
+    let blocks = n.div_ceil(BLOCK);
+    let totals = {
+        let force = split_by_blocks(nl, &mut buffers.force, n);
+        let totals: Vec<Totals> = if separations {
+            let sep = split_by_blocks(nl, &mut buffers.separation, n);
+            run_blocks(
+                pool,
+                blocks,
+                force.into_iter().zip(sep).collect(),
+                |b, (f, s)| match c.law {
+                    ContactLaw::Harmonic => pairs::<true, HARMONIC>(c, b * BLOCK, f, s),
+                    ContactLaw::Hertz => pairs::<true, HERTZ>(c, b * BLOCK, f, s),
+                },
+            )
+        } else {
+            run_blocks(pool, blocks, force, |b, f| match c.law {
+                ContactLaw::Harmonic => pairs::<false, HARMONIC>(c, b * BLOCK, f, &mut []),
+                ContactLaw::Hertz => pairs::<false, HERTZ>(c, b * BLOCK, f, &mut []),
+            })
         };
-    let Some(pool) = pool.filter(|_| n > BLOCK) else {
-        let mut total = Totals::default();
-        for (b, (fxb, fyb)) in fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).enumerate() {
-            let start = b * BLOCK;
-            let s = slots
-                .as_deref_mut()
-                .map(|s| slot_range(c.neighbors, s, start, fxb.len()));
-            total = total.add(run_block(start, fxb, fyb, s));
+        totals.into_iter().fold(Totals::default(), Totals::add)
+    };
+    // Pass 2: gather.
+    let force = &buffers.force;
+    let gather = |start: usize, fxb: &mut [f64], fyb: &mut [f64]| {
+        for (k, (fxi, fyi)) in fxb.iter_mut().zip(fyb.iter_mut()).enumerate() {
+            let i = start + k;
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for &e in nl.lower_of(i) {
+                let [x, y] = force[e as usize];
+                sx -= x;
+                sy -= y;
+            }
+            for e in nl.range(i) {
+                let [x, y] = force[e];
+                sx += x;
+                sy += y;
+            }
+            *fxi = sx;
+            *fyi = sy;
         }
-        return total;
     };
-    let slot_chunks: Vec<Option<&mut ContactSlots>> = match slots {
-        Some(s) => split_slots(c.neighbors, s, n),
-        None => (0..n.div_ceil(BLOCK)).map(|_| None).collect(),
-    };
-    let partial: Vec<Totals> = pool.install(|| {
-        fx.par_chunks_mut(BLOCK)
-            .zip(fy.par_chunks_mut(BLOCK))
-            .zip(slot_chunks)
+    match pool {
+        Some(pool) => pool.install(|| {
+            fx.par_chunks_mut(BLOCK)
+                .zip(fy.par_chunks_mut(BLOCK))
+                .enumerate()
+                .for_each(|(b, (fxb, fyb))| gather(b * BLOCK, fxb, fyb))
+        }),
+        None => fx
+            .chunks_mut(BLOCK)
+            .zip(fy.chunks_mut(BLOCK))
             .enumerate()
-            .map(|(b, ((fxb, fyb), s))| run_block(b * BLOCK, fxb, fyb, s))
-            .collect()
-    });
-    partial.into_iter().fold(Totals::default(), Totals::add)
+            .for_each(|(b, (fxb, fyb))| gather(b * BLOCK, fxb, fyb)),
+    }
+    totals
 }
 
-fn slot_range<'s>(
-    nl: &Neighbors,
-    s: &'s mut ContactSlots,
-    start: usize,
-    len: usize,
-) -> &'s mut ContactSlots {
-    let a = nl.offsets[start] as usize;
-    let b = nl.offsets[start + len] as usize;
-    &mut s[a..b]
+/// Runs `work` on every block (in parallel with a pool) and returns the
+/// results in block order.
+fn run_blocks<T: Send, R: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    blocks: usize,
+    items: Vec<T>,
+    work: impl Fn(usize, T) -> R + Sync + Send,
+) -> Vec<R> {
+    debug_assert_eq!(items.len(), blocks);
+    match pool {
+        Some(pool) => pool.install(|| {
+            items
+                .into_par_iter()
+                .enumerate()
+                .map(|(b, t)| work(b, t))
+                .collect()
+        }),
+        None => items
+            .into_iter()
+            .enumerate()
+            .map(|(b, t)| work(b, t))
+            .collect(),
+    }
 }
 
-fn split_slots<'s>(
-    nl: &Neighbors,
-    mut s: &'s mut ContactSlots,
-    n: usize,
-) -> Vec<Option<&'s mut ContactSlots>> {
+/// Splits a per-entry array into the entries of each block of lower members.
+fn split_by_blocks<'s, T>(nl: &Neighbors, mut s: &'s mut [T], n: usize) -> Vec<&'s mut [T]> {
     let mut out = Vec::with_capacity(n.div_ceil(BLOCK));
     let mut consumed = 0usize;
     for start in (0..n).step_by(BLOCK) {
         let end = nl.offsets[(start + BLOCK).min(n)] as usize;
         let (head, tail) = std::mem::take(&mut s).split_at_mut(end - consumed);
-        out.push(Some(head));
+        out.push(head);
         s = tail;
         consumed = end;
     }
     out
 }
 
+// The contact law as a const parameter: one specialised loop per law.
+const HARMONIC: u8 = 0;
+const HERTZ: u8 = 1;
+
+/// The pair pass over the lower members `start..start + BLOCK`.
 #[inline(always)]
-fn block(
+fn pairs<const SEPARATIONS: bool, const LAW: u8>(
     c: &Config,
     start: usize,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    mut slots: Option<&mut ContactSlots>,
+    force: &mut [[f64; 2]],
+    separation: &mut [[f64; 2]],
 ) -> Totals {
-    let (x, y, radius) = (c.x, c.y, c.radius);
+    let (x, y) = (c.x, c.y);
     let cell = c.cell;
     let nl = c.neighbors;
-    let slot0 = nl.offsets[start] as usize;
+    let end = (start + BLOCK).min(x.len());
+    let base = nl.offsets[start] as usize;
     let mut t = Totals::default();
-    for (local, (fxi, fyi)) in fx.iter_mut().zip(fy.iter_mut()).enumerate() {
-        let i = start + local;
-        let (xi, yi, ri) = (x[i], y[i], radius[i]);
-        let (mut sx, mut sy) = (0.0, 0.0);
-        let first = nl.offsets[i] as usize;
-        for (slot, &j) in nl.of(i).iter().enumerate() {
+    for i in start..end {
+        let (xi, yi) = (x[i], y[i]);
+        let r = nl.range(i);
+        let local = r.start - base..r.end - base;
+        let js = &nl.list[r.clone()];
+        let reach = &nl.reach[r];
+        let out = &mut force[local.clone()];
+        let sep: &mut [[f64; 2]] = if SEPARATIONS {
+            &mut separation[local]
+        } else {
+            &mut []
+        };
+        for (k, ((&j, &s), f)) in js.iter().zip(reach).zip(out.iter_mut()).enumerate() {
             let j = j as usize;
             let (dx, dy, _) = cell.minimum_image(x[j] - xi, y[j] - yi);
-            let s = ri + radius[j];
             let r2 = dx * dx + dy * dy;
-            let in_contact = r2 < s * s;
-            if let Some(sl) = slots.as_deref_mut() {
-                sl[first + slot - slot0] = if in_contact { [dx, dy] } else { [f64::NAN; 2] };
-            }
-            if !in_contact {
+            if r2 >= s * s {
+                *f = [0.0; 2];
+                if SEPARATIONS {
+                    sep[k] = [f64::NAN; 2];
+                }
                 continue;
             }
             let d = r2.sqrt();
-            let (u, g) = c.law.pair(c.k, d, s);
-            sx += g * dx;
-            sy += g * dy;
-            if j > i {
-                t.energy += u;
-                // f_ij (force on i from j) times r_ij = r_j - r_i.
-                t.virial_xx += g * dx * dx;
-                t.virial_xy += g * dx * dy;
-                t.virial_yy += g * dy * dy;
-                t.contacts += 1;
-                t.max_overlap = t.max_overlap.max(1.0 - d / s);
+            let (u, g, overlap) = match LAW {
+                HARMONIC => ContactLaw::Harmonic.pair(c.k, d, s),
+                _ => ContactLaw::Hertz.pair(c.k, d, s),
+            };
+            *f = [g * dx, g * dy];
+            if SEPARATIONS {
+                sep[k] = [dx, dy];
             }
+            // f_ij (force on i from j) times r_ij = r_j - r_i.
+            t.energy += u;
+            t.virial_xx += g * dx * dx;
+            t.virial_xy += g * dx * dy;
+            t.virial_yy += g * dy * dy;
+            t.contacts += 1;
+            t.max_overlap = t.max_overlap.max(overlap);
         }
-        *fxi = sx;
-        *fyi = sy;
     }
     t
 }
@@ -175,7 +241,14 @@ fn block(
 /// Potential energy alone (for finite-difference checks and minimisers).
 pub fn energy(c: &Config) -> f64 {
     let n = c.x.len();
-    let mut fx = vec![0.0; n];
-    let mut fy = vec![0.0; n];
-    compute(c, &mut fx, &mut fy, None, None).energy
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    compute(
+        c,
+        &mut PairBuffers::default(),
+        false,
+        &mut fx,
+        &mut fy,
+        None,
+    )
+    .energy
 }

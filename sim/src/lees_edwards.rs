@@ -26,6 +26,8 @@ pub struct Cell {
     pub strain: f64,
     /// `lx * frac(strain)` in `(-lx/2, lx/2]`.
     pub tilt: f64,
+    inv_lx: f64,
+    inv_ly: f64,
 }
 
 impl Cell {
@@ -35,6 +37,8 @@ impl Cell {
             ly,
             strain,
             tilt: 0.0,
+            inv_lx: 1.0 / lx,
+            inv_ly: 1.0 / ly,
         };
         cell.set_strain(strain);
         cell
@@ -54,17 +58,27 @@ impl Cell {
     /// crossed (+1 when j's nearest image is in the cell above).
     #[inline(always)]
     pub fn minimum_image(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
-        let k = round(dy / self.ly);
+        let k = round(dy * self.inv_ly);
         let dy = dy - k * self.ly;
         let dx = dx - k * self.tilt;
-        let dx = dx - self.lx * round(dx / self.lx);
+        let dx = dx - self.lx * round(dx * self.inv_lx);
         (dx, dy, k)
     }
 
     /// Wraps a position into `[-lx/2, lx/2) x [-ly/2, ly/2)`, moving it by
     /// whole Bravais vectors of the current cell.
-    #[inline]
+    #[inline(always)]
     pub fn wrap(&self, x: f64, y: f64) -> (f64, f64) {
+        let (hx, hy) = (0.5 * self.lx, 0.5 * self.ly);
+        // Almost every particle is still inside after a step.
+        if (-hy..hy).contains(&y) && (-hx..hx).contains(&x) {
+            return (x, y);
+        }
+        self.wrap_far(x, y)
+    }
+
+    #[inline(never)]
+    fn wrap_far(&self, x: f64, y: f64) -> (f64, f64) {
         let k = (y / self.ly + 0.5).floor();
         let y = y - k * self.ly;
         let x = x - k * self.tilt;
@@ -78,9 +92,14 @@ impl Cell {
     /// Position in the oblique cell: fractional coordinates in `[-1/2, 1/2)^2`
     /// mapped back with the current Bravais vectors (the Frame convention).
     pub fn to_oblique(&self, x: f64, y: f64) -> (f64, f64) {
-        let s2 = y / self.ly;
-        let s1 = (x - s2 * self.tilt) / self.lx;
-        let s1 = s1 - (s1 + 0.5).floor();
+        let s2 = y * self.inv_ly;
+        let mut s1 = (x - s2 * self.tilt) * self.inv_lx;
+        // |s1| < 1 for a wrapped position; fold into [-1/2, 1/2).
+        if s1 >= 0.5 {
+            s1 -= 1.0;
+        } else if s1 < -0.5 {
+            s1 += 1.0;
+        }
         (s1 * self.lx + s2 * self.tilt, y)
     }
 

@@ -59,7 +59,7 @@ impl DragLaw for MeanDrag {
         _gdot: f64,
         _step: u64,
     ) -> Result<Evaluation, Instability> {
-        let totals = sys.forces(None);
+        let totals = sys.forces();
         let inv_b = 1.0 / sys.b;
         for i in 0..sys.n() {
             sys.vx[i] = sys.fx[i] * inv_b;
@@ -111,7 +111,7 @@ impl MeanDrag {
         sys.x = std::mem::take(&mut self.xp);
         sys.y = std::mem::take(&mut self.yp);
         sys.cell.set_strain(strain_next);
-        sys.forces(None);
+        sys.forces();
         // Corrector: the mean of the two velocities, the affine flow at the mean y.
         self.vxm.resize(n, 0.0);
         self.vym.resize(n, 0.0);

@@ -7,18 +7,29 @@
 //! non-affine displacement since the build, plus the affine change of any
 //! pair separation within range, `|d strain| * (r_list + 2 d_max)`.
 //!
-//! Each particle's neighbours are sorted by index, so the order in which
-//! forces are summed does not depend on when the list was built: a run's
-//! trajectory is the same however often it rebuilds (resume relies on this).
+//! The list is a half list: each pair once, stored with its lower index i
+//! and sorted by the higher index j, plus the transposed index (for each j,
+//! the entries where it is the higher member). Forces are summed through
+//! these two in index order, so the order of summation depends neither on
+//! the thread count nor on when the list was built: a run's trajectory is
+//! the same however often it rebuilds (resume relies on this).
 
 use crate::lees_edwards::Cell;
 
 #[derive(Clone, Debug, Default)]
 pub struct Neighbors {
     pub skin: f64,
-    /// CSR: the neighbours of i are `list[offsets[i]..offsets[i + 1]]`.
+    /// CSR: the neighbours j > i of i are `list[offsets[i]..offsets[i + 1]]`.
     pub offsets: Vec<u32>,
     pub list: Vec<u32>,
+    /// Contact distance `R_i + R_j` of each entry.
+    pub reach: Vec<f64>,
+    /// Transposed CSR: the entries (indices into `list`) whose higher member
+    /// is j are `lower[lower_offsets[j]..lower_offsets[j + 1]]`, by rising i.
+    pub lower_offsets: Vec<u32>,
+    pub lower: Vec<u32>,
+    /// The lower member i of each entry.
+    pub owner: Vec<u32>,
     ref_ux: Vec<f64>,
     ref_uy: Vec<f64>,
     ref_strain: f64,
@@ -34,9 +45,25 @@ impl Neighbors {
         }
     }
 
+    /// The entries of the pairs (i, j > i).
     #[inline(always)]
-    pub fn of(&self, i: usize) -> &[u32] {
-        &self.list[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    pub fn range(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i] as usize..self.offsets[i + 1] as usize
+    }
+
+    /// The entries of the pairs (j < i, i), by rising j.
+    #[inline(always)]
+    pub fn lower_of(&self, i: usize) -> &[u32] {
+        &self.lower[self.lower_offsets[i] as usize..self.lower_offsets[i + 1] as usize]
+    }
+
+    /// Every neighbour of i, both halves, in rising index order.
+    pub fn all_of(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        let lower = self
+            .lower_of(i)
+            .iter()
+            .map(move |&e| self.owner[e as usize] as usize);
+        lower.chain(self.list[self.range(i)].iter().map(|&j| j as usize))
     }
 
     /// True when some pair may have come closer than its contact distance
@@ -56,7 +83,7 @@ impl Neighbors {
         2.0 * dmax + affine >= self.skin
     }
 
-    /// The largest non-affine displacement since the last build.
+    /// Rebuilds the list for the current positions.
     pub fn build(
         &mut self,
         cell: &Cell,
@@ -78,6 +105,36 @@ impl Neighbors {
         self.offsets.clear();
         self.list.clear();
         self.builds += 1;
+        self.build_half(cell, x, y, radius, r_list);
+        // Contact distances, owners and the transposed index.
+        self.reach.clear();
+        self.owner.clear();
+        for i in 0..n {
+            for e in self.range(i) {
+                self.reach.push(radius[i] + radius[self.list[e] as usize]);
+                self.owner.push(i as u32);
+            }
+        }
+        self.lower_offsets.clear();
+        self.lower_offsets.resize(n + 1, 0);
+        for &j in &self.list {
+            self.lower_offsets[j as usize + 1] += 1;
+        }
+        for j in 0..n {
+            self.lower_offsets[j + 1] += self.lower_offsets[j];
+        }
+        let mut fill = self.lower_offsets.clone();
+        self.lower.clear();
+        self.lower.resize(self.list.len(), 0);
+        // Entries are visited by rising owner, so each j's list rises in i.
+        for (e, &j) in self.list.iter().enumerate() {
+            self.lower[fill[j as usize] as usize] = e as u32;
+            fill[j as usize] += 1;
+        }
+    }
+
+    fn build_half(&mut self, cell: &Cell, x: &[f64], y: &[f64], radius: &[f64], r_list: f64) {
+        let n = x.len();
 
         // Widths of the oblique cell across its two families of edges.
         let d2_len = (cell.tilt * cell.tilt + cell.ly * cell.ly).sqrt();
@@ -93,7 +150,7 @@ impl Neighbors {
             // Too small for cell lists (every bin would be its own neighbour).
             for i in 0..n {
                 self.list
-                    .extend((0..n).filter(|&j| j != i && within(i, j)).map(|j| j as u32));
+                    .extend((i + 1..n).filter(|&j| within(i, j)).map(|j| j as u32));
                 self.offsets.push(self.list.len() as u32);
             }
             return;
@@ -130,7 +187,7 @@ impl Neighbors {
                     let c1 = (b1 + db1) % nb1;
                     let b = c1 + nb1 * c2;
                     for &j in &sorted[start[b] as usize..start[b + 1] as usize] {
-                        if j as usize != i && within(i, j as usize) {
+                        if j as usize > i && within(i, j as usize) {
                             mine.push(j);
                         }
                     }

@@ -57,7 +57,7 @@ pub fn relax(
     let mut vx = vec![0.0; n];
     let mut vy = vec![0.0; n];
     let (mut x_prev, mut y_prev) = (sys.x.clone(), sys.y.clone());
-    let mut energy = sys.forces(None).energy;
+    let mut energy = sys.forces().energy;
     let mut energies = Vec::new();
     let mut it = 0;
     let max_force = |sys: &System| {
@@ -107,7 +107,7 @@ pub fn relax(
             sys.uy[i] += dt * vy[i];
         }
         sys.wrap_all();
-        let e = sys.forces(None).energy;
+        let e = sys.forces().energy;
         // Energies are summed over thousands of contacts; differences below
         // their rounding noise say nothing, so only a real rise is undone.
         if e > energy + 1e-13 * energy.abs() {
@@ -118,7 +118,7 @@ pub fn relax(
             dt *= f_dec;
             alpha = alpha0;
             since_negative = 0;
-            sys.forces(None);
+            sys.forces();
             if dt < 1e-12 {
                 break;
             }
@@ -134,7 +134,7 @@ pub fn relax(
     // Rebuild against the zeroed displacements.
     sys.neighbors
         .build(&sys.cell, &sys.x, &sys.y, &sys.radius, &sys.ux, &sys.uy);
-    let totals = sys.forces(None);
+    let totals = sys.forces();
     Relaxation {
         iterations: it,
         energy: totals.energy,

@@ -29,7 +29,6 @@ pub struct PairDrag {
     /// Largest allowed force-balance residual, in force units.
     pub tolerance: f64,
     pub max_iterations: u32,
-    slots: Vec<[f64; 2]>,
     net: Network,
     scratch: Scratch,
     rhs_x: Vec<f64>,
@@ -140,7 +139,6 @@ impl PairDrag {
             regularization,
             tolerance,
             max_iterations: 20_000,
-            slots: Vec::new(),
             net: Network::default(),
             scratch: Scratch::default(),
             rhs_x: Vec::new(),
@@ -159,8 +157,10 @@ impl PairDrag {
         }
     }
 
+    /// Both directions of every contact, from the half list's geometry.
     fn contact_network(&mut self, sys: &System) {
         let nl = &sys.neighbors;
+        let sep = &sys.pairs.separation;
         let net = &mut self.net;
         net.off.clear();
         net.j.clear();
@@ -168,11 +168,19 @@ impl PairDrag {
         net.dy.clear();
         net.off.push(0);
         for i in 0..sys.n() {
-            let first = nl.offsets[i] as usize;
-            for (slot, &j) in nl.of(i).iter().enumerate() {
-                let [dx, dy] = self.slots[first + slot];
+            // Partners j < i (seen from j, so the separation flips sign), then j > i.
+            for &e in nl.lower_of(i) {
+                let [dx, dy] = sep[e as usize];
                 if !dx.is_nan() {
-                    net.j.push(j);
+                    net.j.push(nl.owner[e as usize]);
+                    net.dx.push(-dx);
+                    net.dy.push(-dy);
+                }
+            }
+            for e in nl.range(i) {
+                let [dx, dy] = sep[e];
+                if !dx.is_nan() {
+                    net.j.push(nl.list[e]);
                     net.dx.push(dx);
                     net.dy.push(dy);
                 }
@@ -228,11 +236,7 @@ impl DragLaw for PairDrag {
         gdot: f64,
         step: u64,
     ) -> Result<Evaluation, Instability> {
-        sys.refresh_neighbors();
-        self.slots.resize(sys.neighbors.list.len(), [f64::NAN; 2]);
-        let mut slots = std::mem::take(&mut self.slots);
-        let totals = sys.forces(Some(&mut slots));
-        self.slots = slots;
+        let totals = sys.forces_with(true);
         self.contact_network(sys);
         let b = sys.b;
         let shift = self.shift(b);

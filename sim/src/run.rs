@@ -192,17 +192,36 @@ fn drag_law(res: &Resolved) -> Box<dyn DragLaw> {
 }
 
 impl Simulation {
+    /// A run from a packing already made (`note` says how, for `RunInfo.packing`).
+    pub fn with_system(
+        params: &SimParams,
+        mut sys: System,
+        initial_strain: f64,
+        note: String,
+    ) -> Result<Self, RunError> {
+        let mut res = params.resolve()?;
+        res.n = sys.n();
+        res.l = sys.cell.lx;
+        sys.set_threads(res.threads);
+        sys.cell.set_strain(initial_strain);
+        let law = drag_law(&res);
+        let info = run_info(&res, &sys, law.as_ref(), initial_strain, note);
+        Ok(Self {
+            res,
+            sys,
+            law,
+            info,
+            step: 0,
+            frame: Frame::default(),
+        })
+    }
+
     /// A new run: a random packing relaxed by FIRE, or the given packing.
     pub fn prepare(params: &SimParams) -> Result<Self, RunError> {
-        let mut res = params.resolve()?;
+        let res = params.resolve()?;
         let p = &res.params;
         let (sys, initial_strain, packing_note) = match &p.packing {
-            Some(path) => {
-                let (sys, strain, note) = load_packing(path, p)?;
-                res.n = sys.n();
-                res.l = sys.cell.lx;
-                (sys, strain, note)
-            }
+            Some(path) => load_packing(path, p)?,
             None => {
                 let radii = packing::bidisperse_radii(
                     res.n,
@@ -211,6 +230,7 @@ impl Simulation {
                     p.fraction_large,
                 );
                 let mut sys = packing::random_system(radii, res.l, p.seed, p.model());
+                sys.set_threads(res.threads);
                 let relax = packing::relax(&mut sys, p.relax_tolerance, 2_000_000, false);
                 if relax.max_force > p.relax_tolerance {
                     return Err(RunError::Setup(format!(
@@ -225,18 +245,7 @@ impl Simulation {
                 (sys, 0.0, note)
             }
         };
-        let mut sys = sys;
-        sys.set_threads(res.threads);
-        let law = drag_law(&res);
-        let info = run_info(&res, &sys, law.as_ref(), initial_strain, packing_note);
-        Ok(Self {
-            res,
-            sys,
-            law,
-            info,
-            step: 0,
-            frame: Frame::default(),
-        })
+        Self::with_system(params, sys, initial_strain, packing_note)
     }
 
     /// Continues from a checkpoint, with the run info of the original run.

@@ -36,6 +36,8 @@ pub struct System {
     pub k: f64,
     pub b: f64,
     pub neighbors: Neighbors,
+    /// Per-pair scratch of the force passes (and the contact geometry).
+    pub pairs: forces::PairBuffers,
     /// Worker threads for the force loop; `None` runs on the calling thread.
     pub pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
@@ -59,6 +61,7 @@ impl System {
             k,
             b,
             neighbors: Neighbors::new(skin),
+            pairs: forces::PairBuffers::default(),
             pool: None,
         };
         s.wrap_all();
@@ -112,28 +115,37 @@ impl System {
             cell: &self.cell,
             x: &self.x,
             y: &self.y,
-            radius: &self.radius,
             law: self.law,
             k: self.k,
             neighbors: &self.neighbors,
         }
     }
 
-    /// Elastic forces at the current positions into `fx`, `fy`.
-    pub fn forces(&mut self, slots: Option<&mut forces::ContactSlots>) -> Totals {
+    /// Elastic forces at the current positions into `fx`, `fy`; with
+    /// `separations`, the contact geometry into `pairs.separation` too.
+    pub fn forces_with(&mut self, separations: bool) -> Totals {
         self.refresh_neighbors();
         let mut fx = std::mem::take(&mut self.fx);
         let mut fy = std::mem::take(&mut self.fy);
+        let mut pairs = std::mem::take(&mut self.pairs);
+        let pool = self.pool.clone();
         let t = forces::compute(
             &self.config(),
+            &mut pairs,
+            separations,
             &mut fx,
             &mut fy,
-            slots,
-            self.pool.as_deref(),
+            pool.as_deref(),
         );
         self.fx = fx;
         self.fy = fy;
+        self.pairs = pairs;
         t
+    }
+
+    /// Elastic forces at the current positions into `fx`, `fy`.
+    pub fn forces(&mut self) -> Totals {
+        self.forces_with(false)
     }
 
     pub fn energy(&mut self) -> f64 {

@@ -38,7 +38,7 @@ fn forces_are_minus_the_energy_gradient() {
     for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
         for strain in STRAINS {
             let mut sys = dense(150, strain, law, 3);
-            sys.forces(None);
+            sys.forces();
             let (fx, fy) = (sys.fx.clone(), sys.fy.clone());
             let h = 1e-6;
             let mut checked = 0;
@@ -71,7 +71,7 @@ fn newtons_third_law() {
     for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
         for strain in STRAINS {
             let mut sys = dense(400, strain, law, 5);
-            let t = sys.forces(None);
+            let t = sys.forces();
             assert!(t.contacts > 400);
             let sx: f64 = sys.fx.iter().sum();
             let sy: f64 = sys.fy.iter().sum();
@@ -89,13 +89,13 @@ fn a_flip_changes_nothing_physical() {
     for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
         let mut before = dense(400, 0.5, law, 9);
         assert_eq!(before.cell.tilt, before.cell.lx / 2.0);
-        let tb = before.forces(None);
+        let tb = before.forces();
         // The same lattice of images, described with the flipped Bravais vector.
         let mut after = before.clone();
         after.cell.tilt = -after.cell.lx / 2.0;
         after.wrap_all();
         after.neighbors = durian_sim::neighbors::Neighbors::new(0.3);
-        let ta = after.forces(None);
+        let ta = after.forces();
         assert_eq!(ta.contacts, tb.contacts);
         assert!((ta.energy - tb.energy).abs() < 1e-12 * tb.energy);
         for (a, b) in [
@@ -194,7 +194,7 @@ fn a_dilute_gas_is_carried_by_the_affine_flow() {
 #[test]
 fn relaxation_lowers_the_energy_to_a_force_free_packing() {
     let mut sys = dense(300, 0.0, ContactLaw::Harmonic, 11);
-    let e0 = sys.forces(None).energy;
+    let e0 = sys.forces().energy;
     let r = packing::relax(&mut sys, 1e-11, 1_000_000, true);
     assert!(r.energies.len() > 100);
     assert!(r.energies[0] < e0);
@@ -202,7 +202,7 @@ fn relaxation_lowers_the_energy_to_a_force_free_packing() {
         assert!(w[1] <= w[0] * (1.0 + 1e-13), "{} -> {}", w[0], w[1]);
     }
     assert!(r.max_force <= 1e-11, "{}", r.max_force);
-    sys.forces(None);
+    sys.forces();
     let worst = sys
         .fx
         .iter()
@@ -210,7 +210,7 @@ fn relaxation_lowers_the_energy_to_a_force_free_packing() {
         .fold(0.0f64, |m, f| m.max(f.abs()));
     assert!(worst <= 1e-11);
     // Jammed (phi = 0.9 > 0.84): a packing with contacts and stored energy, not a gas.
-    assert!(r.energy > 0.0 && sys.forces(None).contacts > 300);
+    assert!(r.energy > 0.0 && sys.forces().contacts > 300);
 }
 
 fn params(drag: Drag, n: u64, gdot: f64, strain: f64) -> SimParams {
