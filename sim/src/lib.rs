@@ -23,6 +23,7 @@ pub mod pair_drag;
 pub mod params;
 pub mod run;
 pub mod run_dir;
+pub mod stability;
 pub mod system;
 
 pub use params::SimParams;

@@ -204,6 +204,28 @@ impl Simulation {
         res.l = sys.cell.lx;
         sys.set_threads(res.threads);
         sys.cell.set_strain(initial_strain);
+        if res.params.drag == Drag::Mean {
+            let bound = crate::stability::mean_drag_dt_bound(&sys);
+            if res.dt > bound {
+                return Err(RunError::Setup(format!(
+                    "sim.dt = {}: above the stable bound 2 b / lambda_max(H) = {bound:.3} of this packing for mean drag (use dt <= {:.3})",
+                    res.dt,
+                    0.8 * bound
+                )));
+            }
+            if res.dt > 0.8 * bound {
+                eprintln!(
+                    "durian: warning: dt = {} is within 20% of the stable bound {bound:.3} of this packing; contacts stiffen under shear",
+                    res.dt
+                );
+            }
+        }
+        let strain_per_step = res.params.shear_rate * res.dt;
+        if strain_per_step > 1e-4 {
+            eprintln!(
+                "durian: warning: {strain_per_step:e} strain per step; the thesis kept gdot dt <= 1e-4 (dt = 0.1 up to gdot = 1e-3, smaller above)"
+            );
+        }
         let law = drag_law(&res);
         let info = run_info(&res, &sys, law.as_ref(), initial_strain, note);
         Ok(Self {

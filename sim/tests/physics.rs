@@ -329,3 +329,33 @@ fn trajectories_are_identical_across_runs_and_thread_counts() {
         assert!(a.frames.len() > 10);
     }
 }
+
+#[test]
+fn the_time_step_bound_is_where_mean_drag_turns_unstable() {
+    let mut sys = dense(300, 0.0, ContactLaw::Harmonic, 17);
+    packing::relax(&mut sys, 1e-12, 1_000_000, false);
+    let bound = durian_sim::stability::mean_drag_dt_bound(&sys);
+    assert!(bound > 0.1 && bound < 1.0, "{bound}");
+    // A small kick, then unsheared Euler: decays below the bound, grows above.
+    let growth = |factor: f64| {
+        let mut s = sys.clone();
+        for i in 0..s.n() {
+            s.x[i] += 1e-6 * ((i * 37 % 11) as f64 - 5.0);
+            s.y[i] += 1e-6 * ((i * 53 % 13) as f64 - 6.0);
+        }
+        let mut law = MeanDrag::new(Integrator::Euler);
+        let mut first = 0.0;
+        let mut last = 0.0;
+        for step in 0..400u64 {
+            let e = law.evaluate(&mut s, 0.0, step).unwrap();
+            if step == 0 {
+                first = e.dissipation;
+            }
+            last = e.dissipation;
+            law.advance(&mut s, 0.0, factor * bound, 0.0);
+        }
+        last / first
+    };
+    assert!(growth(0.9) < 1.0, "stable just below the bound");
+    assert!(growth(1.1) > 1e3, "unstable just above the bound");
+}

@@ -1,0 +1,173 @@
+//! `durian sim` as a user runs it: defaults, Ctrl-C, kill -9 and resume.
+
+use durian_schema::mcap_log::{LogMessage, LogReader};
+use durian_tests::{durian_bin, scratch};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn inspect(log: &Path) -> serde_json::Value {
+    let out = Command::new(durian_bin())
+        .args(["inspect", "--json"])
+        .arg(log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn messages(log: &Path) -> Vec<LogMessage> {
+    LogReader::open(log)
+        .unwrap()
+        .map(|e| e.unwrap().message)
+        .map(|m| match m {
+            // Wall-clock start differs between two runs of the same parameters.
+            LogMessage::Run(mut r) => {
+                r.start_time_unix_ns = 0;
+                LogMessage::Run(r)
+            }
+            m => m,
+        })
+        .collect()
+}
+
+#[test]
+fn default_run_completes_and_its_log_inspects() {
+    let dir = scratch("sim-default");
+    let t = Instant::now();
+    let out = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(t.elapsed() < Duration::from_secs(60), "{:?}", t.elapsed());
+    let v = inspect(&dir.join("frames.mcap"));
+    assert_eq!(v["complete"], true);
+    assert_eq!(v["end_reason"], "completed");
+    let frames = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == "/durian/frames")
+        .unwrap();
+    // N = 1240, gdot = 1e-3, strain 1.5, a frame every 1e-3 strain.
+    assert_eq!(frames["messages"], 1501);
+    let range = v["strain_range"].as_array().unwrap();
+    assert!((range[1].as_f64().unwrap() - 1.5).abs() < 1e-9);
+}
+
+fn long_run(dir: &Path, run_id: &str) -> Command {
+    let mut cmd = Command::new(durian_bin());
+    cmd.args([
+        "sim",
+        "--quiet",
+        "--n",
+        "2000",
+        "--strain",
+        "3",
+        "--checkpoint-strain",
+        "0.1",
+        "--threads",
+        "1",
+        "--run-id",
+        run_id,
+        "--out",
+    ])
+    .arg(dir);
+    cmd
+}
+
+#[test]
+fn sigint_stops_cleanly_with_a_complete_log() {
+    let dir = scratch("sim-sigint");
+    let mut child = long_run(&dir, "sigint")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = dir.join("frames.mcap");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !log.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(700));
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "an interrupted run exits non-zero");
+    let v = inspect(&log);
+    assert_eq!(v["complete"], true, "{v}");
+    assert_eq!(v["end_reason"], "interrupted");
+}
+
+#[test]
+fn resume_after_kill_equals_an_uninterrupted_run() {
+    let killed = scratch("sim-killed");
+    let whole = scratch("sim-whole");
+    let mut child = long_run(&killed, "resume").spawn().unwrap();
+    // Kill -9 once two checkpoints have been written (strain 0.2).
+    let ck = killed.join("checkpoint.bin");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut seen = None;
+    loop {
+        assert!(Instant::now() < deadline, "no checkpoint appeared");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be killed"
+        );
+        if let Ok(m) = std::fs::metadata(&ck) {
+            let t = m.modified().unwrap();
+            match seen {
+                None => seen = Some(t),
+                Some(first) if t != first => break,
+                _ => {}
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(150));
+    Command::new("kill")
+        .args(["-9", &child.id().to_string()])
+        .status()
+        .unwrap();
+    child.wait().unwrap();
+    assert_eq!(inspect(&killed.join("frames.mcap"))["complete"], false);
+
+    let out = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--resume"])
+        .arg(&killed)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = long_run(&whole, "resume").output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let a = messages(&killed.join("frames.mcap"));
+    let b = messages(&whole.join("frames.mcap"));
+    assert_eq!(a.len(), b.len());
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!(x == y, "message {i} differs after resume");
+    }
+    assert_eq!(
+        inspect(&killed.join("frames.mcap"))["end_reason"],
+        "completed"
+    );
+}
