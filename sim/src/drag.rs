@@ -59,13 +59,14 @@ pub trait DragLaw: Send {
         step: u64,
     ) -> Result<Evaluation, Instability>;
     /// Advances by `dt` from the state of the last `evaluate`, to strain
-    /// `strain_next`; returns the largest non-affine displacement of the step.
-    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64;
+    /// `strain_next`; returns the largest non-affine displacement of the
+    /// step and the particle that made it.
+    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize);
 }
 
 /// Moves every particle by `dt * (gdot * y_mid + v)` along x and `dt * v` along y
 /// and adds `dt * v` to its non-affine displacement, then wraps it into the
-/// cell at `strain_next`; returns the largest `|dt * v|`. `y_mid` is the y the scheme evaluates the affine
+/// cell at `strain_next`; returns the largest `|dt * v|` and its particle. `y_mid` is the y the scheme evaluates the affine
 /// flow at (the start of the step for Euler, the mean of start and predictor
 /// for Heun), so position and displacement stay exactly consistent.
 pub fn move_particles(
@@ -75,9 +76,10 @@ pub fn move_particles(
     strain_next: f64,
     v: (&[f64], &[f64]),
     y_mid: Option<&[f64]>,
-) -> f64 {
+) -> (f64, usize) {
     let (vx, vy) = v;
     let mut max2: f64 = 0.0;
+    let mut who = 0;
     sys.cell.set_strain(strain_next);
     let cell = sys.cell;
     for i in 0..sys.n() {
@@ -89,7 +91,12 @@ pub fn move_particles(
         sys.y[i] = y;
         sys.ux[i] += dux;
         sys.uy[i] += duy;
-        max2 = max2.max(dux * dux + duy * duy);
+        let d2 = dux * dux + duy * duy;
+        // NaN compares false: keep the first non-finite particle too.
+        if d2 > max2 || (d2.is_nan() && !max2.is_nan()) {
+            max2 = d2;
+            who = i;
+        }
     }
-    max2.sqrt()
+    (max2.sqrt(), who)
 }

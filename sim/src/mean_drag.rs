@@ -74,7 +74,7 @@ impl DragLaw for MeanDrag {
         })
     }
 
-    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         match self.integrator {
             Integrator::Euler => {
                 let vx = std::mem::take(&mut sys.vx);
@@ -90,7 +90,7 @@ impl DragLaw for MeanDrag {
 }
 
 impl MeanDrag {
-    fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+    fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         let n = sys.n();
         let inv_b = 1.0 / sys.b;
         // Predictor: an Euler step, unwrapped (minimum images cope), at the

@@ -26,13 +26,14 @@ pub struct PairDrag {
     pub mass: f64,
     pub dt: f64,
     pub regularization: f64,
-    /// Largest allowed force-balance residual, in force units.
+    /// Largest allowed force-balance residual, relative to the largest
+    /// force (elastic plus shear source) on any particle.
     pub tolerance: f64,
     pub max_iterations: u32,
     net: Network,
     scratch: Scratch,
-    rhs_x: Vec<f64>,
-    rhs_y: Vec<f64>,
+    /// Largest |right-hand side| of the last solve: the tolerance's scale.
+    scale: f64,
     old_x: Vec<f64>,
     old_y: Vec<f64>,
 }
@@ -51,83 +52,118 @@ impl Network {
     fn range(&self, i: usize) -> std::ops::Range<usize> {
         self.off[i] as usize..self.off[i + 1] as usize
     }
-
-    /// `q = (shift I + b L) p`.
-    fn apply(&self, shift: f64, b: f64, p: &[f64], q: &mut [f64]) {
-        for (i, qi) in q.iter_mut().enumerate() {
-            let r = self.range(i);
-            let degree = r.len() as f64;
-            let mut s = 0.0;
-            for &j in &self.j[r] {
-                s += p[j as usize];
-            }
-            *qi = shift * p[i] + b * (degree * p[i] - s);
-        }
-    }
 }
 
 #[derive(Default)]
 struct Scratch {
-    r: Vec<f64>,
-    z: Vec<f64>,
-    p: Vec<f64>,
-    q: Vec<f64>,
+    w: Vec<[f64; 2]>,
+    rhs: Vec<[f64; 2]>,
+    r: Vec<[f64; 2]>,
+    z: Vec<[f64; 2]>,
+    p: Vec<[f64; 2]>,
+    q: Vec<[f64; 2]>,
     diag: Vec<f64>,
 }
 
+impl Network {
+    /// `q = (shift I + b L) p`, both components in one sweep of the network.
+    fn apply2(&self, shift: f64, b: f64, p: &[[f64; 2]], q: &mut [[f64; 2]]) {
+        for (i, qi) in q.iter_mut().enumerate() {
+            let r = self.range(i);
+            let degree = r.len() as f64;
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for &j in &self.j[r] {
+                let [x, y] = p[j as usize];
+                sx += x;
+                sy += y;
+            }
+            let [px, py] = p[i];
+            *qi = [
+                shift * px + b * (degree * px - sx),
+                shift * py + b * (degree * py - sy),
+            ];
+        }
+    }
+}
+
 /// Jacobi-preconditioned conjugate gradients for `(shift I + b L) w = rhs`,
-/// from the warm start in `w`, until the largest residual is at most `tol`.
-/// Returns the true final residual and the iterations.
+/// both components at once (they share the matrix, not the iteration), from
+/// the warm start in `s.w`, until each component's largest residual is at
+/// most `tol`. Returns the true final residual and the iterations.
 fn solve(
     net: &Network,
     s: &mut Scratch,
     (shift, b): (f64, f64),
     (tol, max_iterations): (f64, u32),
-    w: &mut [f64],
-    rhs: &[f64],
 ) -> (f64, u32) {
-    let n = w.len();
-    for v in [&mut s.r, &mut s.z, &mut s.p, &mut s.q, &mut s.diag] {
-        v.resize(n, 0.0);
+    let n = s.w.len();
+    for v in [&mut s.r, &mut s.z, &mut s.p, &mut s.q] {
+        v.resize(n, [0.0; 2]);
     }
+    s.diag.resize(n, 0.0);
     for i in 0..n {
         s.diag[i] = shift + b * net.range(i).len() as f64;
     }
-    net.apply(shift, b, w, &mut s.q);
-    let mut rmax: f64 = 0.0;
+    net.apply2(shift, b, &s.w, &mut s.q);
+    let mut rmax = [0.0f64; 2];
     for i in 0..n {
-        s.r[i] = rhs[i] - s.q[i];
-        rmax = rmax.max(s.r[i].abs());
-        s.z[i] = s.r[i] / s.diag[i];
-        s.p[i] = s.z[i];
+        for c in 0..2 {
+            s.r[i][c] = s.rhs[i][c] - s.q[i][c];
+            rmax[c] = rmax[c].max(s.r[i][c].abs());
+            s.z[i][c] = s.r[i][c] / s.diag[i];
+            s.p[i][c] = s.z[i][c];
+        }
     }
-    let mut rz = ordered_sum(n, |i| s.r[i] * s.z[i]);
+    let dot = |a: &[[f64; 2]], b: &[[f64; 2]], c: usize| ordered_sum(n, |i| a[i][c] * b[i][c]);
+    let mut rz = [dot(&s.r, &s.z, 0), dot(&s.r, &s.z, 1)];
+    let mut active = [rmax[0] > tol, rmax[1] > tol];
     let mut it = 0;
-    while rmax > tol && it < max_iterations {
-        net.apply(shift, b, &s.p, &mut s.q);
-        let pq = ordered_sum(n, |i| s.p[i] * s.q[i]);
-        if pq <= 0.0 {
-            break;
+    while (active[0] || active[1]) && it < max_iterations {
+        net.apply2(shift, b, &s.p, &mut s.q);
+        let mut alpha = [0.0; 2];
+        for c in 0..2 {
+            let pq = dot(&s.p, &s.q, c);
+            if active[c] && pq > 0.0 {
+                alpha[c] = rz[c] / pq;
+            } else {
+                active[c] = false;
+            }
         }
-        let alpha = rz / pq;
-        rmax = 0.0;
+        rmax = [0.0; 2];
         for i in 0..n {
-            w[i] += alpha * s.p[i];
-            s.r[i] -= alpha * s.q[i];
-            rmax = rmax.max(s.r[i].abs());
-            s.z[i] = s.r[i] / s.diag[i];
+            for c in 0..2 {
+                s.w[i][c] += alpha[c] * s.p[i][c];
+                s.r[i][c] -= alpha[c] * s.q[i][c];
+                rmax[c] = rmax[c].max(s.r[i][c].abs());
+                s.z[i][c] = s.r[i][c] / s.diag[i];
+            }
         }
-        let rz_new = ordered_sum(n, |i| s.r[i] * s.z[i]);
-        let beta = rz_new / rz;
-        rz = rz_new;
+        let mut beta = [0.0; 2];
+        for c in 0..2 {
+            if active[c] {
+                let rz_new = dot(&s.r, &s.z, c);
+                beta[c] = rz_new / rz[c];
+                rz[c] = rz_new;
+                active[c] = rmax[c] > tol;
+            }
+        }
         for i in 0..n {
-            s.p[i] = s.z[i] + beta * s.p[i];
+            for c in 0..2 {
+                s.p[i][c] = s.z[i][c] + beta[c] * s.p[i][c];
+            }
         }
         it += 1;
     }
     // The true residual, not the recursively updated one.
-    net.apply(shift, b, w, &mut s.q);
-    let true_max = (0..n).map(|i| (rhs[i] - s.q[i]).abs()).fold(0.0, f64::max);
+    net.apply2(shift, b, &s.w, &mut s.q);
+    let true_max = (0..n)
+        .flat_map(|i| {
+            [
+                (s.rhs[i][0] - s.q[i][0]).abs(),
+                (s.rhs[i][1] - s.q[i][1]).abs(),
+            ]
+        })
+        .fold(0.0, f64::max);
     (true_max, it)
 }
 
@@ -141,8 +177,7 @@ impl PairDrag {
             max_iterations: 20_000,
             net: Network::default(),
             scratch: Scratch::default(),
-            rhs_x: Vec::new(),
-            rhs_y: Vec::new(),
+            scale: 0.0,
             old_x: Vec::new(),
             old_y: Vec::new(),
         }
@@ -187,6 +222,11 @@ impl PairDrag {
             }
             net.off.push(net.j.len() as u32);
         }
+    }
+
+    /// The force scale of the last solve (its tolerance is `tolerance * scale`).
+    pub fn force_scale(&self) -> f64 {
+        self.scale
     }
 
     /// Largest error of the force balance (drag, elastic force, inertia and
@@ -249,38 +289,32 @@ impl DragLaw for PairDrag {
         // The old velocities: the warm start, and the inertia of finite mass.
         self.old_x.clone_from(&sys.vx);
         self.old_y.clone_from(&sys.vy);
-        self.rhs_x.resize(n, 0.0);
-        self.rhs_y.resize(n, 0.0);
+        let sc = &mut self.scratch;
+        sc.rhs.resize(n, [0.0; 2]);
+        sc.w.resize(n, [0.0; 2]);
+        let mut scale: f64 = 0.0;
         for i in 0..n {
             let affine: f64 = self.net.dy[self.net.range(i)].iter().sum();
-            self.rhs_x[i] = sys.fx[i] + b * gdot * affine + inertia * self.old_x[i]
-                - self.mass * gdot * self.old_y[i];
-            self.rhs_y[i] = sys.fy[i] + inertia * self.old_y[i];
+            sc.rhs[i] = [
+                sys.fx[i] + b * gdot * affine + inertia * self.old_x[i]
+                    - self.mass * gdot * self.old_y[i],
+                sys.fy[i] + inertia * self.old_y[i],
+            ];
+            scale = scale.max(sc.rhs[i][0].abs()).max(sc.rhs[i][1].abs());
+            sc.w[i] = [self.old_x[i], self.old_y[i]];
         }
-        let mut wx = std::mem::take(&mut sys.vx);
-        let mut wy = std::mem::take(&mut sys.vy);
-        let limits = (self.tolerance, self.max_iterations);
-        let (rx, ix) = solve(
+        self.scale = scale;
+        let tol = self.tolerance * scale;
+        let (residual, iterations) = solve(
             &self.net,
             &mut self.scratch,
             (shift, b),
-            limits,
-            &mut wx,
-            &self.rhs_x,
+            (tol, self.max_iterations),
         );
-        let (ry, iy) = solve(
-            &self.net,
-            &mut self.scratch,
-            (shift, b),
-            limits,
-            &mut wy,
-            &self.rhs_y,
-        );
-        sys.vx = wx;
-        sys.vy = wy;
-        let residual = rx.max(ry);
-        let iterations = ix + iy;
-        if residual.is_nan() || residual > self.tolerance * 10.0 {
+        for i in 0..n {
+            [sys.vx[i], sys.vy[i]] = self.scratch.w[i];
+        }
+        if residual.is_nan() || residual > 10.0 * tol {
             return Err(Instability::Solver {
                 step,
                 residual,
@@ -323,7 +357,7 @@ impl DragLaw for PairDrag {
         })
     }
 
-    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> f64 {
+    fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         let vx = std::mem::take(&mut sys.vx);
         let vy = std::mem::take(&mut sys.vy);
         let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);

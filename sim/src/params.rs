@@ -41,7 +41,8 @@ pub struct SimParams {
     /// Number of steps instead of a target strain (required without shear).
     pub steps: Option<u64>,
     pub seed: u64,
-    /// Worker threads; default: the machine's cores. Results do not depend on it.
+    /// Worker threads; default: one per 4000 particles, at most the machine's
+    /// cores. Results do not depend on it.
     pub threads: Option<usize>,
     /// Strain between frames.
     pub frame_strain: f64,
@@ -55,7 +56,8 @@ pub struct SimParams {
     pub checkpoint_strain: f64,
     /// Pair drag, massless: the weak mean drag that regularises rattlers.
     pub regularization: f64,
-    /// Pair drag: largest force-balance residual of the velocity solve.
+    /// Pair drag: largest force-balance residual of the velocity solve,
+    /// relative to the largest force on any particle.
     pub tolerance: f64,
     /// FIRE stops when the largest force is below this.
     pub relax_tolerance: f64,
@@ -95,7 +97,7 @@ impl Default for SimParams {
             skin: 0.3,
             checkpoint_strain: 0.1,
             regularization: 1e-4,
-            tolerance: 1e-11,
+            tolerance: 1e-8,
             relax_tolerance: 1e-11,
             radius_small: 0.5,
             radius_large: 0.7,
@@ -324,7 +326,12 @@ impl SimParams {
         let threads = match p.threads {
             Some(0) => return Err(bad("threads", 0, "must be at least 1")),
             Some(t) => t,
-            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            // Below a few thousand particles a step is too short for the
+            // fork-join of a thread pool to pay (see `cargo bench --bench sim`).
+            None => {
+                let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+                cores.min((n / 4000).max(1))
+            }
         };
         p.compression
             .parse::<durian_schema::mcap_log::Compression>()

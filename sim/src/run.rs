@@ -22,7 +22,9 @@ use std::time::{Duration, Instant};
 pub type SinkError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Where a run's output goes.
-pub trait Sink {
+/// `Send` so that the run loop can run on a worker of the simulation's
+/// thread pool (no third thread competing with the pool's two).
+pub trait Sink: Send {
     fn run_info(&mut self, info: &RunInfo) -> Result<(), SinkError>;
     fn observables(&mut self, o: &Observables) -> Result<(), SinkError>;
     fn frame(&mut self, f: &Frame) -> Result<(), SinkError>;
@@ -145,7 +147,7 @@ pub enum RunError {
 /// How a run is steered from outside.
 pub struct Control<'a> {
     /// Polled every few steps; true asks the run to stop cleanly.
-    pub stop: &'a dyn Fn() -> bool,
+    pub stop: &'a (dyn Fn() -> bool + Sync),
     /// Print a progress line to stderr about once a second.
     pub progress: bool,
     /// Where checkpoints go (none: no checkpoints).
@@ -308,6 +310,15 @@ impl Simulation {
     /// Runs to the target, emitting into `sinks`. The run info is emitted
     /// first unless the run continues a checkpoint.
     pub fn run(&mut self, sink: &mut dyn Sink, control: &Control) -> Result<Outcome, RunError> {
+        // On a pool, the loop itself runs on one of its workers, which then
+        // takes part in every parallel pass instead of waiting for it.
+        match self.sys.pool.clone() {
+            Some(pool) => pool.install(|| self.run_loop(sink, control)),
+            None => self.run_loop(sink, control),
+        }
+    }
+
+    fn run_loop(&mut self, sink: &mut dyn Sink, control: &Control) -> Result<Outcome, RunError> {
         let sink_err = RunError::Sink;
         if self.step == 0 {
             sink.run_info(&self.info).map_err(sink_err)?;
@@ -358,7 +369,7 @@ impl Simulation {
                 break self.end_record("interrupted", "stopped by a signal".into());
             }
             let next = self.strain_at(step + 1);
-            let moved = self.law.advance(&mut self.sys, gdot, dt, next);
+            let (moved, particle) = self.law.advance(&mut self.sys, gdot, dt, next);
             self.step += 1;
             if !moved.is_finite() {
                 break self.end_record("failed", Instability::NotFinite { step }.to_string());
@@ -366,7 +377,7 @@ impl Simulation {
             if moved > 0.5 * self.sys.neighbors.skin {
                 let e = Instability::Jump {
                     step,
-                    particle: 0,
+                    particle,
                     moved,
                     skin: self.sys.neighbors.skin,
                 };

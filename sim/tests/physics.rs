@@ -148,7 +148,7 @@ fn a_dilute_gas_is_carried_by_the_affine_flow() {
             Box::new(MeanDrag::new(Integrator::Heun)) as Box<dyn DragLaw>,
         ),
         (Drag::Mean, Box::new(MeanDrag::new(Integrator::Euler))),
-        (Drag::Pair, Box::new(PairDrag::new(0.0, 0.1, 1e-4, 1e-12))),
+        (Drag::Pair, Box::new(PairDrag::new(0.0, 0.1, 1e-4, 1e-8))),
     ] {
         let l = 30.0;
         let n = 25;

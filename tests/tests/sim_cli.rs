@@ -171,3 +171,96 @@ fn resume_after_kill_equals_an_uninterrupted_run() {
         "completed"
     );
 }
+
+#[test]
+fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
+    let dir = scratch("sim-unstable");
+    // Massless pair drag at an absurd time step: a particle jumps beyond the skin.
+    let out = Command::new(durian_bin())
+        .args([
+            "sim", "--quiet", "--drag", "pair", "--n", "400", "--dt", "3", "--strain", "0.5",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the run failed") && err.contains("Verlet skin"),
+        "{err}"
+    );
+    let v = inspect(&dir.join("frames.mcap"));
+    assert_eq!(v["complete"], true);
+    assert_eq!(v["end_reason"], "failed");
+
+    // Mean drag refuses a time step above the packing's stability bound up front.
+    let out = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--n", "400", "--dt", "0.5", "--out"])
+        .arg(dir.join("refused"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("sim.dt = 0.5") && err.contains("stable bound"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_run_continues_from_the_last_frame_of_another() {
+    let first = scratch("sim-first");
+    let second = scratch("sim-second");
+    let run = |args: &[&str], dir: &Path| {
+        let out = Command::new(durian_bin())
+            .args(["sim", "--quiet", "--n", "500", "--strain", "0.05"])
+            .args(args)
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&[], &first);
+    let packing = first.join("frames.mcap");
+    run(&["--packing", packing.to_str().unwrap()], &second);
+    let a = messages(&packing);
+    let b = messages(&second.join("frames.mcap"));
+    let last = a.iter().rev().find_map(|m| match m {
+        LogMessage::Frame(f) => Some(f.clone()),
+        _ => None,
+    });
+    let (first_b, info_b) = (
+        b.iter().find_map(|m| match m {
+            LogMessage::Frame(f) => Some(f.clone()),
+            _ => None,
+        }),
+        b.iter().find_map(|m| match m {
+            LogMessage::Run(r) => Some(r.clone()),
+            _ => None,
+        }),
+    );
+    let (last, first_b, info_b) = (last.unwrap(), first_b.unwrap(), info_b.unwrap());
+    assert!(
+        (info_b.initial_strain - 0.05).abs() < 1e-12,
+        "{}",
+        info_b.initial_strain
+    );
+    assert!(info_b.packing.contains("frames.mcap"));
+    assert!((first_b.strain - last.strain).abs() < 1e-12);
+    assert_eq!(first_b.radius, last.radius);
+    for i in 0..last.x.len() {
+        assert!((first_b.x[i] - last.x[i]).abs() < 1e-9 && (first_b.y[i] - last.y[i]).abs() < 1e-9);
+    }
+    // The continuation shears on: its strain runs from 0.05 to 0.10.
+    let end = b.iter().find_map(|m| match m {
+        LogMessage::End(e) => Some(e.strain),
+        _ => None,
+    });
+    assert!((end.unwrap() - 0.10).abs() < 1e-9);
+}
