@@ -1,6 +1,7 @@
 //! `durian`: the command-line front of the project. Each subcommand is a thin
 //! layer over a library crate.
 
+mod bus;
 mod inspect;
 mod sim;
 
@@ -23,6 +24,9 @@ struct Cli {
 enum Command {
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
     Sim(Box<sim::SimArgs>),
+    /// The live bus: list runs, echo observables, record a run.
+    #[command(subcommand)]
+    Bus(bus::BusCommand),
     /// Print what a log holds: run info, channels, strain range, completeness.
     Inspect {
         /// The MCAP log (e.g. runs/NAME/frames.mcap).
@@ -38,6 +42,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Inspect { file, json } => inspect::run(&file, json),
         Command::Sim(args) => sim::run(&args),
+        Command::Bus(cmd) => bus::run(&cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,10 +2,11 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
+use durian_schema::bus::{BusPublisher, PublishOptions};
 use durian_sim::contacts::ContactLaw;
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
-use durian_sim::run::Control;
+use durian_sim::run::{BusSink, Control};
 use durian_sim::{SimParams, run_dir};
 use std::path::{Path, PathBuf};
 
@@ -65,6 +66,19 @@ pub struct SimArgs {
     /// Start from this packing (a durian log's last frame, or a checkpoint).
     #[arg(long)]
     pub packing: Option<PathBuf>,
+    /// Publish the run on the iceoryx2 bus (frames, observables, preview).
+    #[arg(long)]
+    pub publish: bool,
+    /// With --publish: wait for this many frame subscribers before the shear starts.
+    #[arg(long, default_value_t = 0)]
+    pub wait_subscribers: usize,
+    /// With --publish: how long a send waits for a full subscriber before
+    /// dropping its copy (seconds).
+    #[arg(long, default_value_t = 1.0)]
+    pub wait_limit: f64,
+    /// With --publish: every how many frames one goes to the preview feed.
+    #[arg(long, default_value_t = 10)]
+    pub preview_every: u64,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
@@ -152,9 +166,31 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         progress: !args.quiet,
         checkpoint: None,
     };
+    let bus = |run_id: &str, n: usize| -> anyhow::Result<Option<BusSink>> {
+        if !args.publish {
+            return Ok(None);
+        }
+        let options = PublishOptions {
+            wait_limit: std::time::Duration::from_secs_f64(args.wait_limit),
+            preview_every: args.preview_every,
+        };
+        Ok(Some(BusSink {
+            publisher: BusPublisher::new(run_id, n, options)?,
+            wait_for: args.wait_subscribers,
+            wait_timeout: std::time::Duration::from_secs(60),
+        }))
+    };
     let (outcome, dir) = if let Some(dir) = &args.resume {
         eprintln!("durian: resuming {}", dir.display());
-        (run_dir::resume(dir, &mut control, &mut [])?, dir.clone())
+        let info = durian_schema::mcap_log::LogReader::open(dir.join(run_dir::LOG))?
+            .run_info()?
+            .clone();
+        let mut sink = bus(&info.run_id, info.n as usize)?;
+        let mut extra: Vec<&mut dyn durian_sim::Sink> = sink
+            .iter_mut()
+            .map(|s| s as &mut dyn durian_sim::Sink)
+            .collect();
+        (run_dir::resume(dir, &mut control, &mut extra)?, dir.clone())
     } else {
         let params = args.params()?;
         let resolved = params.resolve()?;
@@ -183,7 +219,18 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
                 dir.join(run_dir::LOG).display()
             );
         }
-        (run_dir::start(&mut sim, &dir, &mut control, &mut [])?, dir)
+        let mut sink = bus(&sim.info.run_id, sim.sys.n())?;
+        if sink.is_some() && !args.quiet {
+            eprintln!("durian: publishing run {} on the bus", sim.info.run_id);
+        }
+        let mut extra: Vec<&mut dyn durian_sim::Sink> = sink
+            .iter_mut()
+            .map(|s| s as &mut dyn durian_sim::Sink)
+            .collect();
+        (
+            run_dir::start(&mut sim, &dir, &mut control, &mut extra)?,
+            dir,
+        )
     };
     let end = &outcome.end;
     eprintln!(

@@ -60,6 +60,8 @@ impl std::fmt::Debug for Name {
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 #[type_name("durian.v1.shm.FrameHeader")]
 pub struct FrameHeader {
+    /// Position of this sample in its stream (0, 1, 2, ...): gaps are dropped frames.
+    pub sequence: u64,
     pub step: u64,
     /// Number of particles in the payload slice.
     pub n: u64,
@@ -139,6 +141,7 @@ pub fn write_shm(
         });
     }
     *header = FrameHeader {
+        sequence: header.sequence,
         step: frame.step,
         n: n as u64,
         time: frame.time,
@@ -205,6 +208,72 @@ pub fn read_shm(
     }
     column!(x, y, vx, vy, ux, uy, radius);
     Ok(())
+}
+
+/// The per-step scalars (`Observables`) as one fixed record.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("durian.v1.shm.ObservablesRecord")]
+pub struct ObservablesRecord {
+    pub step: u64,
+    pub contacts: u64,
+    pub time: f64,
+    pub strain: f64,
+    pub tilt: f64,
+    pub sigma_xx: f64,
+    pub sigma_xy: f64,
+    pub sigma_yy: f64,
+    pub energy: f64,
+    pub dissipation: f64,
+    pub gamma: f64,
+    pub max_overlap: f64,
+    pub sigma_drag_xx: f64,
+    pub sigma_drag_xy: f64,
+    pub sigma_drag_yy: f64,
+}
+
+impl From<&crate::v1::Observables> for ObservablesRecord {
+    fn from(o: &crate::v1::Observables) -> Self {
+        Self {
+            step: o.step,
+            contacts: o.contacts,
+            time: o.time,
+            strain: o.strain,
+            tilt: o.tilt,
+            sigma_xx: o.sigma_xx,
+            sigma_xy: o.sigma_xy,
+            sigma_yy: o.sigma_yy,
+            energy: o.energy,
+            dissipation: o.dissipation,
+            gamma: o.gamma,
+            max_overlap: o.max_overlap,
+            sigma_drag_xx: o.sigma_drag_xx,
+            sigma_drag_xy: o.sigma_drag_xy,
+            sigma_drag_yy: o.sigma_drag_yy,
+        }
+    }
+}
+
+impl From<&ObservablesRecord> for crate::v1::Observables {
+    fn from(o: &ObservablesRecord) -> Self {
+        Self {
+            step: o.step,
+            contacts: o.contacts,
+            time: o.time,
+            strain: o.strain,
+            tilt: o.tilt,
+            sigma_xx: o.sigma_xx,
+            sigma_xy: o.sigma_xy,
+            sigma_yy: o.sigma_yy,
+            energy: o.energy,
+            dissipation: o.dissipation,
+            gamma: o.gamma,
+            max_overlap: o.max_overlap,
+            sigma_drag_xx: o.sigma_drag_xx,
+            sigma_drag_xy: o.sigma_drag_xy,
+            sigma_drag_yy: o.sigma_drag_yy,
+        }
+    }
 }
 
 /// A frame as an owned header and particle vector (tests, and small copies).
@@ -295,6 +364,6 @@ mod tests {
         // Other processes map these bytes: the sizes are part of the contract.
         assert_eq!(std::mem::size_of::<Particle>(), 56);
         assert_eq!(std::mem::size_of::<Name>(), 68);
-        assert_eq!(std::mem::size_of::<FrameHeader>(), 13 * 8 + 2 * 68);
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 14 * 8 + 2 * 68);
     }
 }

@@ -78,6 +78,48 @@ impl Sink for LogSink {
     }
 }
 
+/// The live bus as a sink (`durian sim --publish`).
+pub struct BusSink {
+    pub publisher: durian_schema::bus::BusPublisher,
+    /// Frame subscribers to wait for before the first frame.
+    pub wait_for: usize,
+    pub wait_timeout: Duration,
+}
+
+impl Sink for BusSink {
+    fn run_info(&mut self, info: &RunInfo) -> Result<(), SinkError> {
+        self.publisher.run_info(info)?;
+        if self.wait_for > 0
+            && !self
+                .publisher
+                .wait_for_subscribers(self.wait_for, self.wait_timeout)?
+        {
+            eprintln!(
+                "durian: warning: fewer than {} subscribers after {:?}; starting anyway",
+                self.wait_for, self.wait_timeout
+            );
+        }
+        Ok(())
+    }
+    fn observables(&mut self, o: &Observables) -> Result<(), SinkError> {
+        Ok(self.publisher.observables(o)?)
+    }
+    fn frame(&mut self, f: &Frame) -> Result<(), SinkError> {
+        Ok(self.publisher.frame(f)?)
+    }
+    fn end(&mut self, e: &RunEnd) -> Result<(), SinkError> {
+        self.publisher.end(e)?;
+        let s = self.publisher.stats();
+        if s.gave_up > 0 {
+            eprintln!(
+                "durian: {} deliveries to stuck or dead subscribers were given up after the wait limit",
+                s.gave_up
+            );
+        }
+        Ok(())
+    }
+}
+
 /// `dst = src`, reusing `dst`'s buffers.
 pub fn copy_frame(dst: &mut Frame, src: &Frame) {
     let Frame {

@@ -1,0 +1,296 @@
+//! The live bus across real processes and real shared memory.
+
+use durian_schema::mcap_log::{LogMessage, LogReader};
+use durian_schema::source::{FrameSource, Item, LiveSource, ReplaySource, Streams};
+use durian_tests::{durian_bin, scratch};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A run id no other test (or developer) uses.
+fn run_id(name: &str) -> String {
+    format!("test-{name}-{}", std::process::id())
+}
+
+fn sim(run: &str, dir: &Path, args: &[&str]) -> Child {
+    Command::new(durian_bin())
+        .args([
+            "sim",
+            "--quiet",
+            "--publish",
+            "--threads",
+            "1",
+            "--run-id",
+            run,
+            "--out",
+        ])
+        .arg(dir)
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn record(run: &str, out: &Path) -> Child {
+    Command::new(durian_bin())
+        .args(["bus", "record", run, "--wait", "60", "--out"])
+        .arg(out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(child: Child) -> Output {
+    let out = child.wait_with_output().unwrap();
+    out
+}
+
+fn messages(log: &Path) -> Vec<LogMessage> {
+    LogReader::open(log)
+        .unwrap()
+        .map(|e| e.unwrap().message)
+        .collect()
+}
+
+/// Equal sequences, or a short account of where they part.
+fn assert_same<T: PartialEq + std::fmt::Debug>(a: &[T], b: &[T], what: &str) {
+    if let Some(i) = (0..a.len().min(b.len())).find(|&i| a[i] != b[i]) {
+        panic!(
+            "{what}: item {i} differs (lengths {} and {})",
+            a.len(),
+            b.len()
+        );
+    }
+    assert_eq!(a.len(), b.len(), "{what}: one is a prefix of the other");
+}
+
+fn frames(log: &Path) -> Vec<u64> {
+    messages(log)
+        .into_iter()
+        .filter_map(|m| match m {
+            LogMessage::Frame(f) => Some(f.step),
+            _ => None,
+        })
+        .collect()
+}
+
+fn wait_for_file(path: &PathBuf, limit: Duration) {
+    let deadline = Instant::now() + limit;
+    while !path.exists() {
+        assert!(
+            Instant::now() < deadline,
+            "{} did not appear",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn two_subscribers_receive_every_frame_once_in_order() {
+    let dir = scratch("bus-two");
+    let run = run_id("two");
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "600", "--strain", "0.3", "--wait-subscribers", "2"],
+    );
+    let a = record(&run, &dir.join("a.mcap"));
+    let b = record(&run, &dir.join("b.mcap"));
+    let (s, a, b) = (finish(s), finish(a), finish(b));
+    for o in [&s, &a, &b] {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let log = messages(&dir.join("sim/frames.mcap"));
+    assert!(log.len() > 3000);
+    for rec in ["a.mcap", "b.mcap"] {
+        assert_same(&messages(&dir.join(rec)), &log, rec);
+    }
+}
+
+#[test]
+fn live_and_replay_sources_yield_the_same_items() {
+    let dir = scratch("bus-live-replay");
+    let run = run_id("live-replay");
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "500", "--strain", "0.1", "--wait-subscribers", "1"],
+    );
+    let mut live = LiveSource::connect(&run, Streams::default(), Duration::from_secs(60)).unwrap();
+    let mut live_items = Vec::new();
+    while let Some(item) = live.next_item().unwrap() {
+        live_items.push(item);
+    }
+    let out = finish(s);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut replay = ReplaySource::open(dir.join("sim/frames.mcap"), Streams::default()).unwrap();
+    assert_eq!(replay.run_info(), live.run_info());
+    let mut replay_items = Vec::new();
+    while let Some(item) = replay.next_item().unwrap() {
+        replay_items.push(item);
+    }
+    assert!(matches!(replay_items.last(), Some(Item::End(_))));
+    assert_same(&live_items, &replay_items, "live vs replay");
+}
+
+#[test]
+fn a_late_subscriber_still_learns_the_run() {
+    let dir = scratch("bus-late");
+    let run = run_id("late");
+    let s = sim(&run, &dir.join("sim"), &["--n", "1500", "--strain", "1.0"]);
+    wait_for_file(&dir.join("sim/frames.mcap"), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(800));
+    let r = record(&run, &dir.join("late.mcap"));
+    let (s, r) = (finish(s), finish(r));
+    assert!(
+        s.status.success() && r.status.success(),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let log = messages(&dir.join("sim/frames.mcap"));
+    let late = messages(&dir.join("late.mcap"));
+    assert!(late[0] == log[0], "the run info arrives from history");
+    let (all, got) = (
+        frames(&dir.join("sim/frames.mcap")),
+        frames(&dir.join("late.mcap")),
+    );
+    assert!(
+        !got.is_empty() && got.len() < all.len(),
+        "joined mid-run: {} of {}",
+        got.len(),
+        all.len()
+    );
+    // What it got is the tail of the run, without gaps.
+    assert_same(&all[all.len() - got.len()..], &got, "late frames");
+}
+
+#[test]
+fn killing_a_subscriber_does_not_stall_the_simulator() {
+    let dir = scratch("bus-kill-sub");
+    let run = run_id("kill-sub");
+    let t = Instant::now();
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "1500", "--strain", "1.0", "--wait-subscribers", "1"],
+    );
+    let mut r = record(&run, &dir.join("victim.mcap"));
+    wait_for_file(&dir.join("victim.mcap"), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(500));
+    Command::new("kill")
+        .args(["-STOP", &r.id().to_string()])
+        .status()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    Command::new("kill")
+        .args(["-9", &r.id().to_string()])
+        .status()
+        .unwrap();
+    r.wait().unwrap();
+    let out = finish(s);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(t.elapsed() < Duration::from_secs(60));
+    let log = dir.join("sim/frames.mcap");
+    assert_eq!(LogReader::open(&log).unwrap().count(), messages(&log).len());
+    let mut reader = LogReader::open(&log).unwrap();
+    while reader.next_entry().is_some() {}
+    assert!(reader.is_complete());
+    assert_eq!(frames(&log).len(), 1001);
+}
+
+#[test]
+fn killing_the_simulator_is_noticed_and_the_name_is_reusable() {
+    let dir = scratch("bus-kill-sim");
+    let run = run_id("kill-sim");
+    let mut s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "1500", "--strain", "3.0", "--wait-subscribers", "1"],
+    );
+    let r = record(&run, &dir.join("orphan.mcap"));
+    wait_for_file(&dir.join("orphan.mcap"), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(700));
+    Command::new("kill")
+        .args(["-9", &s.id().to_string()])
+        .status()
+        .unwrap();
+    s.wait().unwrap();
+    let t = Instant::now();
+    let out = finish(r);
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "noticed after {:?}",
+        t.elapsed()
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("vanished"), "{err}");
+    // The subscriber kept what it had received, in a complete log.
+    let kept = frames(&dir.join("orphan.mcap"));
+    assert!(!kept.is_empty());
+    let mut reader = LogReader::open(dir.join("orphan.mcap")).unwrap();
+    while reader.next_entry().is_some() {}
+    assert!(reader.is_complete());
+
+    // A new run under the same name starts without manual clean-up.
+    let s = sim(
+        &run,
+        &dir.join("again"),
+        &["--n", "400", "--strain", "0.05", "--wait-subscribers", "1"],
+    );
+    let r = record(&run, &dir.join("again.mcap"));
+    let (s, r) = (finish(s), finish(r));
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_same(
+        &messages(&dir.join("again.mcap")),
+        &messages(&dir.join("again/frames.mcap")),
+        "rerun",
+    );
+}
+
+#[test]
+fn a_preview_subscriber_that_never_reads_does_not_slow_the_simulator() {
+    let dir = scratch("bus-preview");
+    let run = run_id("preview");
+    // Every frame goes to the preview; 1001 frames. A blocking preview would
+    // hold each one for the 1 s wait limit.
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &[
+            "--n",
+            "800",
+            "--strain",
+            "1.0",
+            "--preview-every",
+            "1",
+            "--wait-subscribers",
+            "1",
+        ],
+    );
+    let preview = Streams {
+        frames: false,
+        observables: false,
+        preview: true,
+    };
+    let _idle = LiveSource::connect(&run, preview, Duration::from_secs(60)).unwrap();
+    // A lossless subscriber is needed for the simulator to start; it reads.
+    let r = record(&run, &dir.join("reader.mcap"));
+    let t = Instant::now();
+    let (s, r) = (finish(s), finish(r));
+    assert!(s.status.success() && r.status.success());
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
+    let err = String::from_utf8_lossy(&s.stderr);
+    assert!(!err.contains("given up"), "{err}");
+    assert_eq!(frames(&dir.join("reader.mcap")).len(), 1001);
+}
