@@ -24,6 +24,13 @@ pub enum BusCommand {
         #[arg(long, default_value_t = 1)]
         every: u64,
     },
+    /// Count a run's frames and observables (a lossless subscriber that
+    /// keeps up; for checks and benchmarks).
+    Count {
+        run_id: String,
+        #[arg(long, default_value_t = 10.0)]
+        wait: f64,
+    },
     /// Record a live run into an MCAP log (a lossless subscriber).
     Record {
         run_id: String,
@@ -43,6 +50,7 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             every,
         } => echo(run_id, *wait, *every),
         BusCommand::Record { run_id, out, wait } => record(run_id, out, *wait),
+        BusCommand::Count { run_id, wait } => count(run_id, *wait),
     }
 }
 
@@ -126,4 +134,23 @@ fn record(run_id: &str, out: &PathBuf, wait: f64) -> anyhow::Result<()> {
     // Whatever happened, what was received is kept.
     writer.finish().with_context(|| out.display().to_string())?;
     result
+}
+
+fn count(run_id: &str, wait: f64) -> anyhow::Result<()> {
+    let mut source =
+        LiveSource::connect(run_id, Streams::default(), Duration::from_secs_f64(wait))?;
+    let (mut frames, mut observables) = (0u64, 0u64);
+    let mut end = None;
+    while let Some(item) = source.next_item()? {
+        match item {
+            Item::Observables(_) => observables += 1,
+            Item::Frame(_) => frames += 1,
+            Item::End(e) => end = Some(e.reason),
+        }
+    }
+    println!(
+        "{run_id}: {frames} frames, {observables} observables, end: {}",
+        end.unwrap_or_else(|| "none".into())
+    );
+    Ok(())
 }

@@ -79,6 +79,9 @@ pub struct SimArgs {
     /// With --publish: every how many frames one goes to the preview feed.
     #[arg(long, default_value_t = 10)]
     pub preview_every: u64,
+    /// Do not record the log (live-only runs and benchmarks): nothing is kept.
+    #[arg(long)]
+    pub no_log: bool,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
@@ -227,10 +230,16 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             .iter_mut()
             .map(|s| s as &mut dyn durian_sim::Sink)
             .collect();
-        (
-            run_dir::start(&mut sim, &dir, &mut control, &mut extra)?,
-            dir,
-        )
+        let outcome = if args.no_log {
+            let mut tee = durian_sim::run::Tee {
+                first: &mut durian_sim::run::Discard,
+                rest: &mut extra,
+            };
+            sim.run(&mut tee, &control)?
+        } else {
+            run_dir::start(&mut sim, &dir, &mut control, &mut extra)?
+        };
+        (outcome, dir)
     };
     let end = &outcome.end;
     eprintln!(

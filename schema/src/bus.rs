@@ -16,7 +16,7 @@
 //! simulator that vanishes is noticed by its subscribers within about a
 //! second (dead-node cleanup), see [`crate::source::LiveSource`].
 
-use crate::shm::{FrameHeader, ObservablesRecord, Particle, write_shm};
+use crate::shm::{FrameHeader, ObservablesRecord, Particle, header_of, particle};
 use crate::v1::{Frame, Observables, RunEnd, RunInfo};
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
@@ -345,33 +345,26 @@ impl BusPublisher {
 
     pub fn frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         let n = frame.x.len();
-        let mut sample = self.frames.loan_slice(n).map_err(ice("loan frame"))?;
-        sample.user_header_mut().sequence = self.stats.frames;
-        let mut header = *sample.user_header();
-        write_shm(frame, &mut header, sample.payload_mut()).map_err(|e| BusError::Malformed {
+        let mut header = header_of(frame).map_err(|e| BusError::Malformed {
             what: "frame",
             error: e.to_string(),
         })?;
-        *sample.user_header_mut() = header;
-        sample.send().map_err(ice("send frame"))?;
+        // Straight into the loaned shared memory: no initialisation, no copy.
+        let send = |publisher: &Publisher<Ipc, [Particle], FrameHeader>, header: FrameHeader| {
+            let mut sample = publisher.loan_slice_uninit(n).map_err(ice("loan frame"))?;
+            *sample.user_header_mut() = header;
+            let sample = sample.write_from_fn(|i| particle(frame, i));
+            sample.send().map_err(ice("send frame"))
+        };
+        header.sequence = self.stats.frames;
+        send(&self.frames, header)?;
         if self
             .stats
             .frames
             .is_multiple_of(self.options.preview_every.max(1))
         {
-            let mut sample = self.preview.loan_slice(n).map_err(ice("loan preview"))?;
-            let mut header = FrameHeader {
-                sequence: self.stats.previews,
-                ..FrameHeader::default()
-            };
-            write_shm(frame, &mut header, sample.payload_mut()).map_err(|e| {
-                BusError::Malformed {
-                    what: "frame",
-                    error: e.to_string(),
-                }
-            })?;
-            *sample.user_header_mut() = header;
-            sample.send().map_err(ice("send preview"))?;
+            header.sequence = self.stats.previews;
+            send(&self.preview, header)?;
             self.stats.previews += 1;
         }
         self.stats.frames += 1;

@@ -108,6 +108,32 @@ pub enum ShmError {
     SliceLength { slice: usize, header: u64 },
 }
 
+/// The header of `frame`, after checking that every column has one entry
+/// per particle (`sequence` is left 0 for the publisher to set).
+pub fn header_of(frame: &Frame) -> Result<FrameHeader, ShmError> {
+    let mut header = FrameHeader::default();
+    write_shm(frame, &mut header, &mut []).or_else(|e| match e {
+        // Only the (empty) slice is the wrong length: the frame is fine.
+        ShmError::SliceLength { .. } => Ok(()),
+        e => Err(e),
+    })?;
+    Ok(header)
+}
+
+/// Particle `i` of `frame` (columns already checked by [`header_of`]).
+#[inline]
+pub fn particle(frame: &Frame, i: usize) -> Particle {
+    Particle {
+        x: frame.x[i],
+        y: frame.y[i],
+        vx: frame.vx[i],
+        vy: frame.vy[i],
+        ux: frame.ux[i],
+        uy: frame.uy[i],
+        radius: frame.radius[i],
+    }
+}
+
 /// Writes `frame` into a header and a particle slice of exactly `frame.x.len()`
 /// entries (e.g. a loaned iceoryx2 sample), without allocating.
 pub fn write_shm(
@@ -134,12 +160,6 @@ pub fn write_shm(
             });
         }
     }
-    if particles.len() != n {
-        return Err(ShmError::SliceLength {
-            slice: particles.len(),
-            header: n as u64,
-        });
-    }
     *header = FrameHeader {
         sequence: header.sequence,
         step: frame.step,
@@ -158,16 +178,14 @@ pub fn write_shm(
         run_id: Name::new(&frame.run_id)?,
         drag: Name::new(&frame.drag)?,
     };
+    if particles.len() != n {
+        return Err(ShmError::SliceLength {
+            slice: particles.len(),
+            header: n as u64,
+        });
+    }
     for (i, p) in particles.iter_mut().enumerate() {
-        *p = Particle {
-            x: frame.x[i],
-            y: frame.y[i],
-            vx: frame.vx[i],
-            vy: frame.vy[i],
-            ux: frame.ux[i],
-            uy: frame.uy[i],
-            radius: frame.radius[i],
-        };
+        *p = particle(frame, i);
     }
     Ok(())
 }

@@ -271,7 +271,7 @@ impl LiveSource {
         let mut got = false;
         if let Some(sub) = &self.observables {
             while let Some(s) = sub.receive().map_err(bus::ice("receive observables"))? {
-                self.queue_obs.push_back(Observables::from(&*s.payload()));
+                self.queue_obs.push_back(Observables::from(s.payload()));
                 got = true;
             }
         }

@@ -8,28 +8,11 @@
 //! made once (FIRE) and every configuration starts from it.
 
 use durian_schema::mcap_log::{LogWriter, WriterOptions};
-use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
-use durian_sim::run::{Control, LogSink, Sink, SinkError};
+use durian_sim::run::{Control, Discard, LogSink};
 use durian_sim::{SimParams, Simulation, packing};
 use std::time::Instant;
-
-struct Discard;
-impl Sink for Discard {
-    fn run_info(&mut self, _: &RunInfo) -> Result<(), SinkError> {
-        Ok(())
-    }
-    fn observables(&mut self, _: &Observables) -> Result<(), SinkError> {
-        Ok(())
-    }
-    fn frame(&mut self, _: &Frame) -> Result<(), SinkError> {
-        Ok(())
-    }
-    fn end(&mut self, _: &RunEnd) -> Result<(), SinkError> {
-        Ok(())
-    }
-}
 
 fn main() {
     let quick = std::env::args().any(|a| a == "QUICK");

@@ -56,6 +56,24 @@ impl Sink for Tee<'_, '_, '_> {
     }
 }
 
+/// A sink that keeps nothing (benchmarks, live-only runs).
+pub struct Discard;
+
+impl Sink for Discard {
+    fn run_info(&mut self, _: &RunInfo) -> Result<(), SinkError> {
+        Ok(())
+    }
+    fn observables(&mut self, _: &Observables) -> Result<(), SinkError> {
+        Ok(())
+    }
+    fn frame(&mut self, _: &Frame) -> Result<(), SinkError> {
+        Ok(())
+    }
+    fn end(&mut self, _: &RunEnd) -> Result<(), SinkError> {
+        Ok(())
+    }
+}
+
 /// The MCAP log as a sink.
 pub struct LogSink {
     pub writer: LogWriter,

@@ -3,7 +3,7 @@
 use durian_schema::mcap_log::{LogMessage, LogReader};
 use durian_schema::source::{FrameSource, Item, LiveSource, ReplaySource, Streams};
 use durian_tests::{durian_bin, scratch};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -41,8 +41,7 @@ fn record(run: &str, out: &Path) -> Child {
 }
 
 fn finish(child: Child) -> Output {
-    let out = child.wait_with_output().unwrap();
-    out
+    child.wait_with_output().unwrap()
 }
 
 fn messages(log: &Path) -> Vec<LogMessage> {
@@ -74,7 +73,7 @@ fn frames(log: &Path) -> Vec<u64> {
         .collect()
 }
 
-fn wait_for_file(path: &PathBuf, limit: Duration) {
+fn wait_for_file(path: &Path, limit: Duration) {
     let deadline = Instant::now() + limit;
     while !path.exists() {
         assert!(
@@ -293,4 +292,61 @@ fn a_preview_subscriber_that_never_reads_does_not_slow_the_simulator() {
     let err = String::from_utf8_lossy(&s.stderr);
     assert!(!err.contains("given up"), "{err}");
     assert_eq!(frames(&dir.join("reader.mcap")).len(), 1001);
+}
+
+#[test]
+fn ls_and_echo_show_a_live_run_and_sigint_stops_a_subscriber_cleanly() {
+    let dir = scratch("bus-ls");
+    let run = run_id("ls");
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "1500", "--strain", "2.0", "--wait-subscribers", "1"],
+    );
+    let mut r = record(&run, &dir.join("rec.mcap"));
+    wait_for_file(&dir.join("rec.mcap"), Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(300));
+    let ls = Command::new(durian_bin())
+        .args(["bus", "ls"])
+        .output()
+        .unwrap();
+    let ls = String::from_utf8_lossy(&ls.stdout).into_owned();
+    let block: Vec<&str> = ls.lines().skip_while(|l| *l != run).take(7).collect();
+    assert!(!block.is_empty(), "{run} not listed:\n{ls}");
+    let frames = block
+        .iter()
+        .find(|l| l.trim_start().starts_with("frames"))
+        .unwrap();
+    assert!(
+        frames.contains("1 publisher(s), 1 subscriber(s)"),
+        "{frames}"
+    );
+    let echo = Command::new(durian_bin())
+        .args(["bus", "echo", &run, "--every", "100"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(600));
+    // SIGINT the recorder: it stops and keeps a complete log of what it got.
+    Command::new("kill")
+        .args(["-INT", &r.id().to_string()])
+        .status()
+        .unwrap();
+    let status = r.wait().unwrap();
+    assert!(!status.success());
+    let mut reader = LogReader::open(dir.join("rec.mcap")).unwrap();
+    let mut n = 0;
+    while let Some(e) = reader.next_entry() {
+        e.unwrap();
+        n += 1;
+    }
+    assert!(reader.is_complete() && n > 10, "{n} messages");
+    let s = finish(s);
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let echo = finish(echo);
+    let text = String::from_utf8_lossy(&echo.stdout);
+    assert!(text.contains("# step strain sigma_xy"), "{text}");
+    assert!(text.contains("# end: completed"), "{text}");
+    let rows = text.lines().filter(|l| !l.starts_with('#')).count();
+    assert!(rows > 10, "{rows} rows");
 }

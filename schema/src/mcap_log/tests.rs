@@ -236,7 +236,18 @@ fn a_killed_writer_leaves_a_readable_log() {
     drop(writer);
     let (read, reader) = read_all(&snapshot);
     assert!(reader.truncation().is_some());
-    assert_eq!(read[..], written[..written.len() - 1]);
+    // Small messages travel in batches that ship with every frame: all up to
+    // the last frame sent is on disk.
+    let last_frame = written[..written.len() - 1]
+        .iter()
+        .rposition(|m| matches!(m, LogMessage::Frame(_)))
+        .unwrap();
+    assert!(
+        read[..] == written[..=last_frame],
+        "{} of {} messages on disk",
+        read.len(),
+        last_frame + 1
+    );
 }
 
 #[test]

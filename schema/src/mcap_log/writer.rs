@@ -14,6 +14,9 @@ use std::{
     time::{Duration, Instant},
 };
 
+/// Most small messages shipped to the writer thread at once.
+pub const BATCH: usize = 64;
+
 #[derive(Clone, Debug)]
 pub struct WriterOptions {
     pub compression: Compression,
@@ -61,7 +64,10 @@ pub struct WriterStats {
 /// without its summary.
 pub struct LogWriter {
     path: PathBuf,
-    tx: Option<SyncSender<Option<LogMessage>>>,
+    /// Messages are shipped to the writer thread in batches: one wake-up of
+    /// that thread per batch, not per message (observables come every step).
+    batch: Vec<LogMessage>,
+    tx: Option<SyncSender<Option<Vec<LogMessage>>>>,
     spare_frames: Receiver<Frame>,
     thread: Option<JoinHandle<Result<WriterStats, LogError>>>,
 }
@@ -85,6 +91,7 @@ impl LogWriter {
             })?;
         Ok(Self {
             path,
+            batch: Vec::with_capacity(BATCH),
             tx: Some(tx),
             spare_frames,
             thread: Some(thread),
@@ -96,10 +103,24 @@ impl LogWriter {
     }
 
     /// Queues a message. Blocks only when the queue is full, i.e. when the
-    /// disk or the compressor cannot keep up.
+    /// disk or the compressor cannot keep up. Small messages wait for a batch
+    /// (at most [`BATCH`] of them); frames and run records go at once.
     pub fn send(&mut self, message: LogMessage) -> Result<(), LogError> {
+        let urgent = !matches!(message, LogMessage::Observables(_) | LogMessage::Result(_));
+        self.batch.push(message);
+        if urgent || self.batch.len() >= BATCH {
+            self.ship()?;
+        }
+        Ok(())
+    }
+
+    fn ship(&mut self) -> Result<(), LogError> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         let tx = self.tx.as_ref().expect("send after finish");
-        if tx.send(Some(message)).is_err() {
+        if tx.send(Some(batch)).is_err() {
             // The thread stopped early: its result says why.
             return Err(self
                 .join()
@@ -120,6 +141,7 @@ impl LogWriter {
 
     /// Writes the remaining messages, the summary and the footer.
     pub fn finish(mut self) -> Result<WriterStats, LogError> {
+        self.ship()?;
         if let Some(tx) = self.tx.take() {
             let _ = tx.send(None);
         }
@@ -145,6 +167,9 @@ impl LogWriter {
 
 impl Drop for LogWriter {
     fn drop(&mut self) {
+        if self.tx.is_some() {
+            let _ = self.ship();
+        }
         if self.thread.is_some()
             && let Err(e) = self.join()
         {
@@ -188,7 +213,7 @@ fn write_loop(
     path: &Path,
     file: File,
     options: WriterOptions,
-    rx: Receiver<Option<LogMessage>>,
+    rx: Receiver<Option<Vec<LogMessage>>>,
     spare_tx: SyncSender<Frame>,
 ) -> Result<WriterStats, LogError> {
     let mcap_err = |error| LogError::Mcap {
@@ -232,52 +257,54 @@ fn write_loop(
             }
             Err(RecvTimeoutError::Disconnected) => None,
         };
-        let Some(message) = command else { break };
-        let start = Instant::now();
-        let channel_id = channels.id(&mut writer, &message).map_err(mcap_err)?;
-        buf.clear();
-        match &message {
-            LogMessage::Run(m) => {
-                writer
-                    .write_metadata(&mcap::records::Metadata {
-                        name: METADATA_RUN.into(),
-                        metadata: run_metadata(m),
-                    })
-                    .map_err(mcap_err)?;
-                m.encode(&mut buf)
+        let Some(batch) = command else { break };
+        for message in batch {
+            let start = Instant::now();
+            let channel_id = channels.id(&mut writer, &message).map_err(mcap_err)?;
+            buf.clear();
+            match &message {
+                LogMessage::Run(m) => {
+                    writer
+                        .write_metadata(&mcap::records::Metadata {
+                            name: METADATA_RUN.into(),
+                            metadata: run_metadata(m),
+                        })
+                        .map_err(mcap_err)?;
+                    m.encode(&mut buf)
+                }
+                LogMessage::Observables(m) => m.encode(&mut buf),
+                LogMessage::Frame(m) => m.encode(&mut buf),
+                LogMessage::Result(m) => m.encode(&mut buf),
+                LogMessage::End(m) => m.encode(&mut buf),
             }
-            LogMessage::Observables(m) => m.encode(&mut buf),
-            LogMessage::Frame(m) => m.encode(&mut buf),
-            LogMessage::Result(m) => m.encode(&mut buf),
-            LogMessage::End(m) => m.encode(&mut buf),
+            .expect("a Vec grows as needed");
+            let time = log_time(message.time());
+            channels.sequence = channels.sequence.wrapping_add(1);
+            writer
+                .write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id,
+                        sequence: channels.sequence,
+                        log_time: time,
+                        publish_time: time,
+                    },
+                    &buf,
+                )
+                .map_err(mcap_err)?;
+            stats.messages += 1;
+            stats.encoded_bytes += buf.len() as u64;
+            if let LogMessage::Frame(frame) = message {
+                // Hand the buffers back; if the producer has enough spares, drop them.
+                let _ = spare_tx.try_send(frame);
+            }
+            dirty = true;
+            if last_flush.elapsed() >= options.flush_interval {
+                writer.flush().map_err(mcap_err)?;
+                dirty = false;
+                last_flush = Instant::now();
+            }
+            stats.busy += start.elapsed();
         }
-        .expect("a Vec grows as needed");
-        let time = log_time(message.time());
-        channels.sequence = channels.sequence.wrapping_add(1);
-        writer
-            .write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id,
-                    sequence: channels.sequence,
-                    log_time: time,
-                    publish_time: time,
-                },
-                &buf,
-            )
-            .map_err(mcap_err)?;
-        stats.messages += 1;
-        stats.encoded_bytes += buf.len() as u64;
-        if let LogMessage::Frame(frame) = message {
-            // Hand the buffers back; if the producer has enough spares, drop them.
-            let _ = spare_tx.try_send(frame);
-        }
-        dirty = true;
-        if last_flush.elapsed() >= options.flush_interval {
-            writer.flush().map_err(mcap_err)?;
-            dirty = false;
-            last_flush = Instant::now();
-        }
-        stats.busy += start.elapsed();
     }
     let start = Instant::now();
     writer.finish().map_err(mcap_err)?;
