@@ -1,1 +1,31 @@
-//! placeholder
+//! Analyzers: processes that read a run (live or from its log) through a
+//! `FrameSource` and compute the measurements of PHYSICS.md.
+//!
+//! A new analyzer is one file with a type implementing
+//! [`framework::Analyzer`] and a `build` function, plus one line in
+//! [`REGISTRY`].
+
+pub mod dissipation;
+pub mod framework;
+pub mod rheology;
+pub mod stats;
+
+use framework::Registration;
+
+pub static REGISTRY: &[Registration] = &[
+    Registration {
+        name: "rheology",
+        about: "stress against strain; steady-state means with block errors",
+        build: rheology::build,
+    },
+    Registration {
+        name: "dissipation",
+        about: "P(Gamma) on log bins, moments, the dissipation sum rule",
+        build: dissipation::build,
+    },
+];
+
+/// The registration of analyzer `name`.
+pub fn find(name: &str) -> Option<&'static Registration> {
+    REGISTRY.iter().find(|r| r.name == name)
+}

@@ -30,6 +30,9 @@ pub enum BusCommand {
         run_id: String,
         #[arg(long, default_value_t = 10.0)]
         wait: f64,
+        /// Count the lossy preview feed instead (reports the frames it dropped).
+        #[arg(long)]
+        preview: bool,
     },
     /// Record a live run into an MCAP log (a lossless subscriber).
     Record {
@@ -50,7 +53,11 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             every,
         } => echo(run_id, *wait, *every),
         BusCommand::Record { run_id, out, wait } => record(run_id, out, *wait),
-        BusCommand::Count { run_id, wait } => count(run_id, *wait),
+        BusCommand::Count {
+            run_id,
+            wait,
+            preview,
+        } => count(run_id, *wait, *preview),
     }
 }
 
@@ -136,9 +143,13 @@ fn record(run_id: &str, out: &PathBuf, wait: f64) -> anyhow::Result<()> {
     result
 }
 
-fn count(run_id: &str, wait: f64) -> anyhow::Result<()> {
-    let mut source =
-        LiveSource::connect(run_id, Streams::default(), Duration::from_secs_f64(wait))?;
+fn count(run_id: &str, wait: f64, preview: bool) -> anyhow::Result<()> {
+    let streams = Streams {
+        frames: !preview,
+        observables: !preview,
+        preview,
+    };
+    let mut source = LiveSource::connect(run_id, streams, Duration::from_secs_f64(wait))?;
     let (mut frames, mut observables) = (0u64, 0u64);
     let mut end = None;
     while let Some(item) = source.next_item()? {
@@ -149,7 +160,8 @@ fn count(run_id: &str, wait: f64) -> anyhow::Result<()> {
         }
     }
     println!(
-        "{run_id}: {frames} frames, {observables} observables, end: {}",
+        "{run_id}: {frames} frames ({} dropped), {observables} observables, end: {}",
+        source.dropped,
         end.unwrap_or_else(|| "none".into())
     );
     Ok(())

@@ -1,6 +1,7 @@
 //! `durian`: the command-line front of the project. Each subcommand is a thin
 //! layer over a library crate.
 
+mod analyze;
 mod bus;
 mod inspect;
 mod sim;
@@ -24,6 +25,8 @@ struct Cli {
 enum Command {
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
     Sim(Box<sim::SimArgs>),
+    /// Run one analyzer over a log (or a live run): results in DIR/NAME.mcap and NAME.json.
+    Analyze(analyze::AnalyzeArgs),
     /// The live bus: list runs, echo observables, record a run.
     #[command(subcommand)]
     Bus(bus::BusCommand),
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
         Command::Inspect { file, json } => inspect::run(&file, json),
         Command::Sim(args) => sim::run(&args),
         Command::Bus(cmd) => bus::run(&cmd),
+        Command::Analyze(args) => analyze::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

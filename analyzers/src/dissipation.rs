@@ -1,0 +1,97 @@
+//! dissipation: the distribution of the energy dissipated per unit strain,
+//! `P(Gamma)` on logarithmic bins (thesis Fig 3.3), its moments, and the sum
+//! rule `<Gamma> = L^2 <sigma_tot>` over the steady-state window
+//! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
+
+use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::stats::{block_mean, log_histogram};
+use durian_schema::v1::{Observables, RunInfo};
+
+pub struct Dissipation {
+    from: f64,
+    to: f64,
+    per_decade: usize,
+    area: f64,
+    gamma: Vec<f64>,
+    /// `Gamma - L^2 sigma_tot`, whose mean the sum rule says vanishes.
+    defect: Vec<f64>,
+    virial: Vec<f64>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    known_keys(p, &["from", "to", "bins_per_decade"])?;
+    let (from, to) = steady_window(p)?;
+    let per_decade = param_f64(p, "bins_per_decade", 10.0)?;
+    if per_decade.is_nan() || per_decade < 1.0 {
+        return Err(format!("bins_per_decade = {per_decade}: need at least 1"));
+    }
+    Ok(Box::new(Dissipation {
+        from,
+        to,
+        per_decade: per_decade as usize,
+        area: 0.0,
+        gamma: Vec::new(),
+        defect: Vec::new(),
+        virial: Vec::new(),
+    }))
+}
+
+impl Analyzer for Dissipation {
+    fn name(&self) -> &'static str {
+        "dissipation"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.area = run.lx * run.ly;
+    }
+
+    fn observables(&mut self, o: &Observables, _out: &mut Emitter) {
+        if o.strain >= self.from && o.strain <= self.to {
+            let virial = self.area * (o.sigma_xy + o.sigma_drag_xy);
+            self.gamma.push(o.gamma);
+            self.virial.push(virial);
+            self.defect.push(o.gamma - virial);
+        }
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        if self.gamma.len() < 16 {
+            return;
+        }
+        out.log_histogram(
+            "p_gamma",
+            &log_histogram(&self.gamma, self.per_decade),
+            "Gamma",
+        );
+        let g = block_mean(&self.gamma);
+        out.scalar("mean_gamma", g.mean, g.error, "<Gamma>");
+        let (rel, err) = self.sum_rule();
+        out.scalar("sum_rule", rel, err, "<Gamma>/(L^2 <sigma_tot>) - 1");
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        let g = block_mean(&self.gamma);
+        let n = self.gamma.len().max(1) as f64;
+        let m2 = self.gamma.iter().map(|v| (v - g.mean).powi(2)).sum::<f64>() / n;
+        let m3 = self.gamma.iter().map(|v| (v - g.mean).powi(3)).sum::<f64>() / n;
+        let (rel, err) = self.sum_rule();
+        serde_json::json!({
+            "window": [self.from, self.to],
+            "gamma": g,
+            "variance": m2,
+            "skewness": m3 / m2.powf(1.5),
+            "virial": block_mean(&self.virial),
+            "sum_rule_relative_difference": rel,
+            "sum_rule_error": err,
+        })
+    }
+}
+
+impl Dissipation {
+    /// `<Gamma> / (L^2 <sigma_tot>) - 1` and its block-averaged error.
+    fn sum_rule(&self) -> (f64, f64) {
+        let d = block_mean(&self.defect);
+        let v = block_mean(&self.virial);
+        (d.mean / v.mean, d.error / v.mean.abs())
+    }
+}

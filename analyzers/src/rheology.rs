@@ -1,0 +1,114 @@
+//! rheology: the stress against strain, and its steady-state mean.
+//!
+//! Series of `sigma_xy` (and `sigma_xx`, `sigma_yy`, pressure, energy)
+//! against strain; the mean of each over the steady-state window (default
+//! strain 0.5 to 1.5, the thesis's) with a block-averaged standard error.
+
+use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::stats::{BlockMean, block_mean};
+use durian_schema::v1::{Observables, RunInfo};
+
+pub struct Rheology {
+    from: f64,
+    to: f64,
+    /// Every how many observables one series point is emitted.
+    every: u64,
+    seen: u64,
+    sxy: Vec<f64>,
+    sxx: Vec<f64>,
+    syy: Vec<f64>,
+    energy: Vec<f64>,
+    drag_xy: Vec<f64>,
+    shear_rate: f64,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    known_keys(p, &["from", "to", "every"])?;
+    let (from, to) = steady_window(p)?;
+    let every = param_f64(p, "every", 10.0)?.max(1.0) as u64;
+    Ok(Box::new(Rheology {
+        from,
+        to,
+        every,
+        seen: 0,
+        sxy: Vec::new(),
+        sxx: Vec::new(),
+        syy: Vec::new(),
+        energy: Vec::new(),
+        drag_xy: Vec::new(),
+        shear_rate: 0.0,
+    }))
+}
+
+impl Rheology {
+    fn stats(&self) -> [(&'static str, BlockMean); 5] {
+        let pressure: Vec<f64> = self
+            .sxx
+            .iter()
+            .zip(&self.syy)
+            .map(|(a, b)| -(a + b) / 2.0)
+            .collect();
+        [
+            ("sigma_xy", block_mean(&self.sxy)),
+            ("sigma_xx", block_mean(&self.sxx)),
+            ("sigma_yy", block_mean(&self.syy)),
+            ("pressure", block_mean(&pressure)),
+            ("energy", block_mean(&self.energy)),
+        ]
+    }
+}
+
+impl Analyzer for Rheology {
+    fn name(&self) -> &'static str {
+        "rheology"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.shear_rate = run.shear_rate;
+    }
+
+    fn observables(&mut self, o: &Observables, out: &mut Emitter) {
+        if self.seen.is_multiple_of(self.every) {
+            let labels = ("strain", "sigma_xy");
+            out.point("sigma_xy", o.strain, o.sigma_xy, labels);
+            out.point("energy", o.strain, o.energy, ("strain", "energy"));
+            out.point(
+                "pressure",
+                o.strain,
+                -(o.sigma_xx + o.sigma_yy) / 2.0,
+                ("strain", "pressure"),
+            );
+        }
+        self.seen += 1;
+        if o.strain >= self.from && o.strain <= self.to {
+            self.sxy.push(o.sigma_xy);
+            self.sxx.push(o.sigma_xx);
+            self.syy.push(o.sigma_yy);
+            self.energy.push(o.energy);
+            self.drag_xy.push(o.sigma_drag_xy);
+        }
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        if self.sxy.len() < 16 {
+            return;
+        }
+        for (name, b) in self.stats() {
+            out.scalar(&format!("steady/{name}"), b.mean, b.error, name);
+        }
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        m.insert("window".into(), serde_json::json!([self.from, self.to]));
+        m.insert("shear_rate".into(), self.shear_rate.into());
+        for (name, b) in self.stats() {
+            m.insert(name.into(), serde_json::to_value(b).expect("serialises"));
+        }
+        m.insert(
+            "sigma_drag_xy".into(),
+            serde_json::to_value(block_mean(&self.drag_xy)).expect("serialises"),
+        );
+        serde_json::Value::Object(m)
+    }
+}

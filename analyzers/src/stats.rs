@@ -1,0 +1,214 @@
+//! Statistics the analyzers share: means with block-averaged errors, and
+//! histograms on logarithmic bins.
+
+/// A mean with the standard error of correlated samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct BlockMean {
+    pub mean: f64,
+    pub error: f64,
+    /// Samples per block (a power of two), chosen from the data's correlation.
+    pub block: usize,
+    pub blocks: usize,
+    /// Integrated autocorrelation time, in samples.
+    pub tau: f64,
+    pub samples: usize,
+}
+
+/// Integrated autocorrelation time `1/2 + sum_t rho(t)`, summed over the
+/// initial positive sequence of pair sums (Geyer), so noise in the tail does
+/// not enter.
+pub fn autocorrelation_time(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 4 {
+        return 0.5;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+    if var == 0.0 {
+        return 0.5;
+    }
+    let rho = |t: usize| {
+        (0..n - t)
+            .map(|i| (x[i] - mean) * (x[i + t] - mean))
+            .sum::<f64>()
+            / (n as f64 * var)
+    };
+    let mut tau = 0.5;
+    let mut t = 1;
+    while t + 1 < n / 2 {
+        let pair = rho(t) + rho(t + 1);
+        if pair <= 0.0 {
+            break;
+        }
+        tau += pair;
+        t += 2;
+    }
+    tau
+}
+
+/// The mean of `x` and its error from block averages, with blocks a power of
+/// two at least five autocorrelation times long (so block means are nearly
+/// independent) and at least 8 blocks.
+pub fn block_mean(x: &[f64]) -> BlockMean {
+    let n = x.len();
+    if n == 0 {
+        return BlockMean::default();
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let tau = autocorrelation_time(x);
+    let mut block = 1usize;
+    while (block as f64) < 5.0 * tau && n / (block * 2) >= 8 {
+        block *= 2;
+    }
+    let blocks = n / block;
+    let means: Vec<f64> = (0..blocks)
+        .map(|b| x[b * block..(b + 1) * block].iter().sum::<f64>() / block as f64)
+        .collect();
+    let error = if blocks > 1 {
+        let m = means.iter().sum::<f64>() / blocks as f64;
+        (means.iter().map(|v| (v - m).powi(2)).sum::<f64>() / ((blocks - 1) * blocks) as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    BlockMean {
+        mean,
+        error,
+        block,
+        blocks,
+        tau,
+        samples: n,
+    }
+}
+
+/// A probability density on logarithmically spaced bins.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogHistogram {
+    pub edges: Vec<f64>,
+    pub density: Vec<f64>,
+    /// All samples, including those that are not positive (not binned).
+    pub samples: u64,
+    pub non_positive: u64,
+}
+
+/// The density of the positive values of `x` on bins spanning their range
+/// with `per_decade` bins per decade; it integrates to the fraction of
+/// positive samples.
+pub fn log_histogram(x: &[f64], per_decade: usize) -> LogHistogram {
+    let positive: Vec<f64> = x
+        .iter()
+        .copied()
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .collect();
+    let samples = x.len() as u64;
+    let non_positive = samples - positive.len() as u64;
+    if positive.is_empty() {
+        return LogHistogram {
+            samples,
+            non_positive,
+            ..Default::default()
+        };
+    }
+    let lo = positive
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .log10();
+    let hi = positive.iter().copied().fold(0.0, f64::max).log10();
+    let bins = (((hi - lo) * per_decade as f64).ceil() as usize).max(1);
+    // Widen the top edge a hair so the largest sample falls inside.
+    let width = (hi - lo).max(1e-12) * (1.0 + 1e-12) / bins as f64;
+    let edges: Vec<f64> = (0..=bins)
+        .map(|k| 10f64.powf(lo + k as f64 * width))
+        .collect();
+    let mut counts = vec![0u64; bins];
+    for v in &positive {
+        let k = (((v.log10() - lo) / width) as usize).min(bins - 1);
+        counts[k] += 1;
+    }
+    let density = counts
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| c as f64 / (samples as f64 * (edges[k + 1] - edges[k])))
+        .collect();
+    LogHistogram {
+        edges,
+        density,
+        samples,
+        non_positive,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::rng::Rng;
+
+    /// AR(1) with unit variance: the variance of the mean of n samples is
+    /// (1 + a) / ((1 - a) n) for large n.
+    fn ar1(a: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut rng = Rng::new(seed);
+        let mut x = 0.0;
+        let s = (1.0 - a * a).sqrt();
+        (0..n)
+            .map(|_| {
+                x = a * x + s * rng.normal();
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn block_averaging_of_correlated_data_gives_the_right_error() {
+        for a in [0.0, 0.5, 0.9, 0.98] {
+            let n = 200_000;
+            let truth = ((1.0 + a) / ((1.0 - a) * n as f64)).sqrt();
+            // The error estimate itself scatters: average it over a few series.
+            let est: f64 = (0..5).map(|s| block_mean(&ar1(a, n, s)).error).sum::<f64>() / 5.0;
+            assert!(
+                (est / truth - 1.0).abs() < 0.15,
+                "a = {a}: {est} vs {truth}"
+            );
+            let tau = autocorrelation_time(&ar1(a, n, 9));
+            let tau_true = 0.5 * (1.0 + a) / (1.0 - a);
+            assert!(
+                (tau / tau_true - 1.0).abs() < 0.15,
+                "a = {a}: tau {tau} vs {tau_true}"
+            );
+        }
+        // Naive error (block 1) would underestimate strongly correlated data.
+        let x = ar1(0.98, 100_000, 3);
+        let b = block_mean(&x);
+        assert!(b.block >= 128, "{b:?}");
+    }
+
+    #[test]
+    fn log_histograms_integrate_to_one() {
+        let mut rng = Rng::new(4);
+        let x: Vec<f64> = (0..50_000).map(|_| (3.0 * rng.normal()).exp()).collect();
+        let h = log_histogram(&x, 10);
+        let integral: f64 = h
+            .density
+            .iter()
+            .enumerate()
+            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
+            .sum();
+        assert!((integral - 1.0).abs() < 1e-12, "{integral}");
+        assert!(
+            h.edges
+                .windows(2)
+                .all(|w| (w[1] / w[0] - 10f64.powf(0.1)).abs() < 0.05)
+        );
+        // Non-positive samples are counted but not binned.
+        let mut y = x.clone();
+        y.extend([0.0, -1.0]);
+        let h = log_histogram(&y, 10);
+        assert_eq!(h.non_positive, 2);
+        let integral: f64 = h
+            .density
+            .iter()
+            .enumerate()
+            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
+            .sum();
+        assert!((integral - x.len() as f64 / y.len() as f64).abs() < 1e-12);
+    }
+}

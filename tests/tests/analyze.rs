@@ -1,0 +1,149 @@
+//! Analyzers as processes: from a log and live beside the simulator.
+
+use durian_schema::mcap_log::{LogMessage, LogReader};
+use durian_tests::{durian_bin, scratch};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+fn ok(out: std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn results(path: &Path) -> Vec<LogMessage> {
+    LogReader::open(path)
+        .unwrap()
+        .map(|e| e.unwrap().message)
+        .collect()
+}
+
+#[test]
+fn the_sum_rule_holds_within_the_reported_error_on_a_real_run() {
+    let dir = scratch("analyze-sum-rule");
+    ok(Command::new(durian_bin())
+        .args([
+            "sim",
+            "--quiet",
+            "--n",
+            "600",
+            "--shear-rate",
+            "1e-2",
+            "--strain",
+            "1.5",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap());
+    for name in ["dissipation", "rheology"] {
+        ok(Command::new(durian_bin())
+            .args(["analyze", name, "--log"])
+            .arg(dir.join("frames.mcap"))
+            .output()
+            .unwrap());
+    }
+    let d = json(&dir.join("dissipation.json"));
+    let rel = d["sum_rule_relative_difference"].as_f64().unwrap();
+    let err = d["sum_rule_error"].as_f64().unwrap();
+    assert!(err > 0.0 && err < 0.05, "{err}");
+    assert!(rel.abs() <= 2.0 * err, "sum rule off by {rel} +- {err}");
+    // The two analyzers agree on the stress: L^2 <sigma_xy> is the virial mean.
+    let r = json(&dir.join("rheology.json"));
+    let sigma = r["sigma_xy"]["mean"].as_f64().unwrap();
+    let area = 600.0 * std::f64::consts::PI * (0.25 + 0.49) / 2.0 / 0.9;
+    let virial = d["virial"]["mean"].as_f64().unwrap();
+    assert!((sigma * area / virial - 1.0).abs() < 1e-9);
+    // Periodic results went into the analyzer's own MCAP, with a final set.
+    let msgs = results(&dir.join("dissipation.mcap"));
+    let finals = msgs
+        .iter()
+        .filter(|m| matches!(m, LogMessage::Result(r) if r.r#final))
+        .count();
+    let periodic = msgs
+        .iter()
+        .filter(|m| matches!(m, LogMessage::Result(r) if !r.r#final))
+        .count();
+    assert!(
+        finals == 3 && periodic > 3,
+        "{finals} final, {periodic} periodic"
+    );
+}
+
+#[test]
+fn live_and_replayed_analyses_are_bit_identical() {
+    let dir = scratch("analyze-live");
+    let run = format!("test-analyze-{}", std::process::id());
+    let sim = Command::new(durian_bin())
+        .args([
+            "sim",
+            "--quiet",
+            "--publish",
+            "--wait-subscribers",
+            "2",
+            "--n",
+            "600",
+            "--strain",
+            "0.3",
+        ])
+        .args(["--run-id", &run, "--out"])
+        .arg(dir.join("sim"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let live: Vec<_> = ["rheology", "dissipation"]
+        .iter()
+        .map(|name| {
+            Command::new(durian_bin())
+                .args([
+                    "analyze", name, "--live", &run, "--param", "from=0.1", "--param", "to=0.3",
+                    "--out",
+                ])
+                .arg(dir.join("live"))
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    ok(sim.wait_with_output().unwrap());
+    for child in live {
+        ok(child.wait_with_output().unwrap());
+    }
+    for name in ["rheology", "dissipation"] {
+        ok(Command::new(durian_bin())
+            .args([
+                "analyze", name, "--param", "from=0.1", "--param", "to=0.3", "--log",
+            ])
+            .arg(dir.join("sim/frames.mcap"))
+            .arg("--out")
+            .arg(dir.join("replay"))
+            .output()
+            .unwrap());
+        let (a, b) = (
+            dir.join("live").join(format!("{name}.json")),
+            dir.join("replay").join(format!("{name}.json")),
+        );
+        assert_eq!(
+            std::fs::read(&a).unwrap(),
+            std::fs::read(&b).unwrap(),
+            "{name} summaries differ"
+        );
+        let (a, b) = (
+            results(&dir.join(format!("live/{name}.mcap"))),
+            results(&dir.join(format!("replay/{name}.mcap"))),
+        );
+        assert!(
+            a.len() > 5 && a == b,
+            "{name} results differ ({} vs {})",
+            a.len(),
+            b.len()
+        );
+    }
+}
