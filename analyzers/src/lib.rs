@@ -9,6 +9,7 @@ pub mod dissipation;
 pub mod framework;
 pub mod rheology;
 pub mod stats;
+pub mod velocity;
 
 use framework::Registration;
 

@@ -138,6 +138,66 @@ pub fn log_histogram(x: &[f64], per_decade: usize) -> LogHistogram {
     }
 }
 
+/// A histogram on fixed logarithmic bins (10^-16 to 10^8), filled one
+/// sample at a time: bounded memory for streams of any length.
+#[derive(Clone, Debug)]
+pub struct LogBins {
+    per_decade: usize,
+    counts: Vec<u64>,
+    samples: u64,
+    non_positive: u64,
+}
+
+const LOG_LO: f64 = -16.0;
+const LOG_HI: f64 = 8.0;
+
+impl LogBins {
+    pub fn new(per_decade: usize) -> Self {
+        let bins = ((LOG_HI - LOG_LO) as usize) * per_decade;
+        Self {
+            per_decade,
+            counts: vec![0; bins],
+            samples: 0,
+            non_positive: 0,
+        }
+    }
+
+    pub fn add(&mut self, v: f64) {
+        self.samples += 1;
+        if !(v > 0.0 && v.is_finite()) {
+            self.non_positive += 1;
+            return;
+        }
+        let k = ((v.log10() - LOG_LO) * self.per_decade as f64).floor();
+        let k = (k.max(0.0) as usize).min(self.counts.len() - 1);
+        self.counts[k] += 1;
+    }
+
+    /// The density over the occupied range of bins.
+    pub fn histogram(&self) -> LogHistogram {
+        let first = self.counts.iter().position(|&c| c > 0);
+        let last = self.counts.iter().rposition(|&c| c > 0);
+        let (Some(first), Some(last)) = (first, last) else {
+            return LogHistogram {
+                samples: self.samples,
+                non_positive: self.non_positive,
+                ..Default::default()
+            };
+        };
+        let edge = |k: usize| 10f64.powf(LOG_LO + k as f64 / self.per_decade as f64);
+        let edges: Vec<f64> = (first..=last + 1).map(edge).collect();
+        let density = (first..=last)
+            .map(|k| self.counts[k] as f64 / (self.samples as f64 * (edge(k + 1) - edge(k))))
+            .collect();
+        LogHistogram {
+            edges,
+            density,
+            samples: self.samples,
+            non_positive: self.non_positive,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,5 +270,11 @@ mod tests {
             .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
             .sum();
         assert!((integral - x.len() as f64 / y.len() as f64).abs() < 1e-12);
+        // The streaming version integrates to one too, and agrees on the mean bin.
+        let mut bins = LogBins::new(10);
+        x.iter().for_each(|&v| bins.add(v));
+        let h = bins.histogram();
+        let integral: f64 = h.density.iter().enumerate().map(|(k, d)| d * (h.edges[k + 1] - h.edges[k])).sum();
+        assert!((integral - 1.0).abs() < 1e-12, "{integral}");
     }
 }

@@ -1,0 +1,84 @@
+//! velocity: the distribution of the non-affine velocity, `P(|dv_y|)` on
+//! logarithmic bins (thesis Fig 3.4a), the same in the scaled variable
+//! `|dv_y| / gdot^(2/3)` that collapses the mean-drag rates (Fig 3.4b), and
+//! the mean square non-affine velocity, over the steady-state window.
+
+use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::stats::{LogBins, block_mean};
+use durian_schema::v1::{Frame, RunInfo};
+
+pub struct Velocity {
+    from: f64,
+    to: f64,
+    shear_rate: f64,
+    abs_vy: LogBins,
+    scaled: LogBins,
+    sum_abs: f64,
+    /// <|dv|^2> per frame.
+    mean_square: Vec<f64>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    known_keys(p, &["from", "to", "bins_per_decade"])?;
+    let (from, to) = steady_window(p)?;
+    let per_decade = param_f64(p, "bins_per_decade", 10.0)?;
+    if per_decade.is_nan() || per_decade < 1.0 {
+        return Err(format!("bins_per_decade = {per_decade}: need at least 1"));
+    }
+    Ok(Box::new(Velocity {
+        from,
+        to,
+        shear_rate: 0.0,
+        abs_vy: LogBins::new(per_decade as usize),
+        scaled: LogBins::new(per_decade as usize),
+        sum_abs: 0.0,
+        mean_square: Vec::new(),
+    }))
+}
+
+impl Analyzer for Velocity {
+    fn name(&self) -> &'static str {
+        "velocity"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.shear_rate = run.shear_rate;
+    }
+
+    fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
+        if f.strain < self.from || f.strain > self.to || f.vy.is_empty() {
+            return;
+        }
+        let scale = self.shear_rate.powf(2.0 / 3.0);
+        for v in &f.vy {
+            self.abs_vy.add(v.abs());
+            self.scaled.add(v.abs() / scale);
+            self.sum_abs += v.abs();
+        }
+        let n = f.vx.len() as f64;
+        let ms = f.vx.iter().zip(&f.vy).map(|(x, y)| x * x + y * y).sum::<f64>() / n;
+        self.mean_square.push(ms);
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        if self.mean_square.is_empty() {
+            return;
+        }
+        out.log_histogram("p_dvy", &self.abs_vy.histogram(), "|dv_y|");
+        out.log_histogram("p_dvy_scaled", &self.scaled.histogram(), "|dv_y|/gdot^(2/3)");
+        let ms = block_mean(&self.mean_square);
+        out.scalar("mean_square", ms.mean, ms.error, "<|dv|^2>");
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        let h = self.abs_vy.histogram();
+        let n = h.samples.max(1) as f64;
+        serde_json::json!({
+            "window": [self.from, self.to],
+            "mean_square_velocity": block_mean(&self.mean_square),
+            "mean_abs_dvy": self.sum_abs / n,
+            "mean_abs_dvy_scaled": self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
+            "samples": h.samples,
+        })
+    }
+}
