@@ -68,6 +68,10 @@ impl Emitter {
         );
     }
 
+    pub fn curve(&mut self, path: &str, curve: v1::Curve) {
+        self.push(path, Value::Curve(curve));
+    }
+
     pub fn log_histogram(&mut self, path: &str, h: &crate::stats::LogHistogram, x_label: &str) {
         self.push(
             path,

@@ -5,25 +5,22 @@
 //! [`framework::Analyzer`] and a `build` function, plus one line in
 //! [`REGISTRY`].
 
+pub mod diffusion;
 pub mod dissipation;
 pub mod framework;
 pub mod rheology;
 pub mod stats;
 pub mod velocity;
+pub mod windows;
 
 use framework::Registration;
 
+#[rustfmt::skip]
 pub static REGISTRY: &[Registration] = &[
-    Registration {
-        name: "rheology",
-        about: "stress against strain; steady-state means with block errors",
-        build: rheology::build,
-    },
-    Registration {
-        name: "dissipation",
-        about: "P(Gamma) on log bins, moments, the dissipation sum rule",
-        build: dissipation::build,
-    },
+    Registration { name: "rheology", about: "stress against strain; steady-state means with block errors", build: rheology::build },
+    Registration { name: "dissipation", about: "P(Gamma) on log bins, moments, the dissipation sum rule", build: dissipation::build },
+    Registration { name: "velocity", about: "P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>", build: velocity::build },
+    Registration { name: "diffusion", about: "<dy^2>/(2 dgamma), alpha, P(|dy|) over multi-origin strain windows; D_e", build: diffusion::build },
 ];
 
 /// The registration of analyzer `name`.

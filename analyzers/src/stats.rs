@@ -274,7 +274,12 @@ mod tests {
         let mut bins = LogBins::new(10);
         x.iter().for_each(|&v| bins.add(v));
         let h = bins.histogram();
-        let integral: f64 = h.density.iter().enumerate().map(|(k, d)| d * (h.edges[k + 1] - h.edges[k])).sum();
+        let integral: f64 = h
+            .density
+            .iter()
+            .enumerate()
+            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
+            .sum();
         assert!((integral - 1.0).abs() < 1e-12, "{integral}");
     }
 }

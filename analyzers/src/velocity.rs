@@ -56,7 +56,12 @@ impl Analyzer for Velocity {
             self.sum_abs += v.abs();
         }
         let n = f.vx.len() as f64;
-        let ms = f.vx.iter().zip(&f.vy).map(|(x, y)| x * x + y * y).sum::<f64>() / n;
+        let ms =
+            f.vx.iter()
+                .zip(&f.vy)
+                .map(|(x, y)| x * x + y * y)
+                .sum::<f64>()
+                / n;
         self.mean_square.push(ms);
     }
 
@@ -65,7 +70,11 @@ impl Analyzer for Velocity {
             return;
         }
         out.log_histogram("p_dvy", &self.abs_vy.histogram(), "|dv_y|");
-        out.log_histogram("p_dvy_scaled", &self.scaled.histogram(), "|dv_y|/gdot^(2/3)");
+        out.log_histogram(
+            "p_dvy_scaled",
+            &self.scaled.histogram(),
+            "|dv_y|/gdot^(2/3)",
+        );
         let ms = block_mean(&self.mean_square);
         out.scalar("mean_square", ms.mean, ms.error, "<|dv|^2>");
     }

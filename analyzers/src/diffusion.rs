@@ -1,0 +1,189 @@
+//! diffusion: single-particle displacements along the gradient over
+//! log-spaced strain windows, many time origins each (multiple-tau):
+//! `<dy^2> / (2 dgamma)`, the non-Gaussian parameter `alpha = 3 <dy^2>^2 /
+//! <dy^4>` (1 for a Gaussian), `P(|dy|)` at chosen windows, and the
+//! effective diffusion constant `D_e` from the plateau (thesis Figs 4.1-4.3).
+//! Displacements are the frames' cumulative non-affine `uy`, which along the
+//! gradient is the whole displacement: no affine part to remove.
+
+use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64};
+use crate::stats::LogBins;
+use crate::windows::MultiTau;
+use durian_schema::v1::{Curve, Frame, RunInfo};
+
+pub struct Diffusion {
+    from: f64,
+    plateau_from: f64,
+    max_window: f64,
+    /// Windows whose displacement distribution is kept (strain).
+    show: Vec<f64>,
+    frame_strain: f64,
+    ladder: Option<MultiTau>,
+    /// Per lag (frames): sum dy^2, sum dy^4, samples.
+    acc: std::collections::BTreeMap<u64, (f64, f64, u64)>,
+    hist: Vec<(u64, LogBins)>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    known_keys(p, &["from", "plateau_from", "max_window"])?;
+    Ok(Box::new(Diffusion {
+        from: param_f64(p, "from", 0.5)?,
+        plateau_from: param_f64(p, "plateau_from", 0.5)?,
+        max_window: param_f64(p, "max_window", 3.0)?,
+        show: vec![0.01, 0.1, 1.0],
+        frame_strain: 0.0,
+        ladder: None,
+        acc: Default::default(),
+        hist: Vec::new(),
+    }))
+}
+
+pub struct Point {
+    pub window: f64,
+    pub msd_over_2g: f64,
+    pub alpha: f64,
+    pub samples: u64,
+}
+
+impl Diffusion {
+    pub fn points(&self) -> Vec<Point> {
+        self.acc
+            .iter()
+            .filter(|(_, a)| a.2 > 0)
+            .map(|(&lag, &(s2, s4, n))| {
+                let window = lag as f64 * self.frame_strain;
+                let m2 = s2 / n as f64;
+                let m4 = s4 / n as f64;
+                Point {
+                    window,
+                    msd_over_2g: m2 / (2.0 * window),
+                    alpha: if m4 > 0.0 {
+                        3.0 * m2 * m2 / m4
+                    } else {
+                        f64::NAN
+                    },
+                    samples: n,
+                }
+            })
+            .collect()
+    }
+
+    /// `D_e` as the mean of `<dy^2>/(2 dgamma)` over the windows at or
+    /// beyond `plateau_from`, with their spread as the error.
+    pub fn plateau(&self) -> (f64, f64, usize) {
+        let p: Vec<f64> = self
+            .points()
+            .iter()
+            .filter(|p| p.window >= self.plateau_from)
+            .map(|p| p.msd_over_2g)
+            .collect();
+        if p.is_empty() {
+            return (f64::NAN, f64::NAN, 0);
+        }
+        let mean = p.iter().sum::<f64>() / p.len() as f64;
+        let sd = (p.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / p.len() as f64).sqrt();
+        (mean, sd, p.len())
+    }
+}
+
+impl Analyzer for Diffusion {
+    fn name(&self) -> &'static str {
+        "diffusion"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.frame_strain = run.frame_strain;
+        let max_lag = if run.frame_strain > 0.0 {
+            (self.max_window / run.frame_strain).ceil() as u64
+        } else {
+            1
+        };
+        let ladder = MultiTau::new(16, max_lag.max(1));
+        // The measured lags nearest to the windows to show.
+        let lags = ladder.lags();
+        for w in &self.show {
+            let target = w / run.frame_strain.max(1e-300);
+            if let Some(&lag) = lags.iter().min_by(|a, b| {
+                ((**a as f64 - target).abs()).total_cmp(&(**b as f64 - target).abs())
+            }) {
+                self.hist.push((lag, LogBins::new(10)));
+            }
+        }
+        self.ladder = Some(ladder);
+    }
+
+    fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
+        if f.strain < self.from {
+            return;
+        }
+        let (acc, hist) = (&mut self.acc, &mut self.hist);
+        self.ladder
+            .as_mut()
+            .expect("started")
+            .push(&f.uy, |lag, then, now| {
+                let e = acc.entry(lag).or_insert((0.0, 0.0, 0));
+                let h = hist.iter_mut().find(|(l, _)| *l == lag).map(|(_, h)| h);
+                let mut h = h;
+                for (a, b) in then.iter().zip(now) {
+                    let d = b - a;
+                    let d2 = d * d;
+                    e.0 += d2;
+                    e.1 += d2 * d2;
+                    if let Some(h) = h.as_deref_mut() {
+                        h.add(d.abs());
+                    }
+                }
+                e.2 += then.len() as u64;
+            });
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        let points = self.points();
+        if points.is_empty() {
+            return;
+        }
+        let curve = |y: Vec<f64>, label: &str| Curve {
+            x: points.iter().map(|p| p.window).collect(),
+            y,
+            x_label: "dgamma".into(),
+            y_label: label.into(),
+            log_x: true,
+            log_y: true,
+            ..Default::default()
+        };
+        out.curve(
+            "msd",
+            curve(
+                points.iter().map(|p| p.msd_over_2g).collect(),
+                "<dy^2>/(2 dgamma)",
+            ),
+        );
+        let mut alpha = curve(points.iter().map(|p| p.alpha).collect(), "alpha");
+        alpha.log_y = false;
+        out.curve("alpha", alpha);
+        for (lag, h) in &self.hist {
+            let w = *lag as f64 * self.frame_strain;
+            out.log_histogram(&format!("p_dy/{w:.3}"), &h.histogram(), "|dy|");
+        }
+        let (d, err, _) = self.plateau();
+        if d.is_finite() {
+            out.scalar("d_e", d, err, "D_e");
+        }
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        let (d, err, n) = self.plateau();
+        let points = self.points();
+        serde_json::json!({
+            "from": self.from,
+            "plateau_from": self.plateau_from,
+            "d_e": d,
+            "d_e_error": err,
+            "plateau_windows": n,
+            "windows": points.iter().map(|p| p.window).collect::<Vec<_>>(),
+            "msd_over_2dgamma": points.iter().map(|p| p.msd_over_2g).collect::<Vec<_>>(),
+            "alpha": points.iter().map(|p| p.alpha).collect::<Vec<_>>(),
+            "samples": points.iter().map(|p| p.samples).collect::<Vec<_>>(),
+        })
+    }
+}

@@ -1,0 +1,125 @@
+//! Analyzers on synthetic streams with known answers.
+
+use durian_analyzers::framework;
+use durian_schema::rng::Rng;
+use durian_schema::source::{FrameSource, Item, SourceError};
+use durian_schema::v1::{Frame, RunEnd, RunInfo};
+use std::collections::VecDeque;
+
+struct VecSource {
+    info: RunInfo,
+    items: VecDeque<Item>,
+}
+
+impl FrameSource for VecSource {
+    fn run_info(&self) -> &RunInfo {
+        &self.info
+    }
+    fn next_item(&mut self) -> Result<Option<Item>, SourceError> {
+        Ok(self.items.pop_front())
+    }
+}
+
+/// `frames` frames, one `frame_strain` apart, with uy from `uy(frame, particle)`.
+fn stream(
+    n: usize,
+    frames: usize,
+    frame_strain: f64,
+    mut uy: impl FnMut(usize, usize) -> f64,
+) -> VecSource {
+    let info = RunInfo {
+        run_id: "synthetic".into(),
+        n: n as u64,
+        lx: 40.0,
+        ly: 40.0,
+        shear_rate: 1e-3,
+        dt: 0.1,
+        frame_strain,
+        frame_interval: (frame_strain / 1e-4).round() as u64,
+        ..Default::default()
+    };
+    let mut items = VecDeque::new();
+    for t in 0..frames {
+        let strain = t as f64 * frame_strain;
+        items.push_back(Item::Frame(Frame {
+            step: t as u64,
+            strain,
+            time: strain / 1e-3,
+            uy: (0..n).map(|i| uy(t, i)).collect(),
+            ..Default::default()
+        }));
+    }
+    items.push_back(Item::End(RunEnd {
+        reason: "completed".into(),
+        ..Default::default()
+    }));
+    VecSource { info, items }
+}
+
+fn diffusion(source: &mut VecSource, name: &str) -> serde_json::Value {
+    let reg = durian_analyzers::find("diffusion").unwrap();
+    let mut p = toml::Table::new();
+    p.insert("from".into(), 0.0.into());
+    p.insert("plateau_from".into(), 0.05.into());
+    p.insert("max_window".into(), 1.0.into());
+    let mut a = (reg.build)(&p).unwrap();
+    let dir = std::env::temp_dir().join(format!("durian-synthetic-{name}-{}", std::process::id()));
+    let out = framework::run(a.as_mut(), source, &dir, 0.5).unwrap();
+    assert!(out.error.is_none());
+    out.summary
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap_or(f64::NAN))
+        .collect()
+}
+
+#[test]
+fn a_gaussian_random_walk_gives_its_diffusion_constant_and_alpha_one() {
+    let (n, frames, frame_strain, d) = (400, 1500, 1e-3, 0.25f64);
+    let mut rng = Rng::new(7);
+    let mut pos = vec![0.0; n];
+    let step = (2.0 * d * frame_strain).sqrt();
+    let mut src = stream(n, frames, frame_strain, |t, i| {
+        if t > 0 {
+            pos[i] += step * rng.normal();
+        }
+        pos[i]
+    });
+    let s = diffusion(&mut src, "walk");
+    let de = s["d_e"].as_f64().unwrap();
+    assert!((de / d - 1.0).abs() < 0.05, "D_e = {de}, expected {d}");
+    for (w, (m, a)) in floats(&s["windows"]).iter().zip(
+        floats(&s["msd_over_2dgamma"])
+            .iter()
+            .zip(floats(&s["alpha"])),
+    ) {
+        assert!(
+            (m / d - 1.0).abs() < 0.1,
+            "window {w}: <dy^2>/(2 dgamma) = {m}"
+        );
+        assert!((a - 1.0).abs() < 0.1, "window {w}: alpha = {a}");
+    }
+}
+
+#[test]
+fn ballistic_motion_gives_a_squared_window() {
+    let (n, frames, frame_strain) = (300, 800, 1e-3);
+    let mut rng = Rng::new(3);
+    let v: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+    let mut src = stream(n, frames, frame_strain, |t, i| {
+        v[i] * t as f64 * frame_strain
+    });
+    let s = diffusion(&mut src, "ballistic");
+    let w = floats(&s["windows"]);
+    let m = floats(&s["msd_over_2dgamma"]);
+    // <dy^2> = <v^2> dgamma^2 exactly, so <dy^2>/(2 dgamma) = <v^2> dgamma / 2.
+    let v2 = v.iter().map(|x| x * x).sum::<f64>() / n as f64;
+    for (w, m) in w.iter().zip(&m) {
+        assert!((m / (v2 * w / 2.0) - 1.0).abs() < 1e-9, "window {w}: {m}");
+    }
+    assert!(w.len() > 20 && *w.last().unwrap() >= 0.5);
+}
