@@ -10,6 +10,7 @@ pub mod dissipation;
 pub mod framework;
 pub mod rheology;
 pub mod stats;
+pub mod vacf;
 pub mod velocity;
 pub mod windows;
 
@@ -20,6 +21,7 @@ pub static REGISTRY: &[Registration] = &[
     Registration { name: "rheology", about: "stress against strain; steady-state means with block errors", build: rheology::build },
     Registration { name: "dissipation", about: "P(Gamma) on log bins, moments, the dissipation sum rule", build: dissipation::build },
     Registration { name: "velocity", about: "P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>", build: velocity::build },
+    Registration { name: "vacf", about: "C'_vy against dt and dgamma, and dgamma* where it falls to 1/e", build: vacf::build },
     Registration { name: "diffusion", about: "<dy^2>/(2 dgamma), alpha, P(|dy|) over multi-origin strain windows; D_e", build: diffusion::build },
 ];
 

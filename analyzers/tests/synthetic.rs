@@ -25,7 +25,18 @@ fn stream(
     n: usize,
     frames: usize,
     frame_strain: f64,
+    uy: impl FnMut(usize, usize) -> f64,
+) -> VecSource {
+    stream_with(n, frames, frame_strain, uy, |_, _| 0.0)
+}
+
+/// Likewise with the non-affine velocity vy from `vy(frame, particle)`.
+fn stream_with(
+    n: usize,
+    frames: usize,
+    frame_strain: f64,
     mut uy: impl FnMut(usize, usize) -> f64,
+    mut vy: impl FnMut(usize, usize) -> f64,
 ) -> VecSource {
     let info = RunInfo {
         run_id: "synthetic".into(),
@@ -46,6 +57,7 @@ fn stream(
             strain,
             time: strain / 1e-3,
             uy: (0..n).map(|i| uy(t, i)).collect(),
+            vy: (0..n).map(|i| vy(t, i)).collect(),
             ..Default::default()
         }));
     }
@@ -57,11 +69,20 @@ fn stream(
 }
 
 fn diffusion(source: &mut VecSource, name: &str) -> serde_json::Value {
-    let reg = durian_analyzers::find("diffusion").unwrap();
     let mut p = toml::Table::new();
     p.insert("from".into(), 0.0.into());
     p.insert("plateau_from".into(), 0.05.into());
     p.insert("max_window".into(), 1.0.into());
+    analyze("diffusion", p, source, name)
+}
+
+fn analyze(
+    analyzer: &str,
+    p: toml::Table,
+    source: &mut VecSource,
+    name: &str,
+) -> serde_json::Value {
+    let reg = durian_analyzers::find(analyzer).unwrap();
     let mut a = (reg.build)(&p).unwrap();
     let dir = std::env::temp_dir().join(format!("durian-synthetic-{name}-{}", std::process::id()));
     let out = framework::run(a.as_mut(), source, &dir, 0.5).unwrap();
@@ -122,4 +143,37 @@ fn ballistic_motion_gives_a_squared_window() {
         assert!((m / (v2 * w / 2.0) - 1.0).abs() < 1e-9, "window {w}: {m}");
     }
     assert!(w.len() > 20 && *w.last().unwrap() >= 0.5);
+}
+
+#[test]
+fn an_exponentially_correlated_velocity_gives_its_correlation_strain() {
+    // AR(1) per particle: C(lag) = a^lag, so C = 1/e at lag tau = -1/ln a frames.
+    let (n, frames, frame_strain, tau) = (300, 2000, 1e-3, 12.0f64);
+    let a = (-1.0 / tau).exp();
+    let s = (1.0 - a * a).sqrt();
+    let mut rng = Rng::new(11);
+    let mut v: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+    let mut src = stream_with(
+        n,
+        frames,
+        frame_strain,
+        |_, _| 0.0,
+        |t, i| {
+            if t > 0 {
+                v[i] = a * v[i] + s * rng.normal();
+            }
+            v[i]
+        },
+    );
+    let mut p = toml::Table::new();
+    p.insert("from".into(), 0.0.into());
+    let out = analyze("vacf", p, &mut src, "vacf");
+    let star = out["dgamma_star"].as_f64().unwrap();
+    assert!(
+        (star / (tau * frame_strain) - 1.0).abs() < 0.1,
+        "dgamma* = {star}, expected {}",
+        tau * frame_strain
+    );
+    let c = floats(&out["c_vy"]);
+    assert_eq!(c[0], 1.0);
 }

@@ -1,0 +1,135 @@
+//! vacf: the temporal autocorrelation of the non-affine velocity along the
+//! gradient, `C'_vy(dt) = <dv_y(t) dv_y(t + dt)> / <dv_y^2>`, over
+//! multi-origin windows, against dt and against the strain window
+//! `dgamma = gdot dt`, and the strain `dgamma*` where it falls to 1/e
+//! (thesis Fig 4.5).
+
+use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64};
+use crate::windows::MultiTau;
+use durian_schema::v1::{Curve, Frame, RunInfo};
+
+pub struct Vacf {
+    from: f64,
+    max_window: f64,
+    frame_strain: f64,
+    frame_time: f64,
+    ladder: Option<MultiTau>,
+    /// Per lag (frames): sum of products and samples.
+    acc: std::collections::BTreeMap<u64, (f64, u64)>,
+    zero: (f64, u64),
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    known_keys(p, &["from", "max_window"])?;
+    Ok(Box::new(Vacf {
+        from: param_f64(p, "from", 0.5)?,
+        max_window: param_f64(p, "max_window", 0.5)?,
+        frame_strain: 0.0,
+        frame_time: 0.0,
+        ladder: None,
+        acc: Default::default(),
+        zero: (0.0, 0),
+    }))
+}
+
+impl Vacf {
+    /// (dgamma, C/C0) for every measured window.
+    pub fn curve(&self) -> Vec<(f64, f64)> {
+        let c0 = self.zero.0 / self.zero.1.max(1) as f64;
+        std::iter::once((0.0, 1.0))
+            .chain(
+                self.acc
+                    .iter()
+                    .filter(|(_, a)| a.1 > 0)
+                    .map(|(&lag, &(s, n))| (lag as f64 * self.frame_strain, s / n as f64 / c0)),
+            )
+            .collect()
+    }
+
+    /// The first window where C falls below 1/e, interpolated linearly.
+    pub fn crossing(&self) -> Option<f64> {
+        let c = self.curve();
+        let target = (-1.0f64).exp();
+        c.windows(2).find(|w| w[1].1 < target).map(|w| {
+            let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+            x0 + (y0 - target) / (y0 - y1) * (x1 - x0)
+        })
+    }
+}
+
+impl Analyzer for Vacf {
+    fn name(&self) -> &'static str {
+        "vacf"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.frame_strain = run.frame_strain;
+        self.frame_time = run.frame_interval as f64 * run.dt;
+        let max_lag = if run.frame_strain > 0.0 {
+            (self.max_window / run.frame_strain).ceil() as u64
+        } else {
+            1
+        };
+        self.ladder = Some(MultiTau::new(16, max_lag.max(1)));
+    }
+
+    fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
+        if f.strain < self.from || f.vy.is_empty() {
+            return;
+        }
+        self.zero.0 += f.vy.iter().map(|v| v * v).sum::<f64>();
+        self.zero.1 += f.vy.len() as u64;
+        let acc = &mut self.acc;
+        self.ladder
+            .as_mut()
+            .expect("started")
+            .push(&f.vy, |lag, then, now| {
+                let e = acc.entry(lag).or_insert((0.0, 0));
+                e.0 += then.iter().zip(now).map(|(a, b)| a * b).sum::<f64>();
+                e.1 += then.len() as u64;
+            });
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        let c = self.curve();
+        if c.len() < 2 {
+            return;
+        }
+        let scale = self.frame_time / self.frame_strain.max(1e-300);
+        out.curve(
+            "c_vy_strain",
+            Curve {
+                x: c.iter().map(|p| p.0).collect(),
+                y: c.iter().map(|p| p.1).collect(),
+                x_label: "dgamma".into(),
+                y_label: "C'_vy".into(),
+                log_x: true,
+                ..Default::default()
+            },
+        );
+        out.curve(
+            "c_vy_time",
+            Curve {
+                x: c.iter().map(|p| p.0 * scale).collect(),
+                y: c.iter().map(|p| p.1).collect(),
+                x_label: "dt".into(),
+                y_label: "C'_vy".into(),
+                log_x: true,
+                ..Default::default()
+            },
+        );
+        if let Some(g) = self.crossing() {
+            out.scalar("dgamma_star", g, 0.0, "dgamma*");
+        }
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        let c = self.curve();
+        serde_json::json!({
+            "from": self.from,
+            "dgamma_star": self.crossing(),
+            "windows": c.iter().map(|p| p.0).collect::<Vec<_>>(),
+            "c_vy": c.iter().map(|p| p.1).collect::<Vec<_>>(),
+        })
+    }
+}
