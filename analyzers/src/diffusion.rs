@@ -13,6 +13,8 @@ use durian_schema::v1::{Curve, Frame, RunInfo};
 
 pub struct Diffusion {
     from: f64,
+    /// Frames after this strain are not used.
+    to: f64,
     plateau_from: f64,
     max_window: f64,
     /// Windows whose displacement distribution is kept (strain).
@@ -25,9 +27,10 @@ pub struct Diffusion {
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "plateau_from", "max_window"])?;
+    known_keys(p, &["from", "plateau_from", "max_window", "to"])?;
     Ok(Box::new(Diffusion {
         from: param_f64(p, "from", 0.5)?,
+        to: param_f64(p, "to", f64::INFINITY)?,
         plateau_from: param_f64(p, "plateau_from", 0.5)?,
         max_window: param_f64(p, "max_window", 3.0)?,
         show: vec![0.01, 0.1, 1.0],
@@ -113,7 +116,7 @@ impl Analyzer for Diffusion {
     }
 
     fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
-        if f.strain < self.from {
+        if f.strain < self.from || f.strain > self.to {
             return;
         }
         let (acc, hist) = (&mut self.acc, &mut self.hist);

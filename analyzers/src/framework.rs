@@ -168,14 +168,33 @@ pub struct Outcome {
     pub error: Option<AnalyzeError>,
 }
 
-/// Drives `analyzer` over `source`, recording into `dir`. Reports every
-/// `report_strain` of strain and at the end.
+/// How a run of an analyzer is set up.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Strain between periodic reports.
+    pub report_strain: f64,
+    /// Also publish the results on the bus (`durian/<run>/results/<name>`).
+    pub publish: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            report_strain: 0.05,
+            publish: true,
+        }
+    }
+}
+
+/// Drives `analyzer` over `source`, recording into `dir` (and publishing on
+/// the bus). Reports every `report_strain` of strain and at the end.
 pub fn run(
     analyzer: &mut dyn Analyzer,
     source: &mut dyn FrameSource,
     dir: &Path,
-    report_strain: f64,
+    options: &RunOptions,
 ) -> Result<Outcome, AnalyzeError> {
+    let report_strain = options.report_strain;
     let name = analyzer.name();
     std::fs::create_dir_all(dir).map_err(|error| AnalyzeError::Io {
         path: dir.into(),
@@ -187,6 +206,14 @@ pub fn run(
     let info = source.run_info().clone();
     log.send(LogMessage::Run(info.clone()))?;
     analyzer.start(&info);
+    let mut bus = if options.publish {
+        Some(
+            durian_schema::bus::ResultsPublisher::new(&info.run_id, name)
+                .map_err(SourceError::from)?,
+        )
+    } else {
+        None
+    };
     let mut out = Emitter::new(name);
     let mut results = 0u64;
     let mut next_report = info.initial_strain + report_strain;
@@ -194,6 +221,10 @@ pub fn run(
     let mut flush = |out: &mut Emitter, log: &mut LogWriter| -> Result<(), AnalyzeError> {
         for r in out.results.drain(..) {
             results += 1;
+            if let Some(bus) = bus.as_mut() {
+                // The bus is for viewers: a failure there must not stop the analysis.
+                let _ = bus.send(&r);
+            }
             log.send(LogMessage::Result(r))?;
         }
         Ok(())

@@ -10,6 +10,8 @@ use durian_schema::v1::{Curve, Frame, RunInfo};
 
 pub struct Vacf {
     from: f64,
+    /// Frames after this strain are not used.
+    to: f64,
     max_window: f64,
     frame_strain: f64,
     frame_time: f64,
@@ -20,9 +22,10 @@ pub struct Vacf {
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "max_window"])?;
+    known_keys(p, &["from", "max_window", "to"])?;
     Ok(Box::new(Vacf {
         from: param_f64(p, "from", 0.5)?,
+        to: param_f64(p, "to", f64::INFINITY)?,
         max_window: param_f64(p, "max_window", 0.5)?,
         frame_strain: 0.0,
         frame_time: 0.0,
@@ -74,7 +77,7 @@ impl Analyzer for Vacf {
     }
 
     fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
-        if f.strain < self.from || f.vy.is_empty() {
+        if f.strain < self.from || f.strain > self.to || f.vy.is_empty() {
             return;
         }
         self.zero.0 += f.vy.iter().map(|v| v * v).sum::<f64>();

@@ -85,7 +85,11 @@ fn analyze(
     let reg = durian_analyzers::find(analyzer).unwrap();
     let mut a = (reg.build)(&p).unwrap();
     let dir = std::env::temp_dir().join(format!("durian-synthetic-{name}-{}", std::process::id()));
-    let out = framework::run(a.as_mut(), source, &dir, 0.5).unwrap();
+    let options = framework::RunOptions {
+        report_strain: 0.5,
+        publish: false,
+    };
+    let out = framework::run(a.as_mut(), source, &dir, &options).unwrap();
     assert!(out.error.is_none());
     out.summary
 }

@@ -26,6 +26,13 @@ pub struct AnalyzeArgs {
     /// Strain between periodic reports.
     #[arg(long, default_value_t = 0.05)]
     pub report_strain: f64,
+    /// Do not publish the results on the bus.
+    #[arg(long)]
+    pub no_publish: bool,
+    /// A launch file: the [[analyzer]] entry with this name gives the parameters
+    /// (--param overrides them).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// List the analyzers.
     #[arg(long)]
     pub list: bool,
@@ -46,7 +53,10 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
             names.join(", ")
         )
     })?;
-    let mut params = toml::Table::new();
+    let mut params = match &args.config {
+        Some(path) => params_from_launch(path, name)?,
+        None => toml::Table::new(),
+    };
     for kv in &args.params {
         let (k, v) = kv
             .split_once('=')
@@ -74,7 +84,11 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         }
         _ => bail!("give --log FILE or --live RUN_ID"),
     };
-    let outcome = framework::run(analyzer.as_mut(), source.as_mut(), &dir, args.report_strain)?;
+    let options = framework::RunOptions {
+        report_strain: args.report_strain,
+        publish: !args.no_publish,
+    };
+    let outcome = framework::run(analyzer.as_mut(), source.as_mut(), &dir, &options)?;
     eprintln!(
         "durian: {name}: {} results in {}, summary {}",
         outcome.results,
@@ -88,4 +102,26 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
             outcome.json.display()
         )),
     }
+}
+
+/// The parameters of analyzer `name` in a launch file's `[[analyzer]]` list.
+fn params_from_launch(path: &std::path::Path, name: &str) -> anyhow::Result<toml::Table> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let doc: toml::Table = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let entries = doc
+        .get("analyzer")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
+    for entry in entries {
+        let mut table = entry
+            .as_table()
+            .cloned()
+            .ok_or_else(|| anyhow!("{}: [[analyzer]] entries must be tables", path.display()))?;
+        if table.get("name").and_then(|v| v.as_str()) == Some(name) {
+            table.remove("name");
+            return Ok(table);
+        }
+    }
+    Ok(toml::Table::new())
 }

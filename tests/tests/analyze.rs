@@ -87,7 +87,9 @@ fn live_and_replayed_analyses_are_bit_identical() {
             "--quiet",
             "--publish",
             "--wait-subscribers",
-            "2",
+            "5",
+            "--wait-limit",
+            "30",
             "--n",
             "600",
             "--strain",
@@ -98,7 +100,8 @@ fn live_and_replayed_analyses_are_bit_identical() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let live: Vec<_> = ["rheology", "dissipation"]
+    let names = ["rheology", "dissipation", "velocity", "diffusion", "vacf"];
+    let live: Vec<_> = names
         .iter()
         .map(|name| {
             Command::new(durian_bin())
@@ -146,4 +149,49 @@ fn live_and_replayed_analyses_are_bit_identical() {
             b.len()
         );
     }
+}
+
+#[test]
+fn results_are_published_on_the_bus_for_viewers() {
+    let dir = scratch("analyze-bus");
+    let run = format!("test-results-{}", std::process::id());
+    ok(Command::new(durian_bin())
+        .args([
+            "sim", "--quiet", "--n", "400", "--strain", "0.05", "--run-id", &run, "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap());
+    let reader = durian_schema::bus::ResultsSubscriber::new(&run, "dissipation").unwrap();
+    let mut child = Command::new(durian_bin())
+        .args(["analyze", "dissipation", "--report-strain", "0.002"])
+        .args(["--param", "from=0", "--param", "to=0.05", "--log"])
+        .arg(dir.join("frames.mcap"))
+        .spawn()
+        .unwrap();
+    // Samples live in the publisher's memory: read while the analyzer runs.
+    let mut got = Vec::new();
+    while child.try_wait().unwrap().is_none() {
+        got.extend(reader.drain().unwrap());
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert!(child.wait().unwrap().success());
+    let logged: Vec<_> = results(&dir.join("dissipation.mcap"))
+        .into_iter()
+        .filter_map(|m| match m {
+            LogMessage::Result(r) => Some(r),
+            _ => None,
+        })
+        .collect();
+    // What the viewer saw is what was logged, in order.
+    assert!(got.len() > 3, "{} results seen", got.len());
+    let start = logged
+        .iter()
+        .position(|r| *r == got[0])
+        .expect("a logged result");
+    assert!(got[..] == logged[start..start + got.len()]);
+    assert!(
+        got.iter()
+            .all(|r| r.analyzer == "dissipation" && r.path.starts_with("dissipation/"))
+    );
 }
