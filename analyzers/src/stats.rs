@@ -14,6 +14,30 @@ pub struct BlockMean {
     pub samples: usize,
 }
 
+/// The autocovariance `sum_i (x_i - m)(x_{i+t} - m) / n` for every lag t,
+/// by FFT (zero-padded, so not circular): O(n log n).
+pub fn autocovariance(x: &[f64]) -> Vec<f64> {
+    use rustfft::{FftPlanner, num_complex::Complex};
+    let n = x.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let size = (2 * n).next_power_of_two();
+    let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
+    buf.resize(size, Complex::new(0.0, 0.0));
+    let mut planner = FftPlanner::new();
+    planner.plan_fft_forward(size).process(&mut buf);
+    for c in buf.iter_mut() {
+        *c = Complex::new(c.norm_sqr(), 0.0);
+    }
+    planner.plan_fft_inverse(size).process(&mut buf);
+    buf[..n]
+        .iter()
+        .map(|c| c.re / (size as f64 * n as f64))
+        .collect()
+}
+
 /// Integrated autocorrelation time `1/2 + sum_t rho(t)`, summed over the
 /// initial positive sequence of pair sums (Geyer), so noise in the tail does
 /// not enter.
@@ -22,17 +46,12 @@ pub fn autocorrelation_time(x: &[f64]) -> f64 {
     if n < 4 {
         return 0.5;
     }
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
-    if var == 0.0 {
+    let cov = autocovariance(x);
+    let var = cov[0];
+    if var <= 0.0 {
         return 0.5;
     }
-    let rho = |t: usize| {
-        (0..n - t)
-            .map(|i| (x[i] - mean) * (x[i + t] - mean))
-            .sum::<f64>()
-            / (n as f64 * var)
-    };
+    let rho = |t: usize| cov[t] / var;
     let mut tau = 0.5;
     let mut t = 1;
     while t + 1 < n / 2 {
@@ -239,6 +258,24 @@ mod tests {
         let x = ar1(0.98, 100_000, 3);
         let b = block_mean(&x);
         assert!(b.block >= 128, "{b:?}");
+    }
+
+    #[test]
+    fn fft_autocovariance_equals_the_direct_sum() {
+        let x = ar1(0.7, 500, 2);
+        let cov = autocovariance(&x);
+        let m = x.iter().sum::<f64>() / 500.0;
+        for t in [0, 1, 7, 100, 499] {
+            let direct = (0..500 - t)
+                .map(|i| (x[i] - m) * (x[i + t] - m))
+                .sum::<f64>()
+                / 500.0;
+            assert!(
+                (cov[t] - direct).abs() < 1e-12,
+                "lag {t}: {} vs {direct}",
+                cov[t]
+            );
+        }
     }
 
     #[test]
