@@ -27,13 +27,26 @@ pub struct Diffusion {
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "plateau_from", "max_window", "to"])?;
+    known_keys(p, &["from", "plateau_from", "max_window", "to", "windows"])?;
+    let show = match p.get("windows") {
+        None => vec![0.01, 0.1, 1.0],
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or_else(|| format!("windows = {a:?}: expected numbers (strain windows)"))?,
+        Some(other) => {
+            return Err(format!(
+                "windows = {other}: expected an array of strain windows"
+            ));
+        }
+    };
     Ok(Box::new(Diffusion {
         from: param_f64(p, "from", 0.5)?,
         to: param_f64(p, "to", f64::INFINITY)?,
         plateau_from: param_f64(p, "plateau_from", 0.5)?,
         max_window: param_f64(p, "max_window", 3.0)?,
-        show: vec![0.01, 0.1, 1.0],
+        show,
         frame_strain: 0.0,
         ladder: None,
         acc: Default::default(),

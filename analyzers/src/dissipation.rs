@@ -3,7 +3,7 @@
 //! rule `<Gamma> = L^2 <sigma_tot>` over the steady-state window
 //! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
 
-use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::framework::{Analyzer, Emitter, Params, bins_per_decade, known_keys, steady_window};
 use crate::stats::{block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
 
@@ -21,14 +21,11 @@ pub struct Dissipation {
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
     known_keys(p, &["from", "to", "bins_per_decade"])?;
     let (from, to) = steady_window(p)?;
-    let per_decade = param_f64(p, "bins_per_decade", 10.0)?;
-    if per_decade.is_nan() || per_decade < 1.0 {
-        return Err(format!("bins_per_decade = {per_decade}: need at least 1"));
-    }
+    let per_decade = bins_per_decade(p)?;
     Ok(Box::new(Dissipation {
         from,
         to,
-        per_decade: per_decade as usize,
+        per_decade,
         area: 0.0,
         gamma: Vec::new(),
         defect: Vec::new(),

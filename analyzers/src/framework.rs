@@ -133,6 +133,15 @@ pub fn steady_window(p: &Params) -> Result<(f64, f64), String> {
     Ok((from, to))
 }
 
+/// Histogram bins per decade (`bins_per_decade`, default 10).
+pub fn bins_per_decade(p: &Params) -> Result<usize, String> {
+    let v = param_f64(p, "bins_per_decade", 10.0)?;
+    if v.is_nan() || v < 1.0 {
+        return Err(format!("bins_per_decade = {v}: need at least 1"));
+    }
+    Ok(v as usize)
+}
+
 /// Rejects keys an analyzer does not know.
 pub fn known_keys(p: &Params, keys: &[&str]) -> Result<(), String> {
     match p.keys().find(|k| !keys.contains(&k.as_str())) {

@@ -3,7 +3,7 @@
 //! `|dv_y| / gdot^(2/3)` that collapses the mean-drag rates (Fig 3.4b), and
 //! the mean square non-affine velocity, over the steady-state window.
 
-use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::framework::{Analyzer, Emitter, Params, bins_per_decade, known_keys, steady_window};
 use crate::stats::{LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
 
@@ -21,16 +21,13 @@ pub struct Velocity {
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
     known_keys(p, &["from", "to", "bins_per_decade"])?;
     let (from, to) = steady_window(p)?;
-    let per_decade = param_f64(p, "bins_per_decade", 10.0)?;
-    if per_decade.is_nan() || per_decade < 1.0 {
-        return Err(format!("bins_per_decade = {per_decade}: need at least 1"));
-    }
+    let per_decade = bins_per_decade(p)?;
     Ok(Box::new(Velocity {
         from,
         to,
         shear_rate: 0.0,
-        abs_vy: LogBins::new(per_decade as usize),
-        scaled: LogBins::new(per_decade as usize),
+        abs_vy: LogBins::new(per_decade),
+        scaled: LogBins::new(per_decade),
         sum_abs: 0.0,
         mean_square: Vec::new(),
     }))

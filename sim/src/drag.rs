@@ -100,3 +100,14 @@ pub fn move_particles(
     }
     (max2.sqrt(), who)
 }
+
+/// A forward-Euler step with the velocities the last `evaluate` left in
+/// `sys.vx`, `sys.vy` (mean drag's Euler, pair drag).
+pub fn euler_step(sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
+    let vx = std::mem::take(&mut sys.vx);
+    let vy = std::mem::take(&mut sys.vy);
+    let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
+    sys.vx = vx;
+    sys.vy = vy;
+    moved
+}

@@ -3,7 +3,7 @@
 //! Integrated by forward Euler or by Heun's predictor-corrector (the thesis's
 //! first-order predictor-corrector, second-order accurate).
 
-use crate::drag::{DragLaw, Evaluation, Instability, move_particles};
+use crate::drag::{DragLaw, Evaluation, Instability, euler_step, move_particles};
 use crate::system::{System, ordered_sum};
 use serde::{Deserialize, Serialize};
 
@@ -76,14 +76,7 @@ impl DragLaw for MeanDrag {
 
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         match self.integrator {
-            Integrator::Euler => {
-                let vx = std::mem::take(&mut sys.vx);
-                let vy = std::mem::take(&mut sys.vy);
-                let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
-                sys.vx = vx;
-                sys.vy = vy;
-                moved
-            }
+            Integrator::Euler => euler_step(sys, gdot, dt, strain_next),
             Integrator::Heun => self.heun(sys, gdot, dt, strain_next),
         }
     }

@@ -19,7 +19,7 @@
 //!   is explicit. The affine-acceleration term `-m gdot w_y x^` is kept.
 //!   Positions then advance with the new velocity (semi-implicit Euler).
 
-use crate::drag::{DragLaw, Evaluation, Instability, move_particles};
+use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
 use crate::system::{System, ordered_sum};
 
 pub struct PairDrag {
@@ -358,11 +358,6 @@ impl DragLaw for PairDrag {
     }
 
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
-        let vx = std::mem::take(&mut sys.vx);
-        let vy = std::mem::take(&mut sys.vy);
-        let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
-        sys.vx = vx;
-        sys.vy = vy;
-        moved
+        euler_step(sys, gdot, dt, strain_next)
     }
 }

@@ -29,6 +29,11 @@ pub trait Sink: Send {
     fn observables(&mut self, o: &Observables) -> Result<(), SinkError>;
     fn frame(&mut self, f: &Frame) -> Result<(), SinkError>;
     fn end(&mut self, e: &RunEnd) -> Result<(), SinkError>;
+    /// A checkpoint of the current step is about to be written: everything
+    /// emitted so far must be durable first (the log syncs).
+    fn checkpoint(&mut self) -> Result<(), SinkError> {
+        Ok(())
+    }
 }
 
 /// Several sinks as one: `first`, then each of `rest`.
@@ -53,6 +58,10 @@ impl Sink for Tee<'_, '_, '_> {
     fn end(&mut self, e: &RunEnd) -> Result<(), SinkError> {
         self.first.end(e)?;
         self.rest.iter_mut().try_for_each(|s| s.end(e))
+    }
+    fn checkpoint(&mut self) -> Result<(), SinkError> {
+        self.first.checkpoint()?;
+        self.rest.iter_mut().try_for_each(|s| s.checkpoint())
     }
 }
 
@@ -93,6 +102,9 @@ impl Sink for LogSink {
     }
     fn end(&mut self, e: &RunEnd) -> Result<(), SinkError> {
         Ok(self.writer.send(LogMessage::End(e.clone()))?)
+    }
+    fn checkpoint(&mut self) -> Result<(), SinkError> {
+        Ok(self.writer.sync()?)
     }
 }
 
@@ -404,6 +416,7 @@ impl Simulation {
                 && step > first_step
                 && step.is_multiple_of(ck_every)
             {
+                sink.checkpoint().map_err(sink_err)?;
                 self.checkpoint(path)?;
             }
             let eval = match self.law.evaluate(&mut self.sys, gdot, step) {

@@ -33,10 +33,21 @@ pub fn start(
     extra: &mut [&mut dyn Sink],
 ) -> Result<Outcome, RunError> {
     create_dir(dir)?;
-    let mut log = LogSink {
+    let log = LogSink {
         writer: writer(&dir.join(LOG), &sim.res.params.compression)?,
     };
     control.checkpoint = Some(dir.join(CHECKPOINT));
+    run_into(sim, log, control, extra)
+}
+
+/// Runs `sim` into `log` and the `extra` sinks, then finishes the log
+/// whatever happened to the run: it holds all there is.
+fn run_into(
+    sim: &mut Simulation,
+    mut log: LogSink,
+    control: &Control,
+    extra: &mut [&mut dyn Sink],
+) -> Result<Outcome, RunError> {
     let outcome = sim.run(
         &mut Tee {
             first: &mut log,
@@ -44,7 +55,6 @@ pub fn start(
         },
         control,
     );
-    // Finish the log whatever happened to the run: it holds all there is.
     let finished = log.writer.finish();
     let outcome = outcome?;
     finished?;
@@ -104,16 +114,7 @@ pub fn resume(
     }
     let mut sim = Simulation::from_checkpoint(ck, info)?;
     control.checkpoint = Some(ck_path);
-    let outcome = sim.run(
-        &mut Tee {
-            first: &mut log,
-            rest: extra,
-        },
-        control,
-    );
-    let finished = log.writer.finish();
-    let outcome = outcome?;
-    finished?;
+    let outcome = run_into(&mut sim, log, control, extra)?;
     std::fs::rename(&new_path, &old_path)
         .map_err(|e| RunError::Setup(format!("{}: {e}", old_path.display())))?;
     Ok(outcome)

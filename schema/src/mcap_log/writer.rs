@@ -14,6 +14,13 @@ use std::{
     time::{Duration, Instant},
 };
 
+/// What the producer asks of the writer thread (`None` on the channel: finish).
+enum Command {
+    Write(Vec<LogMessage>),
+    /// Close the open chunk and hand everything to the OS, then answer.
+    Sync(SyncSender<()>),
+}
+
 /// Most small messages shipped to the writer thread at once.
 pub const BATCH: usize = 64;
 
@@ -67,7 +74,7 @@ pub struct LogWriter {
     /// Messages are shipped to the writer thread in batches: one wake-up of
     /// that thread per batch, not per message (observables come every step).
     batch: Vec<LogMessage>,
-    tx: Option<SyncSender<Option<Vec<LogMessage>>>>,
+    tx: Option<SyncSender<Option<Command>>>,
     spare_frames: Receiver<Frame>,
     thread: Option<JoinHandle<Result<WriterStats, LogError>>>,
 }
@@ -120,8 +127,27 @@ impl LogWriter {
         }
         let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         let tx = self.tx.as_ref().expect("send after finish");
-        if tx.send(Some(batch)).is_err() {
+        if tx.send(Some(Command::Write(batch))).is_err() {
             // The thread stopped early: its result says why.
+            return Err(self
+                .join()
+                .err()
+                .unwrap_or_else(|| LogError::WriterStopped {
+                    path: self.path.clone(),
+                    why: "the writer thread exited".into(),
+                }));
+        }
+        Ok(())
+    }
+
+    /// Returns once everything sent so far is in the file as whole chunks
+    /// (handed to the OS, so it survives a kill of this process): called
+    /// before a checkpoint, so that a resumed run finds all it needs.
+    pub fn sync(&mut self) -> Result<(), LogError> {
+        self.ship()?;
+        let (ack_tx, ack_rx) = mpsc::sync_channel(1);
+        let tx = self.tx.as_ref().expect("sync after finish");
+        if tx.send(Some(Command::Sync(ack_tx))).is_err() || ack_rx.recv().is_err() {
             return Err(self
                 .join()
                 .err()
@@ -213,7 +239,7 @@ fn write_loop(
     path: &Path,
     file: File,
     options: WriterOptions,
-    rx: Receiver<Option<Vec<LogMessage>>>,
+    rx: Receiver<Option<Command>>,
     spare_tx: SyncSender<Frame>,
 ) -> Result<WriterStats, LogError> {
     let mcap_err = |error| LogError::Mcap {
@@ -257,7 +283,17 @@ fn write_loop(
             }
             Err(RecvTimeoutError::Disconnected) => None,
         };
-        let Some(batch) = command else { break };
+        let batch = match command {
+            None => break,
+            Some(Command::Write(batch)) => batch,
+            Some(Command::Sync(ack)) => {
+                writer.flush().map_err(mcap_err)?;
+                dirty = false;
+                last_flush = Instant::now();
+                let _ = ack.send(());
+                continue;
+            }
+        };
         for message in batch {
             let start = Instant::now();
             let channel_id = channels.id(&mut writer, &message).map_err(mcap_err)?;
