@@ -79,6 +79,15 @@ pub fn python() -> PathBuf {
         .clone()
 }
 
+/// Panics with the process's stderr unless it exited successfully.
+pub fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// The folder of the Python helpers (`tests/python`).
 pub fn python_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("python")

@@ -1,7 +1,7 @@
 //! `durian sim` as a user runs it: defaults, Ctrl-C, kill -9 and resume.
 
 use durian_schema::mcap_log::{LogMessage, LogReader};
-use durian_tests::{durian_bin, scratch};
+use durian_tests::{assert_success, durian_bin, scratch};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -12,11 +12,7 @@ fn inspect(log: &Path) -> serde_json::Value {
         .arg(log)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -44,11 +40,7 @@ fn default_run_completes_and_its_log_inspects() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     assert!(t.elapsed() < Duration::from_secs(60), "{:?}", t.elapsed());
     let v = inspect(&dir.join("frames.mcap"));
     assert_eq!(v["complete"], true);
@@ -148,17 +140,9 @@ fn resume_after_kill_equals_an_uninterrupted_run() {
         .arg(&killed)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let out = long_run(&whole, "resume").output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
 
     let a = messages(&killed.join("frames.mcap"));
     let b = messages(&whole.join("frames.mcap"));
@@ -220,11 +204,7 @@ fn a_run_continues_from_the_last_frame_of_another() {
             .arg(dir)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_success(&out);
     };
     run(&[], &first);
     let packing = first.join("frames.mcap");

@@ -128,16 +128,19 @@ impl LogWriter {
         let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         let tx = self.tx.as_ref().expect("send after finish");
         if tx.send(Some(Command::Write(batch))).is_err() {
-            // The thread stopped early: its result says why.
-            return Err(self
-                .join()
-                .err()
-                .unwrap_or_else(|| LogError::WriterStopped {
-                    path: self.path.clone(),
-                    why: "the writer thread exited".into(),
-                }));
+            return Err(self.stopped());
         }
         Ok(())
+    }
+
+    /// The writer thread stopped early: its result says why.
+    fn stopped(&mut self) -> LogError {
+        self.join()
+            .err()
+            .unwrap_or_else(|| LogError::WriterStopped {
+                path: self.path.clone(),
+                why: "the writer thread exited".into(),
+            })
     }
 
     /// Returns once everything sent so far is in the file as whole chunks
@@ -148,13 +151,7 @@ impl LogWriter {
         let (ack_tx, ack_rx) = mpsc::sync_channel(1);
         let tx = self.tx.as_ref().expect("sync after finish");
         if tx.send(Some(Command::Sync(ack_tx))).is_err() || ack_rx.recv().is_err() {
-            return Err(self
-                .join()
-                .err()
-                .unwrap_or_else(|| LogError::WriterStopped {
-                    path: self.path.clone(),
-                    why: "the writer thread exited".into(),
-                }));
+            return Err(self.stopped());
         }
         Ok(())
     }
