@@ -9,6 +9,7 @@ pub mod diffusion;
 pub mod dissipation;
 pub mod framework;
 pub mod rheology;
+pub mod spectra;
 pub mod stats;
 pub mod vacf;
 pub mod velocity;

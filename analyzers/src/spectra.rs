@@ -1,0 +1,169 @@
+//! Correlations and power spectra of a field on the oblique grid (thesis
+//! appendix C). The grid has `ng x ng` nodes along the sheared cell's
+//! Bravais vectors `d1 = (L, 0)`, `d2 = (tilt, L)`: node (i, j) sits at
+//! `(i d1 + j d2) / ng`, and `values[j * ng + i]` is the field there.
+//!
+//! A plane wave `exp(i k.r)` that is periodic on the cell has
+//! `k.d1 = 2 pi p`, `k.d2 = 2 pi q`, so FFT index (p, q) maps to
+//! `kx = 2 pi p / L`, `ky = 2 pi (q - p tilt / L) / L`.
+
+use rustfft::FftPlanner;
+use rustfft::num_complex::Complex;
+
+/// The 2D discrete Fourier transform `F(p, q) = sum f(i, j) e^{-2 pi i (p i + q j)/ng}`.
+pub fn fft2(values: &[f64], ng: usize) -> Vec<Complex<f64>> {
+    assert_eq!(values.len(), ng * ng, "an ng x ng field");
+    let mut data: Vec<Complex<f64>> = values.iter().map(|&v| Complex::new(v, 0.0)).collect();
+    transform(&mut data, ng, false);
+    data
+}
+
+fn transform(data: &mut [Complex<f64>], ng: usize, inverse: bool) {
+    let mut planner = FftPlanner::new();
+    let fft = if inverse {
+        planner.plan_fft_inverse(ng)
+    } else {
+        planner.plan_fft_forward(ng)
+    };
+    // Rows (along i), then columns (along j).
+    for row in data.chunks_mut(ng) {
+        fft.process(row);
+    }
+    let mut column = vec![Complex::new(0.0, 0.0); ng];
+    for i in 0..ng {
+        for j in 0..ng {
+            column[j] = data[j * ng + i];
+        }
+        fft.process(&mut column);
+        for j in 0..ng {
+            data[j * ng + i] = column[j];
+        }
+    }
+}
+
+/// The signed FFT index of bin `k` (0, 1, ..., ng/2 - 1, -ng/2, ..., -1).
+pub fn signed(k: usize, ng: usize) -> i64 {
+    if k < ng.div_ceil(2) {
+        k as i64
+    } else {
+        k as i64 - ng as i64
+    }
+}
+
+/// The physical wave vector of FFT index (p, q) on a cell of side `l` and `tilt`.
+pub fn wavevector(p: i64, q: i64, l: f64, tilt: f64) -> (f64, f64) {
+    let two_pi = std::f64::consts::TAU;
+    let kx = two_pi * p as f64 / l;
+    (kx, (two_pi * q as f64 - kx * tilt) / l)
+}
+
+/// `C(R) = <f(R + r) f(r)>` averaged over the grid, for every grid offset
+/// R = (a d1 + b d2)/ng, at `out[b * ng + a]`, by FFT.
+pub fn correlation(values: &[f64], ng: usize) -> Vec<f64> {
+    let mut f = fft2(values, ng);
+    for c in f.iter_mut() {
+        *c = Complex::new(c.norm_sqr(), 0.0);
+    }
+    transform(&mut f, ng, true);
+    let norm = (ng * ng * ng * ng) as f64;
+    f.iter().map(|c| c.re / norm).collect()
+}
+
+/// One point of a spectrum: the wave vector and `S = |f~|^2 / (ng^2 <f.f>)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpectralPoint {
+    pub kx: f64,
+    pub ky: f64,
+    pub s: f64,
+}
+
+/// The power spectrum with the normalisation of PHYSICS.md, every FFT
+/// index mapped to its physical wave vector for this tilt.
+pub fn power_spectrum(values: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<SpectralPoint> {
+    let f = fft2(values, ng);
+    let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
+    let norm = (ng * ng) as f64 * mean_square;
+    let mut out = Vec::with_capacity(ng * ng);
+    for q in 0..ng {
+        for p in 0..ng {
+            let (kx, ky) = wavevector(signed(p, ng), signed(q, ng), l, tilt);
+            out.push(SpectralPoint {
+                kx,
+                ky,
+                s: f[q * ng + p].norm_sqr() / norm,
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A field sampled on the oblique grid of a cell with this tilt.
+    fn sample(ng: usize, l: f64, tilt: f64, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+        let mut v = vec![0.0; ng * ng];
+        for j in 0..ng {
+            for i in 0..ng {
+                let (s1, s2) = (i as f64 / ng as f64, j as f64 / ng as f64);
+                v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_plane_wave_peaks_at_its_wave_vector_for_every_tilt() {
+        let (ng, l) = (32, 20.0);
+        for tilt_fraction in [0.0, 0.25, -0.5] {
+            let tilt = tilt_fraction * l;
+            // A wave periodic on this cell: k.d1 = 2 pi p, k.d2 = 2 pi q.
+            let (p, q) = (3i64, -2i64);
+            let (kx, ky) = wavevector(p, q, l, tilt);
+            let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
+            let spectrum = power_spectrum(&field, ng, l, tilt);
+            let mut sorted = spectrum.clone();
+            sorted.sort_by(|a, b| b.s.total_cmp(&a.s));
+            // cos = two exponentials: the two strongest points are +-k, equal.
+            for top in &sorted[..2] {
+                let hit = ((top.kx - kx).abs() < 1e-9 && (top.ky - ky).abs() < 1e-9)
+                    || ((top.kx + kx).abs() < 1e-9 && (top.ky + ky).abs() < 1e-9);
+                assert!(
+                    hit,
+                    "tilt {tilt}: peak at ({}, {}), wave at ({kx}, {ky})",
+                    top.kx, top.ky
+                );
+            }
+            assert!(sorted[2].s < 1e-20, "nothing else: {}", sorted[2].s);
+            // All the power is in the two peaks.
+            let total: f64 = spectrum.iter().map(|p| p.s).sum();
+            assert!((sorted[0].s + sorted[1].s - total).abs() < 1e-12 * total);
+        }
+    }
+
+    #[test]
+    fn fft_correlation_equals_the_direct_sum() {
+        let ng = 8;
+        let values: Vec<f64> = (0..ng * ng)
+            .map(|k| ((k * 37 % 11) as f64 - 5.0) * 0.3)
+            .collect();
+        let c = correlation(&values, ng);
+        for b in 0..ng {
+            for a in 0..ng {
+                let mut direct = 0.0;
+                for j in 0..ng {
+                    for i in 0..ng {
+                        direct += values[((j + b) % ng) * ng + (i + a) % ng] * values[j * ng + i];
+                    }
+                }
+                direct /= (ng * ng) as f64;
+                assert!(
+                    (c[b * ng + a] - direct).abs() < 1e-12,
+                    "offset ({a}, {b}): {} vs {direct}",
+                    c[b * ng + a]
+                );
+            }
+        }
+    }
+}
