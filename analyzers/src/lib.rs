@@ -8,6 +8,7 @@
 pub mod diffusion;
 pub mod dissipation;
 pub mod framework;
+pub mod gradients;
 pub mod rheology;
 pub mod spectra;
 pub mod stats;

@@ -1,0 +1,120 @@
+//! Gradients of a field on the oblique grid (thesis appendix B): central
+//! differences along the grid directions with periodic wrap, mapped to
+//! Cartesian derivatives. With `r = s1 d1 + s2 d2`, `d1 = (L, 0)`,
+//! `d2 = (tilt, L)`: `df/ds1 = L df/dx` and `df/ds2 = tilt df/dx + L df/dy`,
+//! i.e. `d/dx = d/dd1` and `d/dy = sec(theta) d/dd2 - tan(theta) d/dd1` with
+//! `tan(theta) = tilt / L`, the thesis's form. Layout as in
+//! [`crate::spectra`]: `values[j * ng + i]`.
+
+/// `(df/dx, df/dy)` at every node.
+pub fn gradient(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<f64>) {
+    assert_eq!(values.len(), ng * ng, "an ng x ng field");
+    let h = 2.0 / ng as f64; // the central-difference span in s
+    let at = |i: usize, j: usize| values[(j % ng) * ng + (i % ng)];
+    let mut dx = vec![0.0; ng * ng];
+    let mut dy = vec![0.0; ng * ng];
+    for j in 0..ng {
+        for i in 0..ng {
+            let ds1 = (at(i + 1, j) - at(i + ng - 1, j)) / h;
+            let ds2 = (at(i, j + 1) - at(i, j + ng - 1)) / h;
+            let fx = ds1 / l;
+            dx[j * ng + i] = fx;
+            dy[j * ng + i] = (ds2 - tilt * fx) / l;
+        }
+    }
+    (dx, dy)
+}
+
+/// The strain(-rate) fields of a displacement (or velocity) field `(ux, uy)`:
+/// `eps = (dx uy + dy ux)/2`, `psi = (dx ux - dy uy)/2`, `omega = (dy ux - dx uy)/2`.
+pub fn strain_fields(ux: &[f64], uy: &[f64], ng: usize, l: f64, tilt: f64) -> [Vec<f64>; 3] {
+    let (xx, xy) = gradient(ux, ng, l, tilt); // d/dx ux, d/dy ux
+    let (yx, yy) = gradient(uy, ng, l, tilt); // d/dx uy, d/dy uy
+    let n = ng * ng;
+    let eps = (0..n).map(|k| 0.5 * (yx[k] + xy[k])).collect();
+    let psi = (0..n).map(|k| 0.5 * (xx[k] - yy[k])).collect();
+    let omega = (0..n).map(|k| 0.5 * (xy[k] - yx[k])).collect();
+    [eps, psi, omega]
+}
+
+/// The rotated shear `tau(theta) = -psi sin 2 theta + eps cos 2 theta`.
+pub fn rotated_shear(eps: &[f64], psi: &[f64], theta: f64) -> Vec<f64> {
+    let (s, c) = (2.0 * theta).sin_cos();
+    eps.iter().zip(psi).map(|(e, p)| -p * s + e * c).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(ng: usize, l: f64, tilt: f64, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+        let mut v = vec![0.0; ng * ng];
+        for j in 0..ng {
+            for i in 0..ng {
+                let (s1, s2) = (i as f64 / ng as f64, j as f64 / ng as f64);
+                v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn linear_fields_are_differentiated_exactly_inside_the_cell() {
+        let (ng, l) = (16, 10.0);
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            let f = sample(ng, l, tilt, |x, y| 0.7 * x - 1.3 * y + 2.0);
+            let (dx, dy) = gradient(&f, ng, l, tilt);
+            for j in 1..ng - 1 {
+                for i in 1..ng - 1 {
+                    assert!((dx[j * ng + i] - 0.7).abs() < 1e-12, "tilt {tilt}");
+                    assert!((dy[j * ng + i] + 1.3).abs() < 1e-12, "tilt {tilt}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn periodic_fields_converge_at_second_order_across_the_boundary() {
+        let l = 10.0;
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            // A wave periodic on the sheared cell (see spectra::wavevector).
+            let (kx, ky) = crate::spectra::wavevector(2, 1, l, tilt);
+            let error = |ng: usize| {
+                let f = sample(ng, l, tilt, |x, y| (kx * x + ky * y).sin());
+                let gx = sample(ng, l, tilt, |x, y| kx * (kx * x + ky * y).cos());
+                let gy = sample(ng, l, tilt, |x, y| ky * (kx * x + ky * y).cos());
+                let (dx, dy) = gradient(&f, ng, l, tilt);
+                (0..ng * ng)
+                    .map(|k| (dx[k] - gx[k]).abs().max((dy[k] - gy[k]).abs()))
+                    .fold(0.0, f64::max)
+            };
+            let (e1, e2) = (error(32), error(64));
+            let order = (e1 / e2).log2();
+            assert!(
+                (order - 2.0).abs() < 0.1,
+                "tilt {tilt}: order {order} ({e1} -> {e2})"
+            );
+        }
+    }
+
+    #[test]
+    fn a_pure_shear_displacement_has_only_eps() {
+        // u = (gamma y, 0) minus its mean gradient is not periodic; use a
+        // periodic shear wave u = (sin(k y), 0): eps = omega = k cos(k y)/2.
+        let (ng, l) = (64, 10.0);
+        let k = std::f64::consts::TAU / l;
+        let ux = sample(ng, l, 0.0, |_, y| (k * y).sin());
+        let uy = vec![0.0; ng * ng];
+        let [eps, psi, omega] = strain_fields(&ux, &uy, ng, l, 0.0);
+        for j in 0..ng {
+            let y = j as f64 / ng as f64 * l;
+            let want = 0.5 * k * (k * y).cos();
+            assert!((eps[j * ng] - want).abs() < 2e-3 * k, "{}", eps[j * ng]);
+            assert!((omega[j * ng] - want).abs() < 2e-3 * k);
+            assert!(psi[j * ng].abs() < 1e-12);
+        }
+        // At theta = pi/4 the rotated shear is -psi: zero here.
+        let t = rotated_shear(&eps, &psi, std::f64::consts::FRAC_PI_4);
+        assert!(t.iter().all(|v| v.abs() < 1e-12));
+    }
+}
