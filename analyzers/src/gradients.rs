@@ -47,16 +47,7 @@ pub fn rotated_shear(eps: &[f64], psi: &[f64], theta: f64) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    fn sample(ng: usize, l: f64, tilt: f64, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
-        let mut v = vec![0.0; ng * ng];
-        for j in 0..ng {
-            for i in 0..ng {
-                let (s1, s2) = (i as f64 / ng as f64, j as f64 / ng as f64);
-                v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
-            }
-        }
-        v
-    }
+    use crate::spectra::sample;
 
     #[test]
     fn linear_fields_are_differentiated_exactly_inside_the_cell() {

@@ -97,21 +97,24 @@ pub fn power_spectrum(values: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<Spect
     out
 }
 
+/// `f(x, y)` sampled at the nodes of the oblique grid of a cell of side `l`
+/// and `tilt` (for synthetic fields and tests).
+pub fn sample(ng: usize, l: f64, tilt: f64, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+    let mut v = vec![0.0; ng * ng];
+    for j in 0..ng {
+        for i in 0..ng {
+            let (s1, s2) = (i as f64 / ng as f64, j as f64 / ng as f64);
+            v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
+        }
+    }
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A field sampled on the oblique grid of a cell with this tilt.
-    fn sample(ng: usize, l: f64, tilt: f64, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
-        let mut v = vec![0.0; ng * ng];
-        for j in 0..ng {
-            for i in 0..ng {
-                let (s1, s2) = (i as f64 / ng as f64, j as f64 / ng as f64);
-                v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
-            }
-        }
-        v
-    }
+    use super::sample;
 
     #[test]
     fn a_plane_wave_peaks_at_its_wave_vector_for_every_tilt() {

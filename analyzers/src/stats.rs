@@ -278,17 +278,20 @@ mod tests {
         }
     }
 
+    fn integrate(h: &LogHistogram) -> f64 {
+        h.density
+            .iter()
+            .enumerate()
+            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
+            .sum()
+    }
+
     #[test]
     fn log_histograms_integrate_to_one() {
         let mut rng = Rng::new(4);
         let x: Vec<f64> = (0..50_000).map(|_| (3.0 * rng.normal()).exp()).collect();
         let h = log_histogram(&x, 10);
-        let integral: f64 = h
-            .density
-            .iter()
-            .enumerate()
-            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
-            .sum();
+        let integral = integrate(&h);
         assert!((integral - 1.0).abs() < 1e-12, "{integral}");
         assert!(
             h.edges
@@ -300,23 +303,13 @@ mod tests {
         y.extend([0.0, -1.0]);
         let h = log_histogram(&y, 10);
         assert_eq!(h.non_positive, 2);
-        let integral: f64 = h
-            .density
-            .iter()
-            .enumerate()
-            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
-            .sum();
+        let integral = integrate(&h);
         assert!((integral - x.len() as f64 / y.len() as f64).abs() < 1e-12);
         // The streaming version integrates to one too, and agrees on the mean bin.
         let mut bins = LogBins::new(10);
         x.iter().for_each(|&v| bins.add(v));
         let h = bins.histogram();
-        let integral: f64 = h
-            .density
-            .iter()
-            .enumerate()
-            .map(|(k, d)| d * (h.edges[k + 1] - h.edges[k]))
-            .sum();
+        let integral = integrate(&h);
         assert!((integral - 1.0).abs() < 1e-12, "{integral}");
     }
 }

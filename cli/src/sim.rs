@@ -210,7 +210,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
                 resolved.frame_interval
             );
         }
-        let mut sim = run_dir::prepare(&params)?;
+        let mut sim = durian_sim::Simulation::prepare(&params)?;
         let dir = args
             .out
             .clone()

@@ -6,7 +6,6 @@
 //! physics does not know where its output goes.
 
 use crate::checkpoint::{self, Checkpoint};
-use crate::contacts::ContactLaw;
 use crate::drag::{DragLaw, Evaluation, Instability};
 use crate::lees_edwards::Cell;
 use crate::mean_drag::MeanDrag;
@@ -677,9 +676,4 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
     let strain = f.strain;
     let sys = System::new(cell, f.x, f.y, f.radius, p.model());
     Ok((sys, strain, note))
-}
-
-/// The contact law's name for `RunInfo` (kept here so params stay plain data).
-pub fn contact_name(c: ContactLaw) -> &'static str {
-    c.name()
 }

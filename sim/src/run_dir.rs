@@ -61,11 +61,6 @@ fn run_into(
     Ok(outcome)
 }
 
-/// The parameters of a fresh run (for callers that then choose a directory).
-pub fn prepare(params: &SimParams) -> Result<Simulation, RunError> {
-    Simulation::prepare(params)
-}
-
 /// Continues the run in `dir` from its checkpoint. The new log holds the
 /// old log's messages up to the checkpoint, then the continuation; it
 /// replaces the old log only once it is finished, so nothing recorded is
