@@ -20,7 +20,9 @@ pub struct Emitter {
 }
 
 impl Emitter {
-    fn new(analyzer: &str) -> Self {
+    /// An emitter for `analyzer` (the framework makes one per run; a
+    /// summary may use its own to reuse the reporting code).
+    pub fn new(analyzer: &str) -> Self {
         Self {
             analyzer: analyzer.into(),
             step: 0,
@@ -70,6 +72,10 @@ impl Emitter {
 
     pub fn curve(&mut self, path: &str, curve: v1::Curve) {
         self.push(path, Value::Curve(curve));
+    }
+
+    pub fn field(&mut self, path: &str, field: v1::Field2D) {
+        self.push(path, Value::Field(field));
     }
 
     pub fn log_histogram(&mut self, path: &str, h: &crate::stats::LogHistogram, x_label: &str) {
@@ -131,6 +137,17 @@ pub fn steady_window(p: &Params) -> Result<(f64, f64), String> {
         ));
     }
     Ok((from, to))
+}
+
+/// `stride` (default 1): use every stride-th frame.
+pub fn stride(p: &Params) -> Result<u64, String> {
+    let v = param_f64(p, "stride", 1.0)?;
+    match v.partial_cmp(&1.0) {
+        Some(std::cmp::Ordering::Less) | None => Err(format!(
+            "stride = {v}: use every stride-th frame, at least 1"
+        )),
+        _ => Ok(v as u64),
+    }
 }
 
 /// Histogram bins per decade (`bins_per_decade`, default 10).

@@ -10,35 +10,58 @@
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
-/// The 2D discrete Fourier transform `F(p, q) = sum f(i, j) e^{-2 pi i (p i + q j)/ng}`.
-pub fn fft2(values: &[f64], ng: usize) -> Vec<Complex<f64>> {
-    assert_eq!(values.len(), ng * ng, "an ng x ng field");
-    let mut data: Vec<Complex<f64>> = values.iter().map(|&v| Complex::new(v, 0.0)).collect();
-    transform(&mut data, ng, false);
-    data
+/// A planned 2D FFT of `ng x ng` fields (plans are reused across frames).
+pub struct Fft2 {
+    ng: usize,
+    forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
 }
 
-fn transform(data: &mut [Complex<f64>], ng: usize, inverse: bool) {
-    let mut planner = FftPlanner::new();
-    let fft = if inverse {
-        planner.plan_fft_inverse(ng)
-    } else {
-        planner.plan_fft_forward(ng)
-    };
-    // Rows (along i), then columns (along j).
-    for row in data.chunks_mut(ng) {
-        fft.process(row);
-    }
-    let mut column = vec![Complex::new(0.0, 0.0); ng];
-    for i in 0..ng {
-        for j in 0..ng {
-            column[j] = data[j * ng + i];
-        }
-        fft.process(&mut column);
-        for j in 0..ng {
-            data[j * ng + i] = column[j];
+impl Fft2 {
+    pub fn new(ng: usize) -> Self {
+        let mut planner = FftPlanner::new();
+        Self {
+            ng,
+            forward: planner.plan_fft_forward(ng),
+            inverse: planner.plan_fft_inverse(ng),
         }
     }
+
+    /// `F(p, q) = sum f(i, j) e^{-2 pi i (p i + q j)/ng}` at `[q * ng + p]`.
+    pub fn forward(&self, values: &[f64]) -> Vec<Complex<f64>> {
+        assert_eq!(values.len(), self.ng * self.ng, "an ng x ng field");
+        let mut data: Vec<Complex<f64>> = values.iter().map(|&v| Complex::new(v, 0.0)).collect();
+        self.transform(&mut data, &*self.forward);
+        data
+    }
+
+    /// The unnormalised inverse of [`Fft2::forward`].
+    pub fn inverse(&self, data: &mut [Complex<f64>]) {
+        self.transform(data, &*self.inverse);
+    }
+
+    fn transform(&self, data: &mut [Complex<f64>], fft: &dyn rustfft::Fft<f64>) {
+        let ng = self.ng;
+        // Rows (along i), then columns (along j).
+        for row in data.chunks_mut(ng) {
+            fft.process(row);
+        }
+        let mut column = vec![Complex::new(0.0, 0.0); ng];
+        for i in 0..ng {
+            for j in 0..ng {
+                column[j] = data[j * ng + i];
+            }
+            fft.process(&mut column);
+            for j in 0..ng {
+                data[j * ng + i] = column[j];
+            }
+        }
+    }
+}
+
+/// The 2D discrete Fourier transform (see [`Fft2::forward`]).
+pub fn fft2(values: &[f64], ng: usize) -> Vec<Complex<f64>> {
+    Fft2::new(ng).forward(values)
 }
 
 /// The signed FFT index of bin `k` (0, 1, ..., ng/2 - 1, -ng/2, ..., -1).
@@ -60,13 +83,17 @@ pub fn wavevector(p: i64, q: i64, l: f64, tilt: f64) -> (f64, f64) {
 /// `C(R) = <f(R + r) f(r)>` averaged over the grid, for every grid offset
 /// R = (a d1 + b d2)/ng, at `out[b * ng + a]`, by FFT.
 pub fn correlation(values: &[f64], ng: usize) -> Vec<f64> {
-    let mut f = fft2(values, ng);
-    for c in f.iter_mut() {
-        *c = Complex::new(c.norm_sqr(), 0.0);
-    }
-    transform(&mut f, ng, true);
+    let fft = Fft2::new(ng);
+    correlation_of(&fft, &fft.forward(values))
+}
+
+/// [`correlation`] from the field's transform `f` (shared with its spectrum).
+pub fn correlation_of(fft: &Fft2, f: &[Complex<f64>]) -> Vec<f64> {
+    let ng = fft.ng;
+    let mut power: Vec<Complex<f64>> = f.iter().map(|c| Complex::new(c.norm_sqr(), 0.0)).collect();
+    fft.inverse(&mut power);
     let norm = (ng * ng * ng * ng) as f64;
-    f.iter().map(|c| c.re / norm).collect()
+    power.iter().map(|c| c.re / norm).collect()
 }
 
 /// One point of a spectrum: the wave vector and `S = |f~|^2 / (ng^2 <f.f>)`.

@@ -87,7 +87,7 @@ fn live_and_replayed_analyses_are_bit_identical() {
             "--quiet",
             "--publish",
             "--wait-subscribers",
-            "5",
+            "7",
             "--wait-limit",
             "30",
             "--n",
@@ -100,7 +100,15 @@ fn live_and_replayed_analyses_are_bit_identical() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let names = ["rheology", "dissipation", "velocity", "diffusion", "vacf"];
+    let names = [
+        "rheology",
+        "dissipation",
+        "velocity",
+        "diffusion",
+        "vacf",
+        "velocity_field",
+        "displacement_field",
+    ];
     let live: Vec<_> = names
         .iter()
         .map(|name| {
@@ -119,7 +127,12 @@ fn live_and_replayed_analyses_are_bit_identical() {
     for child in live {
         ok(child.wait_with_output().unwrap());
     }
-    for name in ["rheology", "dissipation"] {
+    for name in [
+        "rheology",
+        "dissipation",
+        "velocity_field",
+        "displacement_field",
+    ] {
         ok(Command::new(durian_bin())
             .args([
                 "analyze", name, "--param", "from=0.1", "--param", "to=0.3", "--log",
@@ -142,8 +155,11 @@ fn live_and_replayed_analyses_are_bit_identical() {
             results(&dir.join(format!("live/{name}.mcap"))),
             results(&dir.join(format!("replay/{name}.mcap"))),
         );
+        // Debug text: exact for floats (shortest round trip) and, unlike
+        // ==, equal for the NaNs that mark uncovered spectrum nodes.
+        let text = |m: &Vec<LogMessage>| m.iter().map(|m| format!("{m:?}")).collect::<Vec<_>>();
         assert!(
-            a.len() > 5 && a == b,
+            a.len() > 5 && text(&a) == text(&b),
             "{name} results differ ({} vs {})",
             a.len(),
             b.len()
@@ -194,4 +210,66 @@ fn results_are_published_on_the_bus_for_viewers() {
         got.iter()
             .all(|r| r.analyzer == "dissipation" && r.path.starts_with("dissipation/"))
     );
+}
+
+#[test]
+fn displacements_rebuilt_from_positions_match_the_cumulative_ones() {
+    // A log without cumulative displacements (as from another simulator)
+    // goes through appendix A's minimum image and mid-point rule.
+    let dir = scratch("analyze-positions");
+    ok(Command::new(durian_bin())
+        .args(["sim", "--quiet", "--n", "600", "--strain", "0.12", "--out"])
+        .arg(dir.join("sim"))
+        .output()
+        .unwrap());
+    let mut writer =
+        durian_schema::mcap_log::LogWriter::create(dir.join("positions.mcap"), Default::default())
+            .unwrap();
+    for m in results(&dir.join("sim/frames.mcap")) {
+        writer
+            .send(match m {
+                LogMessage::Frame(mut f) => {
+                    f.ux.clear();
+                    f.uy.clear();
+                    LogMessage::Frame(f)
+                }
+                other => other,
+            })
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    let analyze = |log: &str, out: &str| {
+        ok(Command::new(durian_bin())
+            .args(["analyze", "displacement_field", "--no-publish"])
+            .args(["--param", "from=0.05", "--param", "windows=[0.001, 0.01]"])
+            .arg("--log")
+            .arg(dir.join(log))
+            .arg("--out")
+            .arg(dir.join(out))
+            .output()
+            .unwrap());
+        json(&dir.join(out).join("displacement_field.json"))
+    };
+    let (exact, rebuilt) = (
+        analyze("sim/frames.mcap", "exact"),
+        analyze("positions.mcap", "rebuilt"),
+    );
+    assert_eq!(
+        rebuilt["displacements"],
+        "rebuilt from positions (mid-point rule)"
+    );
+    for w in 0..2 {
+        let (a, b) = (&exact["windows"][w], &rebuilt["windows"][w]);
+        assert_eq!(a["origins"], b["origins"]);
+        assert!(a["origins"].as_u64().unwrap() > 50);
+        let (xa, xb) = (a["xi"].as_f64().unwrap(), b["xi"].as_f64().unwrap());
+        assert!((xa / xb - 1.0).abs() < 1e-3, "xi {xa} vs {xb}");
+        for key in ["transverse_exponent_uy_kx", "eps_exponent_kx"] {
+            let (ea, eb) = (
+                a[key]["exponent"].as_f64().unwrap(),
+                b[key]["exponent"].as_f64().unwrap(),
+            );
+            assert!((ea - eb).abs() < 1e-3, "{key}: {ea} vs {eb}");
+        }
+    }
 }

@@ -1,0 +1,351 @@
+//! displacement_field: the non-affine displacement field over strain
+//! windows (thesis chapter 4.2, appendix A). For each window `dgamma`
+//! (default 0.1%, 0.2%, 0.5%, 1%, 2%) and every time origin in the steady
+//! window, the displacement of each particle over the window is
+//! interpolated onto the oblique grid of the origin frame (at the
+//! particles' start positions): maps of `ux`, `uy` (Fig 4.6), `C_uy` and
+//! `xi` at the first minimum of `C_uy(x)/C_uy(2)` (Fig 4.7), spectra of
+//! `ux`, `uy` with the transverse exponents `S_uy(kx)`, `S_ux(ky)`
+//! (Fig 4.8), the strain fields `eps, psi, omega` (Figs 4.11-4.14) and the
+//! rotated shear `tau(theta)` with its exponent along kx (Fig 4.16).
+//!
+//! Displacements come from the frames' cumulative non-affine `ux, uy`
+//! (exact integrals of the non-affine velocity). A log without them gets
+//! them rebuilt here frame by frame from positions: minimum image under
+//! Lees-Edwards, affine part by the mid-point rule (appendix A), summed over
+//! the short frame intervals so no window's displacement wraps.
+
+use crate::field_stats::{FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family};
+use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
+use crate::oblique_grid::ObliqueGrid;
+use durian_schema::v1::{Frame, RunInfo};
+use serde_json::{Value, json};
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+/// The thesis's windows (strain).
+pub const WINDOWS: [f64; 5] = [0.001, 0.002, 0.005, 0.01, 0.02];
+
+struct Window {
+    /// As asked for, and as measured (a whole number of frame intervals).
+    asked: f64,
+    lag: usize,
+    origins: u64,
+    fields: Option<FieldSet>,
+}
+
+/// A frame kept as a possible time origin.
+struct Stored {
+    index: u64,
+    strain: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    l: f64,
+    tilt: f64,
+    ux: Vec<f64>,
+    uy: Vec<f64>,
+    grid: Option<Rc<ObliqueGrid>>,
+}
+
+pub struct DisplacementField {
+    from: f64,
+    to: f64,
+    stride: u64,
+    grid: GridOptions,
+    windows: Vec<Window>,
+    ring: VecDeque<Stored>,
+    frame_strain: f64,
+    frames: u64,
+    /// Set when the frames carry no cumulative displacements.
+    rebuilt: bool,
+    notes: Vec<String>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    let mut keys = vec!["from", "to", "stride", "windows"];
+    keys.extend(GRID_KEYS);
+    known_keys(p, &keys)?;
+    let (from, to) = steady_window(p)?;
+    let stride = stride(p)?;
+    let windows = match p.get("windows") {
+        None => WINDOWS.to_vec(),
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .collect::<Option<Vec<f64>>>()
+            .filter(|w| !w.is_empty() && w.iter().all(|&w| w > 0.0))
+            .ok_or_else(|| format!("windows = {a:?}: expected positive strain windows"))?,
+        Some(other) => {
+            return Err(format!(
+                "windows = {other}: expected an array of strain windows"
+            ));
+        }
+    };
+    Ok(Box::new(DisplacementField {
+        from,
+        to,
+        stride,
+        grid: GridOptions::from_params(p)?,
+        windows: windows
+            .into_iter()
+            .map(|asked| Window {
+                asked,
+                lag: 0,
+                origins: 0,
+                fields: None,
+            })
+            .collect(),
+        ring: VecDeque::new(),
+        frame_strain: 0.0,
+        frames: 0,
+        rebuilt: false,
+        notes: Vec::new(),
+    }))
+}
+
+const NAMES: [&str; 8] = [
+    "ux", "uy", "eps", "psi", "omega", "tau_0", "tau_pi8", "tau_pi4",
+];
+const CORRELATED: [&str; 5] = ["ux", "uy", "eps", "psi", "omega"];
+
+/// The non-affine displacement of a particle between two frames a short
+/// strain `dgamma` apart, from its wrapped positions: the minimum image
+/// under Lees-Edwards (crossing the top shifts x by the later frame's
+/// tilt), less the affine displacement `dgamma * y_mid` of the mid-point
+/// rule. Valid while true displacements stay below half the cell.
+pub fn nonaffine_step(
+    p0: (f64, f64),
+    p1: (f64, f64),
+    l: f64,
+    tilt1: f64,
+    dgamma: f64,
+) -> (f64, f64) {
+    let n2 = ((p1.1 - p0.1) / l).round();
+    let (x1, y1) = (p1.0 - n2 * tilt1, p1.1 - n2 * l);
+    let dx = x1 - p0.0 - dgamma * 0.5 * (p0.1 + y1);
+    (dx - l * (dx / l).round(), y1 - p0.1)
+}
+
+impl DisplacementField {
+    fn window_name(w: f64) -> String {
+        format!("dgamma_{w}/")
+    }
+
+    /// The window family's results and summary.
+    fn emit(&self, out: &mut Emitter) -> Vec<Value> {
+        self.windows
+            .iter()
+            .map(|w| {
+                let fields = w
+                    .fields
+                    .as_ref()
+                    .map(|f| f.emit(&Self::window_name(w.asked), out));
+                let get = |field: &str, key: &str| {
+                    fields
+                        .as_ref()
+                        .and_then(|f| f.get(field))
+                        .and_then(|f| f.get(key))
+                        .cloned()
+                        .unwrap_or(Value::Null)
+                };
+                json!({
+                    "window": w.asked,
+                    "measured_window": w.lag as f64 * self.frame_strain,
+                    "lag_frames": w.lag,
+                    "origins": w.origins,
+                    "xi": get("uy", "xi"),
+                    "transverse_exponent_uy_kx": get("uy", "exponent_kx"),
+                    "transverse_exponent_ux_ky": get("ux", "exponent_ky"),
+                    "eps_exponent_kx": get("eps", "exponent_kx"),
+                    "fields": fields,
+                })
+            })
+            .collect()
+    }
+}
+
+impl Analyzer for DisplacementField {
+    fn name(&self) -> &'static str {
+        "displacement_field"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.frame_strain = run.frame_strain;
+        for w in &mut self.windows {
+            w.lag = if run.frame_strain > 0.0 {
+                (w.asked / run.frame_strain).round() as usize
+            } else {
+                0
+            };
+            if w.lag == 0 {
+                self.notes.push(format!(
+                    "window {} is shorter than the frame interval {}: skipped",
+                    w.asked, run.frame_strain
+                ));
+            } else if ((w.lag as f64 * run.frame_strain) / w.asked - 1.0).abs() > 0.01 {
+                self.notes.push(format!(
+                    "window {} measured over {} frames = {}",
+                    w.asked,
+                    w.lag,
+                    w.lag as f64 * run.frame_strain
+                ));
+            }
+        }
+    }
+
+    fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
+        let max_lag = self.windows.iter().map(|w| w.lag).max().unwrap_or(0);
+        if max_lag == 0 || f.strain > self.to || f.x.is_empty() {
+            return;
+        }
+        // Cumulative displacements: the frame's own, or rebuilt.
+        let (ux, uy) = if !f.ux.is_empty() {
+            (f.ux.clone(), f.uy.clone())
+        } else {
+            self.rebuilt = true;
+            match self.ring.back() {
+                Some(prev) if prev.x.len() == f.x.len() => {
+                    let dgamma = f.strain - prev.strain;
+                    let mut ux = prev.ux.clone();
+                    let mut uy = prev.uy.clone();
+                    for k in 0..f.x.len() {
+                        let (dx, dy) = nonaffine_step(
+                            (prev.x[k], prev.y[k]),
+                            (f.x[k], f.y[k]),
+                            f.lx,
+                            f.tilt,
+                            dgamma,
+                        );
+                        ux[k] += dx;
+                        uy[k] += dy;
+                    }
+                    (ux, uy)
+                }
+                _ => (vec![0.0; f.x.len()], vec![0.0; f.x.len()]),
+            }
+        };
+        self.frames += 1;
+        // Rebuilding needs the frame before `from` too; windows start at `from`.
+        self.ring.push_back(Stored {
+            index: self.frames,
+            strain: f.strain,
+            x: f.x.clone(),
+            y: f.y.clone(),
+            l: f.lx,
+            tilt: f.tilt,
+            ux,
+            uy,
+            grid: None,
+        });
+        while self.ring.len() > max_lag + 1 {
+            self.ring.pop_front();
+        }
+        let newest = self.ring.len() - 1;
+        for wi in 0..self.windows.len() {
+            let lag = self.windows[wi].lag;
+            if lag == 0 || lag > newest {
+                continue;
+            }
+            let origin = newest - lag;
+            let o = &self.ring[origin];
+            let expected = lag as f64 * self.frame_strain;
+            // A gap in the frames (a lossy feed) must not pass for the window.
+            if o.strain < self.from
+                || (f.strain - o.strain - expected).abs() > 0.25 * self.frame_strain
+                || !(o.index - 1).is_multiple_of(self.stride)
+            {
+                continue;
+            }
+            let grid = match &o.grid {
+                Some(g) => g.clone(),
+                None => match self.grid.grid(&o.x, &o.y, o.l, o.tilt) {
+                    Ok(g) => {
+                        let g = Rc::new(g);
+                        self.ring[origin].grid = Some(g.clone());
+                        g
+                    }
+                    Err(e) => {
+                        self.notes
+                            .push(format!("origin at strain {}: {e}", o.strain));
+                        continue;
+                    }
+                },
+            };
+            let (o, last) = (&self.ring[origin], &self.ring[newest]);
+            let dx: Vec<f64> = last.ux.iter().zip(&o.ux).map(|(a, b)| a - b).collect();
+            let dy: Vec<f64> = last.uy.iter().zip(&o.uy).map(|(a, b)| a - b).collect();
+            let (gx, gy) = (grid.interpolate(&dx), grid.interpolate(&dy));
+            let fit_k = self.grid.fit_k;
+            let w = &mut self.windows[wi];
+            let fields = w.fields.get_or_insert_with(|| {
+                FieldSet::new(grid.ng, grid.l, &NAMES, &CORRELATED, 2.0, fit_k)
+            });
+            for (name, values) in strain_family(&gx, &gy, &grid) {
+                fields.add(name, values, &grid, name);
+            }
+            fields.add("ux", gx, &grid, "u_x (non-affine)");
+            fields.add("uy", gy, &grid, "u_y");
+            w.origins += 1;
+        }
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        self.emit(out);
+    }
+
+    fn summary(&self) -> Value {
+        let windows = self.emit(&mut Emitter::new("displacement_field"));
+        json!({
+            "steady": [self.from, self.to],
+            "stride": self.stride,
+            "frame_strain": self.frame_strain,
+            "displacements": if self.rebuilt { "rebuilt from positions (mid-point rule)" } else { "cumulative, from the frames" },
+            "grid": { "spacing": self.grid.spacing, "margin": self.grid.margin, "fit_k": [self.grid.fit_k.0, self.grid.fit_k.1] },
+            "tau_angles": TAU_ANGLES.iter().map(|t| t.1).collect::<Vec<_>>(),
+            "windows": windows,
+            "notes": self.notes,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::rng::Rng;
+
+    /// Wraps a position into the centred cell of side `l` and `tilt`.
+    fn wrap(x: f64, y: f64, l: f64, tilt: f64) -> (f64, f64) {
+        let n2 = (y / l).round();
+        let (x, y) = (x - n2 * tilt, y - n2 * l);
+        let s1 = (x - y / l * tilt) / l;
+        (x - s1.round() * l, y)
+    }
+
+    #[test]
+    fn displacements_are_recovered_from_wrapped_positions_across_the_flip() {
+        let l = 10.0;
+        let mut rng = Rng::new(11);
+        // Strains just before and after the tilt flips from +L/2 to -L/2.
+        for (strain0, dgamma) in [(0.4995, 0.001), (0.2, 0.002), (-0.3, 0.001)] {
+            let tilt_of = |g: f64| {
+                let t = g * l;
+                t - l * (t / l).round()
+            };
+            let (t0, t1) = (tilt_of(strain0), tilt_of(strain0 + dgamma));
+            for _ in 0..2000 {
+                // Start anywhere, often right at an edge.
+                let (s1, s2) = (rng.uniform() - 0.5, rng.uniform() - 0.5);
+                let (x0, y0) = wrap(s1 * l + s2 * t0, s2 * l, l, t0);
+                let (dx, dy) = (0.3 * rng.normal(), 0.3 * rng.normal());
+                let y1 = y0 + dy;
+                let x1 = x0 + dx + dgamma * 0.5 * (y0 + y1);
+                let p1 = wrap(x1, y1, l, t1);
+                let (gx, gy) = nonaffine_step((x0, y0), p1, l, t1, dgamma);
+                assert!(
+                    (gx - dx).abs() < 1e-12 && (gy - dy).abs() < 1e-12,
+                    "({gx}, {gy}) vs ({dx}, {dy}) from ({x0}, {y0})"
+                );
+            }
+        }
+    }
+}

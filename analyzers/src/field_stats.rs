@@ -1,0 +1,393 @@
+//! What the two field analyzers share: for each scalar field on the
+//! oblique grid, the latest map, the frame-averaged correlation `C(R)` and
+//! power spectrum `S(k)` on one rectangular grid, their cuts, the
+//! correlation length and power-law exponents, as generic results (so a
+//! viewer shows them as images and plots with no special code).
+
+use crate::framework::{Emitter, Params, param_f64};
+use crate::oblique_grid::{ObliqueGrid, SPACING};
+use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
+use crate::spectra::Fft2;
+use crate::stats::{PowerLaw, first_minimum, interpolate, power_law_fit};
+use durian_schema::v1::{Curve, Field2D};
+use serde_json::{Value, json};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8};
+
+/// The grid and fit settings of a field analyzer (its parameters).
+#[derive(Clone, Debug)]
+pub struct GridOptions {
+    /// Grid spacing (`Ng = L / spacing`).
+    pub spacing: f64,
+    /// Periodic-image margin, a fraction of the cell per side.
+    pub margin: f64,
+    /// The k range of the power-law fits.
+    pub fit_k: (f64, f64),
+}
+
+pub const GRID_KEYS: [&str; 4] = ["spacing", "margin", "fit_kmin", "fit_kmax"];
+
+impl GridOptions {
+    pub fn from_params(p: &Params) -> Result<Self, String> {
+        let spacing = param_f64(p, "spacing", SPACING)?;
+        let margin = param_f64(p, "margin", 0.1)?;
+        let fit_k = (
+            param_f64(p, "fit_kmin", 0.5)?,
+            param_f64(p, "fit_kmax", 2.5)?,
+        );
+        if spacing.is_nan() || spacing <= 0.0 {
+            return Err(format!("spacing = {spacing}: must be positive"));
+        }
+        if !(0.0..=0.5).contains(&margin) {
+            return Err(format!(
+                "margin = {margin}: must be between 0 and 0.5 of the cell"
+            ));
+        }
+        if fit_k.1.partial_cmp(&fit_k.0) != Some(std::cmp::Ordering::Greater) || fit_k.0 <= 0.0 {
+            return Err(format!(
+                "fit_kmin = {}, fit_kmax = {}: need 0 < fit_kmin < fit_kmax",
+                fit_k.0, fit_k.1
+            ));
+        }
+        Ok(Self {
+            spacing,
+            margin,
+            fit_k,
+        })
+    }
+
+    pub fn grid(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        l: f64,
+        tilt: f64,
+    ) -> Result<ObliqueGrid, crate::oblique_grid::GridError> {
+        ObliqueGrid::new(
+            x,
+            y,
+            l,
+            tilt,
+            crate::oblique_grid::nodes_for(l, self.spacing),
+            self.margin,
+        )
+    }
+}
+
+/// The rotated-shear angles of the thesis (Figs 3.12-3.13, 4.15-4.16).
+pub const TAU_ANGLES: [(&str, f64); 3] = [
+    ("tau_0", 0.0),
+    ("tau_pi8", FRAC_PI_8),
+    ("tau_pi4", FRAC_PI_4),
+];
+
+/// The spectral cuts every field gets: along kx, the diagonal and ky.
+const CUTS: [(&str, f64); 3] = [("kx", 0.0), ("diagonal", FRAC_PI_4), ("ky", FRAC_PI_2)];
+
+/// One field's accumulators.
+struct Field {
+    name: String,
+    correlate: bool,
+    latest: Option<Field2D>,
+    correlation: MapMean,
+    spectrum: MapMean,
+}
+
+/// A named family of fields on the grid of one run (fixed `L` and `ng`).
+pub struct FieldSet {
+    ng: usize,
+    l: f64,
+    fft: Fft2,
+    fields: Vec<Field>,
+    /// `C(x)` is reported relative to `C(x = norm_at)`.
+    norm_at: f64,
+    fit_k: (f64, f64),
+}
+
+impl FieldSet {
+    /// Fields named `names`; those in `correlated` also get correlations.
+    pub fn new(
+        ng: usize,
+        l: f64,
+        names: &[&str],
+        correlated: &[&str],
+        norm_at: f64,
+        fit_k: (f64, f64),
+    ) -> Self {
+        let fields = names
+            .iter()
+            .map(|n| Field {
+                name: n.to_string(),
+                correlate: correlated.contains(n),
+                latest: None,
+                correlation: MapMean::new(ng * ng),
+                spectrum: MapMean::new(ng * ng),
+            })
+            .collect();
+        Self {
+            ng,
+            l,
+            fft: Fft2::new(ng),
+            fields,
+            norm_at,
+            fit_k,
+        }
+    }
+
+    pub fn frames(&self) -> u64 {
+        self.fields.first().map_or(0, |f| f.spectrum.frames)
+    }
+
+    /// Adds one frame's value of field `name` on `grid`.
+    pub fn add(&mut self, name: &str, values: Vec<f64>, grid: &ObliqueGrid, label: &str) {
+        assert_eq!(grid.ng, self.ng, "one grid size per run");
+        let field = self
+            .fields
+            .iter_mut()
+            .find(|f| f.name == name)
+            .unwrap_or_else(|| panic!("field {name} not declared"));
+        let (c, s) = correlation_and_spectrum(&self.fft, &values, self.ng, self.l, grid.tilt);
+        if field.correlate {
+            field.correlation.add(&c);
+        }
+        field.spectrum.add(&s);
+        field.latest = Some(grid.field2d(values, label));
+    }
+
+    /// Emits every field's results under `prefix/<field>/` and returns the
+    /// summary: xi for correlated fields, exponents along each cut.
+    pub fn emit(&self, prefix: &str, out: &mut Emitter) -> Value {
+        let mut summary = serde_json::Map::new();
+        let ng = self.ng;
+        let d = self.l / ng as f64;
+        let dk = std::f64::consts::TAU / self.l;
+        for f in &self.fields {
+            if f.spectrum.frames == 0 {
+                continue;
+            }
+            let path = |what: &str| format!("{prefix}{}/{what}", f.name);
+            let mut entry = serde_json::Map::new();
+            if let Some(map) = &f.latest {
+                out.field(&path("map"), map.clone());
+            }
+            if f.correlate {
+                let c = f.correlation.mean();
+                out.field(
+                    &path("correlation"),
+                    rect_field(
+                        c.clone(),
+                        ng,
+                        d,
+                        "rectangular",
+                        &format!("C_{}", f.name),
+                        ("x", "y"),
+                    ),
+                );
+                for (axis, theta) in [("x", 0.0), ("y", FRAC_PI_2)] {
+                    let cut: Vec<(f64, f64)> = ray(&c, ng, theta, 0)
+                        .into_iter()
+                        .map(|(r, v)| (r * d, v))
+                        .collect();
+                    let norm = interpolate(&cut, self.norm_at).unwrap_or(f64::NAN);
+                    let scaled: Vec<(f64, f64)> = cut.iter().map(|&(r, v)| (r, v / norm)).collect();
+                    out.curve(
+                        &path(&format!("correlation_{axis}")),
+                        curve(
+                            &scaled,
+                            axis,
+                            &format!("C_{0}({axis})/C_{0}({1})", f.name, self.norm_at),
+                            false,
+                        ),
+                    );
+                    if axis == "x" {
+                        let xi = first_minimum(&scaled[1..]);
+                        if let Some(xi) = xi {
+                            out.scalar(&path("xi"), xi, d, "xi");
+                        }
+                        entry.insert("xi".into(), json!(xi));
+                        entry.insert("correlation_x".into(), pairs(&scaled));
+                    }
+                }
+            }
+            let s = f.spectrum.mean();
+            // Nodes no frame covered (high |k| at large tilt) stay NaN.
+            out.field(
+                &path("spectrum"),
+                rect_field(
+                    s.clone(),
+                    ng,
+                    dk,
+                    "reciprocal",
+                    &format!("S_{}", f.name),
+                    ("kx", "ky"),
+                ),
+            );
+            for (cut, theta) in CUTS {
+                let points: Vec<(f64, f64)> = ray(&s, ng, theta, 1)
+                    .into_iter()
+                    .map(|(r, v)| (r * dk, v))
+                    .collect();
+                out.curve(
+                    &path(&format!("spectrum_{cut}")),
+                    curve(&points, "k", &format!("S_{}(k) along {cut}", f.name), true),
+                );
+                let fit = power_law_fit(&points, self.fit_k.0, self.fit_k.1);
+                if let Some(fit) = fit {
+                    out.scalar(
+                        &path(&format!("exponent_{cut}")),
+                        fit.exponent,
+                        fit.error,
+                        &format!("S_{} ~ k^a along {cut}", f.name),
+                    );
+                }
+                entry.insert(format!("exponent_{cut}"), fit_json(fit));
+                entry.insert(format!("spectrum_{cut}"), pairs(&points));
+            }
+            entry.insert("frames".into(), json!(f.spectrum.frames));
+            summary.insert(f.name.clone(), Value::Object(entry));
+        }
+        Value::Object(summary)
+    }
+}
+
+fn fit_json(fit: Option<PowerLaw>) -> Value {
+    fit.map_or(Value::Null, |f| {
+        serde_json::to_value(f).expect("serialises")
+    })
+}
+
+/// `[[x, y], ...]`, with non-finite values as null.
+fn pairs(points: &[(f64, f64)]) -> Value {
+    Value::Array(
+        points
+            .iter()
+            .map(|&(x, y)| json!([x, if y.is_finite() { Some(y) } else { None }]))
+            .collect(),
+    )
+}
+
+fn curve(points: &[(f64, f64)], x_label: &str, y_label: &str, log: bool) -> Curve {
+    Curve {
+        x: points.iter().map(|p| p.0).collect(),
+        y: points.iter().map(|p| p.1).collect(),
+        x_label: x_label.into(),
+        y_label: y_label.into(),
+        log_x: log,
+        log_y: log,
+        ..Default::default()
+    }
+}
+
+/// A centred rectangular map (see [`crate::rectangular`]) as a result.
+fn rect_field(
+    values: Vec<f64>,
+    ng: usize,
+    step: f64,
+    basis: &str,
+    label: &str,
+    axes: (&str, &str),
+) -> Field2D {
+    let o = -(half(ng) as f64) * step;
+    Field2D {
+        nx: ng as u32,
+        ny: ng as u32,
+        values,
+        basis: basis.into(),
+        origin_x: o,
+        origin_y: o,
+        e1_x: step,
+        e1_y: 0.0,
+        e2_x: 0.0,
+        e2_y: step,
+        label: label.into(),
+        x_label: axes.0.into(),
+        y_label: axes.1.into(),
+    }
+}
+
+/// The strain(-rate) family of a vector field on the grid: `eps, psi,
+/// omega` and the rotated shear at [`TAU_ANGLES`], by name.
+pub fn strain_family(ux: &[f64], uy: &[f64], grid: &ObliqueGrid) -> Vec<(&'static str, Vec<f64>)> {
+    let [eps, psi, omega] = crate::gradients::strain_fields(ux, uy, grid.ng, grid.l, grid.tilt);
+    let mut out: Vec<(&'static str, Vec<f64>)> = TAU_ANGLES
+        .iter()
+        .map(|&(name, theta)| (name, crate::gradients::rotated_shear(&eps, &psi, theta)))
+        .collect();
+    out.extend([("eps", eps), ("psi", psi), ("omega", omega)]);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spectra::wavevector;
+    use durian_schema::rng::Rng;
+
+    /// The displacement of one Eshelby inclusion (a point shear source, core
+    /// smoothed over `a`) in an incompressible periodic medium, by its
+    /// Fourier series on the cell: `u(k) ~ i k_perp (k_y^2 - k_x^2) / k^4`.
+    fn eshelby(x: f64, y: f64, l: f64, tilt: f64, a: f64) -> (f64, f64) {
+        let (mut ux, mut uy) = (0.0, 0.0);
+        for p in -14i64..=14 {
+            for q in -14i64..=14 {
+                if p == 0 && q == 0 {
+                    continue;
+                }
+                let (kx, ky) = wavevector(p, q, l, tilt);
+                let k2 = kx * kx + ky * ky;
+                let g = (-0.5 * k2 * a * a).exp() / (k2 * k2);
+                let s = (kx * x + ky * y).sin();
+                ux -= ky * (ky * ky - kx * kx) * g * s;
+                uy -= kx * (kx * kx - ky * ky) * g * s;
+            }
+        }
+        (ux, uy)
+    }
+
+    #[test]
+    fn one_eshelby_inclusion_gives_the_quadrupolar_eps_correlation() {
+        let l = 24.0;
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            let mut rng = Rng::new(2);
+            let (x, y): (Vec<f64>, Vec<f64>) = (0..1500)
+                .map(|_| {
+                    let (s1, s2) = (rng.uniform() - 0.5, rng.uniform() - 0.5);
+                    (s1 * l + s2 * tilt, s2 * l)
+                })
+                .unzip();
+            let (ux, uy): (Vec<f64>, Vec<f64>) = x
+                .iter()
+                .zip(&y)
+                .map(|(&x, &y)| eshelby(x, y, l, tilt, 0.8))
+                .unzip();
+            let grid = ObliqueGrid::new(&x, &y, l, tilt, 48, 0.1).unwrap();
+            let (gx, gy) = (grid.interpolate(&ux), grid.interpolate(&uy));
+            let eps = &strain_family(&gx, &gy, &grid)
+                .into_iter()
+                .find(|f| f.0 == "eps")
+                .unwrap()
+                .1;
+            let (c, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt);
+            // C_eps on a ring of radius 12 grid steps (6 length units, past the core).
+            let at = |theta: f64| ray(&c, 48, theta, 12)[0].1;
+            let angles: Vec<f64> = (0..=16).map(|k| k as f64 * FRAC_PI_2 / 16.0).collect();
+            let ring: Vec<f64> = angles.iter().map(|&t| at(t)).collect();
+            let (max, min) = (
+                ring.iter().cloned().fold(f64::MIN, f64::max),
+                ring.iter().cloned().fold(f64::MAX, f64::min),
+            );
+            let argmin = angles[ring.iter().position(|&v| v == min).unwrap()];
+            assert!(
+                ring[0] > 0.0 && ring[16] > 0.0 && ring[8] < 0.0,
+                "tilt {tilt}: {ring:?}"
+            );
+            assert!(
+                (argmin - FRAC_PI_4).abs() <= FRAC_PI_2 / 16.0 + 1e-12,
+                "tilt {tilt}: min at {argmin}"
+            );
+            assert!(
+                ring[0].max(ring[16]) > 0.8 * max,
+                "tilt {tilt}: maxima off the axes {ring:?}"
+            );
+        }
+    }
+}

@@ -1,0 +1,279 @@
+//! Maps on one rectangular grid, so that frames of different tilt average
+//! together (thesis appendix C). Correlations and spectra come off the FFT
+//! indexed along the sheared cell's grid; here they are resampled onto
+//! physical `(x, y)` (or `(kx, ky)`) nodes.
+//!
+//! Both resamplings are a shear along one axis: at fixed offset row `b`
+//! the oblique correlation sits at `x = (a L + b tilt) / ng`, and at fixed
+//! `p` the spectrum sits at `ky = 2 pi (q - p tilt / L) / L`. So each row is
+//! interpolated linearly along one index only, and the other axis stays
+//! exact (`C(x, y = 0)` and `S(kx, ky = 0)` need no interpolation at all).
+//!
+//! Layout: centred, `values[(my + h) * ng + (mx + h)]` with `h = ng / 2`
+//! and `mx, my` in `-h .. ng - h`; a node no frame covered is NaN.
+
+use crate::spectra::Fft2;
+use rustfft::num_complex::Complex;
+
+/// The centring offset of a grid of `ng` nodes per side.
+pub fn half(ng: usize) -> i64 {
+    (ng / 2) as i64
+}
+
+/// The FFT index of the signed index `v` (`v mod ng`).
+fn wrap(v: i64, ng: usize) -> usize {
+    v.rem_euclid(ng as i64) as usize
+}
+
+/// `C(R)` of one frame on the rectangular grid of spacing `l / ng`, from
+/// the oblique-grid correlation `c[b * ng + a]` of a cell with `tilt`.
+/// The correlation is periodic along `d1`, so every node is covered.
+pub fn correlation_map(c: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<f64> {
+    let h = half(ng);
+    let mut out = vec![0.0; ng * ng];
+    for my in -h..ng as i64 - h {
+        let b = wrap(my, ng);
+        for mx in -h..ng as i64 - h {
+            let a = mx as f64 - my as f64 * tilt / l;
+            let a0 = a.floor();
+            let w = a - a0;
+            let a0 = a0 as i64;
+            let v0 = c[b * ng + wrap(a0, ng)];
+            let v1 = c[b * ng + wrap(a0 + 1, ng)];
+            out[((my + h) as usize) * ng + (mx + h) as usize] = (1.0 - w) * v0 + w * v1;
+        }
+    }
+    out
+}
+
+/// The spectrum `S = |F|^2 / (ng^2 <f.f>)` of one frame on the rectangular
+/// k grid of spacing `2 pi / l`, from its transform `f[q * ng + p]`. The
+/// spectrum is not periodic in `q` (aliases are other wave vectors), so
+/// nodes whose `q` falls outside the FFT's range are NaN.
+pub fn spectrum_map(
+    f: &[Complex<f64>],
+    mean_square: f64,
+    ng: usize,
+    l: f64,
+    tilt: f64,
+) -> Vec<f64> {
+    let h = half(ng);
+    let (lo, hi) = (-h, ng as i64 - 1 - h);
+    let norm = (ng * ng) as f64 * mean_square;
+    let s = |p: i64, q: i64| f[wrap(q, ng) * ng + wrap(p, ng)].norm_sqr() / norm;
+    let mut out = vec![f64::NAN; ng * ng];
+    for p in lo..=hi {
+        for my in lo..=hi {
+            let q = my as f64 + p as f64 * tilt / l;
+            let q0 = q.floor();
+            let w = q - q0;
+            let q0 = q0 as i64;
+            let value = if q0 < lo || q0 > hi {
+                continue;
+            } else if w == 0.0 {
+                s(p, q0)
+            } else if q0 + 1 > hi {
+                continue;
+            } else {
+                (1.0 - w) * s(p, q0) + w * s(p, q0 + 1)
+            };
+            out[((my + h) as usize) * ng + (p + h) as usize] = value;
+        }
+    }
+    out
+}
+
+/// The mean of maps over frames, node by node, skipping NaN.
+#[derive(Clone, Debug)]
+pub struct MapMean {
+    sum: Vec<f64>,
+    count: Vec<u32>,
+    pub frames: u64,
+}
+
+impl MapMean {
+    pub fn new(len: usize) -> Self {
+        Self {
+            sum: vec![0.0; len],
+            count: vec![0; len],
+            frames: 0,
+        }
+    }
+
+    pub fn add(&mut self, map: &[f64]) {
+        for ((s, c), v) in self.sum.iter_mut().zip(&mut self.count).zip(map) {
+            if !v.is_nan() {
+                *s += v;
+                *c += 1;
+            }
+        }
+        self.frames += 1;
+    }
+
+    pub fn mean(&self) -> Vec<f64> {
+        self.sum
+            .iter()
+            .zip(&self.count)
+            .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
+            .collect()
+    }
+}
+
+/// A centred rectangular map sampled along a ray from the origin at angle
+/// `theta`, every `spacing` (the grid's), bilinearly, out to the last node
+/// inside the grid. Returns `(r, value)`; NaN nodes end the ray.
+pub fn ray(map: &[f64], ng: usize, theta: f64, from: usize) -> Vec<(f64, f64)> {
+    let h = half(ng);
+    let (s, c) = theta.sin_cos();
+    let (lo, hi) = (-h as f64, (ng as i64 - 1 - h) as f64);
+    let mut out = Vec::new();
+    for n in from.. {
+        let (x, y) = (n as f64 * c, n as f64 * s);
+        // Round-off at exact nodes (theta = pi/2) must not leave the grid.
+        let (x, y) = (snap(x), snap(y));
+        if x < lo || x > hi || y < lo || y > hi {
+            break;
+        }
+        let (x0, y0) = (x.floor(), y.floor());
+        let (wx, wy) = (x - x0, y - y0);
+        let at = |ix: f64, iy: f64| {
+            if ix > hi || iy > hi {
+                f64::NAN
+            } else {
+                map[((iy as i64 + h) as usize) * ng + (ix as i64 + h) as usize]
+            }
+        };
+        let mut v = 0.0;
+        for (dx, dy, w) in [
+            (0.0, 0.0, (1.0 - wx) * (1.0 - wy)),
+            (1.0, 0.0, wx * (1.0 - wy)),
+            (0.0, 1.0, (1.0 - wx) * wy),
+            (1.0, 1.0, wx * wy),
+        ] {
+            if w > 0.0 {
+                v += w * at(x0 + dx, y0 + dy);
+            }
+        }
+        if v.is_nan() {
+            break;
+        }
+        out.push((n as f64, v));
+    }
+    out
+}
+
+fn snap(v: f64) -> f64 {
+    let r = v.round();
+    if (v - r).abs() < 1e-9 { r } else { v }
+}
+
+/// One frame's correlation and spectrum of a field, from one forward FFT.
+pub fn correlation_and_spectrum(
+    fft: &Fft2,
+    values: &[f64],
+    ng: usize,
+    l: f64,
+    tilt: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let f = fft.forward(values);
+    let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
+    let c = crate::spectra::correlation_of(fft, &f);
+    (
+        correlation_map(&c, ng, l, tilt),
+        spectrum_map(&f, mean_square, ng, l, tilt),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spectra::{correlation, sample, wavevector};
+
+    #[test]
+    fn spectra_of_two_tilts_average_without_smearing() {
+        // p = 4 keeps the wave periodic on the cells of tilt 0, L/4 and -L/2.
+        let (ng, l) = (32, 16.0);
+        let (kx, ky) = wavevector(4, 3, l, 0.0);
+        let fft = Fft2::new(ng);
+        let mut mean = MapMean::new(ng * ng);
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
+            let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt);
+            mean.add(&s);
+        }
+        let s = mean.mean();
+        let h = half(ng);
+        let dk = std::f64::consts::TAU / l;
+        let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
+        let (px, py) = ((kx / dk).round() as i64, (ky / dk).round() as i64);
+        // The normalisation makes the spectrum sum to ng^2 (Parseval); all
+        // of it sits at +-k, half each, in every frame alike.
+        let n2 = (ng * ng) as f64;
+        assert!((at(px, py) / n2 - 0.5).abs() < 1e-12, "{}", at(px, py));
+        assert!((at(-px, -py) / n2 - 0.5).abs() < 1e-12);
+        let total: f64 = s.iter().filter(|v| !v.is_nan()).sum();
+        assert!((total / n2 - 1.0).abs() < 1e-12, "smeared: total {total}");
+    }
+
+    #[test]
+    fn off_grid_wave_vectors_are_interpolated_between_neighbours() {
+        // At tilt L/4, p = 1 lands a quarter of the way between ky nodes.
+        let (ng, l, tilt) = (16, 8.0, 2.0);
+        let (kx, ky) = wavevector(1, 2, l, tilt);
+        let fft = Fft2::new(ng);
+        let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
+        let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt);
+        let h = half(ng);
+        let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
+        // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.
+        let n2 = (ng * ng) as f64;
+        assert!((at(1, 1) / n2 - 0.125).abs() < 1e-12, "{}", at(1, 1));
+        assert!((at(1, 2) / n2 - 0.375).abs() < 1e-12, "{}", at(1, 2));
+    }
+
+    #[test]
+    fn the_unsheared_correlation_is_the_physical_one() {
+        // cos(k.r) has C(R) = cos(k.R)/2 whatever the grid.
+        let (ng, l) = (32, 16.0);
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            let (kx, ky) = wavevector(4, 1, l, tilt);
+            let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
+            let map = correlation_map(&correlation(&field, ng), ng, l, tilt);
+            let h = half(ng);
+            let d = l / ng as f64;
+            for my in -h..h {
+                // Along x exact; elsewhere linear interpolation of a smooth cosine.
+                for mx in -h..h {
+                    let want = 0.5 * (kx * mx as f64 * d + ky * my as f64 * d).cos();
+                    let got = map[((my + h) as usize) * ng + (mx + h) as usize];
+                    let tol = if my == 0 || tilt == 0.0 { 1e-12 } else { 0.05 };
+                    assert!(
+                        (got - want).abs() < tol,
+                        "tilt {tilt} ({mx},{my}): {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rays_follow_the_axes_and_diagonals() {
+        let ng = 8;
+        let h = half(ng);
+        let map: Vec<f64> = (0..ng * ng)
+            .map(|k| {
+                let (mx, my) = ((k % ng) as i64 - h, (k / ng) as i64 - h);
+                (2 * mx + 3 * my) as f64
+            })
+            .collect();
+        let along_x = ray(&map, ng, 0.0, 0);
+        assert_eq!(along_x.len(), 4); // 0, 1, 2, 3
+        assert!(along_x.iter().all(|&(r, v)| (v - 2.0 * r).abs() < 1e-12));
+        let along_y = ray(&map, ng, std::f64::consts::FRAC_PI_2, 1);
+        assert!(along_y.iter().all(|&(r, v)| (v - 3.0 * r).abs() < 1e-12));
+        // A linear map is reproduced exactly by bilinear sampling.
+        let diag = ray(&map, ng, std::f64::consts::FRAC_PI_4, 1);
+        let c = std::f64::consts::FRAC_1_SQRT_2;
+        assert!(diag.iter().all(|&(r, v)| (v - 5.0 * c * r).abs() < 1e-12));
+    }
+}

@@ -1,0 +1,116 @@
+//! velocity_field: the instantaneous non-affine velocity field on the
+//! oblique grid (thesis chapter 3.2): maps of `vx`, `vy` (Fig 3.5), the
+//! correlation `C_vy` with its x-cut and `xi` at the first minimum of
+//! `C_vy(x)/C_vy(1)` (Fig 3.6), spectra along kx and ky (Fig 3.7; the
+//! transverse ones are `S_vy(kx)` and `S_vx(ky)`), the strain-rate fields
+//! `eps'`, `psi'`, `omega'` (Figs 3.9-3.11) and the rotated shear
+//! `tau'(theta)` (Figs 3.12-3.13), averaged over the frames of the steady
+//! window.
+
+use crate::field_stats::{FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family};
+use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
+use durian_schema::v1::{Frame, RunInfo};
+use serde_json::{Value, json};
+
+pub struct VelocityField {
+    from: f64,
+    to: f64,
+    stride: u64,
+    grid: GridOptions,
+    seen: u64,
+    failures: Vec<String>,
+    fields: Option<FieldSet>,
+    shear_rate: f64,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
+    let mut keys = vec!["from", "to", "stride"];
+    keys.extend(GRID_KEYS);
+    known_keys(p, &keys)?;
+    let (from, to) = steady_window(p)?;
+    let stride = stride(p)?;
+    Ok(Box::new(VelocityField {
+        from,
+        to,
+        stride,
+        grid: GridOptions::from_params(p)?,
+        seen: 0,
+        failures: Vec::new(),
+        fields: None,
+        shear_rate: 0.0,
+    }))
+}
+
+const NAMES: [&str; 8] = [
+    "vx", "vy", "eps", "psi", "omega", "tau_0", "tau_pi8", "tau_pi4",
+];
+const CORRELATED: [&str; 5] = ["vx", "vy", "eps", "psi", "omega"];
+
+impl Analyzer for VelocityField {
+    fn name(&self) -> &'static str {
+        "velocity_field"
+    }
+
+    fn start(&mut self, run: &RunInfo) {
+        self.shear_rate = run.shear_rate;
+    }
+
+    fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
+        if f.strain < self.from || f.strain > self.to || f.vx.is_empty() {
+            return;
+        }
+        self.seen += 1;
+        if !(self.seen - 1).is_multiple_of(self.stride) {
+            return;
+        }
+        let grid = match self.grid.grid(&f.x, &f.y, f.lx, f.tilt) {
+            Ok(g) => g,
+            Err(e) => {
+                self.failures.push(format!("step {}: {e}", f.step));
+                return;
+            }
+        };
+        let fields = self.fields.get_or_insert_with(|| {
+            FieldSet::new(grid.ng, f.lx, &NAMES, &CORRELATED, 1.0, self.grid.fit_k)
+        });
+        let vx = grid.interpolate(&f.vx);
+        let vy = grid.interpolate(&f.vy);
+        for (name, values) in strain_family(&vx, &vy, &grid) {
+            fields.add(name, values, &grid, &format!("{name}'"));
+        }
+        fields.add("vx", vx, &grid, "v_x (non-affine)");
+        fields.add("vy", vy, &grid, "v_y (non-affine)");
+    }
+
+    fn report(&mut self, out: &mut Emitter) {
+        if let Some(fields) = &self.fields {
+            fields.emit("", out);
+        }
+    }
+
+    fn summary(&self) -> Value {
+        let mut out = Emitter::new("velocity_field");
+        let fields = self.fields.as_ref().map(|f| f.emit("", &mut out));
+        let get = |field: &str, key: &str| {
+            fields
+                .as_ref()
+                .and_then(|f| f.get(field))
+                .and_then(|f| f.get(key))
+                .cloned()
+                .unwrap_or(Value::Null)
+        };
+        json!({
+            "window": [self.from, self.to],
+            "frames": self.fields.as_ref().map_or(0, |f| f.frames()),
+            "stride": self.stride,
+            "shear_rate": self.shear_rate,
+            "grid": { "spacing": self.grid.spacing, "margin": self.grid.margin, "fit_k": [self.grid.fit_k.0, self.grid.fit_k.1] },
+            "xi": get("vy", "xi"),
+            "transverse_exponent_vy_kx": get("vy", "exponent_kx"),
+            "transverse_exponent_vx_ky": get("vx", "exponent_ky"),
+            "tau_angles": TAU_ANGLES.iter().map(|t| t.1).collect::<Vec<_>>(),
+            "fields": fields,
+            "grid_failures": self.failures,
+        })
+    }
+}
