@@ -280,11 +280,9 @@ impl Analyzer for DisplacementField {
             let fields = w.fields.get_or_insert_with(|| {
                 FieldSet::new(grid.ng, grid.l, &NAMES, &CORRELATED, 2.0, fit_k)
             });
-            for (name, values) in strain_family(&gx, &gy, &grid) {
-                fields.add(name, values, &grid, name);
-            }
-            fields.add("ux", gx, &grid, "u_x (non-affine)");
-            fields.add("uy", gy, &grid, "u_y");
+            let mut items = strain_family(&gx, &gy, &grid);
+            items.extend([("ux", gx), ("uy", gy)]);
+            fields.add(items, &grid);
             w.origins += 1;
         }
     }

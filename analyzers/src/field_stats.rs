@@ -137,20 +137,37 @@ impl FieldSet {
         self.fields.first().map_or(0, |f| f.spectrum.frames)
     }
 
-    /// Adds one frame's value of field `name` on `grid`.
-    pub fn add(&mut self, name: &str, values: Vec<f64>, grid: &ObliqueGrid, label: &str) {
+    /// Adds one frame's fields `(name, values on grid)`. The fields'
+    /// transforms run in parallel; they are added in order, so the result
+    /// does not depend on the thread count.
+    pub fn add(&mut self, items: Vec<(&str, Vec<f64>)>, grid: &ObliqueGrid) {
+        use rayon::prelude::*;
         assert_eq!(grid.ng, self.ng, "one grid size per run");
-        let field = self
-            .fields
-            .iter_mut()
-            .find(|f| f.name == name)
-            .unwrap_or_else(|| panic!("field {name} not declared"));
-        let (c, s) = correlation_and_spectrum(&self.fft, &values, self.ng, self.l, grid.tilt);
-        if field.correlate {
-            field.correlation.add(&c);
+        let (fft, ng, l) = (&self.fft, self.ng, self.l);
+        let fields = &self.fields;
+        let index = |name: &str| {
+            fields
+                .iter()
+                .position(|f| f.name == name)
+                .unwrap_or_else(|| panic!("field {name} not declared"))
+        };
+        let done: Vec<(usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>)> = items
+            .into_par_iter()
+            .map(|(name, values)| {
+                let k = index(name);
+                let (c, s) =
+                    correlation_and_spectrum(fft, &values, ng, l, grid.tilt, fields[k].correlate);
+                (k, values, c, s)
+            })
+            .collect();
+        for (k, values, c, s) in done {
+            let field = &mut self.fields[k];
+            if let Some(c) = c {
+                field.correlation.add(&c);
+            }
+            field.spectrum.add(&s);
+            field.latest = Some(grid.field2d(values, &field.name));
         }
-        field.spectrum.add(&s);
-        field.latest = Some(grid.field2d(values, label));
     }
 
     /// Emits every field's results under `prefix/<field>/` and returns the
@@ -366,7 +383,8 @@ mod tests {
                 .find(|f| f.0 == "eps")
                 .unwrap()
                 .1;
-            let (c, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt);
+            let (c, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt, true);
+            let c = c.unwrap();
             // C_eps on a ring of radius 12 grid steps (6 length units, past the core).
             let at = |theta: f64| ray(&c, 48, theta, 12)[0].1;
             let angles: Vec<f64> = (0..=16).map(|k| k as f64 * FRAC_PI_2 / 16.0).collect();

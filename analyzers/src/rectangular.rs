@@ -32,15 +32,15 @@ pub fn correlation_map(c: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<f64> {
     let h = half(ng);
     let mut out = vec![0.0; ng * ng];
     for my in -h..ng as i64 - h {
-        let b = wrap(my, ng);
-        for mx in -h..ng as i64 - h {
-            let a = mx as f64 - my as f64 * tilt / l;
-            let a0 = a.floor();
-            let w = a - a0;
-            let a0 = a0 as i64;
-            let v0 = c[b * ng + wrap(a0, ng)];
-            let v1 = c[b * ng + wrap(a0 + 1, ng)];
-            out[((my + h) as usize) * ng + (mx + h) as usize] = (1.0 - w) * v0 + w * v1;
+        let row = &c[wrap(my, ng) * ng..][..ng];
+        // Node mx reads a = mx - my tilt / L: one offset and weight per row.
+        let shift = -(my as f64) * tilt / l;
+        let (off, w) = (shift.floor() as i64, shift - shift.floor());
+        let dst = &mut out[((my + h) as usize) * ng..][..ng];
+        for (mx, d) in (-h..ng as i64 - h).zip(dst) {
+            let a0 = wrap(mx + off, ng);
+            let a1 = if a0 + 1 == ng { 0 } else { a0 + 1 };
+            *d = (1.0 - w) * row[a0] + w * row[a1];
         }
     }
     out
@@ -60,22 +60,30 @@ pub fn spectrum_map(
     let h = half(ng);
     let (lo, hi) = (-h, ng as i64 - 1 - h);
     let norm = (ng * ng) as f64 * mean_square;
-    let s = |p: i64, q: i64| f[wrap(q, ng) * ng + wrap(p, ng)].norm_sqr() / norm;
+    // S in centred order, transposed: column p as a contiguous run over q.
+    let mut s = vec![0.0; ng * ng];
+    for q in lo..=hi {
+        let src = &f[wrap(q, ng) * ng..][..ng];
+        for p in lo..=hi {
+            s[((p + h) as usize) * ng + (q + h) as usize] = src[wrap(p, ng)].norm_sqr() / norm;
+        }
+    }
     let mut out = vec![f64::NAN; ng * ng];
     for p in lo..=hi {
+        let column = &s[((p + h) as usize) * ng..][..ng];
+        // Node my reads q = my + p tilt / L: one offset and weight per column.
+        let shift = p as f64 * tilt / l;
+        let (off, w) = (shift.floor() as i64, shift - shift.floor());
         for my in lo..=hi {
-            let q = my as f64 + p as f64 * tilt / l;
-            let q0 = q.floor();
-            let w = q - q0;
-            let q0 = q0 as i64;
+            let q0 = my + off;
             let value = if q0 < lo || q0 > hi {
                 continue;
             } else if w == 0.0 {
-                s(p, q0)
+                column[(q0 + h) as usize]
             } else if q0 + 1 > hi {
                 continue;
             } else {
-                (1.0 - w) * s(p, q0) + w * s(p, q0 + 1)
+                (1.0 - w) * column[(q0 + h) as usize] + w * column[(q0 + 1 + h) as usize]
             };
             out[((my + h) as usize) * ng + (p + h) as usize] = value;
         }
@@ -167,21 +175,21 @@ fn snap(v: f64) -> f64 {
     if (v - r).abs() < 1e-9 { r } else { v }
 }
 
-/// One frame's correlation and spectrum of a field, from one forward FFT.
+/// One frame's spectrum of a field, and its correlation if `correlate`,
+/// from one forward FFT.
 pub fn correlation_and_spectrum(
     fft: &Fft2,
     values: &[f64],
     ng: usize,
     l: f64,
     tilt: f64,
-) -> (Vec<f64>, Vec<f64>) {
+    correlate: bool,
+) -> (Option<Vec<f64>>, Vec<f64>) {
     let f = fft.forward(values);
     let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
-    let c = crate::spectra::correlation_of(fft, &f);
-    (
-        correlation_map(&c, ng, l, tilt),
-        spectrum_map(&f, mean_square, ng, l, tilt),
-    )
+    let c =
+        correlate.then(|| correlation_map(&crate::spectra::correlation_of(fft, &f), ng, l, tilt));
+    (c, spectrum_map(&f, mean_square, ng, l, tilt))
 }
 
 #[cfg(test)]
@@ -198,7 +206,7 @@ mod tests {
         let mut mean = MapMean::new(ng * ng);
         for tilt in [0.0, 0.25 * l, -0.5 * l] {
             let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-            let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt);
+            let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
             mean.add(&s);
         }
         let s = mean.mean();
@@ -222,7 +230,7 @@ mod tests {
         let (kx, ky) = wavevector(1, 2, l, tilt);
         let fft = Fft2::new(ng);
         let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-        let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt);
+        let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
         let h = half(ng);
         let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
         // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.

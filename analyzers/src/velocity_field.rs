@@ -75,11 +75,9 @@ impl Analyzer for VelocityField {
         });
         let vx = grid.interpolate(&f.vx);
         let vy = grid.interpolate(&f.vy);
-        for (name, values) in strain_family(&vx, &vy, &grid) {
-            fields.add(name, values, &grid, &format!("{name}'"));
-        }
-        fields.add("vx", vx, &grid, "v_x (non-affine)");
-        fields.add("vy", vy, &grid, "v_y (non-affine)");
+        let mut items = strain_family(&vx, &vy, &grid);
+        items.extend([("vx", vx), ("vy", vy)]);
+        fields.add(items, &grid);
     }
 
     fn report(&mut self, out: &mut Emitter) {
