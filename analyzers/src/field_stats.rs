@@ -92,6 +92,9 @@ struct Field {
     spectrum: MapMean,
 }
 
+/// One field of a frame after its transforms: index, values, correlation map (if wanted), spectrum map.
+type Transformed = (usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>);
+
 /// A named family of fields on the grid of one run (fixed `L` and `ng`).
 pub struct FieldSet {
     ng: usize,
@@ -151,7 +154,7 @@ impl FieldSet {
                 .position(|f| f.name == name)
                 .unwrap_or_else(|| panic!("field {name} not declared"))
         };
-        let done: Vec<(usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>)> = items
+        let done: Vec<Transformed> = items
             .into_par_iter()
             .map(|(name, values)| {
                 let k = index(name);
