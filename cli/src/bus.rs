@@ -5,8 +5,6 @@ use clap::Subcommand;
 use durian_schema::bus;
 use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
-use iceoryx2::prelude::*;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -34,6 +32,17 @@ pub enum BusCommand {
         #[arg(long)]
         preview: bool,
     },
+    /// Print the results an analyzer publishes for a run, one line each.
+    Results {
+        run_id: String,
+        analyzer: String,
+        /// Stop after this many seconds.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Stop after this many results (0: no limit).
+        #[arg(long, default_value_t = 0)]
+        count: u64,
+    },
     /// Record a live run into an MCAP log (a lossless subscriber).
     Record {
         run_id: String,
@@ -53,6 +62,12 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             every,
         } => echo(run_id, *wait, *every),
         BusCommand::Record { run_id, out, wait } => record(run_id, out, *wait),
+        BusCommand::Results {
+            run_id,
+            analyzer,
+            seconds,
+            count,
+        } => results(run_id, analyzer, *seconds, *count),
         BusCommand::Count {
             run_id,
             wait,
@@ -63,23 +78,12 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
 
 fn ls() -> anyhow::Result<()> {
     let node = bus::node("durian-ls")?;
-    let mut runs: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    bus::Ipc::list(Config::global_config(), |service| {
-        let name = service.static_details.name().to_string();
-        if let Some(rest) = name.strip_prefix("durian/")
-            && let Some((run, svc)) = rest.rsplit_once('/')
-        {
-            runs.entry(run.to_owned()).or_default().push(svc.to_owned());
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| anyhow::anyhow!("listing services: {e:?}"))?;
+    let runs = bus::runs()?;
     if runs.is_empty() {
         println!("no durian runs on the bus");
         return Ok(());
     }
-    for (run, mut services) in runs {
-        services.sort();
+    for (run, services) in runs {
         println!("{run}");
         for svc in services {
             let counts = bus::port_counts(&node, &run, &svc)
@@ -164,5 +168,35 @@ fn count(run_id: &str, wait: f64, preview: bool) -> anyhow::Result<()> {
         source.dropped,
         end.unwrap_or_else(|| "none".into())
     );
+    Ok(())
+}
+
+fn results(run_id: &str, analyzer: &str, seconds: f64, count: u64) -> anyhow::Result<()> {
+    use durian_schema::v1::result::Value;
+    let sub = bus::ResultsSubscriber::new(run_id, analyzer)?;
+    let deadline = std::time::Instant::now() + Duration::from_secs_f64(seconds);
+    let mut seen = 0u64;
+    while std::time::Instant::now() < deadline {
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            break;
+        }
+        for r in sub.drain()? {
+            let value = match &r.value {
+                Some(Value::Scalar(s)) => format!("scalar {} +- {}", s.value, s.error),
+                Some(Value::Point(p)) => format!("point ({}, {})", p.x, p.y),
+                Some(Value::Histogram(h)) => format!("histogram {} bins", h.counts.len()),
+                Some(Value::Curve(c)) => format!("curve {} points", c.x.len()),
+                Some(Value::Field(f)) => format!("field {}x{} {}", f.nx, f.ny, f.basis),
+                Some(Value::Table(t)) => format!("table {} rows", t.rows),
+                None => "empty".into(),
+            };
+            println!("{} strain={} final={} {value}", r.path, r.strain, r.r#final);
+            seen += 1;
+            if count > 0 && seen >= count {
+                return Ok(());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
     Ok(())
 }

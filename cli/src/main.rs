@@ -30,6 +30,13 @@ enum Command {
     /// The live bus: list runs, echo observables, record a run.
     #[command(subcommand)]
     Bus(bus::BusCommand),
+    /// Write the protobuf FileDescriptorSet of every durian message (for
+    /// readers in other languages, e.g. Python's protobuf message_factory).
+    Schema {
+        /// Output file (binary FileDescriptorSet).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print what a log holds: run info, channels, strain range, completeness.
     Inspect {
         /// The MCAP log (e.g. runs/NAME/frames.mcap).
@@ -47,6 +54,8 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(&args),
         Command::Bus(cmd) => bus::run(&cmd),
         Command::Analyze(args) => analyze::run(&args),
+        Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", out.display())),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

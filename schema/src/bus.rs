@@ -426,6 +426,37 @@ pub fn port_counts(node: &Node<Ipc>, run_id: &str, service: &str) -> Option<(usi
     }
 }
 
+/// Every durian run on the bus with its services (`frames`, `results/NAME`, ...).
+pub fn runs() -> Result<std::collections::BTreeMap<String, Vec<String>>, BusError> {
+    quiet_logs();
+    let mut runs: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+    Ipc::list(iceoryx2::config::Config::global_config(), |service| {
+        let name = service.static_details.name().to_string();
+        if let Some(rest) = name.strip_prefix("durian/") {
+            // Run ids have no '/', service names may (results/NAME).
+            if let Some((run, svc)) = rest.split_once('/') {
+                runs.entry(run.to_owned()).or_default().push(svc.to_owned());
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ice("list services"))?;
+    for services in runs.values_mut() {
+        services.sort();
+    }
+    Ok(runs)
+}
+
+/// The analyzers publishing results for run `run_id` now.
+pub fn result_services(run_id: &str) -> Result<Vec<String>, BusError> {
+    Ok(runs()?
+        .remove(run_id)
+        .unwrap_or_default()
+        .into_iter()
+        .filter_map(|s| s.strip_prefix("results/").map(str::to_owned))
+        .collect())
+}
+
 /// The service an analyzer's results go to: `durian/<run_id>/results/<analyzer>`.
 /// Lossy (a viewer that falls behind loses the oldest), so an analyzer never
 /// waits for its readers; each sample is one protobuf `Result`.
