@@ -104,24 +104,17 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     }
 }
 
-/// The parameters of analyzer `name` in a launch file's `[[analyzer]]` list.
+/// The parameters of analyzer `name` in a launch file's `[[analyzer]]` list
+/// (the whole file is checked, so a mistake anywhere names its line).
 fn params_from_launch(path: &std::path::Path, name: &str) -> anyhow::Result<toml::Table> {
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-    let doc: toml::Table = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let entries = doc
-        .get("analyzer")
-        .and_then(|v| v.as_array())
-        .cloned()
-        .unwrap_or_default();
-    for entry in entries {
-        let mut table = entry
-            .as_table()
-            .cloned()
-            .ok_or_else(|| anyhow!("{}: [[analyzer]] entries must be tables", path.display()))?;
-        if table.get("name").and_then(|v| v.as_str()) == Some(name) {
-            table.remove("name");
-            return Ok(table);
-        }
-    }
-    Ok(toml::Table::new())
+    let launch = crate::launch_file::Launch::load(path)?;
+    Ok(launch
+        .analyzers
+        .into_iter()
+        .find(|a| a.name == name)
+        .and_then(|a| match a.kind {
+            crate::launch_file::AnalyzerKind::Builtin { params } => Some(params),
+            crate::launch_file::AnalyzerKind::External { .. } => None,
+        })
+        .unwrap_or_default())
 }

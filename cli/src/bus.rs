@@ -43,6 +43,26 @@ pub enum BusCommand {
         #[arg(long, default_value_t = 0)]
         count: u64,
     },
+    /// Publish a recorded run on the bus as if it were running (what
+    /// `durian replay` feeds its analyzers with).
+    Play {
+        log: PathBuf,
+        /// The run id on the bus (the RunInfo inside keeps the original).
+        #[arg(long)]
+        run_id: String,
+        /// Pace at this multiple of the recorded simulation time (default: as fast as the readers go).
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Start at this strain (whole chunks before it are skipped).
+        #[arg(long)]
+        from: Option<f64>,
+        /// Wait for this many lossless frame subscribers before starting.
+        #[arg(long, default_value_t = 0)]
+        wait_subscribers: usize,
+        /// Every Nth frame also goes to the lossy preview feed.
+        #[arg(long, default_value_t = 1)]
+        preview_every: u64,
+    },
     /// Record a live run into an MCAP log (a lossless subscriber).
     Record {
         run_id: String,
@@ -62,6 +82,14 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             every,
         } => echo(run_id, *wait, *every),
         BusCommand::Record { run_id, out, wait } => record(run_id, out, *wait),
+        BusCommand::Play {
+            log,
+            run_id,
+            rate,
+            from,
+            wait_subscribers,
+            preview_every,
+        } => play(log, run_id, *rate, *from, *wait_subscribers, *preview_every),
         BusCommand::Results {
             run_id,
             analyzer,
@@ -197,6 +225,111 @@ fn results(run_id: &str, analyzer: &str, seconds: f64, count: u64) -> anyhow::Re
             }
         }
         std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+fn play(
+    log: &PathBuf,
+    run_id: &str,
+    rate: Option<f64>,
+    from: Option<f64>,
+    wait_subscribers: usize,
+    preview_every: u64,
+) -> anyhow::Result<()> {
+    use durian_schema::bus::{BusPublisher, PublishOptions};
+    use durian_schema::source::ReplaySource;
+    use durian_schema::v1::RunEnd;
+    if let Some(r) = rate
+        && r.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+    {
+        anyhow::bail!("--rate {r}: must be positive");
+    }
+    let mut source = ReplaySource::open(log, Streams::default())?;
+    if let Some(strain) = from {
+        source.seek_strain(strain)?;
+    }
+    let info = source.run_info().clone();
+    // Analyzers must see every frame: a slow one throttles the replay.
+    let options = PublishOptions {
+        preview_every,
+        wait_limit: Duration::from_secs(30),
+    };
+    let mut publisher = BusPublisher::new(run_id, info.n as usize, options)?;
+    publisher.run_info(&info)?;
+    if wait_subscribers > 0
+        && !publisher.wait_for_subscribers(wait_subscribers, Duration::from_secs(60))?
+    {
+        eprintln!(
+            "durian: warning: fewer than {wait_subscribers} subscribers after 60 s; starting anyway"
+        );
+    }
+    let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let started = std::time::Instant::now();
+    let mut first_time: Option<f64> = None;
+    let (mut last, mut last_print) = ((0u64, 0.0, 0.0), std::time::Instant::now());
+    let target = info.initial_strain + info.target_strain;
+    let mut end: Option<RunEnd> = None;
+    while let Some(item) = source.next_item()? {
+        if stop() {
+            break;
+        }
+        let time = match &item {
+            Item::Observables(o) => o.time,
+            Item::Frame(f) => f.time,
+            Item::End(e) => e.time,
+        };
+        if let Some(rate) = rate {
+            let t0 = *first_time.get_or_insert(time);
+            let due = Duration::from_secs_f64(((time - t0) / rate).max(0.0));
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        match item {
+            Item::Observables(o) => {
+                last = (o.step, o.time, o.strain);
+                publisher.observables(&o)?;
+            }
+            Item::Frame(f) => {
+                last = (f.step, f.time, f.strain);
+                publisher.frame(&f)?;
+            }
+            Item::End(e) => end = Some(e),
+        }
+        if last_print.elapsed() >= Duration::from_secs(1) {
+            last_print = std::time::Instant::now();
+            let done = (last.2 - info.initial_strain) / info.target_strain.max(f64::MIN_POSITIVE);
+            let eta = started.elapsed().as_secs_f64() * (1.0 - done).max(0.0) / done.max(1e-9);
+            eprint!(
+                "\rstrain {:.4} / {:.4}  replaying {}  ETA {:.0} s   ",
+                last.2,
+                target,
+                log.display(),
+                eta
+            );
+        }
+    }
+    let end = end.unwrap_or_else(|| RunEnd {
+        step: last.0,
+        time: last.1,
+        strain: last.2,
+        reason: if stop() { "interrupted" } else { "failed" }.into(),
+        message: if stop() {
+            "replay interrupted".into()
+        } else {
+            format!("the log {} ends without an end record", log.display())
+        },
+    });
+    publisher.end(&end)?;
+    eprintln!(
+        "\rdurian: replayed {} to strain {:.4} ({})",
+        log.display(),
+        end.strain,
+        end.reason
+    );
+    if stop() {
+        anyhow::bail!("interrupted");
     }
     Ok(())
 }

@@ -4,7 +4,11 @@
 mod analyze;
 mod bus;
 mod inspect;
+mod launch;
+mod launch_file;
+mod replay;
 mod sim;
+mod supervise;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -23,6 +27,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a pipeline from a launch file: simulator, analyzers, viewer.
+    Launch(launch::LaunchArgs),
+    /// Run analyzers (and optionally the viewer) over a recorded log, by the live code path.
+    Replay(replay::ReplayArgs),
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
     Sim(Box<sim::SimArgs>),
     /// Run one analyzer over a log (or a live run): results in DIR/NAME.mcap and NAME.json.
@@ -52,6 +60,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Inspect { file, json } => inspect::run(&file, json),
         Command::Sim(args) => sim::run(&args),
+        Command::Launch(args) => launch::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Bus(cmd) => bus::run(&cmd),
         Command::Analyze(args) => analyze::run(&args),
         Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)

@@ -1,0 +1,166 @@
+//! `durian launch [FILE]`: one pipeline from a launch file. Makes the run
+//! directory (with a copy of the launch file), starts every analyzer and
+//! the viewer, then the simulator, which waits until each lossless analyzer
+//! has subscribed before it shears; supervises them until the run ends.
+
+use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode, ViewerTable};
+use crate::supervise::{Pipeline, Role, conclude};
+use anyhow::Context;
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[derive(Args, Debug)]
+pub struct LaunchArgs {
+    /// The launch file.
+    #[arg(default_value = "launch.toml")]
+    pub file: PathBuf,
+    /// Override the viewer mode of the file (auto, connect, serve, save, off).
+    #[arg(long)]
+    pub viewer: Option<String>,
+    /// Override the run directory (default: <output_dir>/<name>-<timestamp>).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+}
+
+/// This executable's folder: `durian-viewer` and the examples live beside it.
+pub fn bin_dir() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_default()
+}
+
+fn durian() -> Command {
+    Command::new(std::env::current_exe().unwrap_or_else(|_| "durian".into()))
+}
+
+/// A run id that is unique on this machine: name, time, pid.
+pub fn run_id(name: &str) -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    format!("{name}-{}-{}", now.as_secs(), std::process::id())
+}
+
+pub fn viewer_mode(text: &str) -> anyhow::Result<ViewerMode> {
+    toml::Value::String(text.into()).try_into().map_err(|_| {
+        anyhow::anyhow!("--viewer {text:?}: expected auto, connect, serve, save or off")
+    })
+}
+
+/// The processes that consume a run: analyzers and the viewer.
+pub fn spawn_consumers(
+    pipeline: &mut Pipeline,
+    analyzers: &[AnalyzerEntry],
+    viewer: &ViewerTable,
+    config: &Path,
+    run: &str,
+    run_dir: &Path,
+    log: &Path,
+) -> anyhow::Result<()> {
+    let bin = bin_dir();
+    for a in analyzers {
+        let cmd = match &a.kind {
+            AnalyzerKind::Builtin { .. } => {
+                let mut c = durian();
+                c.args(["analyze", &a.name, "--live", run, "--config"])
+                    .arg(config)
+                    .arg("--out")
+                    .arg(run_dir);
+                c
+            }
+            AnalyzerKind::External { command, env, .. } => {
+                let fill = |s: &str| {
+                    s.replace("{run_id}", run)
+                        .replace("{run_dir}", &run_dir.display().to_string())
+                        .replace("{log}", &log.display().to_string())
+                        .replace("{bin_dir}", &bin.display().to_string())
+                };
+                let mut c = Command::new(fill(&command[0]));
+                c.args(command[1..].iter().map(|s| fill(s)))
+                    .envs(env.iter().map(|(k, v)| (k, fill(v))))
+                    .env("DURIAN_RUN_ID", run)
+                    .env("DURIAN_RUN_DIR", run_dir)
+                    .env("DURIAN_LOG", log)
+                    .env("DURIAN_BIN_DIR", &bin);
+                c
+            }
+        };
+        pipeline.spawn(&a.name, Role::Analyzer, cmd)?;
+    }
+    if viewer.mode != ViewerMode::Off {
+        let exe = bin.join("durian-viewer");
+        if !exe.exists() {
+            eprintln!(
+                "durian: no viewer ({} is missing: build the workspace); carrying on without it",
+                exe.display()
+            );
+            return Ok(());
+        }
+        let mode = format!("{:?}", viewer.mode).to_lowercase();
+        let mut c = Command::new(exe);
+        c.args(["--live", run, "--mode", &mode, "--url", &viewer.url])
+            .args(["--color-by", &viewer.color_by])
+            .args(["--max-fps", &viewer.max_fps.to_string()])
+            .arg("--rrd")
+            .arg(run_dir.join("view.rrd"));
+        for s in &viewer.show {
+            c.args(["--show", s]);
+        }
+        pipeline.spawn("viewer", Role::Viewer, c)?;
+    }
+    Ok(())
+}
+
+pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
+    let mut launch = Launch::load(&args.file)?;
+    if let Some(m) = &args.viewer {
+        launch.viewer.mode = viewer_mode(m)?;
+    }
+    let run = run_id(&launch.run.name);
+    let run_dir = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| launch.run.output_dir.join(&run));
+    std::fs::create_dir_all(&run_dir).with_context(|| run_dir.display().to_string())?;
+    let config = run_dir.join("launch.toml");
+    std::fs::write(&config, &launch.text).with_context(|| config.display().to_string())?;
+    let log = run_dir.join("frames.mcap");
+    let sim = launch.sim.resolve()?;
+    eprintln!(
+        "durian: launching {} (N={}, gdot={:e}, strain {}; {} analyzer(s), viewer {:?}) into {}",
+        run,
+        sim.n,
+        launch.sim.shear_rate,
+        launch.sim.strain,
+        launch.analyzers.len(),
+        launch.viewer.mode,
+        run_dir.display()
+    );
+    let mut pipeline = Pipeline::new(&run_dir.join("logs"));
+    spawn_consumers(
+        &mut pipeline,
+        &launch.analyzers,
+        &launch.viewer,
+        &config,
+        &run,
+        &run_dir,
+        &log,
+    )?;
+    let mut sim = durian();
+    sim.args(["sim", "--config"])
+        .arg(&config)
+        .args(["--publish", "--run-id", &run, "--out"])
+        .arg(&run_dir)
+        .args([
+            "--wait-subscribers",
+            &launch.frame_subscribers().to_string(),
+        ])
+        // A slow analyzer throttles the shear rather than miss frames.
+        .args(["--wait-limit", "30"])
+        .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
+    pipeline.spawn("sim", Role::Source, sim)?;
+    let reports = pipeline.supervise();
+    conclude(&reports, &run_dir)
+}

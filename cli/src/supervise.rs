@@ -1,0 +1,386 @@
+//! Supervision of a pipeline's processes (for `durian launch` and `durian
+//! replay`): each child runs in its own process group (a Ctrl-C at the
+//! terminal reaches only the supervisor, which stops the children in
+//! order), its stdout and stderr go whole into `logs/<name>.log`, its last
+//! stderr lines are kept for the report when it dies, and its last progress
+//! line feeds the status line.
+
+use anyhow::{Context, anyhow};
+use std::collections::VecDeque;
+use std::io::{IsTerminal, Read, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// The source of the run (simulator or log player): its end is the run's end.
+    Source,
+    Analyzer,
+    Viewer,
+}
+
+#[derive(Default)]
+struct Tail {
+    lines: VecDeque<String>,
+    /// The latest progress segment (`\r`-terminated lines included).
+    status: String,
+}
+
+pub struct Process {
+    pub name: String,
+    pub role: Role,
+    child: Child,
+    tail: Arc<Mutex<Tail>>,
+    pub exit: Option<ExitStatus>,
+    reader: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Process {
+    pub fn spawn(
+        name: &str,
+        role: Role,
+        mut command: Command,
+        logs: &Path,
+    ) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(logs).with_context(|| logs.display().to_string())?;
+        let log_path = logs.join(format!("{name}.log"));
+        let log =
+            std::fs::File::create(&log_path).with_context(|| log_path.display().to_string())?;
+        let program = command.get_program().to_string_lossy().into_owned();
+        let mut child = command
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .with_context(|| format!("starting {name} ({program})"))?;
+        let tail = Arc::new(Mutex::new(Tail::default()));
+        let mut stderr = child.stderr.take().expect("piped");
+        let t = tail.clone();
+        let reader = std::thread::spawn(move || {
+            let mut log = log;
+            let mut buf = [0u8; 4096];
+            let mut line = Vec::new();
+            while let Ok(n) = stderr.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                let _ = log.write_all(&buf[..n]);
+                for &b in &buf[..n] {
+                    if b == b'\n' || b == b'\r' {
+                        let text = String::from_utf8_lossy(&line).trim().to_owned();
+                        line.clear();
+                        if text.is_empty() {
+                            continue;
+                        }
+                        let mut t = t.lock().expect("tail");
+                        if b == b'\r' {
+                            t.status = text;
+                        } else {
+                            t.lines.push_back(text);
+                            if t.lines.len() > 12 {
+                                t.lines.pop_front();
+                            }
+                        }
+                    } else {
+                        line.push(b);
+                    }
+                }
+            }
+        });
+        Ok(Self {
+            name: name.into(),
+            role,
+            child,
+            tail,
+            exit: None,
+            reader: Some(reader),
+        })
+    }
+
+    /// Has it exited (now or before)?
+    pub fn poll(&mut self) -> Option<ExitStatus> {
+        if self.exit.is_none()
+            && let Ok(Some(status)) = self.child.try_wait()
+        {
+            self.exit = Some(status);
+            if let Some(r) = self.reader.take() {
+                let _ = r.join();
+            }
+        }
+        self.exit
+    }
+
+    pub fn signal(&self, signal: i32) {
+        if self.exit.is_none() {
+            // SAFETY: kill(2) on our own child's pid has no memory effects.
+            unsafe {
+                libc::kill(self.child.id() as i32, signal);
+            }
+        }
+    }
+
+    pub fn last_lines(&self) -> Vec<String> {
+        self.tail
+            .lock()
+            .expect("tail")
+            .lines
+            .iter()
+            .cloned()
+            .collect()
+    }
+
+    pub fn status(&self) -> String {
+        self.tail.lock().expect("tail").status.clone()
+    }
+
+    /// Waits up to `limit` for it to exit.
+    pub fn wait_for(&mut self, limit: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + limit;
+        while Instant::now() < deadline {
+            if let Some(s) = self.poll() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+/// What became of one process.
+#[derive(Debug)]
+pub struct Report {
+    pub name: String,
+    pub status: Option<ExitStatus>,
+}
+
+impl Report {
+    pub fn ok(&self) -> bool {
+        self.status.is_some_and(|s| s.success())
+    }
+}
+
+fn describe(status: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+/// A set of processes run until the source ends (or Ctrl-C).
+pub struct Pipeline {
+    pub processes: Vec<Process>,
+    logs: PathBuf,
+}
+
+impl Pipeline {
+    pub fn new(logs: &Path) -> Self {
+        // Installs the handler now: a Ctrl-C from here on is a request.
+        let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+        Self {
+            processes: Vec::new(),
+            logs: logs.into(),
+        }
+    }
+
+    pub fn spawn(&mut self, name: &str, role: Role, command: Command) -> anyhow::Result<()> {
+        let p = Process::spawn(name, role, command, &self.logs)?;
+        self.processes.push(p);
+        Ok(())
+    }
+
+    /// Supervises until the source and every analyzer have exited: reports
+    /// processes that die, stops everything in order on Ctrl-C.
+    pub fn supervise(&mut self) -> Vec<Report> {
+        let tty = std::io::stderr().is_terminal();
+        let mut last_status = Instant::now() - Duration::from_secs(60);
+        let mut interrupted = false;
+        let mut source_ended_at: Option<Instant> = None;
+        loop {
+            for p in &mut self.processes {
+                let before = p.exit.is_some();
+                if let Some(status) = p.poll()
+                    && !before
+                    && !status.success()
+                {
+                    eprint!("{}", if tty { "\r\x1b[2K" } else { "" });
+                    eprintln!(
+                        "durian: {} ({:?}) stopped: {}",
+                        p.name,
+                        p.role,
+                        describe(&status)
+                    );
+                    for l in p.last_lines().iter().rev().take(5).rev() {
+                        eprintln!("    {}: {l}", p.name);
+                    }
+                    if p.role != Role::Source {
+                        eprintln!("durian: carrying on without {}", p.name);
+                    }
+                }
+            }
+            if !interrupted && iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+                interrupted = true;
+                eprintln!(
+                    "\ndurian: stopping: the source first, then the analyzers and the viewer"
+                );
+                self.stop_in_order();
+            }
+            let source_done = self
+                .processes
+                .iter()
+                .filter(|p| p.role == Role::Source)
+                .all(|p| p.exit.is_some());
+            if source_done && source_ended_at.is_none() {
+                source_ended_at = Some(Instant::now());
+            }
+            let analyzers_done = self
+                .processes
+                .iter()
+                .filter(|p| p.role != Role::Viewer)
+                .all(|p| p.exit.is_some());
+            if analyzers_done {
+                // The viewer ends with the run; give it time to flush its recording.
+                for p in self.processes.iter_mut().filter(|p| p.role == Role::Viewer) {
+                    if p.wait_for(Duration::from_secs(20)).is_none() {
+                        p.signal(libc::SIGINT);
+                        if p.wait_for(Duration::from_secs(10)).is_none() {
+                            p.signal(libc::SIGKILL);
+                            p.wait_for(Duration::from_secs(5));
+                        }
+                    }
+                }
+                break;
+            }
+            // Analyzers end on the run's end record; one that hangs is stopped.
+            if let Some(t) = source_ended_at
+                && t.elapsed() > Duration::from_secs(120)
+            {
+                eprintln!(
+                    "durian: processes still running 120 s after the source ended: stopping them"
+                );
+                self.stop_in_order();
+            }
+            if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
+                last_status = Instant::now();
+                let line = self.status_line();
+                if tty {
+                    eprint!("\r\x1b[2K{line}");
+                } else {
+                    eprintln!("{line}");
+                }
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        if tty {
+            eprintln!();
+        }
+        self.processes
+            .iter()
+            .map(|p| Report {
+                name: p.name.clone(),
+                status: p.exit,
+            })
+            .collect()
+    }
+
+    /// SIGINT to the source, then (once it has written its end) to the rest.
+    fn stop_in_order(&mut self) {
+        for p in self.processes.iter_mut().filter(|p| p.role == Role::Source) {
+            p.signal(libc::SIGINT);
+            if p.wait_for(Duration::from_secs(60)).is_none() {
+                p.signal(libc::SIGKILL);
+                p.wait_for(Duration::from_secs(5));
+            }
+        }
+        // Analyzers see the end record and finish by themselves.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < deadline
+            && self
+                .processes
+                .iter_mut()
+                .any(|p| p.role == Role::Analyzer && p.poll().is_none())
+        {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        for p in self.processes.iter_mut().filter(|p| p.role != Role::Source) {
+            p.signal(libc::SIGINT);
+        }
+        for p in self.processes.iter_mut() {
+            if p.wait_for(Duration::from_secs(20)).is_none() {
+                p.signal(libc::SIGKILL);
+                p.wait_for(Duration::from_secs(5));
+            }
+        }
+    }
+
+    fn status_line(&self) -> String {
+        let mut parts = Vec::new();
+        for p in &self.processes {
+            let state = match p.exit {
+                None => "up".to_string(),
+                Some(s) if s.success() => "done".to_string(),
+                Some(s) => format!("DIED ({})", describe(&s)),
+            };
+            match p.role {
+                Role::Source => {
+                    let s = p.status();
+                    parts.insert(
+                        0,
+                        if s.is_empty() {
+                            format!("{} {state}", p.name)
+                        } else {
+                            s
+                        },
+                    );
+                }
+                Role::Analyzer => parts.push(format!("{} {state}", p.name)),
+                Role::Viewer => {
+                    let s = p.status();
+                    parts.push(format!(
+                        "{} {state}{}",
+                        p.name,
+                        if s.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" ({s})")
+                        }
+                    ));
+                }
+            }
+        }
+        parts.join(" | ")
+    }
+}
+
+/// The reports as text; an error if the source or any analyzer failed.
+pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
+    let failed: Vec<String> = reports
+        .iter()
+        .filter(|r| !r.ok())
+        .map(|r| {
+            format!(
+                "{} ({})",
+                r.name,
+                r.status
+                    .as_ref()
+                    .map(describe)
+                    .unwrap_or_else(|| "did not exit".into())
+            )
+        })
+        .collect();
+    eprintln!("durian: run directory {}", run_dir.display());
+    if failed.is_empty() {
+        return Ok(());
+    }
+    Err(anyhow!(
+        "{} process(es) failed: {} (their output is in {})",
+        failed.len(),
+        failed.join(", "),
+        run_dir.join("logs").display()
+    ))
+}
