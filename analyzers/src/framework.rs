@@ -285,6 +285,11 @@ pub fn run(
         log.send(LogMessage::End(e.clone()))?;
     }
     log.finish()?;
+    if bus.is_some() {
+        // Samples live in the publisher's memory: stay a moment so that a
+        // viewer polling the service picks up the final results.
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
     let mut summary = analyzer.summary();
     if let serde_json::Value::Object(m) = &mut summary {
         m.insert("analyzer".into(), name.into());

@@ -59,6 +59,9 @@ pub enum BusCommand {
         /// Wait for this many lossless frame subscribers before starting.
         #[arg(long, default_value_t = 0)]
         wait_subscribers: usize,
+        /// ... and this many observables subscribers.
+        #[arg(long, default_value_t = 0)]
+        wait_observables: usize,
         /// Every Nth frame also goes to the lossy preview feed.
         #[arg(long, default_value_t = 1)]
         preview_every: u64,
@@ -88,8 +91,16 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             rate,
             from,
             wait_subscribers,
+            wait_observables,
             preview_every,
-        } => play(log, run_id, *rate, *from, *wait_subscribers, *preview_every),
+        } => play(
+            log,
+            run_id,
+            *rate,
+            *from,
+            (*wait_subscribers, *wait_observables),
+            *preview_every,
+        ),
         BusCommand::Results {
             run_id,
             analyzer,
@@ -234,7 +245,7 @@ fn play(
     run_id: &str,
     rate: Option<f64>,
     from: Option<f64>,
-    wait_subscribers: usize,
+    (wait_frames, wait_observables): (usize, usize),
     preview_every: u64,
 ) -> anyhow::Result<()> {
     use durian_schema::bus::{BusPublisher, PublishOptions};
@@ -253,15 +264,19 @@ fn play(
     // Analyzers must see every frame: a slow one throttles the replay.
     let options = PublishOptions {
         preview_every,
-        wait_limit: Duration::from_secs(30),
+        wait_limit: Duration::from_secs(10),
     };
     let mut publisher = BusPublisher::new(run_id, info.n as usize, options)?;
     publisher.run_info(&info)?;
-    if wait_subscribers > 0
-        && !publisher.wait_for_subscribers(wait_subscribers, Duration::from_secs(60))?
+    if (wait_frames > 0 || wait_observables > 0)
+        && !publisher.wait_for_subscribers(
+            wait_frames,
+            wait_observables,
+            Duration::from_secs(60),
+        )?
     {
         eprintln!(
-            "durian: warning: fewer than {wait_subscribers} subscribers after 60 s; starting anyway"
+            "durian: warning: fewer than {wait_frames} frame / {wait_observables} observables subscribers after 60 s; starting anyway"
         );
     }
     let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();

@@ -153,12 +153,11 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         .arg(&config)
         .args(["--publish", "--run-id", &run, "--out"])
         .arg(&run_dir)
-        .args([
-            "--wait-subscribers",
-            &launch.frame_subscribers().to_string(),
-        ])
-        // A slow analyzer throttles the shear rather than miss frames.
-        .args(["--wait-limit", "30"])
+        .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
+        .args(["--wait-observables", &launch.subscribers().1.to_string()])
+        // A slow analyzer throttles the shear rather than miss frames; one
+        // that stops reading for 10 s is taken for dead.
+        .args(["--wait-limit", "10"])
         .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
     pipeline.spawn("sim", Role::Source, sim)?;
     let reports = pipeline.supervise();

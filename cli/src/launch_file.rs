@@ -104,8 +104,10 @@ pub enum AnalyzerKind {
     External {
         command: Vec<String>,
         env: BTreeMap<String, String>,
-        /// It subscribes to the lossless frames (the simulator waits for it).
+        /// It subscribes to the lossless frames / observables (the
+        /// simulator waits for it before it shears).
         frames: bool,
+        observables: bool,
     },
 }
 
@@ -124,9 +126,16 @@ fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())].matches('\n').count() + 1
 }
 
-/// The line of `key = ...` inside the byte range `span` (else the span's start).
+/// The line of `key = ...` in the table that starts at `span` (up to the
+/// next table header), else the table's first line.
 fn key_line(text: &str, span: &std::ops::Range<usize>, key: &str) -> usize {
-    let body = &text[span.start.min(text.len())..span.end.min(text.len())];
+    let rest = &text[span.start.min(text.len())..];
+    let first = rest.find('\n').map_or(rest.len(), |i| i + 1);
+    let end = rest[first..]
+        .find("\n[")
+        .map_or(rest.len(), |i| first + i + 1)
+        .max(span.end.saturating_sub(span.start).min(rest.len()));
+    let body = &rest[..end];
     let mut offset = span.start;
     for l in body.split_inclusive('\n') {
         let t = l.trim_start();
@@ -231,17 +240,19 @@ impl Launch {
                         .collect::<Result<_, _>>()?,
                     Some(other) => bail!("{file}:{}: analyzer {name:?}: env = {other}: expected a table", at("env")),
                 };
-                let frames = match table.remove("frames") {
-                    None => true,
-                    Some(toml::Value::Boolean(b)) => b,
-                    Some(other) => bail!(
-                        "{file}:{}: analyzer {name:?}: frames = {other}: expected true or false",
-                        at("frames")
-                    ),
+                let mut flag = |key: &str| match table.remove(key) {
+                    None => Ok(true),
+                    Some(toml::Value::Boolean(b)) => Ok(b),
+                    Some(other) => Err(anyhow!(
+                        "{file}:{}: analyzer {name:?}: {key} = {other}: expected true or false",
+                        at(key)
+                    )),
                 };
+                let frames = flag("frames")?;
+                let observables = flag("observables")?;
                 if let Some(k) = table.keys().next() {
                     bail!(
-                        "{file}:{}: analyzer {name:?}: unknown key {k:?} for an external analyzer (known: name, command, env, frames)",
+                        "{file}:{}: analyzer {name:?}: unknown key {k:?} for an external analyzer (known: name, command, env, frames, observables)",
                         at(k)
                     );
                 }
@@ -249,6 +260,7 @@ impl Launch {
                     command,
                     env,
                     frames,
+                    observables,
                 }
             } else {
                 let reg = durian_analyzers::find(&name).ok_or_else(|| {
@@ -282,15 +294,20 @@ impl Launch {
         })
     }
 
-    /// Analyzers the simulator must wait for (lossless frame subscribers).
-    pub fn frame_subscribers(&self) -> usize {
-        self.analyzers
-            .iter()
-            .filter(|a| match &a.kind {
+    /// The subscribers the simulator must wait for: (frames, observables).
+    pub fn subscribers(&self) -> (usize, usize) {
+        let count =
+            |f: fn(&AnalyzerKind) -> bool| self.analyzers.iter().filter(|a| f(&a.kind)).count();
+        (
+            count(|k| match k {
                 AnalyzerKind::Builtin { .. } => true,
                 AnalyzerKind::External { frames, .. } => *frames,
-            })
-            .count()
+            }),
+            count(|k| match k {
+                AnalyzerKind::Builtin { .. } => true,
+                AnalyzerKind::External { observables, .. } => *observables,
+            }),
+        )
     }
 }
 
@@ -307,7 +324,7 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch.toml");
         let l = Launch::load(&path).unwrap();
         assert!(l.analyzers.len() >= 6);
-        assert_eq!(l.frame_subscribers(), l.analyzers.len());
+        assert_eq!(l.subscribers(), (l.analyzers.len(), l.analyzers.len()));
     }
 
     #[test]
@@ -356,13 +373,14 @@ mod tests {
                 command,
                 env,
                 frames,
+                observables,
             } => {
                 assert_eq!(command[3], "{run_id}");
                 assert_eq!(env["A"], "1");
-                assert!(!frames);
+                assert!(!frames && *observables);
             }
             other => panic!("{other:?}"),
         }
-        assert_eq!(l.frame_subscribers(), 0);
+        assert_eq!(l.subscribers(), (0, 1));
     }
 }

@@ -111,10 +111,8 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     play.args(["bus", "play"])
         .arg(&args.log)
         .args(["--run-id", &run])
-        .args([
-            "--wait-subscribers",
-            &launch.frame_subscribers().to_string(),
-        ])
+        .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
+        .args(["--wait-observables", &launch.subscribers().1.to_string()])
         .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
     if let Some(rate) = args.rate {
         play.args(["--rate", &rate.to_string()]);

@@ -72,6 +72,10 @@ pub struct SimArgs {
     /// With --publish: wait for this many frame subscribers before the shear starts.
     #[arg(long, default_value_t = 0)]
     pub wait_subscribers: usize,
+    /// ... and for this many subscribers on the observables (readers that
+    /// take no frames, e.g. a Python plug-in).
+    #[arg(long, default_value_t = 0)]
+    pub wait_observables: usize,
     /// With --publish: how long a send waits for a full subscriber before
     /// dropping its copy (seconds).
     #[arg(long, default_value_t = 1.0)]
@@ -180,6 +184,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         Ok(Some(BusSink {
             publisher: BusPublisher::new(run_id, n, options)?,
             wait_for: args.wait_subscribers,
+            wait_for_observables: args.wait_observables,
             wait_timeout: std::time::Duration::from_secs(60),
         }))
     };

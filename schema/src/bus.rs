@@ -217,8 +217,15 @@ impl BusPublisher {
         let end_service = bytes_service(&node, run_id, "end")?;
         let wake_service = wake_service(&node, run_id)?;
         let bounded = |limit: Duration, counter: Arc<AtomicU64>| {
+            // A receiver that once made us wait the whole limit is stuck or
+            // dead (killed with -9, it holds its full buffer until the next
+            // dead-node cleanup): later sends to it are given up at once
+            // instead of waiting the limit again, step after step.
+            let stuck = std::sync::Mutex::new(std::collections::HashSet::<u128>::new());
             move |info: &iceoryx2::port::BackpressureInfo| {
-                if info.elapsed_time >= limit {
+                let mut stuck = stuck.lock().expect("not poisoned");
+                if stuck.contains(&info.receiver_port_id) || info.elapsed_time >= limit {
+                    stuck.insert(info.receiver_port_id);
                     counter.fetch_add(1, Ordering::Relaxed);
                     BackpressureAction::DiscardData
                 } else {
@@ -313,17 +320,22 @@ impl BusPublisher {
         self.send_bytes("run", info)
     }
 
-    /// Waits until `count` subscribers are on the frames service (so that
-    /// they see the run from its first frame), or `timeout` passes.
+    /// Waits until `frames` subscribers are on the frames service and
+    /// `observables` on the observables service (so that they see the run
+    /// from its start), or `timeout` passes.
     pub fn wait_for_subscribers(
         &mut self,
-        count: usize,
+        frames: usize,
+        observables: usize,
         timeout: Duration,
     ) -> Result<bool, BusError> {
         let deadline = Instant::now() + timeout;
+        let obs = self._services.1.dynamic_config();
         loop {
             let _ = self.run.update_connections();
-            if self.frames_service.dynamic_config().number_of_subscribers() >= count {
+            if self.frames_service.dynamic_config().number_of_subscribers() >= frames
+                && obs.number_of_subscribers() >= observables
+            {
                 return Ok(true);
             }
             if Instant::now() >= deadline {

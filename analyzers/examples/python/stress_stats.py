@@ -3,7 +3,7 @@
 
 It follows a running `durian sim --publish` over iceoryx2 shared memory and
 computes what a rheologist asks of a steady shear flow beyond the built-in
-`rheology` analyzer: the steady-state means (strain >= --from) of
+`rheology` analyzer: the steady-state means (--from <= strain <= --to) of
 
     sigma_xy                 shear stress
     pressure                 p  = -(sigma_xx + sigma_yy) / 2   (rheology's sign:
@@ -25,13 +25,17 @@ Run it (a virtual environment with requirements.txt next to this file):
     durian bus count RUN      # --wait-subscribers counts *frame* subscribers only
 
 Start it before the simulation shears (observables have no history: what was
-published before this process subscribed is not seen). It ends by itself with
-exit code 0 at the run's end (the `end` record), when the simulator vanishes,
-or on SIGINT/SIGTERM, and then writes DIR/<name>.json with the means.
+published before this process subscribed is not seen). It stops by itself at
+the run's end (the `end` record) and on SIGINT/SIGTERM, with exit code 0; if
+the simulator vanishes without an end (killed), it stops a few seconds later
+with exit code 1, as `durian analyze --live` does. Every way out publishes a
+last set of results with final=True and writes DIR/<name>.json with the means
+("complete": true only when the run's end was seen).
 
-Needs: Python >= 3.8, the PyPI packages `iceoryx2==0.10.0` (the same iceoryx2
-version as durian: the shared-memory layout and service metadata differ between
-versions) and `protobuf`; and the message schema, a binary FileDescriptorSet
+Needs: Python >= 3.10 (protobuf 7 does), the PyPI packages `iceoryx2==0.10.0`
+(exactly durian's iceoryx2 version: the shared-memory layout and service
+metadata differ between versions) and `protobuf`; and the message schema, a
+binary FileDescriptorSet
 written by `durian schema --out FILE` (give it with --schema, or let this script
 run `durian schema` itself: --durian, $DURIAN, `durian` on PATH, or the
 repository's target/release/durian, in that order).
@@ -99,8 +103,9 @@ MAX_SUBSCRIBERS = 16
 RESULTS_BUFFER = 256
 
 # Longest wait for an event: the simulator notifies `wake` per frame, not per
-# observable, so between frames up to 512 observables can queue up; 20 ms keeps
-# that buffer drained (a full one stalls the simulator) without spinning.
+# observable, so between frames hundreds of observables can queue up; 20 ms
+# keeps the 512-deep buffer drained without spinning. (A full buffer stalls
+# the simulator, and after its --wait-limit, 1 s, it drops our copies.)
 WAIT = iox2.Duration.from_millis(20)
 # No data for this long and no `end`: ask whether the simulator is still there.
 SILENCE = 2.0
@@ -351,16 +356,23 @@ class StressStats:
                 results.append(r)
         return results
 
-    def summary(self, run_id, reason):
+    def summary(self, run_id, reason, run_end=None):
+        """The JSON summary; reason is why this analyzer stopped ("end",
+        "interrupted", "publisher gone"), run_end the simulator's RunEnd."""
         def finite(x):
             # JSON has no NaN; null says "not known" as serde_json does.
             return x if isinstance(x, (int, float)) and math.isfinite(x) else None
 
         out = {
             "analyzer": self.name,
-            "run_id": run_id,
-            "complete": reason == "completed",
+            # The RunInfo's id, as the Rust analyzers write: a replay (`durian
+            # replay`, `bus play`) publishes under another bus id but keeps
+            # the original run's, so live and replayed summaries agree.
+            "run_id": self.info.run_id if self.info is not None else run_id,
+            # As the Rust analyzers: complete when the stream ended with its end record.
+            "complete": reason == "end",
             "reason": reason,
+            "run_end": run_end.reason if run_end is not None else None,
             "window": [self.start, finite(self.stop)],
             "shear_rate": finite(self.shear_rate),
             "n": self.info.n if self.info is not None else None,
@@ -397,6 +409,9 @@ class Stop:
             signal.signal(s, self._set)
 
     def _set(self, signum, _frame):
+        if self.signal is not None:
+            # A second one: the user means it, even if we seem stuck.
+            raise KeyboardInterrupt
         self.signal = signum
 
     def __bool__(self):
@@ -471,8 +486,9 @@ class Bus:
             .open_or_create()
         )
         self.services += [end, wake, self.observables_service, results]
-        # The end subscriber before the others: an end that comes while we
-        # connect is then in its history, not lost.
+        # `run` and `end` keep their last sample (history 1), so neither is
+        # missed however late we connect; observables have no history, hence
+        # "start before the shear".
         self.end = end.subscriber_builder().create()
         self.listener = wake.listener_builder().create()
         self.run = run.subscriber_builder().create()
@@ -555,24 +571,20 @@ class Bus:
         # A killed simulator's ports stay registered until someone cleans
         # its dead node away.
         self._cleanup()
-        return self.observables_service.dynamic_config.number_of_publishers() > 0
+        # A property in the Python binding (a method in Rust).
+        return self.observables_service.dynamic_config.number_of_publishers > 0
 
     def close(self, linger=0.3):
         """Removes this process's ports and services from shared memory.
 
         Readers such as `durian bus results` poll every 20 ms or so; the
-        linger lets them take the final results before the publisher goes.
-        Then everything is deleted explicitly, newest first: a pyo3 object
-        left to the interpreter's shutdown may never be dropped, and its
-        files would stay in /dev/shm until another node cleans up after us.
+        linger lets them take the final results before the publisher goes
+        (the Rust simulator lingers after its end record likewise). Then
+        everything is deleted explicitly: a pyo3 object left to the
+        interpreter's shutdown may never be dropped, and its files would stay
+        in /dev/shm until another node cleans up after this (dead) one.
         """
-        until = time.monotonic() + linger
-        while time.monotonic() < until:
-            try:
-                self.publisher.update_connections()
-            except Exception:
-                break
-            time.sleep(0.02)
+        time.sleep(linger)
         for port in reversed(self.ports):
             port.delete()
         self.ports = []
@@ -598,13 +610,17 @@ def main():
     ap.add_argument("--live", required=True, metavar="RUN_ID", help="the run to follow")
     ap.add_argument("--out", required=True, type=Path, help="directory for <name>.json")
     ap.add_argument("--name", default="stress_stats", help="analyzer name: results/<name>")
-    ap.add_argument("--from", dest="start", type=float, default=0.5, help="steady state from this strain")
-    ap.add_argument("--to", dest="stop", type=float, default=math.inf, help="... up to this strain")
+    ap.add_argument("--from", dest="start", metavar="STRAIN", type=float, default=0.5, help="steady state from this strain")
+    ap.add_argument("--to", dest="stop", metavar="STRAIN", type=float, default=math.inf, help="... up to this strain")
     ap.add_argument("--every", type=float, default=0.05, help="strain between published reports")
     ap.add_argument("--wait", type=float, default=30.0, help="seconds to wait for the run to appear")
     ap.add_argument("--schema", help="FileDescriptorSet from `durian schema --out FILE`")
     ap.add_argument("--durian", help="durian binary to ask for the schema")
     args = ap.parse_args()
+    if not args.every > 0:
+        ap.error("--every must be positive")
+    if not args.stop > args.start:
+        ap.error(f"the window --from {args.start} --to {args.stop} is empty")
 
     # Signals first: a Ctrl-C while waiting for the run is a clean exit too.
     stop = Stop()
@@ -615,7 +631,7 @@ def main():
 
     try:
         bus = Bus(args.live, args.name, args.wait, stop)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # a signal while waiting for the run
         write_json(json_path, stats.summary(args.live, "interrupted"))
         return 0
     except TimeoutError as e:
@@ -654,16 +670,19 @@ def main():
                 data = bus.end_record()
                 if data is not None:
                     end = RunEnd.FromString(data)
-                    continue  # drain once more: what came before the end is queued by now
+                    continue  # drain once more before believing it
             elif not records:
                 # The simulator sends the end after its last observable, and a
-                # send is in our queue when it returns: nothing more can come.
-                reason = end.reason or "completed"
+                # sample is in our queue once its send returns: after one more
+                # empty drain nothing of this run can still come.
+                reason = "end"
                 break
             now = time.monotonic()
             if records:
                 last_data = now
             elif now - last_data >= SILENCE:
+                # Quiet, and no end: a simulator that waits for subscribers,
+                # or one that was killed (then it never sends the end).
                 if not bus.publisher_alive():
                     for o in bus.drain_observables():
                         publish(stats.observe(o))
@@ -674,17 +693,27 @@ def main():
                 bus.wait()
         publish(stats.report(final=True))
     finally:
-        write_json(json_path, stats.summary(args.live, reason or "failed"))
+        # Whatever happened, what was computed so far is kept.
+        if reason is None:  # an exception, or a second signal
+            reason = "interrupted" if stop else "error"
+        summary = stats.summary(args.live, reason, end)
+        write_json(json_path, summary)
         bus.close()
-    s = stats.summary(args.live, reason)
+    sxy = summary["sigma_xy"]
+    run_end = f" (run: {summary['run_end']})" if summary["run_end"] else ""
     print(
-        f"stress_stats: {reason} at strain {s['last_strain']}; {s['observables']} observables, "
-        f"{s['samples']} in the window; sigma_xy = {s['sigma_xy']['mean']} +- {s['sigma_xy']['error']}; "
-        f"{json_path}",
+        f"stress_stats: {reason}{run_end} at strain {summary['last_strain']}; "
+        f"{summary['observables']} observables, {summary['samples']} in the window; "
+        f"sigma_xy = {sxy['mean']} +- {sxy['error']}; {json_path}",
         file=sys.stderr,
     )
-    return 0
+    # A vanished simulator is an error, as for `durian analyze --live`; the
+    # end of the run and a requested stop are not.
+    return 1 if reason == "publisher gone" else 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # a second signal: the json is written all the same
+        sys.exit(130)

@@ -1,0 +1,310 @@
+//! `durian launch` and `durian replay` end to end: real processes, the
+//! Rerun recording checked by the `rerun` CLI of the SDK's version, plug-in
+//! analyzers in Rust and Python.
+
+use durian_schema::mcap_log::LogReader;
+use durian_tests::{assert_success, durian_bin, python, scratch};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The `rerun` CLI of the test environment (PyPI rerun-sdk, next to its python).
+fn rerun_cli() -> PathBuf {
+    python().parent().expect("venv bin").join("rerun")
+}
+
+/// A launch file for a small, fast run with `analyzers` (TOML) appended.
+fn launch_file(dir: &Path, strain: f64, analyzers: &str, viewer: &str) -> PathBuf {
+    let path = dir.join("launch.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[run]\nname = \"tiny\"\noutput_dir = \"{}\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrain = {strain}\n\n{analyzers}\n[viewer]\n{viewer}\n",
+            dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+const BUILTIN: &str = r#"
+[[analyzer]]
+name = "rheology"
+from = 0.05
+
+[[analyzer]]
+name = "dissipation"
+from = 0.05
+
+[[analyzer]]
+name = "velocity_field"
+from = 0.05
+"#;
+
+fn plugins() -> String {
+    format!(
+        r#"
+[[analyzer]]
+name = "contacts"
+command = ["{{bin_dir}}/examples/contacts", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--from", "0.05"]
+
+[[analyzer]]
+name = "stress_stats"
+command = ["{}", "{}", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--from", "0.05", "--durian", "{}"]
+frames = false
+"#,
+        python().display(),
+        repo()
+            .join("analyzers/examples/python/stress_stats.py")
+            .display(),
+        durian_bin().display()
+    )
+}
+
+/// The one run directory under `dir/runs`.
+fn run_dir(dir: &Path) -> PathBuf {
+    let mut dirs: Vec<_> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    dirs.pop().unwrap()
+}
+
+/// Reads the whole log: complete (footer read) with an end record.
+fn complete_log(path: &Path) {
+    let mut r = LogReader::open(path).unwrap();
+    let ends = r
+        .by_ref()
+        .filter(|e| {
+            matches!(
+                e.as_ref().unwrap().message,
+                durian_schema::mcap_log::LogMessage::End(_)
+            )
+        })
+        .count();
+    assert!(
+        r.is_complete() && ends == 1,
+        "{} is not complete ({ends} end records)",
+        path.display()
+    );
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
+}
+
+#[test]
+fn launch_runs_every_process_and_replay_reproduces_them() {
+    let dir = scratch("launch");
+    let file = launch_file(
+        &dir,
+        0.2,
+        &(BUILTIN.to_owned() + &plugins()),
+        "mode = \"save\"",
+    );
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let run = run_dir(&dir);
+    complete_log(&run.join("frames.mcap"));
+    assert_eq!(
+        std::fs::read_to_string(run.join("launch.toml")).unwrap(),
+        std::fs::read_to_string(&file).unwrap()
+    );
+    for name in [
+        "rheology",
+        "dissipation",
+        "velocity_field",
+        "contacts",
+        "stress_stats",
+    ] {
+        let summary = json(&run.join(format!("{name}.json")));
+        assert_eq!(summary["complete"], true, "{name}: {summary}");
+        if name != "stress_stats" {
+            complete_log(&run.join(format!("{name}.mcap")));
+        }
+    }
+    // The Python plug-in saw the same observables as the built-in rheology.
+    let (rh, py) = (
+        json(&run.join("rheology.json")),
+        json(&run.join("stress_stats.json")),
+    );
+    let (a, b) = (
+        rh["sigma_xy"]["mean"].as_f64().unwrap(),
+        py["sigma_xy"]["mean"].as_f64().unwrap(),
+    );
+    assert!((a / b - 1.0).abs() < 1e-9, "sigma_xy {a} vs {b}");
+
+    // The recording verifies and holds the particles, the cell, the series
+    // and the results of built-in and plug-in analyzers alike.
+    let rrd = run.join("view.rrd");
+    let verify = Command::new(rerun_cli())
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert_success(&verify);
+    let print = Command::new(rerun_cli())
+        .args(["rrd", "print", "--verbose"])
+        .arg(&rrd)
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert_success(&print);
+    let text = String::from_utf8_lossy(&print.stdout);
+    for entity in [
+        "/particles",
+        "/cell",
+        "/stress/sigma_xy",
+        "/results/dissipation/p_gamma",
+        "/results/velocity_field/vy/correlation",
+        "/results/velocity_field/vy/spectrum_kx",
+        "/results/contacts/steady/z",
+        "/results/stress_stats/",
+    ] {
+        assert!(text.contains(entity), "{entity} missing from the recording");
+    }
+
+    // Replay: the same analyzers by the live code path, summaries bit for bit.
+    let rep = dir.join("replay");
+    let out = Command::new(durian_bin())
+        .arg("replay")
+        .arg(run.join("frames.mcap"))
+        .arg("--out")
+        .arg(&rep)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    for name in [
+        "rheology",
+        "dissipation",
+        "velocity_field",
+        "contacts",
+        "stress_stats",
+    ] {
+        let (a, b) = (
+            run.join(format!("{name}.json")),
+            rep.join(format!("{name}.json")),
+        );
+        assert_eq!(
+            std::fs::read(&a).unwrap(),
+            std::fs::read(&b).unwrap(),
+            "{name} summaries differ"
+        );
+    }
+}
+
+#[test]
+fn a_killed_analyzer_is_reported_and_the_run_completes() {
+    let dir = scratch("launch-kill");
+    let file = launch_file(&dir, 0.6, BUILTIN, "mode = \"off\"");
+    let launcher = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the shear is under way (the log grows), then kill one analyzer.
+    let t = Instant::now();
+    let victim = loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        let found = Command::new("pgrep")
+            .args(["-f", "analyze dissipation --live tiny-"])
+            .output()
+            .unwrap();
+        let pid = String::from_utf8_lossy(&found.stdout)
+            .lines()
+            .next()
+            .map(str::to_owned);
+        let started = std::fs::read_dir(dir.join("runs"))
+            .ok()
+            .and_then(|mut d| d.next())
+            .map(|e| e.unwrap().path().join("frames.mcap"))
+            .is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > 1_000_000));
+        if let (Some(pid), true) = (pid, started) {
+            break pid;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    Command::new("kill").args(["-9", &victim]).status().unwrap();
+    let out = launcher.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "the launcher should report the failure"
+    );
+    assert!(
+        stderr.contains("dissipation") && stderr.contains("signal 9"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("carrying on without dissipation"),
+        "{stderr}"
+    );
+    let run = run_dir(&dir);
+    complete_log(&run.join("frames.mcap"));
+    for name in ["rheology", "velocity_field"] {
+        assert_eq!(
+            json(&run.join(format!("{name}.json")))["complete"],
+            true,
+            "{name}"
+        );
+    }
+    assert!(
+        t.elapsed() < Duration::from_secs(90),
+        "the dead analyzer stalled the run"
+    );
+}
+
+#[test]
+fn a_malformed_launch_file_names_the_line_and_key() {
+    let dir = scratch("launch-bad");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrian = 0.2\n",
+    )
+    .unwrap();
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("line 7") && stderr.contains("strian"),
+        "{stderr}"
+    );
+    std::fs::write(
+        &bad,
+        "[[analyzer]]\nname = \"velocity_field\"\nfit_kmin = -1\n",
+    )
+    .unwrap();
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("bad.toml:3") && stderr.contains("fit_kmin"),
+        "{stderr}"
+    );
+}
