@@ -59,6 +59,7 @@ pub struct DisplacementField {
     /// Set when the frames carry no cumulative displacements.
     rebuilt: bool,
     notes: Vec<String>,
+    reports: u64,
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
@@ -100,6 +101,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
         frames: 0,
         rebuilt: false,
         notes: Vec::new(),
+        reports: 0,
     }))
 }
 
@@ -132,14 +134,14 @@ impl DisplacementField {
     }
 
     /// The window family's results and summary.
-    fn emit(&self, out: &mut Emitter) -> Vec<Value> {
+    fn emit(&self, out: &mut Emitter, maps: bool) -> Vec<Value> {
         self.windows
             .iter()
             .map(|w| {
                 let fields = w
                     .fields
                     .as_ref()
-                    .map(|f| f.emit(&Self::window_name(w.asked), out));
+                    .map(|f| f.emit(&Self::window_name(w.asked), out, maps));
                 let get = |field: &str, key: &str| {
                     fields
                         .as_ref()
@@ -288,11 +290,14 @@ impl Analyzer for DisplacementField {
     }
 
     fn report(&mut self, out: &mut Emitter) {
-        self.emit(out);
+        // Maps at every fourth report and at the end; curves always.
+        self.reports += 1;
+        let maps = out.is_final() || self.reports % 4 == 1;
+        self.emit(out, maps);
     }
 
     fn summary(&self) -> Value {
-        let windows = self.emit(&mut Emitter::new("displacement_field"));
+        let windows = self.emit(&mut Emitter::new("displacement_field"), false);
         json!({
             "steady": [self.from, self.to],
             "stride": self.stride,

@@ -173,9 +173,10 @@ impl FieldSet {
         }
     }
 
-    /// Emits every field's results under `prefix/<field>/` and returns the
+    /// Emits every field's results under `prefix/<field>/` (the 2D maps
+    /// only with `maps`: they are most of the bytes) and returns the
     /// summary: xi for correlated fields, exponents along each cut.
-    pub fn emit(&self, prefix: &str, out: &mut Emitter) -> Value {
+    pub fn emit(&self, prefix: &str, out: &mut Emitter, maps: bool) -> Value {
         let mut summary = serde_json::Map::new();
         let ng = self.ng;
         let d = self.l / ng as f64;
@@ -186,22 +187,24 @@ impl FieldSet {
             }
             let path = |what: &str| format!("{prefix}{}/{what}", f.name);
             let mut entry = serde_json::Map::new();
-            if let Some(map) = &f.latest {
+            if let Some(map) = f.latest.as_ref().filter(|_| maps) {
                 out.field(&path("map"), map.clone());
             }
             if f.correlate {
                 let c = f.correlation.mean();
-                out.field(
-                    &path("correlation"),
-                    rect_field(
-                        c.clone(),
-                        ng,
-                        d,
-                        "rectangular",
-                        &format!("C_{}", f.name),
-                        ("x", "y"),
-                    ),
-                );
+                if maps {
+                    out.field(
+                        &path("correlation"),
+                        rect_field(
+                            c.clone(),
+                            ng,
+                            d,
+                            "rectangular",
+                            &format!("C_{}", f.name),
+                            ("x", "y"),
+                        ),
+                    );
+                }
                 for (axis, theta) in [("x", 0.0), ("y", FRAC_PI_2)] {
                     let cut: Vec<(f64, f64)> = ray(&c, ng, theta, 0)
                         .into_iter()
@@ -230,17 +233,19 @@ impl FieldSet {
             }
             let s = f.spectrum.mean();
             // Nodes no frame covered (high |k| at large tilt) stay NaN.
-            out.field(
-                &path("spectrum"),
-                rect_field(
-                    s.clone(),
-                    ng,
-                    dk,
-                    "reciprocal",
-                    &format!("S_{}", f.name),
-                    ("kx", "ky"),
-                ),
-            );
+            if maps {
+                out.field(
+                    &path("spectrum"),
+                    rect_field(
+                        s.clone(),
+                        ng,
+                        dk,
+                        "reciprocal",
+                        &format!("S_{}", f.name),
+                        ("kx", "ky"),
+                    ),
+                );
+            }
             for (cut, theta) in CUTS {
                 let points: Vec<(f64, f64)> = ray(&s, ng, theta, 1)
                     .into_iter()

@@ -45,6 +45,11 @@ impl Emitter {
         });
     }
 
+    /// True for the results emitted once the stream has ended.
+    pub fn is_final(&self) -> bool {
+        self.last
+    }
+
     pub fn scalar(&mut self, path: &str, value: f64, error: f64, label: &str) {
         self.push(
             path,

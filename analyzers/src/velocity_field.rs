@@ -21,6 +21,7 @@ pub struct VelocityField {
     failures: Vec<String>,
     fields: Option<FieldSet>,
     shear_rate: f64,
+    reports: u64,
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
@@ -38,6 +39,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
         failures: Vec::new(),
         fields: None,
         shear_rate: 0.0,
+        reports: 0,
     }))
 }
 
@@ -82,13 +84,15 @@ impl Analyzer for VelocityField {
 
     fn report(&mut self, out: &mut Emitter) {
         if let Some(fields) = &self.fields {
-            fields.emit("", out);
+            // Maps at every fourth report and at the end; curves always.
+            self.reports += 1;
+            fields.emit("", out, out.is_final() || self.reports % 4 == 1);
         }
     }
 
     fn summary(&self) -> Value {
         let mut out = Emitter::new("velocity_field");
-        let fields = self.fields.as_ref().map(|f| f.emit("", &mut out));
+        let fields = self.fields.as_ref().map(|f| f.emit("", &mut out, false));
         let get = |field: &str, key: &str| {
             fields
                 .as_ref()
