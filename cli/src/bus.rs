@@ -62,6 +62,9 @@ pub enum BusCommand {
         /// ... and this many observables subscribers.
         #[arg(long, default_value_t = 0)]
         wait_observables: usize,
+        /// ... and this many preview subscribers (a viewer).
+        #[arg(long, default_value_t = 0)]
+        wait_preview: usize,
         /// Every Nth frame also goes to the lossy preview feed.
         #[arg(long, default_value_t = 1)]
         preview_every: u64,
@@ -92,13 +95,18 @@ pub fn run(cmd: &BusCommand) -> anyhow::Result<()> {
             from,
             wait_subscribers,
             wait_observables,
+            wait_preview,
             preview_every,
         } => play(
             log,
             run_id,
             *rate,
             *from,
-            (*wait_subscribers, *wait_observables),
+            &bus::Awaited {
+                frames: *wait_subscribers,
+                observables: *wait_observables,
+                preview: *wait_preview,
+            },
             *preview_every,
         ),
         BusCommand::Results {
@@ -245,7 +253,7 @@ fn play(
     run_id: &str,
     rate: Option<f64>,
     from: Option<f64>,
-    (wait_frames, wait_observables): (usize, usize),
+    awaited: &bus::Awaited,
     preview_every: u64,
 ) -> anyhow::Result<()> {
     use durian_schema::bus::{BusPublisher, PublishOptions};
@@ -268,16 +276,8 @@ fn play(
     };
     let mut publisher = BusPublisher::new(run_id, info.n as usize, options)?;
     publisher.run_info(&info)?;
-    if (wait_frames > 0 || wait_observables > 0)
-        && !publisher.wait_for_subscribers(
-            wait_frames,
-            wait_observables,
-            Duration::from_secs(60),
-        )?
-    {
-        eprintln!(
-            "durian: warning: fewer than {wait_frames} frame / {wait_observables} observables subscribers after 60 s; starting anyway"
-        );
+    if awaited.any() && !publisher.wait_for_subscribers(awaited, Duration::from_secs(60))? {
+        eprintln!("durian: warning: fewer than {awaited} after 60 s; starting anyway");
     }
     let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let started = std::time::Instant::now();

@@ -49,7 +49,8 @@ pub fn viewer_mode(text: &str) -> anyhow::Result<ViewerMode> {
     })
 }
 
-/// The processes that consume a run: analyzers and the viewer.
+/// The processes that consume a run: analyzers and the viewer. Returns
+/// whether a viewer was started (the source then waits for it too).
 pub fn spawn_consumers(
     pipeline: &mut Pipeline,
     analyzers: &[AnalyzerEntry],
@@ -58,7 +59,7 @@ pub fn spawn_consumers(
     run: &str,
     run_dir: &Path,
     log: &Path,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<bool> {
     let bin = bin_dir();
     for a in analyzers {
         let cmd = match &a.kind {
@@ -96,7 +97,7 @@ pub fn spawn_consumers(
                 "durian: no viewer ({} is missing: build the workspace); carrying on without it",
                 exe.display()
             );
-            return Ok(());
+            return Ok(false);
         }
         let mode = format!("{:?}", viewer.mode).to_lowercase();
         let mut c = Command::new(exe);
@@ -109,8 +110,9 @@ pub fn spawn_consumers(
             c.args(["--show", s]);
         }
         pipeline.spawn("viewer", Role::Viewer, c)?;
+        return Ok(true);
     }
-    Ok(())
+    Ok(false)
 }
 
 pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
@@ -139,7 +141,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         run_dir.display()
     );
     let mut pipeline = Pipeline::new(&run_dir.join("logs"));
-    spawn_consumers(
+    let viewer = spawn_consumers(
         &mut pipeline,
         &launch.analyzers,
         &launch.viewer,
@@ -155,6 +157,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         .arg(&run_dir)
         .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
         .args(["--wait-observables", &launch.subscribers().1.to_string()])
+        .args(["--wait-preview", if viewer { "1" } else { "0" }])
         // A slow analyzer throttles the shear rather than miss frames; one
         // that stops reading for 10 s is taken for dead.
         .args(["--wait-limit", "10"])

@@ -98,7 +98,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         out.display()
     );
     let mut pipeline = Pipeline::new(&out.join("logs"));
-    spawn_consumers(
+    let viewer = spawn_consumers(
         &mut pipeline,
         &launch.analyzers,
         &launch.viewer,
@@ -113,6 +113,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         .args(["--run-id", &run])
         .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
         .args(["--wait-observables", &launch.subscribers().1.to_string()])
+        .args(["--wait-preview", if viewer { "1" } else { "0" }])
         .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
     if let Some(rate) = args.rate {
         play.args(["--rate", &rate.to_string()]);

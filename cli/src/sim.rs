@@ -76,6 +76,9 @@ pub struct SimArgs {
     /// take no frames, e.g. a Python plug-in).
     #[arg(long, default_value_t = 0)]
     pub wait_observables: usize,
+    /// ... and for this many preview subscribers (a viewer).
+    #[arg(long, default_value_t = 0)]
+    pub wait_preview: usize,
     /// With --publish: how long a send waits for a full subscriber before
     /// dropping its copy (seconds).
     #[arg(long, default_value_t = 1.0)]
@@ -183,8 +186,11 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         };
         Ok(Some(BusSink {
             publisher: BusPublisher::new(run_id, n, options)?,
-            wait_for: args.wait_subscribers,
-            wait_for_observables: args.wait_observables,
+            wait_for: durian_schema::bus::Awaited {
+                frames: args.wait_subscribers,
+                observables: args.wait_observables,
+                preview: args.wait_preview,
+            },
             wait_timeout: std::time::Duration::from_secs(60),
         }))
     };

@@ -154,6 +154,34 @@ pub(crate) fn wake_service(node: &Node<Ipc>, run_id: &str) -> Result<EventServic
         .map_err(ice("service wake"))
 }
 
+/// The subscribers a publisher waits for before the run starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Awaited {
+    /// Lossless frame readers (analyzers).
+    pub frames: usize,
+    /// Observables readers (every analyzer; plug-ins that take no frames).
+    pub observables: usize,
+    /// Preview readers (viewers: so that they follow the analyzers' results
+    /// from the start; the preview itself never makes anyone wait).
+    pub preview: usize,
+}
+
+impl Awaited {
+    pub fn any(&self) -> bool {
+        self.frames + self.observables + self.preview > 0
+    }
+}
+
+impl std::fmt::Display for Awaited {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} frame, {} observables and {} preview subscriber(s)",
+            self.frames, self.observables, self.preview
+        )
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct PublishOptions {
     /// How long a send may wait for a lossless subscriber with a full buffer
@@ -320,21 +348,23 @@ impl BusPublisher {
         self.send_bytes("run", info)
     }
 
-    /// Waits until `frames` subscribers are on the frames service and
-    /// `observables` on the observables service (so that they see the run
-    /// from its start), or `timeout` passes.
+    /// Waits until the `awaited` subscribers are there (so that they see
+    /// the run from its start), or `timeout` passes.
     pub fn wait_for_subscribers(
         &mut self,
-        frames: usize,
-        observables: usize,
+        awaited: &Awaited,
         timeout: Duration,
     ) -> Result<bool, BusError> {
         let deadline = Instant::now() + timeout;
-        let obs = self._services.1.dynamic_config();
+        let (preview, obs) = (
+            self._services.0.dynamic_config(),
+            self._services.1.dynamic_config(),
+        );
         loop {
             let _ = self.run.update_connections();
-            if self.frames_service.dynamic_config().number_of_subscribers() >= frames
-                && obs.number_of_subscribers() >= observables
+            if self.frames_service.dynamic_config().number_of_subscribers() >= awaited.frames
+                && obs.number_of_subscribers() >= awaited.observables
+                && preview.number_of_subscribers() >= awaited.preview
             {
                 return Ok(true);
             }
@@ -428,7 +458,7 @@ pub fn port_counts(node: &Node<Ipc>, run_id: &str, service: &str) -> Option<(usi
             .open()
             .ok()
             .map(|s| counts(s.dynamic_config())),
-        "run" | "end" => node
+        s if s == "run" || s == "end" || s.starts_with("results/") => node
             .service_builder(&name)
             .publish_subscribe::<[u8]>()
             .open()
@@ -550,6 +580,11 @@ impl ResultsSubscriber {
             _service: service,
             subscriber,
         })
+    }
+
+    /// How many publishers (the analyzer: 0 once it has gone).
+    pub fn publishers(&self) -> usize {
+        self._service.dynamic_config().number_of_publishers()
     }
 
     /// The results received since the last call.

@@ -110,25 +110,21 @@ impl Sink for LogSink {
 /// The live bus as a sink (`durian sim --publish`).
 pub struct BusSink {
     pub publisher: durian_schema::bus::BusPublisher,
-    /// Frame subscribers to wait for before the first frame.
-    pub wait_for: usize,
-    /// ... and this many subscribers on the observables.
-    pub wait_for_observables: usize,
+    /// Subscribers to wait for before the first frame.
+    pub wait_for: durian_schema::bus::Awaited,
     pub wait_timeout: Duration,
 }
 
 impl Sink for BusSink {
     fn run_info(&mut self, info: &RunInfo) -> Result<(), SinkError> {
         self.publisher.run_info(info)?;
-        if (self.wait_for > 0 || self.wait_for_observables > 0)
-            && !self.publisher.wait_for_subscribers(
-                self.wait_for,
-                self.wait_for_observables,
-                self.wait_timeout,
-            )?
+        if self.wait_for.any()
+            && !self
+                .publisher
+                .wait_for_subscribers(&self.wait_for, self.wait_timeout)?
         {
             eprintln!(
-                "durian: warning: fewer than {} subscribers after {:?}; starting anyway",
+                "durian: warning: fewer than {} after {:?}; starting anyway",
                 self.wait_for, self.wait_timeout
             );
         }

@@ -308,3 +308,62 @@ fn a_malformed_launch_file_names_the_line_and_key() {
         "{stderr}"
     );
 }
+
+#[test]
+fn ctrl_c_stops_everything_in_order_with_every_file_complete() {
+    let dir = scratch("launch-int");
+    let file = launch_file(&dir, 5.0, BUILTIN, "mode = \"save\"");
+    let launcher = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        let log = std::fs::read_dir(dir.join("runs"))
+            .ok()
+            .and_then(|mut d| d.next())
+            .map(|e| e.unwrap().path().join("frames.mcap"));
+        if log.is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > 2_000_000)) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // What a terminal's Ctrl-C does: SIGINT to the launcher (the children
+    // are in their own process groups and hear it from the launcher).
+    Command::new("kill")
+        .args(["-INT", &launcher.id().to_string()])
+        .status()
+        .unwrap();
+    let out = launcher.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("stopping"), "{stderr}");
+    let run = run_dir(&dir);
+    complete_log(&run.join("frames.mcap"));
+    let end = LogReader::open(run.join("frames.mcap"))
+        .unwrap()
+        .filter_map(|e| match e.unwrap().message {
+            durian_schema::mcap_log::LogMessage::End(e) => Some(e),
+            _ => None,
+        })
+        .next()
+        .unwrap();
+    assert_eq!(end.reason, "interrupted");
+    assert!(end.strain < 5.0);
+    for name in ["rheology", "dissipation", "velocity_field"] {
+        complete_log(&run.join(format!("{name}.mcap")));
+        assert!(json(&run.join(format!("{name}.json")))["analyzer"] == name);
+    }
+    let verify = Command::new(rerun_cli())
+        .args(["rrd", "verify"])
+        .arg(run.join("view.rrd"))
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert_success(&verify);
+}

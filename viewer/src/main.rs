@@ -75,7 +75,11 @@ fn on_path(program: &str) -> bool {
 /// The recording stream for the chosen mode, and the mode it came to.
 fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static str)> {
     use rerun::sink::{FileSink, GrpcSink, LogSink};
-    let builder = || rerun::RecordingStreamBuilder::new("durian").recording_id(args.live.clone());
+    let builder = || {
+        rerun::RecordingStreamBuilder::new("durian")
+            .recording_id(args.live.clone())
+            .recording_name(args.live.clone())
+    };
     let file = || -> anyhow::Result<Option<Box<dyn LogSink>>> {
         Ok(match &args.rrd {
             Some(p) => Some(Box::new(
@@ -169,7 +173,14 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
     Ok((builder().set_sinks(sinks)?, mode))
 }
 
+/// When this process started (for the timing in its messages).
+fn started() -> Instant {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    *START.get_or_init(Instant::now)
+}
+
 fn main() -> std::process::ExitCode {
+    started();
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -189,6 +200,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     }
     let (rec, mode) = recording(&args)?;
     layout::default_blueprint().send(&rec, layout::activation())?;
+    scene::style_series(&rec)?;
     // Results arrive on their own services, polled beside the frames from
     // the start: they have no history, so a late subscriber misses some.
     let done = Arc::new(AtomicBool::new(false));
@@ -249,8 +261,10 @@ fn run(args: Args) -> anyhow::Result<()> {
             }
             Item::Observables(_) => {}
             Item::End(e) => eprintln!(
-                "durian-viewer: run ended ({}) at strain {:.4}",
-                e.reason, e.strain
+                "durian-viewer: run ended ({}) at strain {:.4} ({:.2} s)",
+                e.reason,
+                e.strain,
+                started().elapsed().as_secs_f64()
             ),
         }
         if last_status.elapsed() >= Duration::from_secs(1) {
@@ -303,10 +317,19 @@ fn results_loop(
         if last_scan.elapsed() >= Duration::from_millis(100) {
             last_scan = Instant::now();
             for name in bus::result_services(run).unwrap_or_default() {
-                if !subs.contains_key(&name)
-                    && let Ok(s) = bus::ResultsSubscriber::new(run, &name)
-                {
-                    subs.insert(name, s);
+                if subs.contains_key(&name) {
+                    continue;
+                }
+                // A service still being created fails to open: next scan.
+                match bus::ResultsSubscriber::new(run, &name) {
+                    Ok(s) => {
+                        eprintln!(
+                            "durian-viewer: following results/{name} ({:.2} s)",
+                            started().elapsed().as_secs_f64()
+                        );
+                        subs.insert(name, s);
+                    }
+                    Err(e) => eprintln!("durian-viewer: results/{name} not ready: {e}"),
                 }
             }
         }
@@ -325,9 +348,11 @@ fn results_loop(
         shown.store(logger.logged, Ordering::Relaxed);
         if done.load(Ordering::Relaxed) {
             let t = *done_at.get_or_insert_with(Instant::now);
-            let publishing = subs.keys().any(|name| {
-                bus::port_counts(&node, run, &format!("results/{name}")).is_some_and(|(p, _)| p > 0)
-            });
+            // A killed analyzer's publisher counts until its dead node is cleaned.
+            if t.elapsed().as_millis() % 500 < 60 {
+                let _ = node.try_cleanup_dead_nodes();
+            }
+            let publishing = subs.values().any(|s| s.publishers() > 0);
             // Analyzers finish after the run's end; wait for them, not forever.
             if (!publishing && t.elapsed() > Duration::from_millis(500))
                 || t.elapsed() > Duration::from_secs(60)
@@ -346,6 +371,7 @@ fn results_loop(
                 return;
             }
         }
-        std::thread::sleep(Duration::from_millis(50));
+        // Bursts of results (a report) must not overflow the lossy buffer.
+        std::thread::sleep(Duration::from_millis(20));
     }
 }

@@ -123,20 +123,23 @@ impl Logger {
                 )?
             }
             Some(Value::Histogram(h)) => {
+                let axis = |v: f64| if h.log_bins { v.log10() } else { v };
                 let centres: Vec<f64> = h
                     .edges
                     .windows(2)
-                    .map(|e| {
-                        if h.log_bins {
-                            (e[0] * e[1]).sqrt().log10()
-                        } else {
-                            0.5 * (e[0] + e[1])
-                        }
-                    })
+                    .map(|e| 0.5 * (axis(e[0]) + axis(e[1])))
+                    .collect();
+                // Bars as wide as their bins (on the drawn axis), not 1.
+                let widths: Vec<f32> = h
+                    .edges
+                    .windows(2)
+                    .map(|e| (axis(e[1]) - axis(e[0])) as f32)
                     .collect();
                 rec.log(
                     entity,
-                    &rerun::BarChart::new(h.counts.clone()).with_abscissa(centres),
+                    &rerun::BarChart::new(h.counts.clone())
+                        .with_abscissa(centres)
+                        .with_widths(widths),
                 )?
             }
             Some(Value::Curve(c)) => {

@@ -116,6 +116,24 @@ pub fn log_particles(
     Ok(())
 }
 
+/// The series' names and colours, once (distinguishable lines in one plot).
+pub fn style_series(rec: &rerun::RecordingStream) -> rerun::RecordingStreamResult<()> {
+    for (path, name, color) in [
+        ("stress/sigma_xy", "sigma_xy", [214u8, 39, 40, 255]),
+        ("stress/pressure", "pressure", [31, 119, 180, 255]),
+        ("energy/U", "U", [148, 103, 189, 255]),
+        ("dissipation/Gamma", "Gamma = Q / gdot", [44, 160, 44, 255]),
+    ] {
+        rec.log_static(
+            path,
+            &rerun::SeriesLines::new()
+                .with_names([name])
+                .with_colors([color]),
+        )?;
+    }
+    Ok(())
+}
+
 /// The frame's scalars as time series.
 pub fn log_series(rec: &rerun::RecordingStream, f: &Frame) -> rerun::RecordingStreamResult<()> {
     for (path, v) in [

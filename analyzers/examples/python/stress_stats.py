@@ -486,13 +486,9 @@ class Bus:
             .open_or_create()
         )
         self.services += [end, wake, self.observables_service, results]
-        # `run` and `end` keep their last sample (history 1), so neither is
-        # missed however late we connect; observables have no history, hence
-        # "start before the shear".
-        self.end = end.subscriber_builder().create()
-        self.listener = wake.listener_builder().create()
-        self.run = run.subscriber_builder().create()
-        self.observables = self.observables_service.subscriber_builder().create()
+        # The results publisher comes first: results have no history, and a
+        # viewer can only follow a service that exists, so it must exist
+        # before the observables subscription lets the simulator start.
         # As Rust's ResultsPublisher: an encoded Result is usually < 4 KiB;
         # bigger ones make the publisher grow its segment in powers of two.
         self.publisher = (
@@ -501,6 +497,13 @@ class Bus:
             .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
             .create()
         )
+        # `run` and `end` keep their last sample (history 1), so neither is
+        # missed however late we connect; observables have no history, hence
+        # "start before the shear".
+        self.end = end.subscriber_builder().create()
+        self.listener = wake.listener_builder().create()
+        self.run = run.subscriber_builder().create()
+        self.observables = self.observables_service.subscriber_builder().create()
         self.ports = [self.end, self.listener, self.run, self.observables, self.publisher]
 
     def _name(self, service):
