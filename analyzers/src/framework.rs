@@ -239,7 +239,7 @@ pub fn run(
     analyzer.start(&info);
     let mut bus = if options.publish {
         Some(
-            durian_schema::bus::ResultsPublisher::new(&info.run_id, name)
+            durian_schema::bus::ResultsPublisher::new(&source.bus_run_id(), name)
                 .map_err(SourceError::from)?,
         )
     } else {
@@ -290,10 +290,10 @@ pub fn run(
         log.send(LogMessage::End(e.clone()))?;
     }
     log.finish()?;
-    if bus.is_some() {
+    if let Some(bus) = &bus {
         // Samples live in the publisher's memory: stay a moment so that a
         // viewer polling the service picks up the final results.
-        std::thread::sleep(std::time::Duration::from_millis(500));
+        bus.linger(std::time::Duration::from_millis(500));
     }
     let mut summary = analyzer.summary();
     if let serde_json::Value::Object(m) = &mut summary {

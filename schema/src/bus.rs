@@ -499,6 +499,10 @@ pub fn result_services(run_id: &str) -> Result<Vec<String>, BusError> {
         .collect())
 }
 
+/// The results a subscriber that joins late still gets (the last ones: an
+/// analyzer that finishes just as a viewer finds it is not missed).
+pub const RESULTS_HISTORY: usize = 32;
+
 /// The service an analyzer's results go to: `durian/<run_id>/results/<analyzer>`.
 /// Lossy (a viewer that falls behind loses the oldest), so an analyzer never
 /// waits for its readers; each sample is one protobuf `Result`.
@@ -511,7 +515,7 @@ pub fn results_service(
     node.service_builder(&service_name(run_id, &which)?)
         .publish_subscribe::<[u8]>()
         .enable_safe_overflow(true)
-        .history_size(0)
+        .history_size(RESULTS_HISTORY)
         .subscriber_max_buffer_size(256)
         .max_publishers(1)
         .max_subscribers(MAX_SUBSCRIBERS)
@@ -543,6 +547,17 @@ impl ResultsPublisher {
             publisher,
             encoded: Vec::new(),
         })
+    }
+
+    /// Stays for `time` so that readers take the last results: a reader that
+    /// joins now gets the history only when the publisher updates its
+    /// connections, so it does that meanwhile.
+    pub fn linger(&self, time: std::time::Duration) {
+        let until = Instant::now() + time;
+        while Instant::now() < until {
+            let _ = self.publisher.update_connections();
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 
     pub fn send(&mut self, result: &crate::v1::Result) -> Result<(), BusError> {

@@ -42,6 +42,11 @@ pub trait FrameSource {
     fn note(&self) -> Option<String> {
         None
     }
+    /// The run id on the bus this source reads (a replayed run is published
+    /// under a new id; its RunInfo keeps the original): results for viewers go there.
+    fn bus_run_id(&self) -> String {
+        self.run_info().run_id.clone()
+    }
 }
 
 /// Which streams a consumer wants.
@@ -330,6 +335,10 @@ impl LiveSource {
 }
 
 impl FrameSource for LiveSource {
+    fn bus_run_id(&self) -> String {
+        self.run_id.clone()
+    }
+
     fn run_info(&self) -> &RunInfo {
         &self.info
     }

@@ -177,13 +177,15 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
         assert!(text.contains(entity), "{entity} missing from the recording");
     }
 
-    // Replay: the same analyzers by the live code path, summaries bit for bit.
+    // Replay: the same analyzers by the live code path, summaries bit for
+    // bit, and the viewer shows the replayed run's results.
     let rep = dir.join("replay");
     let out = Command::new(durian_bin())
         .arg("replay")
         .arg(run.join("frames.mcap"))
         .arg("--out")
         .arg(&rep)
+        .args(["--viewer", "save"])
         .output()
         .unwrap();
     assert_success(&out);
@@ -202,6 +204,24 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
             std::fs::read(&a).unwrap(),
             std::fs::read(&b).unwrap(),
             "{name} summaries differ"
+        );
+    }
+    let print = Command::new(rerun_cli())
+        .args(["rrd", "print", "--verbose"])
+        .arg(rep.join("view.rrd"))
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert_success(&print);
+    let text = String::from_utf8_lossy(&print.stdout);
+    for entity in [
+        "/particles",
+        "/results/dissipation/p_gamma",
+        "/results/stress_stats/",
+    ] {
+        assert!(
+            text.contains(entity),
+            "{entity} missing from the replay's recording"
         );
     }
 }

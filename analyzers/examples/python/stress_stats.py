@@ -101,6 +101,9 @@ Bytes = iox2.Slice[ctypes.c_uint8]
 OBSERVABLE_BUFFER = 512
 MAX_SUBSCRIBERS = 16
 RESULTS_BUFFER = 256
+# bus::RESULTS_HISTORY: a viewer that finds this service late still gets the
+# last results (the final set included).
+RESULTS_HISTORY = 32
 
 # Longest wait for an event: the simulator notifies `wake` per frame, not per
 # observable, so between frames hundreds of observables can queue up; 20 ms
@@ -479,7 +482,7 @@ class Bus:
             self.node.service_builder(self._name(f"results/{name}"))
             .publish_subscribe(Bytes)
             .enable_safe_overflow(True)
-            .history_size(0)
+            .history_size(RESULTS_HISTORY)
             .subscriber_max_buffer_size(RESULTS_BUFFER)
             .max_publishers(1)
             .max_subscribers(MAX_SUBSCRIBERS)
@@ -587,7 +590,15 @@ class Bus:
         interpreter's shutdown may never be dropped, and its files would stay
         in /dev/shm until another node cleans up after this (dead) one.
         """
-        time.sleep(linger)
+        # History reaches a subscriber that joins late only when the
+        # publisher updates its connections: keep doing so while lingering.
+        until = time.monotonic() + linger
+        while time.monotonic() < until:
+            try:
+                self.publisher.update_connections()
+            except Exception:
+                pass
+            time.sleep(0.02)
         for port in reversed(self.ports):
             port.delete()
         self.ports = []
