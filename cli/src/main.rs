@@ -9,6 +9,7 @@ mod launch_file;
 mod replay;
 mod sim;
 mod supervise;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Run a pipeline from a launch file: simulator, analyzers, viewer.
     Launch(launch::LaunchArgs),
+    /// A sweep over shear rate, size, drag law and seed: one pipeline per run, resumable.
+    Sweep(sweep::SweepArgs),
     /// Run analyzers (and optionally the viewer) over a recorded log, by the live code path.
     Replay(replay::ReplayArgs),
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim::run(&args),
         Command::Launch(args) => launch::run(&args),
         Command::Replay(args) => replay::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
         Command::Bus(cmd) => bus::run(&cmd),
         Command::Analyze(args) => analyze::run(&args),
         Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)
