@@ -1,6 +1,8 @@
 //! What a sweep over shear rate is reduced to: the flow curve's
 //! Herschel-Bulkley fit and the power laws of the thesis (PHYSICS.md, last
-//! table). The `durian report` command (issue 8) builds on these.
+//! table), from the run directories' summaries. `durian report` builds on
+//! these (plots: issue 8, not yet).
 
 pub mod herschel_bulkley;
 pub mod power_law;
+pub mod runs;

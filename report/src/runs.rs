@@ -1,0 +1,155 @@
+//! The summaries of a sweep's run directories, grouped by drag law and size
+//! and averaged over seeds: what the report's fits and tables are made of.
+
+use durian_schema::mcap_log::LogReader;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One finished run: its parameters (from the log's RunInfo) and the
+/// numbers of its analyzers' summaries (NaN where an analyzer was absent).
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub dir: PathBuf,
+    pub drag: String,
+    pub n: u64,
+    pub l: f64,
+    pub rate: f64,
+    pub seed: u64,
+    pub sigma: (f64, f64),
+    pub d_e: (f64, f64),
+    pub xi: f64,
+}
+
+fn json(path: &Path) -> Option<Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+fn num(v: &Value, path: &[&str]) -> f64 {
+    path.iter()
+        .try_fold(v, |v, k| v.get(k))
+        .and_then(Value::as_f64)
+        .unwrap_or(f64::NAN)
+}
+
+/// Every run directory under `dir` (a folder with frames.mcap), sorted.
+pub fn read(dir: &Path) -> Result<Vec<RunSummary>, String> {
+    let mut out = Vec::new();
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("frames.mcap").exists())
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
+        let info = reader.run_info().map_err(|e| e.to_string())?.clone();
+        let rh = json(&d.join("rheology.json")).unwrap_or(Value::Null);
+        let df = json(&d.join("diffusion.json")).unwrap_or(Value::Null);
+        let vf = json(&d.join("velocity_field.json")).unwrap_or(Value::Null);
+        out.push(RunSummary {
+            drag: info.drag.clone(),
+            n: info.n,
+            l: info.lx,
+            rate: info.shear_rate,
+            seed: info.seed,
+            sigma: (
+                num(&rh, &["sigma_xy", "mean"]),
+                num(&rh, &["sigma_xy", "error"]),
+            ),
+            d_e: (num(&df, &["d_e"]), num(&df, &["d_e_error"])),
+            xi: num(&vf, &["xi"]),
+            dir: d,
+        });
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "{}: no run directories (folders with frames.mcap)",
+            dir.display()
+        ));
+    }
+    Ok(out)
+}
+
+/// Seed-averaged values at one rate of one (drag, N) family.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RatePoint {
+    pub rate: f64,
+    pub seeds: usize,
+    pub sigma: f64,
+    pub sigma_error: f64,
+    pub d_e: f64,
+    pub d_e_error: f64,
+    pub xi: f64,
+    pub xi_error: f64,
+}
+
+/// The mean over seeds and its error: the spread of the seeds over sqrt(k)
+/// with two or more, the run's own error with one.
+fn combine(values: &[(f64, f64)]) -> (f64, f64) {
+    let v: Vec<(f64, f64)> = values.iter().copied().filter(|p| p.0.is_finite()).collect();
+    match v.len() {
+        0 => (f64::NAN, f64::NAN),
+        1 => v[0],
+        k => {
+            let mean = v.iter().map(|p| p.0).sum::<f64>() / k as f64;
+            let var = v.iter().map(|p| (p.0 - mean).powi(2)).sum::<f64>() / (k - 1) as f64;
+            // Never below the runs' own errors combined.
+            let own = (v.iter().map(|p| p.1 * p.1).sum::<f64>()).sqrt() / k as f64;
+            (mean, (var / k as f64).sqrt().max(own))
+        }
+    }
+}
+
+/// (drag, N) -> rate points, rates ascending.
+pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> {
+    let mut groups: BTreeMap<(String, u64), BTreeMap<u64, Vec<&RunSummary>>> = BTreeMap::new();
+    for r in runs {
+        groups
+            .entry((r.drag.clone(), r.n))
+            .or_default()
+            .entry(r.rate.to_bits())
+            .or_default()
+            .push(r);
+    }
+    groups
+        .into_iter()
+        .map(|(key, rates)| {
+            let mut points: Vec<RatePoint> = rates
+                .into_values()
+                .map(|rs| {
+                    let (sigma, sigma_error) =
+                        combine(&rs.iter().map(|r| r.sigma).collect::<Vec<_>>());
+                    let (d_e, d_e_error) = combine(&rs.iter().map(|r| r.d_e).collect::<Vec<_>>());
+                    let (xi, xi_error) =
+                        combine(&rs.iter().map(|r| (r.xi, 0.0)).collect::<Vec<_>>());
+                    RatePoint {
+                        rate: rs[0].rate,
+                        seeds: rs.len(),
+                        sigma,
+                        sigma_error,
+                        d_e,
+                        d_e_error,
+                        xi,
+                        xi_error,
+                    }
+                })
+                .collect();
+            points.sort_by(|a, b| a.rate.total_cmp(&b.rate));
+            (key, points)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn seeds_combine_by_their_spread_but_not_below_their_own_errors() {
+        let (m, e) = super::combine(&[(1.0, 0.01), (3.0, 0.01)]);
+        assert_eq!(m, 2.0);
+        assert!((e - 1.0).abs() < 1e-12, "{e}");
+        let (_, e) = super::combine(&[(1.0, 1.0), (1.0, 1.0)]);
+        assert!((e - 2f64.sqrt() / 2.0).abs() < 1e-12);
+        assert_eq!(super::combine(&[(5.0, 0.5)]), (5.0, 0.5));
+    }
+}
