@@ -32,6 +32,14 @@ enum Command {
     Launch(launch::LaunchArgs),
     /// A sweep over shear rate, size, drag law and seed: one pipeline per run, resumable.
     Sweep(sweep::SweepArgs),
+    /// The report of a sweep: flow curve and Herschel-Bulkley fit, power laws, plots, report.md.
+    Report {
+        /// A sweep's directory (its run directories inside).
+        dir: PathBuf,
+        /// Where the plots and report.md go (default: DIR).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Run analyzers (and optionally the viewer) over a recorded log, by the live code path.
     Replay(replay::ReplayArgs),
     /// Run one simulation into a run directory (log: DIR/frames.mcap).
@@ -66,6 +74,12 @@ fn main() -> ExitCode {
         Command::Launch(args) => launch::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Report { dir, out } => {
+            let out = out.unwrap_or_else(|| dir.clone());
+            durian_report::report::report(&dir, &out)
+                .map(|_| eprintln!("durian: report in {}", out.join("report.md").display()))
+                .map_err(|e| anyhow::anyhow!(e))
+        }
         Command::Bus(cmd) => bus::run(&cmd),
         Command::Analyze(args) => analyze::run(&args),
         Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)

@@ -41,6 +41,9 @@ struct SweepTable {
     #[serde(default = "default_output")]
     output_dir: PathBuf,
     rates: Vec<f64>,
+    /// Rates for one drag law instead of `rates` (pair drag is slower).
+    #[serde(default)]
+    rates_by_drag: std::collections::BTreeMap<String, Vec<f64>>,
     #[serde(default)]
     sizes: Vec<u64>,
     #[serde(default = "default_drags")]
@@ -138,7 +141,11 @@ impl Sweep {
         for drag in &table.drags {
             for &n in &sizes {
                 // Fast rates first: their results come soonest.
-                let mut rates = table.rates.clone();
+                let mut rates = table
+                    .rates_by_drag
+                    .get(drag)
+                    .unwrap_or(&table.rates)
+                    .clone();
                 rates.sort_by(|a, b| b.total_cmp(a));
                 for rate in rates {
                     for &seed in &table.seeds {

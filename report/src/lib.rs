@@ -4,5 +4,7 @@
 //! these (plots: issue 8, not yet).
 
 pub mod herschel_bulkley;
+pub mod plots;
 pub mod power_law;
+pub mod report;
 pub mod runs;

@@ -88,6 +88,41 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
             serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
         assert_eq!(v["complete"], true, "{r}");
     }
+
+    // The report of the finished sweep: every plot and the table.
+    let out = Command::new(durian_bin())
+        .arg("report")
+        .arg(dir.join("runs/mini"))
+        .output()
+        .unwrap();
+    assert_success(&out);
+    for stem in [
+        "flow_curve",
+        "xi",
+        "d_e",
+        "t_eff",
+        "collapse_xi",
+        "p_gamma",
+        "c_vy",
+        "msd",
+        "spectra",
+    ] {
+        for ext in ["png", "svg"] {
+            let f = dir.join("runs/mini").join(format!("{stem}.{ext}"));
+            assert!(
+                f.metadata().is_ok_and(|m| m.len() > 1000),
+                "{} missing or empty",
+                f.display()
+            );
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("runs/mini/report.md")).unwrap();
+    assert!(
+        md.contains("| 1e-2 | 1 |")
+            && md.contains("| 4e-3 | 1 |")
+            && md.contains("Herschel-Bulkley"),
+        "{md}"
+    );
 }
 
 #[test]

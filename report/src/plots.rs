@@ -1,0 +1,177 @@
+//! Line and point plots on linear or log axes, each written as SVG and PNG
+//! from the same drawing code.
+
+use plotters::prelude::*;
+use std::path::Path;
+
+/// One curve of a plot.
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    /// Markers (data) instead of a line (fits, dense curves).
+    pub markers: bool,
+}
+
+pub struct Plot<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub series: Vec<Series>,
+}
+
+/// Registers a TrueType font for the text (once): the usual system places.
+fn font() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        let candidates = [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+            "/System/Library/Fonts/Supplemental/Arial.ttf",
+        ];
+        let path = std::env::var("DURIAN_FONT")
+            .ok()
+            .into_iter()
+            .chain(candidates.iter().map(|s| s.to_string()))
+            .find(|p| Path::new(p).exists());
+        let path = path.ok_or(
+            "no TrueType font found for the plots (install fonts-dejavu-core or set DURIAN_FONT)",
+        )?;
+        let bytes: &'static [u8] = Box::leak(
+            std::fs::read(&path)
+                .map_err(|e| format!("{path}: {e}"))?
+                .into_boxed_slice(),
+        );
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{path}: not a usable font"))
+    })
+    .clone()
+}
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && (!log || *v > 0.0))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return if log { (0.1, 10.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        (lo / 1.5, hi * 1.5)
+    } else {
+        let pad = ((hi - lo) * 0.05).max(1e-12);
+        (lo - pad, hi + pad)
+    }
+}
+
+fn draw<DB: DrawingBackend>(
+    area: DrawingArea<DB, plotters::coord::Shift>,
+    p: &Plot,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    area.fill(&WHITE).map_err(err)?;
+    let all = || p.series.iter().flat_map(|s| s.points.iter().copied());
+    let (x0, x1) = range(all().map(|q| q.0), p.log_x);
+    let (y0, y1) = range(all().map(|q| q.1), p.log_y);
+    let mut builder = ChartBuilder::on(&area);
+    builder
+        .caption(p.title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70);
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(p.x_label)
+                .y_desc(p.y_label)
+                .label_style(("sans-serif", 14))
+                .draw()
+                .map_err(err)?;
+            for (k, s) in p.series.iter().enumerate() {
+                let color = COLORS[k % COLORS.len()];
+                let pts: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|q| {
+                        q.0.is_finite()
+                            && q.1.is_finite()
+                            && (!p.log_x || q.0 > 0.0)
+                            && (!p.log_y || q.1 > 0.0)
+                    })
+                    .collect();
+                let drawn = if s.markers {
+                    chart
+                        .draw_series(pts.iter().map(|&q| Circle::new(q, 4, color.filled())))
+                        .map_err(err)?
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                        .map_err(err)?
+                };
+                drawn.label(s.label.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(err)?;
+        }};
+    }
+    match (p.log_x, p.log_y) {
+        (true, true) => body!(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(err)?
+        ),
+        (true, false) => body!(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(err)?
+        ),
+        (false, true) => body!(
+            builder
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(err)?
+        ),
+        (false, false) => body!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?),
+    }
+    area.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes `<stem>.svg` and `<stem>.png`.
+pub fn write(stem: &Path, p: &Plot) -> Result<(), String> {
+    font()?;
+    let svg = stem.with_extension("svg");
+    draw(SVGBackend::new(&svg, (900, 600)).into_drawing_area(), p)
+        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    let png = stem.with_extension("png");
+    draw(BitMapBackend::new(&png, (900, 600)).into_drawing_area(), p)
+        .map_err(|e| format!("{}: {e}", png.display()))?;
+    Ok(())
+}

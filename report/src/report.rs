@@ -1,0 +1,418 @@
+//! `durian report DIR`: the run directories of a sweep reduced to the
+//! thesis's across-run results: the flow curve with its weighted
+//! Herschel-Bulkley fit, power laws of xi and D_e against the shear rate,
+//! T_eff = D_e (sigma - sigma_y), the finite-size collapses, the families
+//! of P(Gamma), C_vy, <dy^2>/2dgamma and S_vy(kx), as PNG + SVG plots and a
+//! Markdown report with the fits beside the thesis's values.
+
+use crate::herschel_bulkley::{self, FlowPoint, HbFit};
+use crate::plots::{Plot, Series, write};
+use crate::power_law;
+use crate::runs::{RatePoint, RunSummary, families, read};
+use serde_json::{Value, json};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Every file the report writes (stems; each plot as .png and .svg).
+pub const PLOTS: [&str; 9] = [
+    "flow_curve",
+    "xi",
+    "d_e",
+    "t_eff",
+    "collapse_xi",
+    "p_gamma",
+    "c_vy",
+    "msd",
+    "spectra",
+];
+
+fn json_of(path: &Path) -> Value {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null)
+}
+
+fn pairs(v: &Value) -> Vec<(f64, f64)> {
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The final P(Gamma) of a run, from its dissipation results.
+fn p_gamma(dir: &Path) -> Vec<(f64, f64)> {
+    use durian_schema::mcap_log::{LogMessage, LogReader};
+    use durian_schema::v1::result::Value as R;
+    let Ok(reader) = LogReader::open(dir.join("dissipation.mcap")) else {
+        return Vec::new();
+    };
+    let mut last = Vec::new();
+    for e in reader.flatten() {
+        if let LogMessage::Result(r) = e.message
+            && r.path == "dissipation/p_gamma"
+            && let Some(R::Histogram(h)) = r.value
+        {
+            last = h
+                .edges
+                .windows(2)
+                .zip(&h.counts)
+                .map(|(e, &c)| ((e[0] * e[1]).sqrt(), c))
+                .collect();
+        }
+    }
+    last
+}
+
+fn label(drag: &str, n: u64) -> String {
+    format!("{drag} drag, N = {n}")
+}
+
+/// Writes the report into `out`; returns its machine-readable summary.
+pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let runs = read(dir)?;
+    let fams = families(&runs);
+    let mut summary = Vec::new();
+    let (mut flow, mut xis, mut des, mut teffs, mut collapse) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# durian report: {}\n\n{} runs in {} families.\n",
+        dir.display(),
+        runs.len(),
+        fams.len()
+    );
+    for ((drag, n), points) in &fams {
+        let name = label(drag, *n);
+        let l = runs
+            .iter()
+            .find(|r| &r.drag == drag && r.n == *n)
+            .map_or(f64::NAN, |r| r.l);
+        let flow_pts: Vec<FlowPoint> = points
+            .iter()
+            .filter(|p| p.sigma.is_finite() && p.sigma_error > 0.0)
+            .map(|p| FlowPoint {
+                rate: p.rate,
+                stress: p.sigma,
+                error: p.sigma_error,
+            })
+            .collect();
+        let hb = herschel_bulkley::fit(&flow_pts);
+        let pl = |f: fn(&RatePoint) -> (f64, f64)| {
+            power_law::fit(
+                &points
+                    .iter()
+                    .map(|p| (p.rate, f(p).0, f(p).1))
+                    .filter(|q| q.1 > 0.0 && q.2 > 0.0)
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let xi_fit = pl(|p| {
+            (
+                p.xi,
+                if p.xi_error > 0.0 {
+                    p.xi_error
+                } else {
+                    0.05 * p.xi
+                },
+            )
+        });
+        let de_fit = pl(|p| (p.d_e, p.d_e_error));
+        flow.push(Series {
+            label: name.clone(),
+            points: points.iter().map(|p| (p.rate, p.sigma)).collect(),
+            markers: true,
+        });
+        if let Ok(f) = &hb {
+            let (lo, hi) = (f.rate_min.ln(), f.rate_max.ln());
+            let curve = (0..=60)
+                .map(|k| (lo + (hi - lo) * k as f64 / 60.0).exp())
+                .map(|g| (g, f.sigma_y + f.a * g.powf(f.beta)))
+                .collect();
+            flow.push(Series {
+                label: format!("HB fit, beta = {:.2}", f.beta),
+                points: curve,
+                markers: false,
+            });
+        }
+        xis.push(Series {
+            label: name.clone(),
+            points: points.iter().map(|p| (p.rate, p.xi)).collect(),
+            markers: true,
+        });
+        des.push(Series {
+            label: name.clone(),
+            points: points.iter().map(|p| (p.rate, p.d_e)).collect(),
+            markers: true,
+        });
+        let t_eff: Vec<(f64, f64)> = match &hb {
+            Ok(f) => points
+                .iter()
+                .map(|p| (p.rate, p.d_e * (p.sigma - f.sigma_y)))
+                .collect(),
+            Err(_) => Vec::new(),
+        };
+        teffs.push(Series {
+            label: name.clone(),
+            points: t_eff.clone(),
+            markers: true,
+        });
+        let z = if drag == "pair" { 0.5 } else { 1.0 / 3.0 };
+        collapse.push(Series {
+            label: format!("{name} (L gdot^{z:.2})"),
+            points: points
+                .iter()
+                .map(|p| (l * p.rate.powf(z), p.xi / l))
+                .collect(),
+            markers: true,
+        });
+        let fmt = |v: f64, e: f64| format!("{v:.4e} +- {e:.1e}");
+        let _ = writeln!(md, "## {name} (L = {l:.2})\n");
+        let _ = writeln!(
+            md,
+            "| gdot | seeds | sigma_xy | D_e | xi |\n| --- | --- | --- | --- | --- |"
+        );
+        for p in points {
+            let _ = writeln!(
+                md,
+                "| {:e} | {} | {} | {} | {:.2} |",
+                p.rate,
+                p.seeds,
+                fmt(p.sigma, p.sigma_error),
+                fmt(p.d_e, p.d_e_error),
+                p.xi
+            );
+        }
+        let thesis = if drag == "pair" {
+            ("about 1.2e-3", "about 1/2", "-1/2", "-1/2")
+        } else {
+            ("about 1.1e-3", "about 1/3", "-1/3", "-1/3")
+        };
+        let _ = writeln!(md, "\n| fit | here | thesis |\n| --- | --- | --- |");
+        match &hb {
+            Ok(f) => {
+                let _ = writeln!(
+                    md,
+                    "| sigma_y (k) | {} | {} |",
+                    fmt(f.sigma_y, f.sigma_y_error),
+                    thesis.0
+                );
+                let _ = writeln!(md, "| A | {} | |", fmt(f.a, f.a_error));
+                let _ = writeln!(
+                    md,
+                    "| beta | {:.3} +- {:.3} | {} |",
+                    f.beta, f.beta_error, thesis.1
+                );
+                let _ = writeln!(
+                    md,
+                    "| HB chi2 / dof | {:.2} / {} (gdot {:e} .. {:e}) | |",
+                    f.chi2, f.dof, f.rate_min, f.rate_max
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(
+                    md,
+                    "| Herschel-Bulkley | not fitted: {e} | {} , beta {} |",
+                    thesis.0, thesis.1
+                );
+            }
+        }
+        let exp = |f: &Result<power_law::Fit, String>| {
+            f.as_ref().map_or_else(
+                |e| format!("n/a ({e})"),
+                |f| format!("{:.3} +- {:.3}", f.exponent, f.exponent_error),
+            )
+        };
+        let _ = writeln!(md, "| xi ~ gdot^a | {} | {} |", exp(&xi_fit), thesis.2);
+        let _ = writeln!(md, "| D_e ~ gdot^a | {} | {} |", exp(&de_fit), thesis.3);
+        let t: Vec<f64> = t_eff
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .collect();
+        let spread = if t.is_empty() {
+            "n/a (needs the HB fit)".into()
+        } else {
+            let (lo, hi) = t
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            format!("{lo:.3e} .. {hi:.3e} (max/min {:.2})", hi / lo)
+        };
+        let _ = writeln!(
+            md,
+            "| T_eff = D_e (sigma - sigma_y) | {spread} | constant |\n"
+        );
+        summary.push(json!({
+            "drag": drag, "n": n, "l": l, "points": points,
+            "herschel_bulkley": hb.as_ref().ok().map(|f: &HbFit| serde_json::to_value(f).expect("serialises")),
+            "herschel_bulkley_error": hb.as_ref().err(),
+            "xi_exponent": xi_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
+            "d_e_exponent": de_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
+            "t_eff": t_eff,
+        }));
+    }
+    let plot = |stem: &str, p: Plot| write(&out.join(stem), &p);
+    plot(
+        "flow_curve",
+        Plot {
+            title: "flow curve",
+            x_label: "shear rate",
+            y_label: "sigma_xy (k)",
+            log_x: true,
+            log_y: true,
+            series: flow,
+        },
+    )?;
+    plot(
+        "xi",
+        Plot {
+            title: "correlation length",
+            x_label: "shear rate",
+            y_label: "xi",
+            log_x: true,
+            log_y: true,
+            series: xis,
+        },
+    )?;
+    plot(
+        "d_e",
+        Plot {
+            title: "effective diffusion",
+            x_label: "shear rate",
+            y_label: "D_e",
+            log_x: true,
+            log_y: true,
+            series: des,
+        },
+    )?;
+    plot(
+        "t_eff",
+        Plot {
+            title: "T_eff = D_e (sigma - sigma_y)",
+            x_label: "shear rate",
+            y_label: "T_eff",
+            log_x: true,
+            log_y: true,
+            series: teffs,
+        },
+    )?;
+    plot(
+        "collapse_xi",
+        Plot {
+            title: "finite-size collapse",
+            x_label: "L gdot^(1/3) (MD), L gdot^(1/2) (PD)",
+            y_label: "xi / L",
+            log_x: true,
+            log_y: true,
+            series: collapse,
+        },
+    )?;
+    // The families: one curve per rate (first seed) of each drag and size.
+    let (mut pg, mut cvy, mut msd, mut spec) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let firsts: Vec<&RunSummary> = {
+        let mut seen = std::collections::BTreeSet::new();
+        runs.iter()
+            .filter(|r| seen.insert((r.drag.clone(), r.n, r.rate.to_bits())))
+            .collect()
+    };
+    for r in firsts {
+        let tag = format!("{} N{} gdot {:e}", r.drag, r.n, r.rate);
+        let vf = json_of(&r.dir.join("velocity_field.json"));
+        let df = json_of(&r.dir.join("diffusion.json"));
+        pg.push(Series {
+            label: tag.clone(),
+            points: p_gamma(&r.dir),
+            markers: false,
+        });
+        cvy.push(Series {
+            label: tag.clone(),
+            points: pairs(&vf["fields"]["vy"]["correlation_x"]),
+            markers: false,
+        });
+        spec.push(Series {
+            label: tag.clone(),
+            points: pairs(&vf["fields"]["vy"]["spectrum_kx"]),
+            markers: false,
+        });
+        let w = df["windows"].as_array().cloned().unwrap_or_default();
+        let m = df["msd_over_2dgamma"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        msd.push(Series {
+            label: tag,
+            points: w
+                .iter()
+                .zip(&m)
+                .filter_map(|(a, b)| Some((a.as_f64()?, b.as_f64()?)))
+                .collect(),
+            markers: false,
+        });
+    }
+    plot(
+        "p_gamma",
+        Plot {
+            title: "P(Gamma)",
+            x_label: "Gamma",
+            y_label: "P(Gamma)",
+            log_x: true,
+            log_y: true,
+            series: pg,
+        },
+    )?;
+    plot(
+        "c_vy",
+        Plot {
+            title: "C_vy(x) / C_vy(1)",
+            x_label: "x",
+            y_label: "C_vy(x) / C_vy(1)",
+            log_x: false,
+            log_y: false,
+            series: cvy,
+        },
+    )?;
+    plot(
+        "msd",
+        Plot {
+            title: "<dy^2> / (2 dgamma)",
+            x_label: "dgamma",
+            y_label: "<dy^2> / (2 dgamma)",
+            log_x: true,
+            log_y: true,
+            series: msd,
+        },
+    )?;
+    plot(
+        "spectra",
+        Plot {
+            title: "S_vy along kx",
+            x_label: "kx",
+            y_label: "S_vy",
+            log_x: true,
+            log_y: true,
+            series: spec,
+        },
+    )?;
+    let _ = writeln!(md, "## Plots\n");
+    for p in PLOTS {
+        let _ = writeln!(md, "![{p}]({p}.png)");
+    }
+    let md_path: PathBuf = out.join("report.md");
+    std::fs::write(&md_path, md).map_err(|e| format!("{}: {e}", md_path.display()))?;
+    let value =
+        json!({ "dir": dir.display().to_string(), "runs": runs.len(), "families": summary });
+    let json_path = out.join("report.json");
+    std::fs::write(
+        &json_path,
+        serde_json::to_string_pretty(&value).expect("serialises") + "\n",
+    )
+    .map_err(|e| format!("{}: {e}", json_path.display()))?;
+    Ok(value)
+}
