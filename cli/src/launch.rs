@@ -25,14 +25,24 @@ pub struct LaunchArgs {
 
 /// This executable's folder: `durian-viewer` and the examples live beside it.
 pub fn bin_dir() -> PathBuf {
-    std::env::current_exe()
-        .ok()
-        .and_then(|p| p.parent().map(Path::to_path_buf))
+    durian_exe()
+        .parent()
+        .map(Path::to_path_buf)
         .unwrap_or_default()
 }
 
+/// This executable, for the children: after a rebuild replaced the file,
+/// Linux names the running one "... (deleted)"; the path is the new one.
+pub fn durian_exe() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_else(|_| "durian".into());
+    match exe.to_str().and_then(|s| s.strip_suffix(" (deleted)")) {
+        Some(s) => PathBuf::from(s),
+        None => exe,
+    }
+}
+
 fn durian() -> Command {
-    Command::new(std::env::current_exe().unwrap_or_else(|_| "durian".into()))
+    Command::new(durian_exe())
 }
 
 /// A run id that is unique on this machine: name, time, pid.

@@ -107,7 +107,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         &out,
         &args.log,
     )?;
-    let mut play = Command::new(std::env::current_exe().unwrap_or_else(|_| "durian".into()));
+    let mut play = Command::new(crate::launch::durian_exe());
     play.args(["bus", "play"])
         .arg(&args.log)
         .args(["--run-id", &run])

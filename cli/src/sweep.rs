@@ -210,7 +210,7 @@ impl Sweep {
         let launch = self.dir.join(format!("{}.toml", run.name));
         std::fs::write(&launch, &run.launch).with_context(|| launch.display().to_string())?;
         let log = std::fs::File::create(self.dir.join(format!("{}.log", run.name)))?;
-        Command::new(std::env::current_exe().unwrap_or_else(|_| "durian".into()))
+        Command::new(crate::launch::durian_exe())
             .arg("launch")
             .arg(&launch)
             .arg("--run-dir")
@@ -297,7 +297,13 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         }
         while running.len() < jobs {
             let Some(run) = queue.next() else { break };
-            running.push((run, sweep.start(run)?, Instant::now()));
+            match sweep.start(run) {
+                Ok(child) => running.push((run, child, Instant::now())),
+                Err(e) => {
+                    eprintln!("durian: {e:#}");
+                    failed.push(run.name.clone());
+                }
+            }
         }
         let mut k = 0;
         while k < running.len() {
@@ -388,7 +394,7 @@ fn finish(sweep: &Sweep, run: &Run, status: std::process::ExitStatus) -> anyhow:
 fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
     std::fs::create_dir_all(&sweep.dir).with_context(|| sweep.dir.display().to_string())?;
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let exe = abs(&std::env::current_exe()?);
+    let exe = abs(&crate::launch::durian_exe());
     let file = abs(&sweep.file);
     let dir = abs(&sweep.dir);
     let cwd = std::env::current_dir()?;
