@@ -15,7 +15,9 @@
 //! Lees-Edwards, affine part by the mid-point rule (appendix A), summed over
 //! the short frame intervals so no window's displacement wraps.
 
-use crate::field_stats::{FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family};
+use crate::field_stats::{
+    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family, summary_entry,
+};
 use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
 use crate::oblique_grid::ObliqueGrid;
 use durian_schema::v1::{Frame, RunInfo};
@@ -142,14 +144,7 @@ impl DisplacementField {
                     .fields
                     .as_ref()
                     .map(|f| f.emit(&Self::window_name(w.asked), out, maps));
-                let get = |field: &str, key: &str| {
-                    fields
-                        .as_ref()
-                        .and_then(|f| f.get(field))
-                        .and_then(|f| f.get(key))
-                        .cloned()
-                        .unwrap_or(Value::Null)
-                };
+                let get = |field: &str, key: &str| summary_entry(&fields, field, key);
                 json!({
                     "window": w.asked,
                     "measured_window": w.lag as f64 * self.frame_strain,

@@ -274,6 +274,16 @@ impl FieldSet {
     }
 }
 
+/// `summary[field][key]` of an [`FieldSet::emit`] summary (null if absent).
+pub fn summary_entry(summary: &Option<Value>, field: &str, key: &str) -> Value {
+    summary
+        .as_ref()
+        .and_then(|f| f.get(field))
+        .and_then(|f| f.get(key))
+        .cloned()
+        .unwrap_or(Value::Null)
+}
+
 fn fit_json(fit: Option<PowerLaw>) -> Value {
     fit.map_or(Value::Null, |f| {
         serde_json::to_value(f).expect("serialises")

@@ -7,7 +7,9 @@
 //! `tau'(theta)` (Figs 3.12-3.13), averaged over the frames of the steady
 //! window.
 
-use crate::field_stats::{FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family};
+use crate::field_stats::{
+    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family, summary_entry,
+};
 use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
 use durian_schema::v1::{Frame, RunInfo};
 use serde_json::{Value, json};
@@ -93,14 +95,7 @@ impl Analyzer for VelocityField {
     fn summary(&self) -> Value {
         let mut out = Emitter::new("velocity_field");
         let fields = self.fields.as_ref().map(|f| f.emit("", &mut out, false));
-        let get = |field: &str, key: &str| {
-            fields
-                .as_ref()
-                .and_then(|f| f.get(field))
-                .and_then(|f| f.get(key))
-                .cloned()
-                .unwrap_or(Value::Null)
-        };
+        let get = |field: &str, key: &str| summary_entry(&fields, field, key);
         json!({
             "window": [self.from, self.to],
             "frames": self.fields.as_ref().map_or(0, |f| f.frames()),

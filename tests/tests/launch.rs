@@ -94,6 +94,18 @@ fn complete_log(path: &Path) {
     );
 }
 
+/// What `rerun rrd print --verbose` says of a recording.
+fn printed(rrd: &Path) -> String {
+    let print = Command::new(rerun_cli())
+        .args(["rrd", "print", "--verbose"])
+        .arg(rrd)
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert_success(&print);
+    String::from_utf8_lossy(&print.stdout).into_owned()
+}
+
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
@@ -156,14 +168,7 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
         .output()
         .unwrap();
     assert_success(&verify);
-    let print = Command::new(rerun_cli())
-        .args(["rrd", "print", "--verbose"])
-        .arg(&rrd)
-        .env("RERUN_ANALYTICS", "false")
-        .output()
-        .unwrap();
-    assert_success(&print);
-    let text = String::from_utf8_lossy(&print.stdout);
+    let text = printed(&rrd);
     for entity in [
         "/particles",
         "/cell",
@@ -206,14 +211,7 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
             "{name} summaries differ"
         );
     }
-    let print = Command::new(rerun_cli())
-        .args(["rrd", "print", "--verbose"])
-        .arg(rep.join("view.rrd"))
-        .env("RERUN_ANALYTICS", "false")
-        .output()
-        .unwrap();
-    assert_success(&print);
-    let text = String::from_utf8_lossy(&print.stdout);
+    let text = printed(&rep.join("view.rrd"));
     for entity in [
         "/particles",
         "/results/dissipation/p_gamma",
