@@ -59,6 +59,19 @@ pub fn viewer_mode(text: &str) -> anyhow::Result<ViewerMode> {
     })
 }
 
+/// The source's flags that make it wait for every consumer before the run.
+pub fn wait_args(launch: &Launch, viewer: bool) -> Vec<String> {
+    let (frames, observables) = launch.subscribers();
+    [
+        ("--wait-subscribers", frames),
+        ("--wait-observables", observables),
+        ("--wait-preview", viewer as usize),
+    ]
+    .iter()
+    .flat_map(|(flag, n)| [flag.to_string(), n.to_string()])
+    .collect()
+}
+
 /// The processes that consume a run: analyzers and the viewer. Returns
 /// whether a viewer was started (the source then waits for it too).
 pub fn spawn_consumers(
@@ -165,9 +178,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         .arg(&config)
         .args(["--publish", "--run-id", &run, "--out"])
         .arg(&run_dir)
-        .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
-        .args(["--wait-observables", &launch.subscribers().1.to_string()])
-        .args(["--wait-preview", if viewer { "1" } else { "0" }])
+        .args(wait_args(&launch, viewer))
         // A slow analyzer throttles the shear rather than miss frames; one
         // that stops reading for 10 s is taken for dead.
         .args(["--wait-limit", "10"])

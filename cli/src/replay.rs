@@ -111,9 +111,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     play.args(["bus", "play"])
         .arg(&args.log)
         .args(["--run-id", &run])
-        .args(["--wait-subscribers", &launch.subscribers().0.to_string()])
-        .args(["--wait-observables", &launch.subscribers().1.to_string()])
-        .args(["--wait-preview", if viewer { "1" } else { "0" }])
+        .args(crate::launch::wait_args(&launch, viewer))
         .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
     if let Some(rate) = args.rate {
         play.args(["--rate", &rate.to_string()]);
