@@ -75,6 +75,16 @@ fn run_dir(dir: &Path) -> PathBuf {
     dirs.pop().unwrap()
 }
 
+/// Whether the shear is under way: the one run's log under `dir/runs` has
+/// grown past `bytes`.
+fn log_bigger_than(dir: &Path, bytes: u64) -> bool {
+    std::fs::read_dir(dir.join("runs"))
+        .ok()
+        .and_then(|mut d| d.next())
+        .map(|e| e.unwrap().path().join("frames.mcap"))
+        .is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > bytes))
+}
+
 /// Reads the whole log: complete (footer read) with an end record.
 fn complete_log(path: &Path) {
     let mut r = LogReader::open(path).unwrap();
@@ -249,12 +259,7 @@ fn a_killed_analyzer_is_reported_and_the_run_completes() {
             .lines()
             .next()
             .map(str::to_owned);
-        let started = std::fs::read_dir(dir.join("runs"))
-            .ok()
-            .and_then(|mut d| d.next())
-            .map(|e| e.unwrap().path().join("frames.mcap"))
-            .is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > 1_000_000));
-        if let (Some(pid), true) = (pid, started) {
+        if let (Some(pid), true) = (pid, log_bigger_than(&dir, 1_000_000)) {
             break pid;
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -343,11 +348,7 @@ fn ctrl_c_stops_everything_in_order_with_every_file_complete() {
             t.elapsed() < Duration::from_secs(60),
             "the run never started"
         );
-        let log = std::fs::read_dir(dir.join("runs"))
-            .ok()
-            .and_then(|mut d| d.next())
-            .map(|e| e.unwrap().path().join("frames.mcap"));
-        if log.is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > 2_000_000)) {
+        if log_bigger_than(&dir, 2_000_000) {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));

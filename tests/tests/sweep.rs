@@ -170,9 +170,13 @@ fn the_slurm_script_runs_one_task_per_run() {
 fn a_bad_sweep_file_is_refused_before_anything_runs() {
     let dir = scratch("sweep-bad");
     let file = dir.join("bad.toml");
+    // Its output folder is inside the scratch dir, so "nothing created" is checked.
     std::fs::write(
         &file,
-        "[sweep]\nname = \"x\"\nrates = [1e-3]\n\n[sim]\nphi = 1.5\n",
+        format!(
+            "[sweep]\nname = \"x\"\noutput_dir = \"{}\"\nrates = [1e-3]\n\n[sim]\nphi = 1.5\n",
+            dir.join("runs").display()
+        ),
     )
     .unwrap();
     let out = Command::new(durian_bin())
