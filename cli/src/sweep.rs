@@ -32,6 +32,9 @@ pub struct SweepArgs {
     /// sbatch if that is on PATH.
     #[arg(long)]
     pub slurm: bool,
+    /// With --slurm: only write the script, even where sbatch is on PATH.
+    #[arg(long, requires = "slurm")]
+    pub no_submit: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -57,9 +60,13 @@ struct SweepTable {
     /// Frame interval per rate (slow rates need fewer frames per strain).
     #[serde(default)]
     frame_strain: std::collections::BTreeMap<String, f64>,
-    /// Slurm: time limit per task and partition.
+    /// Slurm, per task (one run): time limit, cores, memory and partition.
     #[serde(default = "default_time")]
     slurm_time: String,
+    #[serde(default = "default_cpus")]
+    slurm_cpus: u32,
+    #[serde(default = "default_mem")]
+    slurm_mem: String,
     slurm_partition: Option<String>,
 }
 
@@ -74,6 +81,13 @@ fn default_seeds() -> Vec<u64> {
 }
 fn default_time() -> String {
     "02:00:00".into()
+}
+// A run is a simulator and its analyzers: two cores keep both busy.
+fn default_cpus() -> u32 {
+    2
+}
+fn default_mem() -> String {
+    "4G".into()
 }
 
 /// One run of the sweep.
@@ -235,6 +249,13 @@ impl Sweep {
     }
 }
 
+/// The fraction of its strain a run has reached, from "strain 0.41 / 1.50".
+fn strain_fraction(progress: &str) -> Option<f64> {
+    let (done, total) = progress.strip_prefix("strain")?.split_once('/')?;
+    let (done, total): (f64, f64) = (done.trim().parse().ok()?, total.trim().parse().ok()?);
+    (total > 0.0).then_some(done / total)
+}
+
 pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
     let sweep = Sweep::load(&args.file)?;
     if args.list {
@@ -251,21 +272,35 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if args.slurm {
-        return slurm(&sweep);
+        return slurm(&sweep, !args.no_submit);
     }
     if let Some(k) = args.only {
         let run = sweep.runs.get(k).ok_or_else(|| {
             anyhow!(
-                "--only {k}: the sweep has {} runs (0..{})",
+                "--only {k}: the sweep has {} runs (0..={})",
                 sweep.runs.len(),
-                sweep.runs.len()
+                sweep.runs.len().saturating_sub(1)
             )
         })?;
         if sweep.finished(run) {
             eprintln!("durian: {} is finished already", run.name);
             return Ok(());
         }
-        return finish(&sweep, run, sweep.start(run)?.wait()?);
+        // Under Slurm this is the task's output file: say what ran where.
+        eprintln!(
+            "durian: run {k} = {} in {} (output in {})",
+            run.name,
+            sweep.run_dir(run).display(),
+            sweep.dir.join(format!("{}.log", run.name)).display()
+        );
+        let t = Instant::now();
+        finish(&sweep, run, sweep.start(run)?.wait()?)?;
+        eprintln!(
+            "durian: {} finished in {:.0} s",
+            run.name,
+            t.elapsed().as_secs_f64()
+        );
+        return Ok(());
     }
     let jobs = args.jobs.unwrap_or(sweep.jobs).max(1);
     let pending: Vec<&Run> = sweep.runs.iter().filter(|r| !sweep.finished(r)).collect();
@@ -327,10 +362,24 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
             last_status = Instant::now();
             let left = queue.len() + running.len();
-            let mean = if durations.is_empty() {
+            // Before any run has finished, the running ones extrapolated
+            // from the strain they have reached.
+            let guesses: Vec<f64> = running
+                .iter()
+                .filter_map(|(r, _, t0)| {
+                    let f = strain_fraction(&sweep.progress(r))?;
+                    (f > 0.02).then(|| t0.elapsed().as_secs_f64() / f)
+                })
+                .collect();
+            let known = if durations.is_empty() {
+                &guesses
+            } else {
+                &durations
+            };
+            let mean = if known.is_empty() {
                 f64::NAN
             } else {
-                durations.iter().sum::<f64>() / durations.len() as f64
+                known.iter().sum::<f64>() / known.len() as f64
             };
             let eta = mean * left as f64 / jobs as f64;
             let now: Vec<String> = running
@@ -389,10 +438,41 @@ fn finish(sweep: &Sweep, run: &Run, status: std::process::ExitStatus) -> anyhow:
     Ok(())
 }
 
-/// Writes `<sweep dir>/sweep.slurm` (a job array, one task per run) and
-/// submits it if `sbatch` is on PATH.
-fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
+/// Slurm's array syntax for run indices: 0-3,5,7-8.
+fn array_ranges(indices: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut k = 0;
+    while k < indices.len() {
+        let start = indices[k];
+        while k + 1 < indices.len() && indices[k + 1] == indices[k] + 1 {
+            k += 1;
+        }
+        parts.push(if indices[k] == start {
+            start.to_string()
+        } else {
+            format!("{start}-{}", indices[k])
+        });
+        k += 1;
+    }
+    parts.join(",")
+}
+
+/// Writes `<sweep dir>/sweep.slurm` (a job array, one task per unfinished
+/// run, so that resubmitting resumes) and submits it if asked to and
+/// `sbatch` is on PATH.
+fn slurm(sweep: &Sweep, submit: bool) -> anyhow::Result<()> {
     std::fs::create_dir_all(&sweep.dir).with_context(|| sweep.dir.display().to_string())?;
+    let pending: Vec<usize> = (0..sweep.runs.len())
+        .filter(|&k| !sweep.finished(&sweep.runs[k]))
+        .collect();
+    if pending.is_empty() {
+        println!(
+            "every run of {} is finished: nothing to submit; `durian report {}`",
+            sweep.table.name,
+            sweep.dir.display()
+        );
+        return Ok(());
+    }
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let exe = abs(&crate::launch::durian_exe());
     let file = abs(&sweep.file);
@@ -406,11 +486,11 @@ fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
         .unwrap_or_default();
     let script = format!(
         "#!/bin/bash\n\
-         # durian sweep {name}: one array task per run (`durian sweep --list` numbers them).\n\
+         # durian sweep {name}: one array task per unfinished run (`durian sweep --list` numbers them).\n\
          #SBATCH --job-name=durian-{name}\n\
-         #SBATCH --array=0-{last}\n\
-         #SBATCH --cpus-per-task=2\n\
-         #SBATCH --mem=4G\n\
+         #SBATCH --array={array}\n\
+         #SBATCH --cpus-per-task={cpus}\n\
+         #SBATCH --mem={mem}\n\
          #SBATCH --time={time}\n\
          {partition}\
          #SBATCH --output={dir}/slurm-%A_%a.out\n\
@@ -418,8 +498,10 @@ fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
          cd {cwd}\n\
          exec {exe} sweep {file} --only \"$SLURM_ARRAY_TASK_ID\"\n",
         name = sweep.table.name,
-        last = sweep.runs.len() - 1,
+        array = array_ranges(&pending),
         time = sweep.table.slurm_time,
+        cpus = sweep.table.slurm_cpus,
+        mem = sweep.table.slurm_mem,
         dir = dir.display(),
         cwd = cwd.display(),
         exe = exe.display(),
@@ -429,7 +511,7 @@ fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
     std::fs::write(&path, script).with_context(|| path.display().to_string())?;
     let on_path = std::env::var_os("PATH")
         .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("sbatch").is_file()));
-    if on_path {
+    if submit && on_path {
         let out = Command::new("sbatch")
             .arg(&path)
             .output()
@@ -442,14 +524,43 @@ fn slurm(sweep: &Sweep) -> anyhow::Result<()> {
             );
         }
         print!("{}", String::from_utf8_lossy(&out.stdout));
-    } else {
         println!(
-            "wrote {} ({} tasks); no sbatch here: submit it with `sbatch {}` on the cluster, then `durian report {}`",
+            "{} tasks; `squeue --me` follows them, `durian sweep {} --list` shows which runs are done; then `durian report {}`",
+            pending.len(),
+            sweep.file.display(),
+            sweep.dir.display()
+        );
+    } else {
+        let why = if submit {
+            "no sbatch here"
+        } else {
+            "not submitted"
+        };
+        println!(
+            "wrote {} ({} tasks); {why}: submit it with `sbatch {}` on the cluster, then `durian report {}`",
             path.display(),
-            sweep.runs.len(),
+            pending.len(),
             path.display(),
             sweep.dir.display()
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::array_ranges;
+
+    #[test]
+    fn progress_reads_as_a_strain_fraction() {
+        assert_eq!(super::strain_fraction("strain 0.3750 / 1.5000"), Some(0.25));
+        assert_eq!(super::strain_fraction("starting"), None);
+    }
+
+    #[test]
+    fn unfinished_runs_become_slurm_array_ranges() {
+        assert_eq!(array_ranges(&[0, 1, 2, 3]), "0-3");
+        assert_eq!(array_ranges(&[1, 2, 5, 7, 8, 9]), "1-2,5,7-9");
+        assert_eq!(array_ranges(&[4]), "4");
+    }
 }

@@ -1,5 +1,7 @@
 //! `durian sweep`: a mini sweep end to end, resuming after an interruption,
-//! and the Slurm job-array script run the way a cluster would run a task.
+//! the Slurm job-array script run the way a cluster would run a task, and
+//! the same sweep submitted to a real Slurm (`.ci/slurm-localhost` starts a
+//! one-node cluster; CI sets DURIAN_TEST_SLURM=1 so that a missing one fails).
 
 use durian_tests::{assert_success, durian_bin, scratch};
 use std::path::{Path, PathBuf};
@@ -129,16 +131,19 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
 fn the_slurm_script_runs_one_task_per_run() {
     let dir = scratch("sweep-slurm");
     let file = sweep_file(&dir, "[1e-2, 5e-3]");
-    // No sbatch here: the script is written and its path printed.
+    // Written, not submitted (whether or not sbatch is here).
     let out = Command::new(durian_bin())
         .arg("sweep")
         .arg(&file)
-        .arg("--slurm")
+        .args(["--slurm", "--no-submit"])
         .current_dir(&dir)
-        .env("PATH", "/usr/bin:/bin")
         .output()
         .unwrap();
     assert_success(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("not submitted"),
+        "{out:?}"
+    );
     let script = dir.join("runs/mini/sweep.slurm");
     let text = std::fs::read_to_string(&script).unwrap();
     assert!(
@@ -190,4 +195,138 @@ fn a_bad_sweep_file_is_refused_before_anything_runs() {
         "{stderr}"
     );
     assert!(!dir.join("runs").exists());
+}
+
+/// Whether a Slurm controller answers with a usable node.
+fn slurm_is_up() -> bool {
+    Command::new("sinfo")
+        .args(["-h", "-o", "%T"])
+        .output()
+        .is_ok_and(|o| {
+            o.status.success()
+                && String::from_utf8_lossy(&o.stdout)
+                    .lines()
+                    .any(|l| ["idle", "mixed", "allocated"].contains(&l.trim()))
+        })
+}
+
+#[test]
+fn a_sweep_runs_as_a_slurm_job_array_and_resubmits_only_the_rest() {
+    if !slurm_is_up() {
+        assert!(
+            std::env::var_os("DURIAN_TEST_SLURM").is_none(),
+            "DURIAN_TEST_SLURM is set but no Slurm node answers (sinfo); start one with .ci/slurm-localhost"
+        );
+        eprintln!("no Slurm here (sinfo): skipped; .ci/slurm-localhost starts one");
+        return;
+    }
+    let dir = scratch("sweep-sbatch");
+    let file = sweep_file(&dir, "[1e-2, 5e-3]");
+    let runs = ["mean-n300-g1e-2-s1", "mean-n300-g5e-3-s1"];
+    // Run 0 finished before: the array holds only run 1.
+    assert_success(
+        &Command::new(durian_bin())
+            .arg("sweep")
+            .arg(&file)
+            .args(["--only", "0"])
+            .current_dir(&dir)
+            .output()
+            .unwrap(),
+    );
+    let first = std::fs::metadata(done(&dir, runs[0]))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let out = Command::new(durian_bin())
+        .arg("sweep")
+        .arg(&file)
+        .arg("--slurm")
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let job = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("Submitted batch job "))
+        .unwrap_or_else(|| panic!("no job id from sbatch: {stdout}"))
+        .trim()
+        .to_string();
+    let script = std::fs::read_to_string(dir.join("runs/mini/sweep.slurm")).unwrap();
+    assert!(script.contains("#SBATCH --array=1\n"), "{script}");
+
+    // Slurm keeps a finished job in `scontrol show job` for a few minutes.
+    let t = Instant::now();
+    let state = loop {
+        let show = Command::new("scontrol")
+            .args(["show", "job", &job])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&show.stdout).to_string();
+        let states: Vec<&str> = text
+            .split_whitespace()
+            .filter_map(|w| w.strip_prefix("JobState="))
+            .collect();
+        if !states.is_empty()
+            && states
+                .iter()
+                .all(|s| !["PENDING", "RUNNING", "CONFIGURING", "COMPLETING"].contains(s))
+        {
+            break text;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(300),
+            "job {job} still not finished: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    };
+    let task_out = dir.join(format!("runs/mini/slurm-{job}_1.out"));
+    assert!(
+        state.contains("JobState=COMPLETED") && state.contains("ExitCode=0:0"),
+        "{state}\n{}",
+        std::fs::read_to_string(&task_out).unwrap_or_default()
+    );
+    let task_text = std::fs::read_to_string(&task_out).unwrap_or_default();
+    assert!(
+        task_text.contains("mean-n300-g5e-3-s1 finished"),
+        "the task's output file {task_out:?}: {task_text}"
+    );
+    assert!(
+        done(&dir, runs[1]).exists(),
+        "the array task finished run 1"
+    );
+    assert_eq!(
+        std::fs::metadata(done(&dir, runs[0]))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        first,
+        "run 0 was not run again"
+    );
+    // Nothing left: a second --slurm submits nothing.
+    let again = Command::new(durian_bin())
+        .arg("sweep")
+        .arg(&file)
+        .arg("--slurm")
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_success(&again);
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("nothing to submit"),
+        "{again:?}"
+    );
+    // The report reads what came back.
+    assert_success(
+        &Command::new(durian_bin())
+            .arg("report")
+            .arg(dir.join("runs/mini"))
+            .output()
+            .unwrap(),
+    );
+    let md = std::fs::read_to_string(dir.join("runs/mini/report.md")).unwrap();
+    assert!(
+        md.contains("| 1e-2 | 1 |") && md.contains("| 5e-3 | 1 |"),
+        "{md}"
+    );
 }
