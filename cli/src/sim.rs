@@ -204,7 +204,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             .iter_mut()
             .map(|s| s as &mut dyn durian_sim::Sink)
             .collect();
-        (run_dir::resume(dir, &mut control, &mut extra)?, dir.clone())
+        (
+            run_dir::resume(dir, &mut control, &mut extra)?,
+            Some(dir.clone()),
+        )
     } else {
         let params = args.params()?;
         let resolved = params.resolve()?;
@@ -227,11 +230,12 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             .clone()
             .unwrap_or_else(|| PathBuf::from("runs").join(&sim.info.run_id));
         if !args.quiet {
-            eprintln!(
-                "durian: {}; writing {}",
-                sim.info.packing,
-                dir.join(run_dir::LOG).display()
-            );
+            let writing = if args.no_log {
+                "no log (--no-log)".to_string()
+            } else {
+                format!("writing {}", dir.join(run_dir::LOG).display())
+            };
+            eprintln!("durian: {}; {writing}", sim.info.packing);
         }
         let mut sink = bus(&sim.info.run_id, sim.sys.n())?;
         if sink.is_some() && !args.quiet {
@@ -250,26 +254,32 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         } else {
             run_dir::start(&mut sim, &dir, &mut control, &mut extra)?
         };
-        (outcome, dir)
+        (outcome, (!args.no_log).then_some(dir))
     };
     let end = &outcome.end;
+    let log = match &dir {
+        Some(dir) => format!("log {}", dir.join(run_dir::LOG).display()),
+        None => "no log".to_string(),
+    };
     eprintln!(
-        "durian: {} at strain {:.6} (step {}), {} steps in {:.1} s = {:.3e} particle-steps/s; log {}",
+        "durian: {} at strain {:.6} (step {}), {} steps in {:.1} s = {:.3e} particle-steps/s; {log}",
         end.reason,
         end.strain,
         end.step,
         outcome.steps,
         outcome.wall.as_secs_f64(),
         outcome.rate,
-        dir.join(run_dir::LOG).display()
     );
     match end.reason.as_str() {
         "completed" => Ok(()),
-        "interrupted" => bail!(
-            "interrupted; the log is complete up to step {} (resume with --resume {})",
-            end.step,
-            dir.display()
-        ),
+        "interrupted" => match &dir {
+            Some(dir) => bail!(
+                "interrupted; the log is complete up to step {} (resume with --resume {})",
+                end.step,
+                dir.display()
+            ),
+            None => bail!("interrupted at step {} (no log was written)", end.step),
+        },
         _ => bail!("the run failed: {}", end.message),
     }
 }

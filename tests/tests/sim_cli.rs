@@ -244,3 +244,21 @@ fn a_run_continues_from_the_last_frame_of_another() {
     });
     assert!((end.unwrap() - 0.10).abs() < 1e-9);
 }
+
+#[test]
+fn a_run_without_a_log_writes_nothing_and_says_so() {
+    let dir = scratch("sim-no-log");
+    let out_dir = dir.join("run");
+    let out = Command::new(durian_bin())
+        .args(["sim", "--no-log", "--n", "100", "--strain", "0.01", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("no log") && !stderr.contains("frames.mcap"),
+        "{stderr}"
+    );
+    assert!(!out_dir.exists(), "--no-log made {}", out_dir.display());
+}
