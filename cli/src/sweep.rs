@@ -361,15 +361,21 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         }
         if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
             last_status = Instant::now();
-            let left = queue.len() + running.len();
-            // Before any run has finished, the running ones extrapolated
-            // from the strain they have reached.
-            let guesses: Vec<f64> = running
+            // Runs to come take the mean so far; a running one its share
+            // of that not yet done (by strain), or its own extrapolation
+            // before any run has finished.
+            let fractions: Vec<(f64, Option<f64>)> = running
                 .iter()
-                .filter_map(|(r, _, t0)| {
-                    let f = strain_fraction(&sweep.progress(r))?;
-                    (f > 0.02).then(|| t0.elapsed().as_secs_f64() / f)
+                .map(|(r, _, t0)| {
+                    (
+                        t0.elapsed().as_secs_f64(),
+                        strain_fraction(&sweep.progress(r)),
+                    )
                 })
+                .collect();
+            let guesses: Vec<f64> = fractions
+                .iter()
+                .filter_map(|&(t, f)| f.filter(|&f| f > 0.02).map(|f| t / f))
                 .collect();
             let known = if durations.is_empty() {
                 &guesses
@@ -381,7 +387,15 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
             } else {
                 known.iter().sum::<f64>() / known.len() as f64
             };
-            let eta = mean * left as f64 / jobs as f64;
+            let remaining: f64 = fractions
+                .iter()
+                .map(|&(t, f)| match f {
+                    Some(f) if f > 0.02 && durations.is_empty() => t / f * (1.0 - f),
+                    Some(f) => mean * (1.0 - f),
+                    None => mean,
+                })
+                .sum();
+            let eta = (mean * queue.len() as f64 + remaining) / jobs as f64;
             let now: Vec<String> = running
                 .iter()
                 .map(|(r, ..)| format!("{} [{}]", r.name, sweep.progress(r)))

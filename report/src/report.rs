@@ -67,6 +67,38 @@ fn p_gamma(dir: &Path) -> Vec<(f64, f64)> {
     last
 }
 
+/// A correlation length at or above this fraction of L is box-limited: its
+/// first minimum sits where C(x) is already flattened by the periodic images
+/// (at most L/2), so it measures the box, not the rate; such rates are shown
+/// but left out of the xi fits (the thesis's quasi-static plateau xi ~ L).
+pub const BOX_LIMIT: f64 = 1.0 / 3.0;
+
+/// A power law of xi against the rate over the rates where xi is measured
+/// and below the box limit; the error is the seeds' spread, else 5%.
+fn xi_fit(points: &[(f64, Option<(f64, f64)>)], l: f64) -> Result<power_law::Fit, String> {
+    let points: Vec<(f64, (f64, f64))> = points
+        .iter()
+        .filter_map(|&(g, xi)| Some((g, xi?)))
+        .collect();
+    if points.is_empty() {
+        return Err("no run has this analyzer's results".into());
+    }
+    let usable: Vec<(f64, f64, f64)> = points
+        .iter()
+        .filter(|p| p.1.0.is_finite() && p.1.0 > 0.0 && p.1.0 < BOX_LIMIT * l)
+        .map(|&(g, (xi, e))| (g, xi, if e > 0.0 { e } else { 0.05 * xi }))
+        .collect();
+    if usable.len() < 3 {
+        return Err(format!(
+            "only {} of {} rates have a minimum below L/3 = {:.1}: box-limited at this L",
+            usable.len(),
+            points.len(),
+            BOX_LIMIT * l
+        ));
+    }
+    power_law::fit(&usable)
+}
+
 fn label(drag: &str, n: u64) -> String {
     format!("{drag} drag, N = {n}")
 }
@@ -74,7 +106,7 @@ fn label(drag: &str, n: u64) -> String {
 /// Writes the report into `out`; returns its machine-readable summary.
 pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let runs = read(dir)?;
+    let (runs, unfinished) = read(dir)?;
     let fams = families(&runs);
     let mut summary = Vec::new();
     let (mut flow, mut xis, mut des, mut teffs, mut collapse) =
@@ -82,10 +114,22 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "# durian report: {}\n\n{} runs in {} families.\n",
+        "# durian report: {}\n\n{} runs in {} families.{}\n",
         dir.display(),
         runs.len(),
-        fams.len()
+        fams.len(),
+        if unfinished.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " Left out, unfinished: {}.",
+                unfinished
+                    .iter()
+                    .map(|p| p.file_name().unwrap_or_default().to_string_lossy())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
     );
     for ((drag, n), points) in &fams {
         let name = label(drag, *n);
@@ -112,16 +156,15 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
                     .collect::<Vec<_>>(),
             )
         };
-        let xi_fit = pl(|p| {
-            (
-                p.xi,
-                if p.xi_error > 0.0 {
-                    p.xi_error
-                } else {
-                    0.05 * p.xi
-                },
-            )
-        });
+        let xi_v_fit = xi_fit(
+            &points.iter().map(|p| (p.rate, p.xi)).collect::<Vec<_>>(),
+            l,
+        );
+        let xi_u_fit = xi_fit(
+            &points.iter().map(|p| (p.rate, p.xi_u)).collect::<Vec<_>>(),
+            l,
+        );
+        let xi_value = |xi: Option<(f64, f64)>| xi.map_or(f64::NAN, |x| x.0);
         let de_fit = pl(|p| (p.d_e, p.d_e_error));
         flow.push(Series {
             label: name.clone(),
@@ -141,10 +184,17 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             });
         }
         xis.push(Series {
-            label: name.clone(),
-            points: points.iter().map(|p| (p.rate, p.xi)).collect(),
+            label: format!("{name}, C_vy"),
+            points: points.iter().map(|p| (p.rate, xi_value(p.xi))).collect(),
             markers: true,
         });
+        if points.iter().any(|p| p.xi_u.is_some()) {
+            xis.push(Series {
+                label: format!("{name}, C_uy (1%)"),
+                points: points.iter().map(|p| (p.rate, xi_value(p.xi_u))).collect(),
+                markers: true,
+            });
+        }
         des.push(Series {
             label: name.clone(),
             points: points.iter().map(|p| (p.rate, p.d_e)).collect(),
@@ -167,7 +217,7 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             label: format!("{name} (L gdot^{z:.2})"),
             points: points
                 .iter()
-                .map(|p| (l * p.rate.powf(z), p.xi / l))
+                .map(|p| (l * p.rate.powf(z), xi_value(p.xi) / l))
                 .collect(),
             markers: true,
         });
@@ -175,19 +225,33 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
         let _ = writeln!(md, "## {name} (L = {l:.2})\n");
         let _ = writeln!(
             md,
-            "| gdot | seeds | sigma_xy | D_e | xi |\n| --- | --- | --- | --- | --- |"
+            "| gdot | seeds | sigma_xy | D_e | xi (C_vy) | xi (C_uy, 1%) |\n| --- | --- | --- | --- | --- | --- |"
         );
+        let length = |xi: Option<(f64, f64)>| match xi {
+            None => "-".to_string(),
+            Some((xi, _)) if xi.is_nan() => "no minimum *".to_string(),
+            Some((xi, e)) => {
+                let mark = if xi >= BOX_LIMIT * l { " *" } else { "" };
+                format!("{xi:.2} +- {e:.2}{mark}")
+            }
+        };
         for p in points {
             let _ = writeln!(
                 md,
-                "| {:e} | {} | {} | {} | {:.2} |",
+                "| {:e} | {} | {} | {} | {} | {} |",
                 p.rate,
                 p.seeds,
                 fmt(p.sigma, p.sigma_error),
                 fmt(p.d_e, p.d_e_error),
-                p.xi
+                length(p.xi),
+                length(p.xi_u),
             );
         }
+        let _ = writeln!(
+            md,
+            "\n\\* box-limited: no first minimum of C(x) inside L/2 for some seed, or one at or above L/3 = {:.1}; shown, not fitted.",
+            BOX_LIMIT * l
+        );
         let thesis = if drag == "pair" {
             ("about 1.2e-3", "about 1/2", "-1/2", "-1/2")
         } else {
@@ -228,7 +292,29 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
                 |f| format!("{:.3} +- {:.3}", f.exponent, f.exponent_error),
             )
         };
-        let _ = writeln!(md, "| xi ~ gdot^a | {} | {} |", exp(&xi_fit), thesis.2);
+        let ranged = |f: &Result<power_law::Fit, String>| {
+            f.as_ref().map_or_else(
+                |e| format!("n/a ({e})"),
+                |f| {
+                    format!(
+                        "{:.3} +- {:.3} ({} rates)",
+                        f.exponent, f.exponent_error, f.points
+                    )
+                },
+            )
+        };
+        let _ = writeln!(
+            md,
+            "| xi (C_vy) ~ gdot^a | {} | {} |",
+            ranged(&xi_v_fit),
+            thesis.2
+        );
+        let _ = writeln!(
+            md,
+            "| xi (C_uy, 1%) ~ gdot^a | {} | {} |",
+            ranged(&xi_u_fit),
+            thesis.2
+        );
         let _ = writeln!(md, "| D_e ~ gdot^a | {} | {} |", exp(&de_fit), thesis.3);
         let t: Vec<f64> = t_eff
             .iter()
@@ -253,7 +339,11 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             "drag": drag, "n": n, "l": l, "points": points,
             "herschel_bulkley": hb.as_ref().ok().map(|f: &HbFit| serde_json::to_value(f).expect("serialises")),
             "herschel_bulkley_error": hb.as_ref().err(),
-            "xi_exponent": xi_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
+            "xi_exponent": xi_v_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
+            "xi_exponent_error": xi_v_fit.as_ref().err(),
+            "xi_u_exponent": xi_u_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
+            "xi_u_exponent_error": xi_u_fit.as_ref().err(),
+            "box_limit": BOX_LIMIT * l,
             "d_e_exponent": de_fit.as_ref().ok().map(|f| serde_json::to_value(f).expect("serialises")),
             "t_eff": t_eff,
         }));
@@ -415,4 +505,39 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
     )
     .map_err(|e| format!("{}: {e}", json_path.display()))?;
     Ok(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{BOX_LIMIT, xi_fit};
+
+    #[test]
+    fn box_limited_lengths_are_left_out_of_the_xi_fit() {
+        let l = 40.0;
+        // xi = 0.5 gdot^(-1/3) up to the box, then a plateau near L/2.
+        let mut points: Vec<(f64, Option<(f64, f64)>)> = [1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
+            .iter()
+            .map(|&g: &f64| (g, Some((0.5 * g.powf(-1.0 / 3.0), 0.0))))
+            .collect();
+        points.push((1e-5, Some((0.45 * l, 1.0))));
+        points.push((3e-6, Some((f64::NAN, f64::NAN))));
+        let fit = xi_fit(&points, l).unwrap();
+        assert_eq!(fit.points, 5);
+        assert!((fit.exponent + 1.0 / 3.0).abs() < 1e-9, "{fit:?}");
+        // Were the plateau fitted, the slope would flatten.
+        let all: Vec<(f64, f64, f64)> = points[..6]
+            .iter()
+            .map(|&(g, x)| (g, x.unwrap().0, 0.05 * x.unwrap().0))
+            .collect();
+        let flat = crate::power_law::fit(&all).unwrap().exponent;
+        assert!(flat > fit.exponent + 0.01, "{flat}");
+
+        let boxed: Vec<(f64, Option<(f64, f64)>)> = [1e-2, 1e-3, 1e-4]
+            .iter()
+            .map(|&g| (g, Some((BOX_LIMIT * l + 1.0, 0.5))))
+            .collect();
+        let err = xi_fit(&boxed, l).unwrap_err();
+        assert!(err.contains("box-limited"), "{err}");
+        assert!(xi_fit(&[(1e-3, None)], l).unwrap_err().contains("no run"));
+    }
 }

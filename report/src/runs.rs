@@ -18,8 +18,16 @@ pub struct RunSummary {
     pub seed: u64,
     pub sigma: (f64, f64),
     pub d_e: (f64, f64),
-    pub xi: f64,
+    /// From the velocity correlation C_vy(x) (velocity_field); None without
+    /// that analyzer, NaN where C(x) has no minimum inside L/2.
+    pub xi: Option<f64>,
+    /// From the 1% displacement correlation C_uy(x) (displacement_field),
+    /// the thesis's xi for pair drag (Fig 5.3); None and NaN as for xi.
+    pub xi_u: Option<f64>,
 }
+
+/// The displacement window whose xi the report uses (the thesis's 1%).
+pub const XI_U_WINDOW: f64 = 0.01;
 
 fn json(path: &Path) -> Option<Value> {
     serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
@@ -32,21 +40,47 @@ fn num(v: &Value, path: &[&str]) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// Every run directory under `dir` (a folder with frames.mcap), sorted.
-pub fn read(dir: &Path) -> Result<Vec<RunSummary>, String> {
+/// Whether a run directory holds a finished run: the sweep's `done` marker,
+/// or (for a run made by `durian launch`) summaries that all say complete.
+fn finished(d: &Path) -> bool {
+    if d.join("done").exists() {
+        return true;
+    }
+    let summaries: Vec<Value> = std::fs::read_dir(d)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .filter_map(|p| json(&p))
+        .collect();
+    !summaries.is_empty() && summaries.iter().all(|v| v["complete"] == Value::Bool(true))
+}
+
+/// The finished runs under `dir` (folders with frames.mcap), sorted, and
+/// the unfinished ones, which the report leaves out.
+pub fn read(dir: &Path) -> Result<(Vec<RunSummary>, Vec<PathBuf>), String> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let mut dirs: Vec<PathBuf> = entries
+    let (mut dirs, mut unfinished): (Vec<PathBuf>, Vec<PathBuf>) = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.join("frames.mcap").exists())
-        .collect();
+        .partition(|p| finished(p));
     dirs.sort();
+    unfinished.sort();
     for d in dirs {
         let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
         let info = reader.run_info().map_err(|e| e.to_string())?.clone();
         let rh = json(&d.join("rheology.json")).unwrap_or(Value::Null);
         let df = json(&d.join("diffusion.json")).unwrap_or(Value::Null);
-        let vf = json(&d.join("velocity_field.json")).unwrap_or(Value::Null);
+        let vf = json(&d.join("velocity_field.json"));
+        let xi = vf.as_ref().map(|v| num(v, &["xi"]));
+        let xi_u = json(&d.join("displacement_field.json")).and_then(|v| {
+            v["windows"]
+                .as_array()?
+                .iter()
+                .find(|w| num(w, &["window"]) == XI_U_WINDOW)
+                .map(|w| num(w, &["xi"]))
+        });
         out.push(RunSummary {
             drag: info.drag.clone(),
             n: info.n,
@@ -58,17 +92,23 @@ pub fn read(dir: &Path) -> Result<Vec<RunSummary>, String> {
                 num(&rh, &["sigma_xy", "error"]),
             ),
             d_e: (num(&df, &["d_e"]), num(&df, &["d_e_error"])),
-            xi: num(&vf, &["xi"]),
+            xi,
+            xi_u,
             dir: d,
         });
     }
     if out.is_empty() {
         return Err(format!(
-            "{}: no run directories (folders with frames.mcap)",
-            dir.display()
+            "{}: no finished run directories (folders with frames.mcap{})",
+            dir.display(),
+            if unfinished.is_empty() {
+                String::new()
+            } else {
+                format!("; {} unfinished", unfinished.len())
+            }
         ));
     }
-    Ok(out)
+    Ok((out, unfinished))
 }
 
 /// Seed-averaged values at one rate of one (drag, N) family.
@@ -80,8 +120,9 @@ pub struct RatePoint {
     pub sigma_error: f64,
     pub d_e: f64,
     pub d_e_error: f64,
-    pub xi: f64,
-    pub xi_error: f64,
+    /// (value, error) of the correlation lengths; None and NaN as in RunSummary.
+    pub xi: Option<(f64, f64)>,
+    pub xi_u: Option<(f64, f64)>,
 }
 
 /// The mean over seeds and its error: the spread of the seeds over sqrt(k)
@@ -99,6 +140,21 @@ fn combine(values: &[(f64, f64)]) -> (f64, f64) {
             (mean, (var / k as f64).sqrt().max(own))
         }
     }
+}
+
+/// A correlation length over seeds: a run's xi has no error of its own, so
+/// the seeds' spread; a seed without a minimum (NaN: none inside half the
+/// box) makes the rate's xi unmeasured rather than the other seeds' mean;
+/// None where no seed ran the analyzer.
+fn combine_lengths(values: &[Option<f64>]) -> Option<(f64, f64)> {
+    let v: Vec<f64> = values.iter().flatten().copied().collect();
+    if v.is_empty() {
+        return None;
+    }
+    if v.iter().any(|x| x.is_nan()) {
+        return Some((f64::NAN, f64::NAN));
+    }
+    Some(combine(&v.iter().map(|&x| (x, 0.0)).collect::<Vec<_>>()))
 }
 
 /// (drag, N) -> rate points, rates ascending.
@@ -121,8 +177,8 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
                     let (sigma, sigma_error) =
                         combine(&rs.iter().map(|r| r.sigma).collect::<Vec<_>>());
                     let (d_e, d_e_error) = combine(&rs.iter().map(|r| r.d_e).collect::<Vec<_>>());
-                    let (xi, xi_error) =
-                        combine(&rs.iter().map(|r| (r.xi, 0.0)).collect::<Vec<_>>());
+                    let xi = combine_lengths(&rs.iter().map(|r| r.xi).collect::<Vec<_>>());
+                    let xi_u = combine_lengths(&rs.iter().map(|r| r.xi_u).collect::<Vec<_>>());
                     RatePoint {
                         rate: rs[0].rate,
                         seeds: rs.len(),
@@ -131,7 +187,7 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
                         d_e,
                         d_e_error,
                         xi,
-                        xi_error,
+                        xi_u,
                     }
                 })
                 .collect();
@@ -151,5 +207,19 @@ mod tests {
         let (_, e) = super::combine(&[(1.0, 1.0), (1.0, 1.0)]);
         assert!((e - 2f64.sqrt() / 2.0).abs() < 1e-12);
         assert_eq!(super::combine(&[(5.0, 0.5)]), (5.0, 0.5));
+    }
+
+    #[test]
+    fn a_seed_without_a_correlation_minimum_leaves_the_rate_unmeasured() {
+        assert!(
+            super::combine_lengths(&[Some(4.0), Some(f64::NAN)])
+                .unwrap()
+                .0
+                .is_nan()
+        );
+        let (m, e) = super::combine_lengths(&[Some(4.0), Some(6.0)]).unwrap();
+        assert_eq!(m, 5.0);
+        assert!((e - 1.0).abs() < 1e-12, "{e}");
+        assert_eq!(super::combine_lengths(&[None, None]), None);
     }
 }
