@@ -210,19 +210,29 @@ impl FieldSet {
                         .into_iter()
                         .map(|(r, v)| (r * d, v))
                         .collect();
-                    let norm = interpolate(&cut, self.norm_at).unwrap_or(f64::NAN);
+                    // The thesis's normalisation C(x = norm_at); where that is
+                    // not positive (fast shear: C crosses zero before it),
+                    // C(0), which always is, so that the curve keeps its sign.
+                    let at = interpolate(&cut, self.norm_at).unwrap_or(f64::NAN);
+                    let (norm, norm_at) = if at > 0.0 {
+                        (at, self.norm_at)
+                    } else {
+                        (cut[0].1, 0.0)
+                    };
                     let scaled: Vec<(f64, f64)> = cut.iter().map(|&(r, v)| (r, v / norm)).collect();
                     out.curve(
                         &path(&format!("correlation_{axis}")),
                         curve(
                             &scaled,
                             axis,
-                            &format!("C_{0}({axis})/C_{0}({1})", f.name, self.norm_at),
+                            &format!("C_{0}({axis})/C_{0}({norm_at})", f.name),
                             false,
                         ),
                     );
                     if axis == "x" {
-                        let xi = first_minimum(&scaled[1..]);
+                        // Of C itself: a minimum of a curve divided by a
+                        // negative C(norm_at) would be a maximum of C.
+                        let xi = first_minimum(&cut[1..]);
                         if let Some(xi) = xi {
                             out.scalar(&path("xi"), xi, d, "xi");
                         }
@@ -376,6 +386,42 @@ mod tests {
             }
         }
         (ux, uy)
+    }
+
+    #[test]
+    fn xi_is_the_first_minimum_of_c_even_where_c_at_the_norm_is_negative() {
+        // uy = cos(2 pi x / lambda): C(x) = cos(2 pi x / lambda) / 2, first
+        // minimum at lambda / 2; C(2) < 0 for lambda = L / 7 = 24 / 7.
+        let (l, ng) = (24.0, 48);
+        let lambda = l / 7.0;
+        let mut rng = Rng::new(5);
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..3000)
+            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
+            .unzip();
+        let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
+        let uy = grid.interpolate_with(|image| {
+            let (xi, _) = crate::oblique_grid::image_position(
+                x[image.particle as usize],
+                y[image.particle as usize],
+                image,
+                l,
+                0.0,
+            );
+            (std::f64::consts::TAU * xi / lambda).cos()
+        });
+        let mut set = FieldSet::new(ng, l, &["uy"], &["uy"], 2.0, (0.5, 2.5));
+        set.add(vec![("uy", uy)], &grid);
+        let mut out = Emitter::new("test");
+        let summary = set.emit("", &mut out, false);
+        let xi = summary["uy"]["xi"].as_f64().unwrap();
+        assert!(
+            (xi - lambda / 2.0).abs() < 0.1,
+            "xi = {xi}, want {}",
+            lambda / 2.0
+        );
+        // The curve is normalised by C(0) there and starts at +1.
+        let c = summary["uy"]["correlation_x"][0][1].as_f64().unwrap();
+        assert!((c - 1.0).abs() < 1e-12, "{c}");
     }
 
     #[test]

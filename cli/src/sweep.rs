@@ -361,9 +361,8 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         }
         if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
             last_status = Instant::now();
-            // Runs to come take the mean so far; a running one its share
-            // of that not yet done (by strain), or its own extrapolation
-            // before any run has finished.
+            // Runs to come take the mean so far (or, before any has
+            // finished, the running ones' extrapolated durations).
             let fractions: Vec<(f64, Option<f64>)> = running
                 .iter()
                 .map(|(r, _, t0)| {
@@ -387,10 +386,12 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
             } else {
                 known.iter().sum::<f64>() / known.len() as f64
             };
+            // A running run's own pace beats the mean: runs at slow rates
+            // take far longer than the fast ones that finished first.
             let remaining: f64 = fractions
                 .iter()
                 .map(|&(t, f)| match f {
-                    Some(f) if f > 0.02 && durations.is_empty() => t / f * (1.0 - f),
+                    Some(f) if f > 0.05 => t / f * (1.0 - f),
                     Some(f) => mean * (1.0 - f),
                     None => mean,
                 })

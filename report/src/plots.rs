@@ -79,6 +79,16 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     }
 }
 
+/// A tick label at three significant digits: 0.3, not 0.30000000000000004.
+fn tick(v: f64) -> String {
+    let r: f64 = format!("{v:.2e}").parse().unwrap_or(v);
+    if r == 0.0 || (1e-3..1e4).contains(&r.abs()) {
+        format!("{r}")
+    } else {
+        format!("{r:e}")
+    }
+}
+
 fn draw<DB: DrawingBackend>(
     area: DrawingArea<DB, plotters::coord::Shift>,
     p: &Plot,
@@ -105,9 +115,18 @@ where
                 .x_desc(p.x_label)
                 .y_desc(p.y_label)
                 .label_style(("sans-serif", 14))
+                .y_labels(12)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
                 .draw()
                 .map_err(err)?;
-            for (k, s) in p.series.iter().enumerate() {
+            let mut k = 0;
+            for (i, s) in p.series.iter().enumerate() {
+                // A line right after a data series is its fit: same colour.
+                let fit = !s.markers && i > 0 && p.series[i - 1].markers;
+                if i > 0 && !fit {
+                    k += 1;
+                }
                 let color = COLORS[k % COLORS.len()];
                 let pts: Vec<(f64, f64)> = s
                     .points
@@ -129,8 +148,17 @@ where
                         .draw_series(LineSeries::new(pts, color.stroke_width(2)))
                         .map_err(err)?
                 };
+                let markers = s.markers;
                 drawn.label(s.label.clone()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    // A dot for data, a line for fits and curves.
+                    let (r, line) = if markers {
+                        (4, vec![])
+                    } else {
+                        (0, vec![(0, 0), (20, 0)])
+                    };
+                    EmptyElement::at((x, y))
+                        + Circle::new((10, 0), r, color.filled())
+                        + PathElement::new(line, color.stroke_width(2))
                 });
             }
             chart

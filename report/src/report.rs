@@ -14,12 +14,13 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Every file the report writes (stems; each plot as .png and .svg).
-pub const PLOTS: [&str; 9] = [
+pub const PLOTS: [&str; 10] = [
     "flow_curve",
     "xi",
     "d_e",
     "t_eff",
     "collapse_xi",
+    "collapse_d_e",
     "p_gamma",
     "c_vy",
     "msd",
@@ -109,8 +110,14 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
     let (runs, unfinished) = read(dir)?;
     let fams = families(&runs);
     let mut summary = Vec::new();
-    let (mut flow, mut xis, mut des, mut teffs, mut collapse) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut flow, mut xis, mut des, mut teffs, mut collapse, mut collapse_de) = (
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+    );
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -218,6 +225,15 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             points: points
                 .iter()
                 .map(|p| (l * p.rate.powf(z), xi_value(p.xi) / l))
+                .collect(),
+            markers: true,
+        });
+        // D_e ~ xi (the thesis's kinematic relation), so it collapses alike.
+        collapse_de.push(Series {
+            label: format!("{name} (L gdot^{z:.2})"),
+            points: points
+                .iter()
+                .map(|p| (l * p.rate.powf(z), p.d_e / l))
                 .collect(),
             markers: true,
         });
@@ -402,6 +418,17 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             log_x: true,
             log_y: true,
             series: collapse,
+        },
+    )?;
+    plot(
+        "collapse_d_e",
+        Plot {
+            title: "finite-size collapse of D_e",
+            x_label: "L gdot^(1/3) (MD), L gdot^(1/2) (PD)",
+            y_label: "D_e / L",
+            log_x: true,
+            log_y: true,
+            series: collapse_de,
         },
     )?;
     // The families: one curve per rate (first seed) of each drag and size.

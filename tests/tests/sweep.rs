@@ -104,6 +104,7 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         "d_e",
         "t_eff",
         "collapse_xi",
+        "collapse_d_e",
         "p_gamma",
         "c_vy",
         "msd",
