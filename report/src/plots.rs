@@ -89,6 +89,38 @@ fn tick(v: f64) -> String {
     }
 }
 
+/// The corner with the fewest data points, for the legend.
+fn emptiest_corner(p: &Plot, x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+    let unit = |v: f64, (lo, hi): (f64, f64), log: bool| {
+        if log {
+            (v.ln() - lo.ln()) / (hi.ln() - lo.ln())
+        } else {
+            (v - lo) / (hi - lo)
+        }
+    };
+    let mut count = [0usize; 4];
+    for &(px, py) in p.series.iter().flat_map(|s| &s.points) {
+        let (u, v) = (unit(px, x, p.log_x), unit(py, y, p.log_y));
+        if !(u.is_finite() && v.is_finite()) {
+            continue;
+        }
+        // The legend takes about the outer 45% x 40% of a corner.
+        let (right, left, top, bottom) = (u > 0.55, u < 0.45, v > 0.6, v < 0.4);
+        count[0] += usize::from(right && top);
+        count[1] += usize::from(left && top);
+        count[2] += usize::from(right && bottom);
+        count[3] += usize::from(left && bottom);
+    }
+    let best = (0..4).min_by_key(|&k| count[k]).unwrap_or(0);
+    [
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::LowerRight,
+        SeriesLabelPosition::LowerLeft,
+    ][best]
+        .clone()
+}
+
 fn draw<DB: DrawingBackend>(
     area: DrawingArea<DB, plotters::coord::Shift>,
     p: &Plot,
@@ -115,7 +147,7 @@ where
                 .x_desc(p.x_label)
                 .y_desc(p.y_label)
                 .label_style(("sans-serif", 14))
-                .y_labels(12)
+                .y_labels(30)
                 .x_label_formatter(&|v| tick(*v))
                 .y_label_formatter(&|v| tick(*v))
                 .draw()
@@ -163,6 +195,7 @@ where
             }
             chart
                 .configure_series_labels()
+                .position(emptiest_corner(p, (x0, x1), (y0, y1)))
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
