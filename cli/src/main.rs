@@ -39,6 +39,9 @@ enum Command {
         /// Where the plots and report.md go (default: DIR).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Fit only the rates LOW..HIGH (e.g. 1e-5..1e-3); tables and plots keep every rate.
+        #[arg(long, value_parser = parse_rate_range)]
+        fit_rates: Option<(f64, f64)>,
     },
     /// Run analyzers (and optionally the viewer) over a recorded log, by the live code path.
     Replay(replay::ReplayArgs),
@@ -66,6 +69,19 @@ enum Command {
     },
 }
 
+/// "1e-5..1e-3" as a rate range.
+fn parse_rate_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s
+        .split_once("..")
+        .ok_or_else(|| format!("{s:?}: want LOW..HIGH, e.g. 1e-5..1e-3"))?;
+    let rate = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|e| format!("{v:?} in {s:?}: {e}"))
+    };
+    Ok((rate(lo)?, rate(hi)?))
+}
+
 fn main() -> ExitCode {
     // `durian sweep --list | head` ends quietly, as Unix tools do, instead
     // of panicking on the closed pipe (Rust ignores SIGPIPE by default).
@@ -78,9 +94,14 @@ fn main() -> ExitCode {
         Command::Launch(args) => launch::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Sweep(args) => sweep::run(&args),
-        Command::Report { dir, out } => {
+        Command::Report {
+            dir,
+            out,
+            fit_rates,
+        } => {
             let out = out.unwrap_or_else(|| dir.clone());
-            durian_report::report::report(&dir, &out)
+            let options = durian_report::report::Options { fit_rates };
+            durian_report::report::report_with(&dir, &out, &options)
                 .map(|_| eprintln!("durian: report in {}", out.join("report.md").display()))
                 .map_err(|e| anyhow::anyhow!(e))
         }

@@ -104,8 +104,26 @@ fn label(drag: &str, n: u64) -> String {
     format!("{drag} drag, N = {n}")
 }
 
+/// What a report may be asked beyond its directory.
+#[derive(Clone, Debug, Default)]
+pub struct Options {
+    /// Fit only the rates in `[lo, hi]` (every rate stays in the tables and
+    /// plots): e.g. the decade over which the thesis quotes beta.
+    pub fit_rates: Option<(f64, f64)>,
+}
+
 /// Writes the report into `out`; returns its machine-readable summary.
 pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
+    report_with(dir, out, &Options::default())
+}
+
+/// [`report`] with options.
+pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, String> {
+    if let Some((lo, hi)) = options.fit_rates
+        && !(lo > 0.0 && hi >= lo)
+    {
+        return Err(format!("fit rates {lo:e}..{hi:e}: need 0 < low <= high"));
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (runs, unfinished) = read(dir)?;
     let fams = families(&runs);
@@ -138,13 +156,29 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             )
         }
     );
+    if let Some((lo, hi)) = options.fit_rates {
+        let _ = writeln!(
+            md,
+            "Fits over gdot {lo:e} .. {hi:e} only (the tables show every rate).\n"
+        );
+    }
     for ((drag, n), points) in &fams {
         let name = label(drag, *n);
         let l = runs
             .iter()
             .find(|r| &r.drag == drag && r.n == *n)
             .map_or(f64::NAN, |r| r.l);
-        let flow_pts: Vec<FlowPoint> = points
+        // The fits see the chosen rates (a tiny tolerance: rates are decimals).
+        let fitted: Vec<RatePoint> = points
+            .iter()
+            .filter(|p| {
+                options.fit_rates.is_none_or(|(lo, hi)| {
+                    p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9)
+                })
+            })
+            .cloned()
+            .collect();
+        let flow_pts: Vec<FlowPoint> = fitted
             .iter()
             .filter(|p| p.sigma.is_finite() && p.sigma_error > 0.0)
             .map(|p| FlowPoint {
@@ -156,7 +190,7 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
         let hb = herschel_bulkley::fit(&flow_pts);
         let pl = |f: fn(&RatePoint) -> (f64, f64)| {
             power_law::fit(
-                &points
+                &fitted
                     .iter()
                     .map(|p| (p.rate, f(p).0, f(p).1))
                     .filter(|q| q.1 > 0.0 && q.2 > 0.0)
@@ -164,11 +198,11 @@ pub fn report(dir: &Path, out: &Path) -> Result<Value, String> {
             )
         };
         let xi_v_fit = xi_fit(
-            &points.iter().map(|p| (p.rate, p.xi)).collect::<Vec<_>>(),
+            &fitted.iter().map(|p| (p.rate, p.xi)).collect::<Vec<_>>(),
             l,
         );
         let xi_u_fit = xi_fit(
-            &points.iter().map(|p| (p.rate, p.xi_u)).collect::<Vec<_>>(),
+            &fitted.iter().map(|p| (p.rate, p.xi_u)).collect::<Vec<_>>(),
             l,
         );
         let xi_value = |xi: Option<(f64, f64)>| xi.map_or(f64::NAN, |x| x.0);

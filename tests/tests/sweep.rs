@@ -126,6 +126,34 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
             && md.contains("Herschel-Bulkley"),
         "{md}"
     );
+
+    // Fits over part of the range: every rate stays in the table.
+    let part = dir.join("part");
+    let out = Command::new(durian_bin())
+        .arg("report")
+        .arg(dir.join("runs/mini"))
+        .args(["--fit-rates", "4e-3..5e-3", "--out"])
+        .arg(&part)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let md = std::fs::read_to_string(part.join("report.md")).unwrap();
+    assert!(
+        md.contains("Fits over gdot 4e-3 .. 5e-3") && md.contains("| 1e-2 | 1 |"),
+        "{md}"
+    );
+    let out = Command::new(durian_bin())
+        .arg("report")
+        .arg(dir.join("runs/mini"))
+        .args(["--fit-rates", "5e-3..4e-3", "--out"])
+        .arg(&part)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("need 0 < low <= high"),
+        "{stderr}"
+    );
 }
 
 #[test]
