@@ -4,8 +4,9 @@
 //! one-node cluster; CI sets DURIAN_TEST_SLURM=1 so that a missing one fails).
 
 use durian_tests::{assert_success, durian_bin, scratch};
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 fn sweep_file(dir: &Path, rates: &str) -> PathBuf {
@@ -19,6 +20,15 @@ fn sweep_file(dir: &Path, rates: &str) -> PathBuf {
     )
     .unwrap();
     path
+}
+
+/// `durian ARGS` run in `dir`.
+fn durian(dir: &Path, args: &[&dyn AsRef<OsStr>]) -> Output {
+    Command::new(durian_bin())
+        .args(args.iter().map(|a| a.as_ref()))
+        .current_dir(dir)
+        .output()
+        .unwrap()
 }
 
 fn done(dir: &Path, run: &str) -> PathBuf {
@@ -64,11 +74,7 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
     let finished_before = runs.iter().filter(|r| done(&dir, r).exists()).count();
     assert!(finished_before < 3, "the sweep was not interrupted");
 
-    let out = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .output()
-        .unwrap();
+    let out = durian(&dir, &[&"sweep", &file]);
     assert_success(&out);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -92,11 +98,7 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
     }
 
     // The report of the finished sweep: every plot and the table.
-    let out = Command::new(durian_bin())
-        .arg("report")
-        .arg(dir.join("runs/mini"))
-        .output()
-        .unwrap();
+    let out = durian(&dir, &[&"report", &dir.join("runs/mini")]);
     assert_success(&out);
     for stem in [
         "flow_curve",
@@ -129,26 +131,34 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
 
     // Fits over part of the range: every rate stays in the table.
     let part = dir.join("part");
-    let out = Command::new(durian_bin())
-        .arg("report")
-        .arg(dir.join("runs/mini"))
-        .args(["--fit-rates", "4e-3..5e-3", "--out"])
-        .arg(&part)
-        .output()
-        .unwrap();
+    let out = durian(
+        &dir,
+        &[
+            &"report",
+            &dir.join("runs/mini"),
+            &"--fit-rates",
+            &"4e-3..5e-3",
+            &"--out",
+            &part,
+        ],
+    );
     assert_success(&out);
     let md = std::fs::read_to_string(part.join("report.md")).unwrap();
     assert!(
         md.contains("Fits over gdot 4e-3 .. 5e-3") && md.contains("| 1e-2 | 1 |"),
         "{md}"
     );
-    let out = Command::new(durian_bin())
-        .arg("report")
-        .arg(dir.join("runs/mini"))
-        .args(["--fit-rates", "5e-3..4e-3", "--out"])
-        .arg(&part)
-        .output()
-        .unwrap();
+    let out = durian(
+        &dir,
+        &[
+            &"report",
+            &dir.join("runs/mini"),
+            &"--fit-rates",
+            &"5e-3..4e-3",
+            &"--out",
+            &part,
+        ],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && stderr.contains("need 0 < low <= high"),
@@ -161,13 +171,7 @@ fn the_slurm_script_runs_one_task_per_run() {
     let dir = scratch("sweep-slurm");
     let file = sweep_file(&dir, "[1e-2, 5e-3]");
     // Written, not submitted (whether or not sbatch is here).
-    let out = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .args(["--slurm", "--no-submit"])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let out = durian(&dir, &[&"sweep", &file, &"--slurm", &"--no-submit"]);
     assert_success(&out);
     assert!(
         String::from_utf8_lossy(&out.stdout).contains("not submitted"),
@@ -213,11 +217,7 @@ fn a_bad_sweep_file_is_refused_before_anything_runs() {
         ),
     )
     .unwrap();
-    let out = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .output()
-        .unwrap();
+    let out = durian(&dir, &[&"sweep", &file]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && stderr.contains("bad.toml") && stderr.contains("phi"),
@@ -253,26 +253,12 @@ fn a_sweep_runs_as_a_slurm_job_array_and_resubmits_only_the_rest() {
     let file = sweep_file(&dir, "[1e-2, 5e-3]");
     let runs = ["mean-n300-g1e-2-s1", "mean-n300-g5e-3-s1"];
     // Run 0 finished before: the array holds only run 1.
-    assert_success(
-        &Command::new(durian_bin())
-            .arg("sweep")
-            .arg(&file)
-            .args(["--only", "0"])
-            .current_dir(&dir)
-            .output()
-            .unwrap(),
-    );
+    assert_success(&durian(&dir, &[&"sweep", &file, &"--only", &"0"]));
     let first = std::fs::metadata(done(&dir, runs[0]))
         .unwrap()
         .modified()
         .unwrap();
-    let out = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .arg("--slurm")
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let out = durian(&dir, &[&"sweep", &file, &"--slurm"]);
     assert_success(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let job = stdout
@@ -333,26 +319,14 @@ fn a_sweep_runs_as_a_slurm_job_array_and_resubmits_only_the_rest() {
         "run 0 was not run again"
     );
     // Nothing left: a second --slurm submits nothing.
-    let again = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .arg("--slurm")
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let again = durian(&dir, &[&"sweep", &file, &"--slurm"]);
     assert_success(&again);
     assert!(
         String::from_utf8_lossy(&again.stdout).contains("nothing to submit"),
         "{again:?}"
     );
     // The report reads what came back.
-    assert_success(
-        &Command::new(durian_bin())
-            .arg("report")
-            .arg(dir.join("runs/mini"))
-            .output()
-            .unwrap(),
-    );
+    assert_success(&durian(&dir, &[&"report", &dir.join("runs/mini")]));
     let md = std::fs::read_to_string(dir.join("runs/mini/report.md")).unwrap();
     assert!(
         md.contains("| 1e-2 | 1 |") && md.contains("| 5e-3 | 1 |"),
