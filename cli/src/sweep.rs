@@ -256,6 +256,36 @@ fn strain_fraction(progress: &str) -> Option<f64> {
     (total > 0.0).then_some(done / total)
 }
 
+/// Seconds left: the runs to come take the mean duration of the finished
+/// ones (before any has finished, the running ones extrapolated); a running
+/// run `(elapsed, strain fraction)` its own pace, since runs at slow rates
+/// take far longer than the fast ones that finish first.
+fn eta(finished: &[f64], running: &[(f64, Option<f64>)], queued: usize, jobs: usize) -> f64 {
+    let guesses: Vec<f64> = running
+        .iter()
+        .filter_map(|&(t, f)| f.filter(|&f| f > 0.02).map(|f| t / f))
+        .collect();
+    let known = if finished.is_empty() {
+        &guesses
+    } else {
+        finished
+    };
+    let mean = if known.is_empty() {
+        f64::NAN
+    } else {
+        known.iter().sum::<f64>() / known.len() as f64
+    };
+    let remaining: f64 = running
+        .iter()
+        .map(|&(t, f)| match f {
+            Some(f) if f > 0.05 => t / f * (1.0 - f),
+            Some(f) => mean * (1.0 - f),
+            None => mean,
+        })
+        .sum();
+    (mean * queued as f64 + remaining) / jobs.max(1) as f64
+}
+
 pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
     let sweep = Sweep::load(&args.file)?;
     if args.list {
@@ -361,45 +391,17 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
         }
         if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
             last_status = Instant::now();
-            // Runs to come take the mean so far (or, before any has
-            // finished, the running ones' extrapolated durations).
-            let fractions: Vec<(f64, Option<f64>)> = running
+            let progress: Vec<String> = running.iter().map(|(r, ..)| sweep.progress(r)).collect();
+            let paces: Vec<(f64, Option<f64>)> = running
                 .iter()
-                .map(|(r, _, t0)| {
-                    (
-                        t0.elapsed().as_secs_f64(),
-                        strain_fraction(&sweep.progress(r)),
-                    )
-                })
+                .zip(&progress)
+                .map(|((_, _, t0), p)| (t0.elapsed().as_secs_f64(), strain_fraction(p)))
                 .collect();
-            let guesses: Vec<f64> = fractions
-                .iter()
-                .filter_map(|&(t, f)| f.filter(|&f| f > 0.02).map(|f| t / f))
-                .collect();
-            let known = if durations.is_empty() {
-                &guesses
-            } else {
-                &durations
-            };
-            let mean = if known.is_empty() {
-                f64::NAN
-            } else {
-                known.iter().sum::<f64>() / known.len() as f64
-            };
-            // A running run's own pace beats the mean: runs at slow rates
-            // take far longer than the fast ones that finished first.
-            let remaining: f64 = fractions
-                .iter()
-                .map(|&(t, f)| match f {
-                    Some(f) if f > 0.05 => t / f * (1.0 - f),
-                    Some(f) => mean * (1.0 - f),
-                    None => mean,
-                })
-                .sum();
-            let eta = (mean * queue.len() as f64 + remaining) / jobs as f64;
+            let eta = eta(&durations, &paces, queue.len(), jobs);
             let now: Vec<String> = running
                 .iter()
-                .map(|(r, ..)| format!("{} [{}]", r.name, sweep.progress(r)))
+                .zip(&progress)
+                .map(|((r, ..), p)| format!("{} [{p}]", r.name))
                 .collect();
             let line = format!(
                 "sweep: {done}/{} done, {} failed, {:.0} s, ETA {} | {}",
@@ -570,6 +572,15 @@ mod tests {
     fn progress_reads_as_a_strain_fraction() {
         assert_eq!(super::strain_fraction("strain 0.3750 / 1.5000"), Some(0.25));
         assert_eq!(super::strain_fraction("starting"), None);
+    }
+
+    #[test]
+    fn the_eta_counts_each_running_run_at_its_own_pace() {
+        // Two 10 s runs done, one at half way after 50 s, one queued.
+        assert_eq!(super::eta(&[10.0, 10.0], &[(50.0, Some(0.5))], 1, 1), 60.0);
+        // Nothing finished yet: the running run's extrapolation (40 s).
+        assert_eq!(super::eta(&[], &[(10.0, Some(0.25))], 1, 2), 35.0);
+        assert!(super::eta(&[], &[(1.0, None)], 3, 1).is_nan());
     }
 
     #[test]

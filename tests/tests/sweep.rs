@@ -97,6 +97,16 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         assert_eq!(v["complete"], true, "{r}");
     }
 
+    // A run still going (a log, no `done`, no complete summaries) is left
+    // out of the report and named.
+    let going = dir.join("runs/mini/mean-n300-g2e-3-s1");
+    std::fs::create_dir_all(&going).unwrap();
+    std::fs::copy(
+        dir.join("runs/mini").join(runs[0]).join("frames.mcap"),
+        going.join("frames.mcap"),
+    )
+    .unwrap();
+
     // The report of the finished sweep: every plot and the table.
     let out = durian(&dir, &[&"report", &dir.join("runs/mini")]);
     assert_success(&out);
@@ -125,7 +135,8 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
     assert!(
         md.contains("| 1e-2 | 1 |")
             && md.contains("| 4e-3 | 1 |")
-            && md.contains("Herschel-Bulkley"),
+            && md.contains("Herschel-Bulkley")
+            && md.contains("3 runs in 1 families. Left out, unfinished: mean-n300-g2e-3-s1."),
         "{md}"
     );
 
