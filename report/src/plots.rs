@@ -5,11 +5,38 @@ use plotters::prelude::*;
 use std::path::Path;
 
 /// One curve of a plot.
+#[derive(Default)]
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     /// Markers (data) instead of a line (fits, dense curves).
     pub markers: bool,
+    /// Its own colour (else the next of the palette).
+    pub color: Option<(u8, u8, u8)>,
+    /// A dashed line (a second family beside a solid one).
+    pub dashed: bool,
+}
+
+/// `k` of `n` along a blue-to-yellow ramp (viridis' ends and middle), so
+/// that curves ordered by a parameter read as ordered.
+pub fn ramp(k: usize, n: usize) -> (u8, u8, u8) {
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let t = if n > 1 {
+        k as f64 / (n - 1) as f64
+    } else {
+        0.0
+    } * (STOPS.len() - 1) as f64;
+    let i = (t.floor() as usize).min(STOPS.len() - 2);
+    let f = t - i as f64;
+    let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    (mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
 pub struct Plot<'a> {
@@ -147,7 +174,13 @@ where
                 .x_desc(p.x_label)
                 .y_desc(p.y_label)
                 .label_style(("sans-serif", 14))
-                .y_labels(30)
+                // Fewer than ~1.5 decades show few decade labels: ask
+                // for the 2, 3, 5 in between.
+                .y_labels(if p.log_y && (y1 / y0).log10() < 1.5 {
+                    30
+                } else {
+                    10
+                })
                 .x_label_formatter(&|v| tick(*v))
                 .y_label_formatter(&|v| tick(*v))
                 .draw()
@@ -159,7 +192,9 @@ where
                 if i > 0 && !fit {
                     k += 1;
                 }
-                let color = COLORS[k % COLORS.len()];
+                let color = s
+                    .color
+                    .map_or(COLORS[k % COLORS.len()], |(r, g, b)| RGBColor(r, g, b));
                 let pts: Vec<(f64, f64)> = s
                     .points
                     .iter()
@@ -175,22 +210,28 @@ where
                     chart
                         .draw_series(pts.iter().map(|&q| Circle::new(q, 4, color.filled())))
                         .map_err(err)?
+                } else if s.dashed {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 8, 5, color.stroke_width(2)))
+                        .map_err(err)?
                 } else {
                     chart
                         .draw_series(LineSeries::new(pts, color.stroke_width(2)))
                         .map_err(err)?
                 };
-                let markers = s.markers;
+                let (markers, dashed) = (s.markers, s.dashed);
                 drawn.label(s.label.clone()).legend(move |(x, y)| {
-                    // A dot for data, a line for fits and curves.
-                    let (r, line) = if markers {
-                        (4, vec![])
-                    } else {
-                        (0, vec![(0, 0), (20, 0)])
+                    // A dot for data, a line for fits and curves (in two
+                    // pieces, with a gap when dashed).
+                    let (r, first, second) = match (markers, dashed) {
+                        (true, _) => (4, vec![], vec![]),
+                        (false, false) => (0, vec![(0, 0), (10, 0)], vec![(10, 0), (20, 0)]),
+                        (false, true) => (0, vec![(0, 0), (8, 0)], vec![(13, 0), (20, 0)]),
                     };
                     EmptyElement::at((x, y))
                         + Circle::new((10, 0), r, color.filled())
-                        + PathElement::new(line, color.stroke_width(2))
+                        + PathElement::new(first, color.stroke_width(2))
+                        + PathElement::new(second, color.stroke_width(2))
                 });
             }
             chart
@@ -235,4 +276,20 @@ pub fn write(stem: &Path, p: &Plot) -> Result<(), String> {
     draw(BitMapBackend::new(&png, (900, 600)).into_drawing_area(), p)
         .map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_ramp_runs_from_its_first_to_its_last_stop_and_ticks_read_short() {
+        assert_eq!(super::ramp(0, 7), (68, 1, 84));
+        assert_eq!(super::ramp(6, 7), (253, 231, 37));
+        assert_eq!(super::ramp(0, 1), (68, 1, 84));
+        // Green rises along the ramp: the order of the rates is visible.
+        let greens: Vec<u8> = (0..7).map(|k| super::ramp(k, 7).1).collect();
+        assert!(greens.windows(2).all(|w| w[0] < w[1]), "{greens:?}");
+        assert_eq!(super::tick(0.30000000000000004), "0.3");
+        assert_eq!(super::tick(1e-5), "1e-5");
+        assert_eq!(super::tick(20.0), "20");
+    }
 }

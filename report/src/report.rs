@@ -211,6 +211,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             label: name.clone(),
             points: points.iter().map(|p| (p.rate, p.sigma)).collect(),
             markers: true,
+            ..Default::default()
         });
         if let Ok(f) = &hb {
             let (lo, hi) = (f.rate_min.ln(), f.rate_max.ln());
@@ -222,24 +223,28 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
                 label: format!("HB fit, beta = {:.2}", f.beta),
                 points: curve,
                 markers: false,
+                ..Default::default()
             });
         }
         xis.push(Series {
             label: format!("{name}, C_vy"),
             points: points.iter().map(|p| (p.rate, xi_value(p.xi))).collect(),
             markers: true,
+            ..Default::default()
         });
         if points.iter().any(|p| p.xi_u.is_some()) {
             xis.push(Series {
                 label: format!("{name}, C_uy (1%)"),
                 points: points.iter().map(|p| (p.rate, xi_value(p.xi_u))).collect(),
                 markers: true,
+                ..Default::default()
             });
         }
         des.push(Series {
             label: name.clone(),
             points: points.iter().map(|p| (p.rate, p.d_e)).collect(),
             markers: true,
+            ..Default::default()
         });
         let t_eff: Vec<(f64, f64)> = match &hb {
             Ok(f) => points
@@ -252,6 +257,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             label: name.clone(),
             points: t_eff.clone(),
             markers: true,
+            ..Default::default()
         });
         let z = if drag == "pair" { 0.5 } else { 1.0 / 3.0 };
         collapse.push(Series {
@@ -261,6 +267,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
                 .map(|p| (l * p.rate.powf(z), xi_value(p.xi) / l))
                 .collect(),
             markers: true,
+            ..Default::default()
         });
         // D_e ~ xi (the thesis's kinematic relation), so it collapses alike.
         collapse_de.push(Series {
@@ -270,6 +277,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
                 .map(|p| (l * p.rate.powf(z), p.d_e / l))
                 .collect(),
             markers: true,
+            ..Default::default()
         });
         let fmt = |v: f64, e: f64| format!("{v:.4e} +- {e:.1e}");
         let _ = writeln!(md, "## {name} (L = {l:.2})\n");
@@ -465,32 +473,45 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             series: collapse_de,
         },
     )?;
-    // The families: one curve per rate (first seed) of each drag and size.
+    // The families: one curve per rate (first seed) of each drag law at its
+    // largest size, fast to slow; a rate has one colour (a ramp over the
+    // rates), pair drag is dashed.
     let (mut pg, mut cvy, mut msd, mut spec) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let firsts: Vec<&RunSummary> = {
+    let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
+    let mut firsts: Vec<&RunSummary> = {
         let mut seen = std::collections::BTreeSet::new();
         runs.iter()
-            .filter(|r| seen.insert((r.drag.clone(), r.n, r.rate.to_bits())))
+            .filter(|r| Some(r.n) == largest(&r.drag))
+            .filter(|r| seen.insert((r.drag.clone(), r.rate.to_bits())))
             .collect()
     };
+    firsts.sort_by(|a, b| a.drag.cmp(&b.drag).then(b.rate.total_cmp(&a.rate)));
+    let mut rates: Vec<f64> = firsts.iter().map(|r| r.rate).collect();
+    rates.sort_by(|a, b| b.total_cmp(a));
+    rates.dedup();
+    let style = |r: &RunSummary| Series {
+        label: format!("{} N{} gdot {:e}", r.drag, r.n, r.rate),
+        color: Some(crate::plots::ramp(
+            rates.iter().position(|&g| g == r.rate).unwrap_or(0),
+            rates.len(),
+        )),
+        dashed: r.drag == "pair",
+        ..Default::default()
+    };
     for r in firsts {
-        let tag = format!("{} N{} gdot {:e}", r.drag, r.n, r.rate);
         let vf = json_of(&r.dir.join("velocity_field.json"));
         let df = json_of(&r.dir.join("diffusion.json"));
         pg.push(Series {
-            label: tag.clone(),
             points: p_gamma(&r.dir),
-            markers: false,
+            ..style(r)
         });
         cvy.push(Series {
-            label: tag.clone(),
             points: pairs(&vf["fields"]["vy"]["correlation_x"]),
-            markers: false,
+            ..style(r)
         });
         spec.push(Series {
-            label: tag.clone(),
             points: pairs(&vf["fields"]["vy"]["spectrum_kx"]),
-            markers: false,
+            ..style(r)
         });
         let w = df["windows"].as_array().cloned().unwrap_or_default();
         let m = df["msd_over_2dgamma"]
@@ -498,13 +519,12 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             .cloned()
             .unwrap_or_default();
         msd.push(Series {
-            label: tag,
             points: w
                 .iter()
                 .zip(&m)
                 .filter_map(|(a, b)| Some((a.as_f64()?, b.as_f64()?)))
                 .collect(),
-            markers: false,
+            ..style(r)
         });
     }
     plot(
