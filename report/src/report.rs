@@ -100,6 +100,30 @@ fn xi_fit(points: &[(f64, Option<(f64, f64)>)], l: f64) -> Result<power_law::Fit
     power_law::fit(&usable)
 }
 
+/// The pointwise mean of the seeds' curves where they share one x grid
+/// (same size and analyzer settings), else the first seed's curve.
+fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
+    let curves: Vec<&Vec<(f64, f64)>> = curves.iter().filter(|c| !c.is_empty()).collect();
+    let Some(first) = curves.first() else {
+        return Vec::new();
+    };
+    let same_grid = curves.iter().all(|c| {
+        c.len() == first.len()
+            && c.iter()
+                .zip(first.iter())
+                .all(|(a, b)| (a.0 - b.0).abs() <= 1e-9 * b.0.abs().max(1.0))
+    });
+    if !same_grid {
+        return first.to_vec();
+    }
+    (0..first.len())
+        .map(|k| {
+            let y = curves.iter().map(|c| c[k].1).sum::<f64>() / curves.len() as f64;
+            (first[k].0, y)
+        })
+        .collect()
+}
+
 fn label(drag: &str, n: u64) -> String {
     format!("{drag} drag, N = {n}")
 }
@@ -473,59 +497,64 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             series: collapse_de,
         },
     )?;
-    // The families: one curve per rate (first seed) of each drag law at its
-    // largest size, fast to slow; a rate has one colour (a ramp over the
-    // rates), pair drag is dashed.
+    // The families: one curve per rate (the mean over its seeds) of each
+    // drag law at its largest size, fast to slow; a rate has one colour (a
+    // ramp over the rates), pair drag is dashed.
     let (mut pg, mut cvy, mut msd, mut spec) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
-    let mut firsts: Vec<&RunSummary> = {
-        let mut seen = std::collections::BTreeSet::new();
-        runs.iter()
-            .filter(|r| Some(r.n) == largest(&r.drag))
-            .filter(|r| seen.insert((r.drag.clone(), r.rate.to_bits())))
-            .collect()
-    };
-    firsts.sort_by(|a, b| a.drag.cmp(&b.drag).then(b.rate.total_cmp(&a.rate)));
-    let mut rates: Vec<f64> = firsts.iter().map(|r| r.rate).collect();
+    let mut groups: std::collections::BTreeMap<(String, u64), Vec<&RunSummary>> =
+        std::collections::BTreeMap::new();
+    for r in runs.iter().filter(|r| Some(r.n) == largest(&r.drag)) {
+        groups
+            .entry((r.drag.clone(), r.rate.to_bits()))
+            .or_default()
+            .push(r);
+    }
+    let mut groups: Vec<Vec<&RunSummary>> = groups.into_values().collect();
+    groups.sort_by(|a, b| {
+        a[0].drag
+            .cmp(&b[0].drag)
+            .then(b[0].rate.total_cmp(&a[0].rate))
+    });
+    let mut rates: Vec<f64> = groups.iter().map(|g| g[0].rate).collect();
     rates.sort_by(|a, b| b.total_cmp(a));
     rates.dedup();
-    let style = |r: &RunSummary| Series {
-        label: format!("{} N{} gdot {:e}", r.drag, r.n, r.rate),
-        color: Some(crate::plots::ramp(
-            rates.iter().position(|&g| g == r.rate).unwrap_or(0),
-            rates.len(),
-        )),
-        dashed: r.drag == "pair",
-        ..Default::default()
-    };
-    for r in firsts {
-        let vf = json_of(&r.dir.join("velocity_field.json"));
-        let df = json_of(&r.dir.join("diffusion.json"));
-        pg.push(Series {
-            points: p_gamma(&r.dir),
-            ..style(r)
-        });
-        cvy.push(Series {
-            points: pairs(&vf["fields"]["vy"]["correlation_x"]),
-            ..style(r)
-        });
-        spec.push(Series {
-            points: pairs(&vf["fields"]["vy"]["spectrum_kx"]),
-            ..style(r)
-        });
-        let w = df["windows"].as_array().cloned().unwrap_or_default();
-        let m = df["msd_over_2dgamma"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
-        msd.push(Series {
-            points: w
-                .iter()
-                .zip(&m)
-                .filter_map(|(a, b)| Some((a.as_f64()?, b.as_f64()?)))
-                .collect(),
-            ..style(r)
-        });
+    for seeds in &groups {
+        let r = seeds[0];
+        let style = Series {
+            label: format!(
+                "{} N{} gdot {:e} ({} seeds)",
+                r.drag,
+                r.n,
+                r.rate,
+                seeds.len()
+            ),
+            color: Some(crate::plots::ramp(
+                rates.iter().position(|&g| g == r.rate).unwrap_or(0),
+                rates.len(),
+            )),
+            dashed: r.drag == "pair",
+            ..Default::default()
+        };
+        let mean = |curve: &dyn Fn(&RunSummary) -> Vec<(f64, f64)>| Series {
+            points: mean_curve(&seeds.iter().map(|r| curve(r)).collect::<Vec<_>>()),
+            label: style.label.clone(),
+            ..style
+        };
+        pg.push(mean(&|r| p_gamma(&r.dir)));
+        cvy.push(mean(&|r| {
+            pairs(&json_of(&r.dir.join("velocity_field.json"))["fields"]["vy"]["correlation_x"])
+        }));
+        spec.push(mean(&|r| {
+            pairs(&json_of(&r.dir.join("velocity_field.json"))["fields"]["vy"]["spectrum_kx"])
+        }));
+        msd.push(mean(&|r| {
+            let df = json_of(&r.dir.join("diffusion.json"));
+            let (w, m) = (&df["windows"], &df["msd_over_2dgamma"]);
+            (0..w.as_array().map_or(0, Vec::len))
+                .filter_map(|k| Some((w[k].as_f64()?, m[k].as_f64()?)))
+                .collect()
+        }));
     }
     plot(
         "p_gamma",
@@ -591,6 +620,19 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
 #[cfg(test)]
 mod tests {
     use super::{BOX_LIMIT, xi_fit};
+
+    #[test]
+    fn seeds_average_pointwise_on_one_grid_and_not_across_grids() {
+        let a = vec![(1.0, 2.0), (2.0, 4.0)];
+        let b = vec![(1.0, 4.0), (2.0, 8.0)];
+        assert_eq!(
+            super::mean_curve(&[a.clone(), b, vec![]]),
+            vec![(1.0, 3.0), (2.0, 6.0)]
+        );
+        let other = vec![(1.5, 4.0), (2.0, 8.0)];
+        assert_eq!(super::mean_curve(&[a.clone(), other]), a);
+        assert!(super::mean_curve(&[]).is_empty());
+    }
 
     #[test]
     fn box_limited_lengths_are_left_out_of_the_xi_fit() {
