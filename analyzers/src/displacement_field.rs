@@ -61,7 +61,6 @@ pub struct DisplacementField {
     /// Set when the frames carry no cumulative displacements.
     rebuilt: bool,
     notes: Vec<String>,
-    reports: u64,
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
@@ -103,7 +102,6 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
         frames: 0,
         rebuilt: false,
         notes: Vec::new(),
-        reports: 0,
     }))
 }
 
@@ -286,9 +284,7 @@ impl Analyzer for DisplacementField {
 
     fn report(&mut self, out: &mut Emitter) {
         // Maps at every fourth report and at the end; curves always.
-        self.reports += 1;
-        let maps = out.is_final() || self.reports % 4 == 1;
-        self.emit(out, maps);
+        self.emit(out, out.every(4));
     }
 
     fn summary(&self) -> Value {

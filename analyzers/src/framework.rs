@@ -16,6 +16,8 @@ pub struct Emitter {
     time: f64,
     strain: f64,
     last: bool,
+    /// Reports asked of the analyzer so far, this one included.
+    reports: u64,
     pub results: Vec<v1::Result>,
 }
 
@@ -29,6 +31,7 @@ impl Emitter {
             time: 0.0,
             strain: 0.0,
             last: false,
+            reports: 0,
             results: Vec::new(),
         }
     }
@@ -48,6 +51,13 @@ impl Emitter {
     /// True for the results emitted once the stream has ended.
     pub fn is_final(&self) -> bool {
         self.last
+    }
+
+    /// Whether this report is the first of every `n` (or the final one):
+    /// the cadence for bulky results such as 2D maps, which are most of the
+    /// bytes, while curves and scalars go out at every report.
+    pub fn every(&self, n: u64) -> bool {
+        self.is_final() || self.reports.saturating_sub(1).is_multiple_of(n.max(1))
     }
 
     pub fn scalar(&mut self, path: &str, value: f64, error: f64, label: &str) {
@@ -275,6 +285,7 @@ pub fn run(
                 (out.step, out.time, out.strain) = (f.step, f.time, f.strain);
                 analyzer.frame(&f, &mut out);
                 if f.strain >= next_report {
+                    out.reports += 1;
                     analyzer.report(&mut out);
                     next_report += report_strain;
                 }
@@ -284,6 +295,7 @@ pub fn run(
         flush(&mut out, &mut log)?;
     };
     out.last = true;
+    out.reports += 1;
     analyzer.report(&mut out);
     flush(&mut out, &mut log)?;
     if let Some(e) = &end {
@@ -316,4 +328,27 @@ pub fn run(
         json: json_path,
         error,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Emitter;
+
+    #[test]
+    fn bulky_results_go_out_at_the_first_of_every_n_reports_and_the_last() {
+        let mut out = Emitter::new("test");
+        let due: Vec<bool> = (1..=9)
+            .map(|k| {
+                out.reports = k;
+                out.every(4)
+            })
+            .collect();
+        assert_eq!(
+            due,
+            [true, false, false, false, true, false, false, false, true]
+        );
+        out.reports = 3;
+        out.last = true;
+        assert!(out.every(4));
+    }
 }

@@ -23,7 +23,6 @@ pub struct VelocityField {
     failures: Vec<String>,
     fields: Option<FieldSet>,
     shear_rate: f64,
-    reports: u64,
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
@@ -41,7 +40,6 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
         failures: Vec::new(),
         fields: None,
         shear_rate: 0.0,
-        reports: 0,
     }))
 }
 
@@ -87,8 +85,7 @@ impl Analyzer for VelocityField {
     fn report(&mut self, out: &mut Emitter) {
         if let Some(fields) = &self.fields {
             // Maps at every fourth report and at the end; curves always.
-            self.reports += 1;
-            fields.emit("", out, out.is_final() || self.reports % 4 == 1);
+            fields.emit("", out, out.every(4));
         }
     }
 
