@@ -41,7 +41,9 @@ pub fn durian_exe() -> PathBuf {
     }
 }
 
-fn durian() -> Command {
+/// A command running this executable (launch's children, replay's player,
+/// a sweep's runs).
+pub fn durian() -> Command {
     Command::new(durian_exe())
 }
 

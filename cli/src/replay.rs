@@ -9,7 +9,6 @@ use crate::supervise::{Pipeline, Role, conclude};
 use anyhow::{Context, bail};
 use clap::Args;
 use std::path::PathBuf;
-use std::process::Command;
 
 #[derive(Args, Debug)]
 pub struct ReplayArgs {
@@ -107,7 +106,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         &out,
         &args.log,
     )?;
-    let mut play = Command::new(crate::launch::durian_exe());
+    let mut play = crate::launch::durian();
     play.args(["bus", "play"])
         .arg(&args.log)
         .args(["--run-id", &run])

@@ -209,6 +209,12 @@ impl Sweep {
         self.dir.join(&run.name)
     }
 
+    /// A run's generated launch file (`toml`) or its pipeline's output
+    /// (`log`), beside its run directory.
+    fn run_file(&self, run: &Run, ext: &str) -> PathBuf {
+        self.dir.join(format!("{}.{ext}", run.name))
+    }
+
     pub fn finished(&self, run: &Run) -> bool {
         self.run_dir(run).join("done").exists()
     }
@@ -221,10 +227,10 @@ impl Sweep {
             std::fs::remove_dir_all(&rd).with_context(|| rd.display().to_string())?;
         }
         std::fs::create_dir_all(&self.dir).with_context(|| self.dir.display().to_string())?;
-        let launch = self.dir.join(format!("{}.toml", run.name));
+        let launch = self.run_file(run, "toml");
         std::fs::write(&launch, &run.launch).with_context(|| launch.display().to_string())?;
-        let log = std::fs::File::create(self.dir.join(format!("{}.log", run.name)))?;
-        Command::new(crate::launch::durian_exe())
+        let log = std::fs::File::create(self.run_file(run, "log"))?;
+        crate::launch::durian()
             .arg("launch")
             .arg(&launch)
             .arg("--run-dir")
@@ -239,9 +245,16 @@ impl Sweep {
 
     /// The run's last progress line (its simulator's), for the status.
     fn progress(&self, run: &Run) -> String {
-        let log = self.run_dir(run).join("logs").join("sim.log");
-        let text = std::fs::read(&log).unwrap_or_default();
-        let tail = String::from_utf8_lossy(&text[text.len().saturating_sub(400)..]).into_owned();
+        use std::io::{Read, Seek, SeekFrom};
+        // The last 400 bytes hold the last progress line: no need to read a
+        // long run's whole log every status line.
+        let mut text = Vec::new();
+        if let Ok(mut f) = std::fs::File::open(self.run_dir(run).join("logs").join("sim.log")) {
+            let len = f.metadata().map_or(0, |m| m.len());
+            let _ = f.seek(SeekFrom::Start(len.saturating_sub(400)));
+            let _ = f.read_to_end(&mut text);
+        }
+        let tail = String::from_utf8_lossy(&text).into_owned();
         tail.rsplit(['\r', '\n'])
             .find(|l| l.trim_start().starts_with("strain"))
             .map(|l| l.split("  step").next().unwrap_or(l).trim().to_owned())
@@ -321,7 +334,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
             "durian: run {k} = {} in {} (output in {})",
             run.name,
             sweep.run_dir(run).display(),
-            sweep.dir.join(format!("{}.log", run.name)).display()
+            sweep.run_file(run, "log").display()
         );
         let t = Instant::now();
         finish(&sweep, run, sweep.start(run)?.wait()?)?;
@@ -448,7 +461,7 @@ fn finish(sweep: &Sweep, run: &Run, status: std::process::ExitStatus) -> anyhow:
         bail!(
             "run {} failed ({status}); its output: {}",
             run.name,
-            sweep.dir.join(format!("{}.log", run.name)).display()
+            sweep.run_file(run, "log").display()
         );
     }
     std::fs::write(sweep.run_dir(run).join("done"), "").with_context(|| run.name.clone())?;

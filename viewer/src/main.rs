@@ -202,7 +202,8 @@ fn run(args: Args) -> anyhow::Result<()> {
     layout::default_blueprint().send(&rec, layout::activation())?;
     scene::style_series(&rec)?;
     // Results arrive on their own services, polled beside the frames from
-    // the start: they have no history, so a late subscriber misses some.
+    // the start: their history holds only the last RESULTS_HISTORY, so a
+    // subscriber that joins late misses earlier ones.
     let done = Arc::new(AtomicBool::new(false));
     let shown = Arc::new(AtomicU64::new(0));
     let results_thread = {
@@ -311,6 +312,7 @@ fn results_loop(
     let mut subs: BTreeMap<String, bus::ResultsSubscriber> = BTreeMap::new();
     let mut logger = results::Logger::default();
     let mut last_scan = Instant::now() - Duration::from_secs(10);
+    let mut last_cleanup = Instant::now();
     let mut done_at: Option<Instant> = None;
     loop {
         // Results have no history: subscribe to a new analyzer quickly.
@@ -349,7 +351,8 @@ fn results_loop(
         if done.load(Ordering::Relaxed) {
             let t = *done_at.get_or_insert_with(Instant::now);
             // A killed analyzer's publisher counts until its dead node is cleaned.
-            if t.elapsed().as_millis() % 500 < 60 {
+            if last_cleanup.elapsed() >= Duration::from_millis(500) {
+                last_cleanup = Instant::now();
                 let _ = node.try_cleanup_dead_nodes();
             }
             let publishing = subs.values().any(|s| s.publishers() > 0);

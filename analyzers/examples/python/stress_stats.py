@@ -489,9 +489,10 @@ class Bus:
             .open_or_create()
         )
         self.services += [end, wake, self.observables_service, results]
-        # The results publisher comes first: results have no history, and a
-        # viewer can only follow a service that exists, so it must exist
-        # before the observables subscription lets the simulator start.
+        # The results publisher comes first: a viewer can only follow a
+        # service that exists, and the history keeps only the last results,
+        # so it must exist before the observables subscription lets the
+        # simulator start.
         # As Rust's ResultsPublisher: an encoded Result is usually < 4 KiB;
         # bigger ones make the publisher grow its segment in powers of two.
         self.publisher = (
