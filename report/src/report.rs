@@ -28,10 +28,7 @@ pub const PLOTS: [&str; 10] = [
 ];
 
 fn json_of(path: &Path) -> Value {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null)
+    crate::runs::json(path).unwrap_or(Value::Null)
 }
 
 fn pairs(v: &Value) -> Vec<(f64, f64)> {
@@ -212,15 +209,6 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             })
             .collect();
         let hb = herschel_bulkley::fit(&flow_pts);
-        let pl = |f: fn(&RatePoint) -> (f64, f64)| {
-            power_law::fit(
-                &fitted
-                    .iter()
-                    .map(|p| (p.rate, f(p).0, f(p).1))
-                    .filter(|q| q.1 > 0.0 && q.2 > 0.0)
-                    .collect::<Vec<_>>(),
-            )
-        };
         let xi_v_fit = xi_fit(
             &fitted.iter().map(|p| (p.rate, p.xi)).collect::<Vec<_>>(),
             l,
@@ -230,7 +218,13 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             l,
         );
         let xi_value = |xi: Option<(f64, f64)>| xi.map_or(f64::NAN, |x| x.0);
-        let de_fit = pl(|p| (p.d_e, p.d_e_error));
+        let de_fit = power_law::fit(
+            &fitted
+                .iter()
+                .map(|p| (p.rate, p.d_e, p.d_e_error))
+                .filter(|q| q.1 > 0.0 && q.2 > 0.0)
+                .collect::<Vec<_>>(),
+        );
         flow.push(Series {
             label: name.clone(),
             points: points.iter().map(|p| (p.rate, p.sigma)).collect(),
@@ -536,25 +530,33 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             dashed: r.drag == "pair",
             ..Default::default()
         };
-        let mean = |curve: &dyn Fn(&RunSummary) -> Vec<(f64, f64)>| Series {
-            points: mean_curve(&seeds.iter().map(|r| curve(r)).collect::<Vec<_>>()),
-            label: style.label.clone(),
-            ..style
-        };
-        pg.push(mean(&|r| p_gamma(&r.dir)));
-        cvy.push(mean(&|r| {
-            pairs(&json_of(&r.dir.join("velocity_field.json"))["fields"]["vy"]["correlation_x"])
-        }));
-        spec.push(mean(&|r| {
-            pairs(&json_of(&r.dir.join("velocity_field.json"))["fields"]["vy"]["spectrum_kx"])
-        }));
-        msd.push(mean(&|r| {
-            let df = json_of(&r.dir.join("diffusion.json"));
-            let (w, m) = (&df["windows"], &df["msd_over_2dgamma"]);
-            (0..w.as_array().map_or(0, Vec::len))
-                .filter_map(|k| Some((w[k].as_f64()?, m[k].as_f64()?)))
-                .collect()
-        }));
+        // Each seed's four curves, its files read once.
+        let curves: Vec<[Vec<(f64, f64)>; 4]> = seeds
+            .iter()
+            .map(|r| {
+                let vf = json_of(&r.dir.join("velocity_field.json"));
+                let df = json_of(&r.dir.join("diffusion.json"));
+                let (w, m) = (&df["windows"], &df["msd_over_2dgamma"]);
+                [
+                    p_gamma(&r.dir),
+                    pairs(&vf["fields"]["vy"]["correlation_x"]),
+                    pairs(&vf["fields"]["vy"]["spectrum_kx"]),
+                    (0..w.as_array().map_or(0, Vec::len))
+                        .filter_map(|k| Some((w[k].as_f64()?, m[k].as_f64()?)))
+                        .collect(),
+                ]
+            })
+            .collect();
+        for (k, family) in [&mut pg, &mut cvy, &mut spec, &mut msd]
+            .into_iter()
+            .enumerate()
+        {
+            family.push(Series {
+                points: mean_curve(&curves.iter().map(|c| c[k].clone()).collect::<Vec<_>>()),
+                label: style.label.clone(),
+                ..style
+            });
+        }
     }
     plot(
         "p_gamma",

@@ -29,7 +29,8 @@ pub struct RunSummary {
 /// The displacement window whose xi the report uses (the thesis's 1%).
 pub const XI_U_WINDOW: f64 = 0.01;
 
-fn json(path: &Path) -> Option<Value> {
+/// A JSON file, or None if it is missing or not JSON.
+pub(crate) fn json(path: &Path) -> Option<Value> {
     serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
