@@ -161,7 +161,7 @@ impl Analyzer for Diffusion {
         let curve = |y: Vec<f64>, label: &str| Curve {
             x: points.iter().map(|p| p.window).collect(),
             y,
-            x_label: "dgamma".into(),
+            x_label: "strain window dgamma".into(),
             y_label: label.into(),
             log_x: true,
             log_y: true,
@@ -171,7 +171,7 @@ impl Analyzer for Diffusion {
             "msd",
             curve(
                 points.iter().map(|p| p.msd_over_2g).collect(),
-                "<dy^2>/(2 dgamma)",
+                "<dy^2>/(2 dgamma) [D_S^2]",
             ),
         );
         let mut alpha = curve(points.iter().map(|p| p.alpha).collect(), "alpha");
@@ -179,7 +179,7 @@ impl Analyzer for Diffusion {
         out.curve("alpha", alpha);
         for (lag, h) in &self.hist {
             let w = *lag as f64 * self.frame_strain;
-            out.log_histogram(&format!("p_dy/{w:.3}"), &h.histogram(), "|dy|");
+            out.log_histogram(&format!("p_dy/{w:.3}"), &h.histogram(), "|dy| [D_S]");
         }
         let (d, err, _) = self.plateau();
         if d.is_finite() {

@@ -58,7 +58,7 @@ impl Analyzer for Dissipation {
         out.log_histogram(
             "p_gamma",
             &log_histogram(&self.gamma, self.per_decade),
-            "Gamma",
+            "Gamma [k]",
         );
         let g = block_mean(&self.gamma);
         out.scalar("mean_gamma", g.mean, g.error, "<Gamma>");

@@ -9,7 +9,7 @@ use crate::oblique_grid::{ObliqueGrid, SPACING};
 use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
 use crate::spectra::Fft2;
 use crate::stats::{PowerLaw, first_minimum, interpolate, power_law_fit};
-use durian_schema::v1::{Curve, Field2D};
+use durian_schema::v1::{self, Curve, Field2D};
 use serde_json::{Value, json};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8};
 
@@ -201,7 +201,7 @@ impl FieldSet {
                             d,
                             "rectangular",
                             &format!("C_{}", f.name),
-                            ("x", "y"),
+                            ("x [D_S]", "y [D_S]"),
                         ),
                     );
                 }
@@ -224,7 +224,7 @@ impl FieldSet {
                         &path(&format!("correlation_{axis}")),
                         curve(
                             &scaled,
-                            axis,
+                            &format!("{axis} [D_S]"),
                             &format!("C_{0}({axis})/C_{0}({norm_at})", f.name),
                             false,
                         ),
@@ -252,7 +252,7 @@ impl FieldSet {
                         dk,
                         "reciprocal",
                         &format!("S_{}", f.name),
-                        ("kx", "ky"),
+                        ("k_x [1/D_S]", "k_y [1/D_S]"),
                     ),
                 );
             }
@@ -261,11 +261,25 @@ impl FieldSet {
                     .into_iter()
                     .map(|(r, v)| (r * dk, v))
                     .collect();
+                let fit = power_law_fit(&points, self.fit_k.0, self.fit_k.1);
                 out.curve(
                     &path(&format!("spectrum_{cut}")),
-                    curve(&points, "k", &format!("S_{}(k) along {cut}", f.name), true),
+                    Curve {
+                        fit: fit.map(|f| v1::PowerLawFit {
+                            exponent: f.exponent,
+                            error: f.error,
+                            prefactor: f.prefactor,
+                            x_min: f.x_min,
+                            x_max: f.x_max,
+                        }),
+                        ..curve(
+                            &points,
+                            "k [1/D_S]",
+                            &format!("S_{}(k) along {cut}", f.name),
+                            true,
+                        )
+                    },
                 );
-                let fit = power_law_fit(&points, self.fit_k.0, self.fit_k.1);
                 if let Some(fit) = fit {
                     out.scalar(
                         &path(&format!("exponent_{cut}")),

@@ -103,7 +103,8 @@ impl Emitter {
                 density: true,
                 samples: h.samples,
                 x_label: x_label.into(),
-                y_label: format!("P({x_label})"),
+                // The density of the quantity, without its unit: P(Gamma).
+                y_label: format!("P({})", x_label.split(" [").next().unwrap_or(x_label)),
             }),
         );
     }

@@ -205,8 +205,8 @@ impl ObliqueGrid {
             e2_x: self.tilt / ng,
             e2_y: self.l / ng,
             label: label.into(),
-            x_label: "x".into(),
-            y_label: "y".into(),
+            x_label: "x [D_S]".into(),
+            y_label: "y [D_S]".into(),
         }
     }
 }

@@ -7,7 +7,9 @@
 //! the oblique correlation sits at `x = (a L + b tilt) / ng`, and at fixed
 //! `p` the spectrum sits at `ky = 2 pi (q - p tilt / L) / L`. So each row is
 //! interpolated linearly along one index only, and the other axis stays
-//! exact (`C(x, y = 0)` and `S(kx, ky = 0)` need no interpolation at all).
+//! exact: `C(x, y = 0)` and `S(kx = 0, ky)` need no interpolation at all,
+//! while the kx cut `S(kx, ky = 0)` is interpolated between rows wherever
+//! `p tilt / L` is not a whole number.
 //!
 //! Layout: centred, `values[(my + h) * ng + (mx + h)]` with `h = ng / 2`
 //! and `mx, my` in `-h .. ng - h`; a node no frame covered is NaN.

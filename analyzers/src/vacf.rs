@@ -104,7 +104,7 @@ impl Analyzer for Vacf {
             Curve {
                 x: c.iter().map(|p| p.0).collect(),
                 y: c.iter().map(|p| p.1).collect(),
-                x_label: "dgamma".into(),
+                x_label: "strain lag dgamma".into(),
                 y_label: "C'_vy".into(),
                 log_x: true,
                 ..Default::default()
@@ -115,7 +115,7 @@ impl Analyzer for Vacf {
             Curve {
                 x: c.iter().map(|p| p.0 * scale).collect(),
                 y: c.iter().map(|p| p.1).collect(),
-                x_label: "dt".into(),
+                x_label: "time lag dt [tau_D]".into(),
                 y_label: "C'_vy".into(),
                 log_x: true,
                 ..Default::default()

@@ -66,7 +66,7 @@ impl Analyzer for Velocity {
         if self.mean_square.is_empty() {
             return;
         }
-        out.log_histogram("p_dvy", &self.abs_vy.histogram(), "|dv_y|");
+        out.log_histogram("p_dvy", &self.abs_vy.histogram(), "|dv_y| [D_S/tau_D]");
         out.log_histogram(
             "p_dvy_scaled",
             &self.scaled.histogram(),

@@ -74,6 +74,39 @@ pub fn wait_args(launch: &Launch, viewer: bool) -> Vec<String> {
     .collect()
 }
 
+/// The viewer of this build (beside this executable), if it was built.
+fn viewer_exe(viewer: &ViewerTable) -> Option<PathBuf> {
+    let exe = bin_dir().join("durian-viewer");
+    (viewer.mode != ViewerMode::Off && exe.exists()).then_some(exe)
+}
+
+fn mode_name(mode: ViewerMode) -> String {
+    format!("{mode:?}").to_lowercase()
+}
+
+/// Refuses, before anything starts, a viewer mode that cannot work here
+/// (serve without `rerun` on PATH, connect with no viewer listening): the
+/// viewer's own `--check` says why.
+pub fn check_viewer(viewer: &ViewerTable) -> anyhow::Result<()> {
+    let Some(exe) = viewer_exe(viewer) else {
+        return Ok(());
+    };
+    let out = Command::new(&exe)
+        .args(["--live", "-", "--check", "--mode", &mode_name(viewer.mode)])
+        .args(["--url", &viewer.url])
+        .output()
+        .with_context(|| exe.display().to_string())?;
+    if out.status.success() {
+        return Ok(());
+    }
+    let why = String::from_utf8_lossy(&out.stderr);
+    anyhow::bail!(
+        "viewer mode {}: {} (or choose another with --viewer save|off)",
+        mode_name(viewer.mode),
+        why.trim().trim_start_matches("durian-viewer: ")
+    )
+}
+
 /// The processes that consume a run: analyzers and the viewer. Returns
 /// whether a viewer was started (the source then waits for it too).
 pub fn spawn_consumers(
@@ -115,29 +148,37 @@ pub fn spawn_consumers(
         };
         pipeline.spawn(&a.name, Role::Analyzer, cmd)?;
     }
-    if viewer.mode != ViewerMode::Off {
-        let exe = bin.join("durian-viewer");
-        if !exe.exists() {
-            eprintln!(
-                "durian: no viewer ({} is missing: build the workspace); carrying on without it",
-                exe.display()
-            );
-            return Ok(false);
-        }
-        let mode = format!("{:?}", viewer.mode).to_lowercase();
-        let mut c = Command::new(exe);
-        c.args(["--live", run, "--mode", &mode, "--url", &viewer.url])
-            .args(["--color-by", &viewer.color_by])
-            .args(["--max-fps", &viewer.max_fps.to_string()])
-            .arg("--rrd")
-            .arg(run_dir.join("view.rrd"));
-        for s in &viewer.show {
-            c.args(["--show", s]);
-        }
-        pipeline.spawn("viewer", Role::Viewer, c)?;
-        return Ok(true);
+    if viewer.mode == ViewerMode::Off {
+        return Ok(false);
     }
-    Ok(false)
+    let Some(exe) = viewer_exe(viewer) else {
+        eprintln!(
+            "durian: no viewer ({} is missing: build the workspace); carrying on without it",
+            bin.join("durian-viewer").display()
+        );
+        return Ok(false);
+    };
+    let mut c = Command::new(exe);
+    c.args(["--live", run, "--mode", &mode_name(viewer.mode)])
+        .args(["--url", &viewer.url])
+        .args(["--color-by", &viewer.color_by])
+        .args(["--max-fps", &viewer.max_fps.to_string()])
+        .arg("--rrd")
+        .arg(run_dir.join("view.rrd"))
+        .arg("--plots")
+        .arg(run_dir.join("plots"));
+    for s in &viewer.show {
+        c.args(["--show", s]);
+    }
+    // The web viewer's address and a viewer that could only save are news
+    // for the terminal, not only for logs/viewer.log.
+    pipeline.spawn_with_notices(
+        "viewer",
+        Role::Viewer,
+        c,
+        &["durian-viewer: web viewer", "durian-viewer: WARNING"],
+    )?;
+    Ok(true)
 }
 
 pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
@@ -145,6 +186,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     if let Some(m) = &args.viewer {
         launch.viewer.mode = viewer_mode(m)?;
     }
+    check_viewer(&launch.viewer)?;
     let run = run_id(&launch.run.name);
     let run_dir = args
         .run_dir
@@ -156,13 +198,13 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let log = run_dir.join("frames.mcap");
     let sim = launch.sim.resolve()?;
     eprintln!(
-        "durian: launching {} (N={}, gdot={:e}, strain {}; {} analyzer(s), viewer {:?}) into {}",
+        "durian: launching {} (N={}, gdot={:e}, strain {}; {} analyzer(s), viewer {}) into {}",
         run,
         sim.n,
         launch.sim.shear_rate,
         launch.sim.strain,
         launch.analyzers.len(),
-        launch.viewer.mode,
+        mode_name(launch.viewer.mode),
         run_dir.display()
     );
     let mut pipeline = Pipeline::new(&run_dir.join("logs"));

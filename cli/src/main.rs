@@ -7,6 +7,7 @@ mod inspect;
 mod launch;
 mod launch_file;
 mod replay;
+mod run_summary;
 mod sim;
 mod supervise;
 mod sweep;

@@ -83,6 +83,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         Some(m) => viewer_mode(m)?,
         None => ViewerMode::Off,
     };
+    crate::launch::check_viewer(&launch.viewer)?;
     let run = run_id(&format!("replay-{}", launch.run.name));
     let out = args.out.clone().unwrap_or_else(|| folder.join(&run));
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;

@@ -3,7 +3,8 @@
 //! terminal reaches only the supervisor, which stops the children in
 //! order), its stdout and stderr go whole into `logs/<name>.log`, its last
 //! stderr lines are kept for the report when it dies, and its last progress
-//! line feeds the status line.
+//! line feeds the status line. Lines a child means for the user (the web
+//! viewer's address) are passed on to the terminal as they come.
 
 use anyhow::{Context, anyhow};
 use std::collections::VecDeque;
@@ -27,6 +28,8 @@ struct Tail {
     lines: VecDeque<String>,
     /// The latest progress segment (`\r`-terminated lines included).
     status: String,
+    /// The lines passed on to the terminal (repeated in the final summary).
+    notices: Vec<String>,
 }
 
 pub struct Process {
@@ -39,11 +42,14 @@ pub struct Process {
 }
 
 impl Process {
+    /// `notices`: the beginnings of the child's stderr lines that are also
+    /// printed on this terminal.
     pub fn spawn(
         name: &str,
         role: Role,
         mut command: Command,
         logs: &Path,
+        notices: &'static [&'static str],
     ) -> anyhow::Result<Self> {
         std::fs::create_dir_all(logs).with_context(|| logs.display().to_string())?;
         let log_path = logs.join(format!("{name}.log"));
@@ -60,6 +66,7 @@ impl Process {
         let tail = Arc::new(Mutex::new(Tail::default()));
         let mut stderr = child.stderr.take().expect("piped");
         let t = tail.clone();
+        let tty = std::io::stderr().is_terminal();
         let reader = std::thread::spawn(move || {
             let mut log = log;
             let mut buf = [0u8; 4096];
@@ -80,6 +87,10 @@ impl Process {
                         if b == b'\r' {
                             t.status = text;
                         } else {
+                            if notices.iter().any(|n| text.starts_with(n)) {
+                                eprintln!("{}{text}", if tty { "\r\x1b[2K" } else { "" });
+                                t.notices.push(text.clone());
+                            }
                             t.lines.push_back(text);
                             if t.lines.len() > 12 {
                                 t.lines.pop_front();
@@ -133,6 +144,10 @@ impl Process {
             .collect()
     }
 
+    pub fn notices(&self) -> Vec<String> {
+        self.tail.lock().expect("tail").notices.clone()
+    }
+
     pub fn status(&self) -> String {
         self.tail.lock().expect("tail").status.clone()
     }
@@ -155,6 +170,8 @@ impl Process {
 pub struct Report {
     pub name: String,
     pub status: Option<ExitStatus>,
+    /// What it said for the user's terminal.
+    pub notices: Vec<String>,
 }
 
 impl Report {
@@ -163,7 +180,7 @@ impl Report {
     }
 }
 
-fn describe(status: &ExitStatus) -> String {
+pub fn describe(status: &ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exit code {c}"),
@@ -189,7 +206,19 @@ impl Pipeline {
     }
 
     pub fn spawn(&mut self, name: &str, role: Role, command: Command) -> anyhow::Result<()> {
-        let p = Process::spawn(name, role, command, &self.logs)?;
+        self.spawn_with_notices(name, role, command, &[])
+    }
+
+    /// [`Self::spawn`], passing on the child's lines that begin with one of
+    /// `notices` to this terminal.
+    pub fn spawn_with_notices(
+        &mut self,
+        name: &str,
+        role: Role,
+        command: Command,
+        notices: &'static [&'static str],
+    ) -> anyhow::Result<()> {
+        let p = Process::spawn(name, role, command, &self.logs, notices)?;
         self.processes.push(p);
         Ok(())
     }
@@ -199,6 +228,8 @@ impl Pipeline {
     pub fn supervise(&mut self) -> Vec<Report> {
         let tty = std::io::stderr().is_terminal();
         let mut last_status = Instant::now() - Duration::from_secs(60);
+        // Off a terminal, a line is printed only when it says something new.
+        let mut last_line = String::new();
         let mut interrupted = false;
         let mut source_ended_at: Option<Instant> = None;
         loop {
@@ -270,9 +301,10 @@ impl Pipeline {
                 let line = self.status_line();
                 if tty {
                     eprint!("\r\x1b[2K{line}");
-                } else {
+                } else if line != last_line {
                     eprintln!("{line}");
                 }
+                last_line = line;
             }
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -284,6 +316,7 @@ impl Pipeline {
             .map(|p| Report {
                 name: p.name.clone(),
                 status: p.exit,
+                notices: p.notices(),
             })
             .collect()
     }
@@ -357,21 +390,13 @@ impl Pipeline {
     }
 }
 
-/// The reports as text; an error if the source or any analyzer failed.
+/// The end-of-run summary; an error if any process failed.
 pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
-    let failed: Vec<String> = reports
+    crate::run_summary::print(reports, run_dir);
+    let failed: Vec<&str> = reports
         .iter()
         .filter(|r| !r.ok())
-        .map(|r| {
-            format!(
-                "{} ({})",
-                r.name,
-                r.status
-                    .as_ref()
-                    .map(describe)
-                    .unwrap_or_else(|| "did not exit".into())
-            )
-        })
+        .map(|r| r.name.as_str())
         .collect();
     eprintln!("durian: run directory {}", run_dir.display());
     if failed.is_empty() {

@@ -1,8 +1,10 @@
 //! What a sweep over shear rate is reduced to: the flow curve's
 //! Herschel-Bulkley fit and the power laws of the thesis (PHYSICS.md, last
-//! table), from the run directories' summaries. `durian report` builds on
-//! these (plots: issue 8, not yet).
+//! table), from the run directories' summaries, and the plotting code that
+//! draws them (also used by the viewer, which shows curves and maps as
+//! rendered plots with real axes).
 
+pub mod colormap;
 pub mod herschel_bulkley;
 pub mod plots;
 pub mod power_law;

@@ -1,6 +1,9 @@
-//! Line and point plots on linear or log axes, each written as SVG and PNG
-//! from the same drawing code.
+//! Line and point plots on linear or log axes, and colour maps of fields
+//! with a colour bar, each written as SVG and PNG files (the report) or
+//! rendered to PNG bytes in memory (the viewer) from the same drawing code.
 
+use crate::colormap::ColourScale;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -148,10 +151,7 @@ fn emptiest_corner(p: &Plot, x: (f64, f64), y: (f64, f64)) -> SeriesLabelPositio
         .clone()
 }
 
-fn draw<DB: DrawingBackend>(
-    area: DrawingArea<DB, plotters::coord::Shift>,
-    p: &Plot,
-) -> Result<(), String>
+fn draw<DB: DrawingBackend>(area: DrawingArea<DB, Shift>, p: &Plot) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -176,8 +176,13 @@ where
                 .label_style(("sans-serif", 14))
                 // Fewer than ~1.5 decades show few decade labels: ask
                 // for the 2, 3, 5 in between.
+                .x_labels(if p.log_x && (x1 / x0).log10() < 1.5 {
+                    20
+                } else {
+                    10
+                })
                 .y_labels(if p.log_y && (y1 / y0).log10() < 1.5 {
-                    30
+                    20
                 } else {
                     10
                 })
@@ -266,6 +271,201 @@ where
     Ok(())
 }
 
+/// A scalar field on a grid that may be oblique: node `(i, j)` sits at
+/// `origin + i e1 + j e2`, `values[j * nx + i]`; each node is drawn as its
+/// cell (the parallelogram of half steps around it).
+pub struct Map<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    /// What the colour bar shows.
+    pub value_label: &'a str,
+    pub nx: usize,
+    pub ny: usize,
+    pub values: &'a [f64],
+    pub origin: (f64, f64),
+    pub e1: (f64, f64),
+    pub e2: (f64, f64),
+}
+
+fn draw_map<DB: DrawingBackend>(area: DrawingArea<DB, Shift>, m: &Map) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    area.fill(&WHITE).map_err(err)?;
+    let scale = ColourScale::of(m.values);
+    let (w, _) = area.dim_in_pixel();
+    let (main, bar) = area.split_horizontally(w.saturating_sub(125));
+    let at = |i: f64, j: f64| {
+        (
+            m.origin.0 + i * m.e1.0 + j * m.e2.0,
+            m.origin.1 + i * m.e1.1 + j * m.e2.1,
+        )
+    };
+    let (nx, ny) = (m.nx as f64, m.ny as f64);
+    let corners = [
+        at(-0.5, -0.5),
+        at(nx - 0.5, -0.5),
+        at(-0.5, ny - 0.5),
+        at(nx - 0.5, ny - 0.5),
+    ];
+    let (x0, x1) = range_exact(corners.iter().map(|c| c.0));
+    let (y0, y1) = range_exact(corners.iter().map(|c| c.1));
+    let mut chart = ChartBuilder::on(&main)
+        .caption(m.title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(m.x_label)
+        .y_desc(m.y_label)
+        .label_style(("sans-serif", 13))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .draw()
+        .map_err(err)?;
+    let colour = |v: f64| {
+        let c = scale.colour(v);
+        (c[3] > 0).then(|| RGBColor(c[0], c[1], c[2]).filled())
+    };
+    let cells = (0..m.ny).flat_map(|j| (0..m.nx).map(move |i| (i, j)));
+    let value = |i: usize, j: usize| m.values.get(j * m.nx + i).copied().unwrap_or(f64::NAN);
+    if m.e1.1 == 0.0 && m.e2.0 == 0.0 {
+        // Rectangles tile without the seams that filled polygons leave.
+        chart
+            .draw_series(cells.filter_map(|(i, j)| {
+                let (a, b) = (i as f64, j as f64);
+                colour(value(i, j))
+                    .map(|c| Rectangle::new([at(a - 0.5, b - 0.5), at(a + 0.5, b + 0.5)], c))
+            }))
+            .map_err(err)?;
+    } else {
+        chart
+            .draw_series(cells.filter_map(|(i, j)| {
+                let (a, b) = (i as f64, j as f64);
+                colour(value(i, j)).map(|c| {
+                    Polygon::new(
+                        vec![
+                            at(a - 0.5, b - 0.5),
+                            at(a + 0.5, b - 0.5),
+                            at(a + 0.5, b + 0.5),
+                            at(a - 0.5, b + 0.5),
+                        ],
+                        c,
+                    )
+                })
+            }))
+            .map_err(err)?;
+    }
+    // The colour bar: the scale's range in 200 steps, its values as ticks.
+    let (lo, hi) = scale.range();
+    let log = matches!(scale, ColourScale::LogViridis { .. });
+    let step = |k: usize| {
+        let t = k as f64 / 200.0;
+        if log {
+            lo * (hi / lo).powf(t)
+        } else {
+            lo + (hi - lo) * t
+        }
+    };
+    let mut builder = ChartBuilder::on(&bar);
+    builder
+        .margin_top(40)
+        .margin_bottom(50)
+        .margin_right(12)
+        .y_label_area_size(75);
+    macro_rules! colour_bar {
+        ($chart:expr) => {{
+            let mut c = $chart;
+            c.configure_mesh()
+                .disable_mesh()
+                .disable_x_axis()
+                .y_desc(if log {
+                    format!("{} (log scale)", m.value_label)
+                } else {
+                    m.value_label.to_string()
+                })
+                .label_style(("sans-serif", 12))
+                // The middle of a symmetric bar is 0, not a rounding residue.
+                .y_label_formatter(&|v| {
+                    if v.abs() < 1e-9 * (hi - lo) {
+                        "0".into()
+                    } else {
+                        tick(*v)
+                    }
+                })
+                .draw()
+                .map_err(err)?;
+            c.draw_series((0..200).map(|k| {
+                let mid = scale.colour(0.5 * (step(k) + step(k + 1)));
+                Rectangle::new(
+                    [(0.0, step(k)), (1.0, step(k + 1))],
+                    RGBColor(mid[0], mid[1], mid[2]).filled(),
+                )
+            }))
+            .map_err(err)?;
+        }};
+    }
+    if log {
+        colour_bar!(
+            builder
+                .build_cartesian_2d(0.0..1.0, (lo..hi).log_scale())
+                .map_err(err)?
+        );
+    } else {
+        colour_bar!(builder.build_cartesian_2d(0.0..1.0, lo..hi).map_err(err)?);
+    }
+    area.present().map_err(err)?;
+    Ok(())
+}
+
+/// The smallest and largest of the values (a unit range if there are none).
+fn range_exact(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if lo < hi { (lo, hi) } else { (0.0, 1.0) }
+}
+
+/// The plot as PNG bytes, `size` pixels (the viewer logs these).
+pub fn plot_png(p: &Plot, size: (u32, u32)) -> Result<Vec<u8>, String> {
+    render_png(size, |area| draw(area, p))
+}
+
+/// The map as PNG bytes, `size` pixels.
+pub fn map_png(m: &Map, size: (u32, u32)) -> Result<Vec<u8>, String> {
+    render_png(size, |area| draw_map(area, m))
+}
+
+fn render_png(
+    size: (u32, u32),
+    paint: impl FnOnce(DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
+) -> Result<Vec<u8>, String> {
+    font()?;
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    paint(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())?;
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    // Plots are flat colours: the best compression is several times smaller
+    // than the default, and they are written into every recording.
+    encoder.set_compression(png::Compression::Best);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    encoder
+        .write_header()
+        .and_then(|mut w| w.write_image_data(&rgb))
+        .map_err(|e| format!("encoding a PNG: {e}"))?;
+    Ok(bytes)
+}
+
 /// Writes `<stem>.svg` and `<stem>.png`.
 pub fn write(stem: &Path, p: &Plot) -> Result<(), String> {
     font()?;
@@ -280,6 +480,81 @@ pub fn write(stem: &Path, p: &Plot) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    use super::{Map, Plot, Series};
+
+    /// The PNG's pixels (RGB) and width.
+    fn decode(png: &[u8]) -> (Vec<u8>, usize) {
+        let mut reader = png::Decoder::new(std::io::Cursor::new(png))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        buf.truncate(info.buffer_size());
+        (buf, info.width as usize)
+    }
+
+    /// How many pixels in columns `cols` have (about) the colour `c`.
+    fn count(rgb: &[u8], width: usize, cols: std::ops::Range<usize>, c: [u8; 3]) -> usize {
+        rgb.chunks(3)
+            .enumerate()
+            .filter(|(k, p)| {
+                cols.contains(&(k % width)) && p.iter().zip(c).all(|(&a, b)| a.abs_diff(b) < 8)
+            })
+            .count()
+    }
+
+    #[test]
+    fn a_map_is_drawn_where_its_values_are_with_a_colour_bar_beside_it() {
+        // -1 on the left half of the grid, +1 on the right.
+        let (nx, ny) = (20, 20);
+        let values: Vec<f64> = (0..nx * ny)
+            .map(|k| if k % nx < nx / 2 { -1.0 } else { 1.0 })
+            .collect();
+        let m = Map {
+            title: "test",
+            x_label: "x [D_S]",
+            y_label: "y [D_S]",
+            value_label: "v",
+            nx,
+            ny,
+            values: &values,
+            origin: (0.0, 0.0),
+            e1: (1.0, 0.0),
+            e2: (0.0, 1.0),
+        };
+        let (rgb, w) = decode(&super::map_png(&m, (640, 520)).unwrap());
+        assert_eq!(w, 640);
+        let (blue, red) = ([33, 102, 172], [178, 24, 43]);
+        // The plot area spans about x = 70..505; the bar is right of 515.
+        assert!(count(&rgb, w, 100..250, blue) > 20_000);
+        assert_eq!(count(&rgb, w, 100..250, red), 0);
+        assert!(count(&rgb, w, 330..480, red) > 20_000);
+        assert_eq!(count(&rgb, w, 330..480, blue), 0);
+        assert!(count(&rgb, w, 515..640, blue) > 100 && count(&rgb, w, 515..640, red) > 100);
+    }
+
+    #[test]
+    fn a_plot_renders_to_a_png_of_its_size_with_its_curve() {
+        let p = Plot {
+            title: "S(k)",
+            x_label: "k [1/D_S]",
+            y_label: "S",
+            log_x: true,
+            log_y: true,
+            series: vec![Series {
+                label: "S".into(),
+                points: (1..50)
+                    .map(|k| (k as f64 * 0.1, (k as f64 * 0.1).powi(-2)))
+                    .collect(),
+                ..Default::default()
+            }],
+        };
+        let (rgb, w) = decode(&super::plot_png(&p, (720, 480)).unwrap());
+        assert_eq!((w, rgb.len()), (720, 720 * 480 * 3));
+        assert!(count(&rgb, w, 0..720, [31, 119, 180]) > 500);
+    }
+
     #[test]
     fn the_ramp_runs_from_its_first_to_its_last_stop_and_ticks_read_short() {
         assert_eq!(super::ramp(0, 7), (68, 1, 84));

@@ -54,8 +54,9 @@ impl Cell {
     }
 
     /// Minimum image of the separation `(dx, dy) = r_j - r_i`: the image of j
-    /// nearest to i. Returns the separation and the number of `d2` images
-    /// crossed (+1 when j's nearest image is in the cell above).
+    /// nearest to i. Returns the separation and the number `k` of `d2`
+    /// vectors taken off it (+1: j lies about a cell height above i, so its
+    /// nearest image is the one in the cell below).
     #[inline(always)]
     pub fn minimum_image(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
         let k = round(dy * self.inv_ly);

@@ -5,14 +5,47 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// A fresh scratch directory under the build's temporary folder.
-pub fn scratch(name: &str) -> PathBuf {
+/// A fresh scratch directory under the build's temporary folder, removed
+/// when the test that made it passes and kept (for a look) when it fails:
+/// the e2e runs' logs add up to gigabytes.
+pub struct Scratch(PathBuf);
+
+pub fn scratch(name: &str) -> Scratch {
     let dir = target_tmp()
         .join("e2e")
         .join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create scratch dir");
-    dir
+    Scratch(dir)
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for a look: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
 }
 
 /// The `durian` binary of this build (cargo builds every workspace binary

@@ -1,11 +1,12 @@
-//! The default layout: the particles (with the cell and the colour
-//! legend) and the stress beside P(Gamma), C_vy and the transverse velocity
-//! spectrum, all in view at once; every other entity stays reachable from
-//! the blueprint panel.
+//! The default layout: the particles (with the cell and the colour legend);
+//! the stress, pressure, energy and Gamma each in a time series of its own
+//! (their scales differ by orders of magnitude); P(Gamma), the C_vy map and
+//! the transverse velocity spectrum as rendered plots. Every other entity
+//! stays reachable from the blueprint panel.
 
 use rerun::blueprint::{
-    BarChartView, Blueprint, BlueprintActivation, Horizontal, Spatial2DView, TextDocumentView,
-    TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
+    TextDocumentView, TimePanel, TimeSeriesView, Vertical,
 };
 
 pub fn default_blueprint() -> Blueprint {
@@ -13,23 +14,37 @@ pub fn default_blueprint() -> Blueprint {
         .with_origin("/")
         .with_contents(["/particles", "/cell"]);
     let legend = TextDocumentView::new("legend").with_origin("/legend");
-    let stress = TimeSeriesView::new("stress").with_origin("/stress");
-    let energy =
-        TimeSeriesView::new("energy, Gamma").with_contents(["/energy/**", "/dissipation/**"]);
-    let p_gamma =
-        BarChartView::new("P(Gamma) (x: log10 Gamma)").with_origin("/results/dissipation/p_gamma");
-    let c_vy =
-        Spatial2DView::new("C_vy(x, y)").with_origin("/results/velocity_field/vy/correlation");
-    let s_vy = Spatial2DView::new("S_vy along kx (log10-log10)")
-        .with_origin("/results/velocity_field/vy/spectrum_kx");
-    Blueprint::new(Horizontal::new([
-        Vertical::new([particles.into(), legend.into()])
-            .with_row_shares([5.0, 1.0])
+    let series = |name: &str, path: &str| TimeSeriesView::new(name).with_origin(path).into();
+    let plot = |name: &str, path: &str| Spatial2DView::new(name).with_origin(path).into();
+    Blueprint::new(
+        Horizontal::new([
+            Vertical::new([particles.into(), legend.into()])
+                .with_row_shares([5.0, 1.0])
+                .into(),
+            Vertical::new([
+                series("sigma_xy [k/D_S^2]", "/stress/sigma_xy"),
+                series("pressure [k/D_S^2]", "/stress/pressure"),
+                series("energy U [k]", "/energy/U"),
+                series("Gamma = Q/gdot [k]", "/dissipation/Gamma"),
+            ])
             .into(),
-        Vertical::new([stress.into(), energy.into()]).into(),
-        Vertical::new([p_gamma.into(), c_vy.into(), s_vy.into()]).into(),
-    ]))
+            Vertical::new([
+                plot("P(Gamma)", "/results/dissipation/p_gamma"),
+                plot("C_vy(x, y)", "/results/velocity_field/vy/correlation"),
+                plot("S_vy along kx", "/results/velocity_field/vy/spectrum_kx"),
+            ])
+            .into(),
+        ])
+        .with_column_shares([1.2, 1.0, 1.0]),
+    )
     .with_auto_views(false)
+    .with_blueprint_panel(
+        BlueprintPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed),
+    )
+    .with_selection_panel(
+        SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed),
+    )
+    .with_time_panel(TimePanel::new().with_timeline(crate::STRAIN_TIMELINE))
 }
 
 pub fn activation() -> BlueprintActivation {

@@ -10,6 +10,7 @@ use durian_schema::bus;
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
 use durian_viewer::{layout, results, scene, set_strain};
 use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -49,6 +50,13 @@ struct Args {
     /// How long to wait for the run to appear (seconds).
     #[arg(long, default_value_t = 60.0)]
     wait: f64,
+    /// Also write the last rendering of every plot here as PNG, at the end.
+    #[arg(long)]
+    plots: Option<PathBuf>,
+    /// Only check that the mode can work here (e.g. `rerun` for serve, a
+    /// listening viewer for connect) and exit: 0 if so, else 1 with why.
+    #[arg(long)]
+    check: bool,
 }
 
 /// The `host:port` of a `rerun+http://host:port/proxy` address.
@@ -76,9 +84,12 @@ fn on_path(program: &str) -> bool {
 fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static str)> {
     use rerun::sink::{FileSink, GrpcSink, LogSink};
     let builder = || {
+        // The run id names the recording in the viewer's list; setting an id
+        // turns off sending the recording's properties, so turn it back on.
         rerun::RecordingStreamBuilder::new("durian")
             .recording_id(args.live.clone())
             .recording_name(args.live.clone())
+            .send_properties(true)
     };
     let file = || -> anyhow::Result<Option<Box<dyn LogSink>>> {
         Ok(match &args.rrd {
@@ -96,69 +107,14 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
             .map_err(|e| anyhow!("--url {}: {e}", args.url))?;
         Ok(Box::new(GrpcSink::new(uri)))
     };
-    let mode = match args.mode.as_str() {
-        "auto" if listening(addr) => "connect",
-        "auto"
-            if on_path("rerun")
-                && (std::env::var_os("DISPLAY").is_some()
-                    || std::env::var_os("WAYLAND_DISPLAY").is_some()) =>
-        {
-            let opts = rerun::SpawnOptions {
-                port: addr.port(),
-                ..Default::default()
-            };
-            rerun::spawn(&opts).map_err(|e| anyhow!("spawning the rerun viewer: {e}"))?;
-            "connect"
+    let mode = match mode_for(args, addr) {
+        Ok(m) => m,
+        // Every mode saves the recording: one that cannot stream still does.
+        Err(e) if args.rrd.is_some() && !args.check => {
+            eprintln!("durian-viewer: WARNING: {e:#}; only saving the recording");
+            "save"
         }
-        "auto" | "save" => "save",
-        "connect" => {
-            if !listening(addr) {
-                bail!(
-                    "no Rerun viewer listens at {} (start one with `rerun`, or use --mode save)",
-                    args.url
-                );
-            }
-            "connect"
-        }
-        "serve" => {
-            if !on_path("rerun") {
-                bail!("--mode serve needs the `rerun` binary (pip install rerun-sdk==0.36.3)");
-            }
-            if !listening(addr) {
-                // The viewer outlives this process so the run stays inspectable.
-                std::process::Command::new("rerun")
-                    .args([
-                        "--serve-web",
-                        "--bind",
-                        "127.0.0.1",
-                        "--port",
-                        &addr.port().to_string(),
-                    ])
-                    .args(["--web-viewer-port", &args.web_port.to_string()])
-                    .stdin(std::process::Stdio::null())
-                    .stdout(std::process::Stdio::null())
-                    .stderr(std::process::Stdio::null())
-                    .spawn()
-                    .context("starting rerun --serve-web")?;
-                let deadline = Instant::now() + Duration::from_secs(20);
-                while !listening(addr) {
-                    if Instant::now() > deadline {
-                        bail!("rerun --serve-web did not start listening on {addr}");
-                    }
-                    std::thread::sleep(Duration::from_millis(200));
-                }
-            }
-            eprintln!(
-                "durian-viewer: web viewer at http://127.0.0.1:{}/?url={}",
-                args.web_port,
-                args.url
-                    .replace(':', "%3A")
-                    .replace('/', "%2F")
-                    .replace('+', "%2B")
-            );
-            "connect"
-        }
-        other => bail!("--mode {other:?}: expected auto, connect, serve or save"),
+        Err(e) => return Err(e),
     };
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     if mode == "connect" {
@@ -171,6 +127,94 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
         bail!("--mode save needs --rrd FILE");
     }
     Ok((builder().set_sinks(sinks)?, mode))
+}
+
+/// The mode that `--mode` comes to here: starts what it needs (a spawned
+/// viewer, a web server) unless `--check`.
+fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static str> {
+    Ok(match args.mode.as_str() {
+        "auto" if listening(addr) => "connect",
+        "auto"
+            if on_path("rerun")
+                && !args.check
+                && (std::env::var_os("DISPLAY").is_some()
+                    || std::env::var_os("WAYLAND_DISPLAY").is_some()) =>
+        {
+            let opts = rerun::SpawnOptions {
+                port: addr.port(),
+                ..Default::default()
+            };
+            rerun::spawn(&opts).map_err(|e| anyhow!("spawning the rerun viewer: {e}"))?;
+            "connect"
+        }
+        "auto" | "save" if args.check || args.rrd.is_some() => "save",
+        "auto" | "save" => bail!("--mode save needs --rrd FILE"),
+        "connect" => {
+            if !listening(addr) {
+                bail!(
+                    "no Rerun viewer listens at {} (start one with `rerun`, or use --mode save)",
+                    args.url
+                );
+            }
+            "connect"
+        }
+        "serve" => {
+            if !on_path("rerun") {
+                bail!(
+                    "--mode serve needs the `rerun` binary on PATH (pip install rerun-sdk==0.36.3), or use --mode save"
+                );
+            }
+            let page = format!(
+                "http://127.0.0.1:{}/?url={}",
+                args.web_port,
+                args.url
+                    .replace(':', "%3A")
+                    .replace('/', "%2F")
+                    .replace('+', "%2B")
+            );
+            if args.check {
+                return Ok("connect");
+            }
+            if listening(addr) {
+                eprintln!(
+                    "durian-viewer: web viewer at {page} (a server that was already running)"
+                );
+            } else {
+                // The viewer outlives this process so the run stays
+                // inspectable; in its own process group, so that one kill
+                // stops the `rerun` wrapper and the server it starts.
+                let server = std::process::Command::new("rerun")
+                    .args([
+                        "--serve-web",
+                        "--bind",
+                        "127.0.0.1",
+                        "--port",
+                        &addr.port().to_string(),
+                    ])
+                    .args(["--web-viewer-port", &args.web_port.to_string()])
+                    .stdin(std::process::Stdio::null())
+                    .stdout(std::process::Stdio::null())
+                    .stderr(std::process::Stdio::null())
+                    .env("RERUN_ANALYTICS", "false")
+                    .process_group(0)
+                    .spawn()
+                    .context("starting rerun --serve-web")?;
+                let deadline = Instant::now() + Duration::from_secs(20);
+                while !listening(addr) {
+                    if Instant::now() > deadline {
+                        bail!("rerun --serve-web did not start listening on {addr}");
+                    }
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                eprintln!(
+                    "durian-viewer: web viewer at {page}; it keeps serving after the run ends (stop it with `kill -- -{}`)",
+                    server.id()
+                );
+            }
+            "connect"
+        }
+        other => bail!("--mode {other:?}: expected auto, connect, serve or save"),
+    })
 }
 
 /// When this process started (for the timing in its messages).
@@ -198,6 +242,18 @@ fn run(args: Args) -> anyhow::Result<()> {
     if args.max_fps.is_nan() || args.max_fps <= 0.0 {
         bail!("--max-fps {}: must be positive", args.max_fps);
     }
+    if !["auto", "connect", "serve", "save"].contains(&args.mode.as_str()) {
+        bail!(
+            "--mode {:?}: expected auto, connect, serve or save",
+            args.mode
+        );
+    }
+    if args.check {
+        let addr = socket_of(&args.url)?;
+        let mode = mode_for(&args, addr)?;
+        eprintln!("durian-viewer: --mode {} can work here ({mode})", args.mode);
+        return Ok(());
+    }
     let (rec, mode) = recording(&args)?;
     layout::default_blueprint().send(&rec, layout::activation())?;
     scene::style_series(&rec)?;
@@ -211,7 +267,15 @@ fn run(args: Args) -> anyhow::Result<()> {
         let selection = results::Selection {
             show: args.show.clone(),
         };
-        std::thread::spawn(move || results_loop(&rec, &run, &selection, &done, &shown))
+        let plots = args.plots.clone();
+        std::thread::spawn(move || {
+            let logger = results_loop(&rec, &run, &selection, &done, &shown);
+            if let Some(dir) = plots
+                && let Err(e) = logger.write_plots(&dir)
+            {
+                eprintln!("durian-viewer: writing the plots: {e}");
+            }
+        })
     };
 
     let streams = Streams {
@@ -224,7 +288,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     rec.log_static(
         "run",
         &rerun::TextDocument::from_markdown(format!(
-            "**{}**: N = {}, L = {:.3}, phi = {}, {} drag, {} contacts, shear rate {:e}, target strain {}, dt {}, seed {}",
+            "**{}**: N = {}, L = {:.2}, phi = {:.3}, {} drag, {} contacts, shear rate {:e}, target strain {}, dt {}, seed {}",
             info.run_id, info.n, info.lx, info.phi, info.drag, info.contact, info.shear_rate, info.target_strain, info.dt, info.seed
         )),
     )?;
@@ -301,16 +365,16 @@ fn results_loop(
     selection: &results::Selection,
     done: &AtomicBool,
     shown: &AtomicU64,
-) {
+) -> results::Logger {
+    let mut logger = results::Logger::default();
     let node = match bus::node("durian-viewer") {
         Ok(n) => n,
         Err(e) => {
             eprintln!("durian-viewer: results: {e}");
-            return;
+            return logger;
         }
     };
     let mut subs: BTreeMap<String, bus::ResultsSubscriber> = BTreeMap::new();
-    let mut logger = results::Logger::default();
     let mut last_scan = Instant::now() - Duration::from_secs(10);
     let mut last_cleanup = Instant::now();
     let mut done_at: Option<Instant> = None;
@@ -371,7 +435,7 @@ fn results_loop(
                     }
                 }
                 shown.store(logger.logged, Ordering::Relaxed);
-                return;
+                return logger;
             }
         }
         // Bursts of results (a report) must not overflow the lossy buffer.

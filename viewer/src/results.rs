@@ -1,10 +1,13 @@
 //! Any analyzer's generic results in Rerun, with no knowledge of the
 //! analyzer: the entity is `results/<result path>`; scalars and series
-//! points against strain become time series, histograms bar charts, curves
-//! line plots (in log10 coordinates where the curve says so), 2D fields
-//! colour-mapped images, tables Markdown.
+//! points against strain become time series; curves, histograms, growing
+//! series and 2D fields become plots rendered by the report's plotting code
+//! (Rerun's own views draw no axes for an x-y curve and no colour bar for an
+//! image): axes with ticks and the analyzer's labels, log axes where the
+//! result says so, fits with their exponents, maps with a colour bar. Tables
+//! become Markdown.
 
-use crate::colormap::{diverging, quantile, viridis};
+use durian_report::plots::{self, Map, Plot, Series};
 use durian_schema::v1::{self, result::Value};
 use std::collections::BTreeMap;
 
@@ -36,76 +39,135 @@ impl Selection {
     }
 }
 
+/// The pixel size of a rendered plot (the views scale it to their panel).
+const PLOT_SIZE: (u32, u32) = (720, 480);
+
 /// Series points whose x is not the strain are drawn as growing curves.
 #[derive(Default)]
 pub struct Logger {
     points: BTreeMap<String, Vec<(f64, f64)>>,
+    /// The latest rendering of each plotted result, by result path.
+    latest: BTreeMap<String, Vec<u8>>,
     pub logged: u64,
 }
 
-fn plot_xy(x: f64, y: f64, log_x: bool, log_y: bool) -> Option<[f32; 2]> {
-    let x = if log_x {
-        (x > 0.0).then(|| x.log10())?
-    } else {
-        x
-    };
-    let y = if log_y {
-        (y > 0.0).then(|| y.log10())?
-    } else {
-        y
-    };
-    (x.is_finite() && y.is_finite()).then_some([x as f32, -y as f32])
+/// A curve as a plot: its points, and its power-law fit (if the analyzer
+/// made one) as a dashed line over the fitted range, labelled with the
+/// exponent and its error.
+pub fn curve_plot<'a>(path: &'a str, c: &'a v1::Curve) -> Plot<'a> {
+    let mut series = vec![Series {
+        label: if c.label.is_empty() {
+            c.y_label.clone()
+        } else {
+            c.label.clone()
+        },
+        points: c.x.iter().copied().zip(c.y.iter().copied()).collect(),
+        ..Default::default()
+    }];
+    if let Some(f) = &c.fit {
+        let line = |x: f64| (x, f.prefactor * x.powf(f.exponent));
+        let x_name = c.x_label.split(" [").next().unwrap_or("x");
+        series.push(Series {
+            label: format!("fit: {x_name}^({:.2} ± {:.2})", f.exponent, f.error),
+            points: vec![line(f.x_min), line(f.x_max)],
+            color: Some((214, 39, 40)),
+            dashed: true,
+            ..Default::default()
+        });
+    }
+    Plot {
+        title: path,
+        x_label: &c.x_label,
+        y_label: &c.y_label,
+        log_x: c.log_x,
+        log_y: c.log_y,
+        series,
+    }
 }
 
-/// The points of a curve as strips, broken where a point cannot be drawn.
-fn strips(x: &[f64], y: &[f64], log_x: bool, log_y: bool) -> Vec<Vec<[f32; 2]>> {
-    let mut out = vec![Vec::new()];
-    for (&a, &b) in x.iter().zip(y) {
-        match plot_xy(a, b, log_x, log_y) {
-            Some(p) => out.last_mut().expect("one").push(p),
-            None if !out.last().expect("one").is_empty() => out.push(Vec::new()),
-            None => {}
+/// A histogram as a plot of its density at the bin centres (geometric
+/// centres on log bins, which are then drawn log-log).
+pub fn histogram_plot<'a>(path: &'a str, h: &'a v1::Histogram) -> Plot<'a> {
+    let centre = |e: &[f64]| {
+        if h.log_bins {
+            (e[0] * e[1]).sqrt()
+        } else {
+            0.5 * (e[0] + e[1])
         }
+    };
+    let points = h
+        .edges
+        .windows(2)
+        .map(centre)
+        .zip(h.counts.iter().copied())
+        .filter(|&(_, y)| !h.log_bins || y > 0.0)
+        .collect();
+    Plot {
+        title: path,
+        x_label: &h.x_label,
+        y_label: &h.y_label,
+        log_x: h.log_bins,
+        log_y: h.log_bins,
+        series: vec![Series {
+            label: format!("{} ({} samples)", h.y_label, h.samples),
+            points,
+            markers: true,
+            ..Default::default()
+        }],
     }
-    out.retain(|s| s.len() > 1);
-    out
 }
 
-/// A field as RGBA rows, top row first (the field's last row: y up).
-pub fn field_image(f: &v1::Field2D) -> Vec<u8> {
-    let (nx, ny) = (f.nx as usize, f.ny as usize);
-    let positive = f.values.iter().filter(|v| v.is_finite()).all(|&v| v >= 0.0);
-    let color: Box<dyn Fn(f64) -> [u8; 4]> = if positive {
-        // Magnitudes (spectra) span decades: log scale, 1st to 99th percentile.
-        let logs = || f.values.iter().filter(|v| **v > 0.0).map(|v| v.log10());
-        let (lo, hi) = (quantile(logs(), 0.01), quantile(logs(), 0.99));
-        Box::new(move |v: f64| {
-            if v > 0.0 {
-                viridis(v.log10(), lo, hi)
-            } else {
-                [0, 0, 0, 0]
-            }
-        })
-    } else {
-        let scale = quantile(f.values.iter().map(|v| v.abs()), 0.99);
-        Box::new(move |v: f64| diverging(v, scale))
-    };
-    let mut rgba = Vec::with_capacity(nx * ny * 4);
-    for j in (0..ny).rev() {
-        for i in 0..nx {
-            rgba.extend(color(f.values.get(j * nx + i).copied().unwrap_or(f64::NAN)));
-        }
+/// A field as a colour map with a colour bar.
+pub fn field_map<'a>(path: &'a str, f: &'a v1::Field2D) -> Map<'a> {
+    Map {
+        title: path,
+        x_label: &f.x_label,
+        y_label: &f.y_label,
+        value_label: &f.label,
+        nx: f.nx as usize,
+        ny: f.ny as usize,
+        values: &f.values,
+        origin: (f.origin_x, f.origin_y),
+        e1: (f.e1_x, f.e1_y),
+        e2: (f.e2_x, f.e2_y),
     }
-    rgba
+}
+
+fn image(png: &[u8]) -> rerun::EncodedImage {
+    rerun::EncodedImage::new(png.to_vec()).with_media_type(rerun::components::MediaType::png())
+}
+
+/// Why a result could not be shown.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error(transparent)]
+    Rerun(#[from] rerun::RecordingStreamError),
+    #[error("drawing {0}: {1}")]
+    Plot(String, String),
 }
 
 impl Logger {
-    pub fn log(
-        &mut self,
-        rec: &rerun::RecordingStream,
-        r: &v1::Result,
-    ) -> rerun::RecordingStreamResult<()> {
+    /// Writes the latest rendering of every plot as `dir/<result path>.png`.
+    pub fn write_plots(&self, dir: &std::path::Path) -> std::io::Result<()> {
+        for (path, png) in &self.latest {
+            let file = dir.join(format!("{path}.png"));
+            if let Some(parent) = file.parent() {
+                std::fs::create_dir_all(parent)?;
+            }
+            std::fs::write(&file, png)?;
+        }
+        Ok(())
+    }
+
+    pub fn log(&mut self, rec: &rerun::RecordingStream, r: &v1::Result) -> Result<(), LogError> {
         let entity = format!("results/{}", r.path);
+        let latest = &mut self.latest;
+        let mut plot = |png: Result<Vec<u8>, String>| {
+            let png = png.map_err(|e| LogError::Plot(r.path.clone(), e))?;
+            let img = image(&png);
+            latest.insert(r.path.clone(), png);
+            Ok::<_, LogError>(img)
+        };
         crate::set_strain(rec, r.strain);
         match &r.value {
             Some(Value::Scalar(s)) => rec.log(entity, &rerun::Scalars::single(s.value))?,
@@ -116,42 +178,31 @@ impl Logger {
             Some(Value::Point(p)) => {
                 let pts = self.points.entry(entity.clone()).or_default();
                 pts.push((p.x, p.y));
-                let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-                rec.log(
-                    entity,
-                    &rerun::LineStrips2D::new(strips(&x, &y, false, false)),
-                )?
+                let growing = Plot {
+                    title: &r.path,
+                    x_label: &p.x_label,
+                    y_label: &p.y_label,
+                    log_x: false,
+                    log_y: false,
+                    series: vec![Series {
+                        label: p.y_label.clone(),
+                        points: pts.clone(),
+                        ..Default::default()
+                    }],
+                };
+                rec.log(entity, &plot(plots::plot_png(&growing, PLOT_SIZE))?)?
             }
-            Some(Value::Histogram(h)) => {
-                let axis = |v: f64| if h.log_bins { v.log10() } else { v };
-                let centres: Vec<f64> = h
-                    .edges
-                    .windows(2)
-                    .map(|e| 0.5 * (axis(e[0]) + axis(e[1])))
-                    .collect();
-                // Bars as wide as their bins (on the drawn axis), not 1.
-                let widths: Vec<f32> = h
-                    .edges
-                    .windows(2)
-                    .map(|e| (axis(e[1]) - axis(e[0])) as f32)
-                    .collect();
-                rec.log(
-                    entity,
-                    &rerun::BarChart::new(h.counts.clone())
-                        .with_abscissa(centres)
-                        .with_widths(widths),
-                )?
-            }
-            Some(Value::Curve(c)) => {
-                let s = strips(&c.x, &c.y, c.log_x, c.log_y);
-                rec.log(
-                    entity,
-                    &rerun::LineStrips2D::new(s).with_colors([[31u8, 119, 180, 255]]),
-                )?
-            }
+            Some(Value::Histogram(h)) => rec.log(
+                entity,
+                &plot(plots::plot_png(&histogram_plot(&r.path, h), PLOT_SIZE))?,
+            )?,
+            Some(Value::Curve(c)) => rec.log(
+                entity,
+                &plot(plots::plot_png(&curve_plot(&r.path, c), PLOT_SIZE))?,
+            )?,
             Some(Value::Field(f)) => rec.log(
                 entity,
-                &rerun::Image::from_rgba32(field_image(f), [f.nx, f.ny]),
+                &plot(plots::map_png(&field_map(&r.path, f), (640, 520)))?,
             )?,
             Some(Value::Table(t)) => {
                 let mut md = String::from("|");
@@ -200,30 +251,44 @@ mod tests {
     }
 
     #[test]
-    fn curves_break_where_log_scales_cannot_draw() {
-        let s = strips(
-            &[1.0, 10.0, 100.0, 1000.0, 1e4],
-            &[1.0, 0.1, -1.0, 0.01, 0.001],
-            true,
-            true,
-        );
-        // The negative density splits the curve in two.
-        assert_eq!(s.len(), 2, "{s:?}");
-        assert_eq!(s[0], vec![[0.0, -0.0], [1.0, 1.0]]);
-        assert_eq!(s[1], vec![[3.0, 2.0], [4.0, 3.0]]);
+    fn a_fitted_curve_is_drawn_with_its_power_law_over_the_fitted_range() {
+        let c = v1::Curve {
+            x: vec![0.5, 1.0, 2.0],
+            y: vec![12.0, 3.0, 0.75],
+            x_label: "k [1/D_S]".into(),
+            y_label: "S_vy(k) along kx".into(),
+            log_x: true,
+            log_y: true,
+            fit: Some(v1::PowerLawFit {
+                exponent: -2.0,
+                error: 0.05,
+                prefactor: 3.0,
+                x_min: 0.5,
+                x_max: 2.0,
+            }),
+            ..Default::default()
+        };
+        let p = curve_plot("velocity_field/vy/spectrum_kx", &c);
+        assert!(p.log_x && p.log_y);
+        assert_eq!(p.series.len(), 2);
+        assert_eq!(p.series[1].points, vec![(0.5, 12.0), (2.0, 0.75)]);
+        assert_eq!(p.series[1].label, "fit: k^(-2.00 ± 0.05)");
     }
 
     #[test]
-    fn fields_are_drawn_with_y_up_and_nan_transparent() {
-        let f = v1::Field2D {
-            nx: 2,
-            ny: 2,
-            values: vec![-1.0, 1.0, f64::NAN, 0.0],
+    fn log_binned_densities_sit_at_geometric_bin_centres_and_empty_bins_go() {
+        let h = v1::Histogram {
+            edges: vec![1.0, 10.0, 100.0, 1000.0],
+            counts: vec![0.09, 0.0, 9e-5],
+            log_bins: true,
+            density: true,
+            samples: 100,
             ..Default::default()
         };
-        let img = field_image(&f);
-        assert_eq!(img.len(), 16);
-        assert_eq!(img[3], 0); // top-left is (0, 1): NaN
-        assert_eq!(&img[8..12], &[33, 102, 172, 255]); // bottom-left is (0, 0) = -1
+        let p = histogram_plot("dissipation/p_gamma", &h);
+        let xs: Vec<f64> = p.series[0].points.iter().map(|q| q.0).collect();
+        assert_eq!(xs.len(), 2);
+        assert!((xs[0] - 10f64.sqrt()).abs() < 1e-12 && (xs[1] - 1e5f64.sqrt()).abs() < 1e-9);
+        assert!(p.log_x && p.log_y);
     }
 }

@@ -2,7 +2,7 @@
 //! series. Display coordinates are (x, -y): Rerun's 2D views point y down,
 //! and the shear must read as "top moves right".
 
-use crate::colormap::{Rgba, diverging, quantile, viridis};
+use durian_report::colormap::{Rgba, diverging, quantile, viridis};
 use durian_schema::v1::Frame;
 
 /// The particle quantity that sets the colour.
