@@ -6,7 +6,7 @@
 //! Displacements are the frames' cumulative non-affine `uy`, which along the
 //! gradient is the whole displacement: no affine part to remove.
 
-use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64};
+use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
@@ -201,5 +201,48 @@ impl Analyzer for Diffusion {
             "alpha": points.iter().map(|p| p.alpha).collect::<Vec<_>>(),
             "samples": points.iter().map(|p| p.samples).collect::<Vec<_>>(),
         })
+    }
+
+    fn units(&self) -> Units {
+        let per_strain = "small diameters^2 per unit strain";
+        vec![
+            ("from", "strain from which frames are used".into()),
+            (
+                "plateau_from",
+                "the strain window from which <dy^2>/(2 dgamma) counts as the plateau".into(),
+            ),
+            (
+                "d_e",
+                format!(
+                    "D_e, the mean of msd_over_2dgamma over the plateau windows, in {per_strain}"
+                ),
+            ),
+            (
+                "d_e_error",
+                format!("the standard deviation of those values, in {per_strain}"),
+            ),
+            (
+                "plateau_windows",
+                "the number of windows in the plateau".into(),
+            ),
+            (
+                "windows",
+                "strain windows dgamma, whole numbers of frame intervals".into(),
+            ),
+            (
+                "msd_over_2dgamma",
+                format!(
+                    "<dy^2>/(2 dgamma) at each window (dy along the gradient), in {per_strain}"
+                ),
+            ),
+            (
+                "alpha",
+                "3 <dy^2>^2 / <dy^4> at each window, dimensionless (1 for a Gaussian)".into(),
+            ),
+            (
+                "samples",
+                "displacements averaged at each window (particles x time origins)".into(),
+            ),
+        ]
     }
 }

@@ -16,9 +16,9 @@
 //! the short frame intervals so no window's displacement wraps.
 
 use crate::field_stats::{
-    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family, summary_entry,
+    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, field_units, strain_family, summary_entry,
 };
-use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
+use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, steady_window, stride};
 use crate::oblique_grid::ObliqueGrid;
 use durian_schema::v1::{Frame, RunInfo};
 use serde_json::{Value, json};
@@ -299,6 +299,26 @@ impl Analyzer for DisplacementField {
             "windows": windows,
             "notes": self.notes,
         })
+    }
+
+    fn units(&self) -> Units {
+        let mut u = field_units(2.0);
+        u.extend([
+            ("steady", "strain interval [from, to] of the steady state the time origins are taken from".into()),
+            ("displacements", "how the non-affine displacements were obtained".into()),
+            ("windows", "one entry per strain window: window, measured_window, lag_frames, origins, xi, transverse_exponent_uy_kx, transverse_exponent_ux_ky, eps_exponent_kx, fields".into()),
+            ("window", "the strain window dgamma asked for".into()),
+            ("measured_window", "the strain window measured: lag_frames frame intervals".into()),
+            ("lag_frames", "the window in frames".into()),
+            ("origins", "time origins (frames of the steady state) averaged".into()),
+            ("xi", "xi of uy: the first minimum of C_uy(x), in small diameters (null if none); inside fields: each field's".into()),
+            ("transverse_exponent_uy_kx", "the fit S_uy(kx) ~ kx^exponent: as exponent_kx".into()),
+            ("transverse_exponent_ux_ky", "the fit S_ux(ky) ~ ky^exponent: as exponent_kx, along ky".into()),
+            ("eps_exponent_kx", "the fit S_eps(kx) ~ kx^exponent: as exponent_kx".into()),
+            ("frames", "inside fields: the time origins averaged".into()),
+            ("notes", "remarks on the measurement (e.g. windows that could not be measured)".into()),
+        ]);
+        u
     }
 }
 

@@ -3,8 +3,10 @@
 //! rule `<Gamma> = L^2 <sigma_tot>` over the steady-state window
 //! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
 
-use crate::framework::{Analyzer, Emitter, Params, bins_per_decade, known_keys, steady_window};
-use crate::stats::{block_mean, log_histogram};
+use crate::framework::{
+    Analyzer, Emitter, Params, Units, bins_per_decade, known_keys, steady_window,
+};
+use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
 
 pub struct Dissipation {
@@ -81,6 +83,21 @@ impl Analyzer for Dissipation {
             "sum_rule_relative_difference": rel,
             "sum_rule_error": err,
         })
+    }
+
+    fn units(&self) -> Units {
+        let mut u = BlockMean::units(
+            "one observables record in the window (one per observable_interval steps)",
+        );
+        u.extend([
+            ("gamma", "Gamma = Q / gdot, the energy dissipated per unit strain, in units of k; a block-averaged mean".into()),
+            ("variance", "<(Gamma - <Gamma>)^2>, in k^2".into()),
+            ("skewness", "<(Gamma - <Gamma>)^3> / variance^(3/2), dimensionless".into()),
+            ("virial", "L^2 (sigma_xy + sigma_drag_xy), the extensive shear virial (cell area times the shear stress the boundary works against), in units of k; by the sum rule its mean equals <Gamma>; a block-averaged mean".into()),
+            ("sum_rule_relative_difference", "<Gamma - virial> / <virial>, dimensionless: zero in steady state".into()),
+            ("sum_rule_error", "the standard error of sum_rule_relative_difference".into()),
+        ]);
+        u
     }
 }
 

@@ -284,6 +284,19 @@ impl FieldSet {
     }
 }
 
+/// What the entries of a [`FieldSet::emit`] summary are (the `"fields"` of
+/// a field analyzer's summary), `norm_at` being where `C(x)` is normalised.
+pub fn field_units(norm_at: f64) -> crate::framework::Units {
+    vec![
+        ("fields", "per field (a map on the grid: velocities or displacements and the strain fields eps, psi, omega, tau_*): xi, correlation_x, exponent_<cut>, spectrum_<cut>, frames".into()),
+        ("xi", "the correlation length: the first minimum of C(x), in small diameters (null if none)".into()),
+        ("correlation_x", format!("[[x, C(x)/C({norm_at})], ...], x in small diameters (normalised by C(0) where C({norm_at}) is not positive)")),
+        ("spectrum_kx", "[[k, S(k)], ...] along the cut kx (likewise diagonal, ky), k in 1/small diameter; null where no frame covered k".into()),
+        ("exponent_kx", "the power-law fit S(k) ~ k^exponent over fit_k along the cut kx (likewise diagonal, ky): exponent (dimensionless), error (its standard error), prefactor, points (k values fitted), x_min and x_max (the k range used, 1/small diameter); null with fewer than 3 points".into()),
+        ("frames", "the frames (or time origins) averaged".into()),
+    ]
+}
+
 /// `summary[field][key]` of an [`FieldSet::emit`] summary (null if absent).
 pub fn summary_entry(summary: &Option<Value>, field: &str, key: &str) -> Value {
     summary

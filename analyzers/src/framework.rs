@@ -120,6 +120,62 @@ pub trait Analyzer {
     fn report(&mut self, out: &mut Emitter);
     /// The machine-readable summary, written to `<name>.json`.
     fn summary(&self) -> serde_json::Value;
+    /// The unit or meaning of the summary's keys (a key inside an object by
+    /// its own name), written with it as `"units"`; [`SHARED_UNITS`] holds
+    /// the keys several summaries share.
+    fn units(&self) -> Units {
+        Vec::new()
+    }
+}
+
+/// (key, unit or meaning) of a summary's entries.
+pub type Units = Vec<(&'static str, String)>;
+
+/// Units of keys several summaries share, written where a summary has the
+/// key (an analyzer's own entry for it wins). Lengths are in small
+/// diameters, times in tau_D = b/k, energies in k (PHYSICS.md).
+pub const SHARED_UNITS: &[(&str, &str)] = &[
+    (
+        "window",
+        "strain interval [from, to] of the steady state the statistics are taken over",
+    ),
+    (
+        "shear_rate",
+        "the run's shear rate gdot, in 1/tau_D (tau_D = b/k)",
+    ),
+    ("stride", "every stride-th frame of the window is used"),
+    ("frame_strain", "strain between frames"),
+    (
+        "grid",
+        "the oblique grid: spacing (small diameters; L/spacing nodes per side), margin (periodic images, a fraction of the cell per side), fit_k (the wavenumber range of the power-law fits, 1/small diameter)",
+    ),
+    (
+        "tau_angles",
+        "the angles theta of the rotated shear fields tau_0, tau_pi8, tau_pi4, in radians",
+    ),
+    (
+        "complete",
+        "true if the analyzer read the run to its end record without an error",
+    ),
+    (
+        "note",
+        "what the source said about the stream (e.g. a truncated log)",
+    ),
+];
+
+/// The `"units"` object of `summary`: the shared entries for its keys, then
+/// the analyzer's own.
+fn units_of(summary: &serde_json::Map<String, serde_json::Value>, own: Units) -> serde_json::Value {
+    let mut units = serde_json::Map::new();
+    for (key, text) in SHARED_UNITS {
+        if summary.contains_key(*key) {
+            units.insert((*key).into(), (*text).into());
+        }
+    }
+    for (key, text) in own {
+        units.insert(key.into(), text.into());
+    }
+    serde_json::Value::Object(units)
 }
 
 /// An analyzer's parameters: a TOML table (from a launch file or flags).
@@ -315,6 +371,8 @@ pub fn run(
         if let Some(note) = source.note() {
             m.insert("note".into(), note.into());
         }
+        let units = units_of(m, analyzer.units());
+        m.insert("units".into(), units);
     }
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     std::fs::write(&json_path, text + "\n").map_err(|error| AnalyzeError::Io {

@@ -4,7 +4,7 @@
 //! against strain; the mean of each over the steady-state window (default
 //! strain 0.5 to 1.5, the thesis's) with a block-averaged standard error.
 
-use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64, steady_window};
+use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64, steady_window};
 use crate::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
 
@@ -110,5 +110,21 @@ impl Analyzer for Rheology {
             serde_json::to_value(block_mean(&self.drag_xy)).expect("serialises"),
         );
         serde_json::Value::Object(m)
+    }
+
+    fn units(&self) -> Units {
+        let stress = "k per unit area (2D)";
+        let mut u = BlockMean::units(
+            "one observables record in the window (one per observable_interval steps)",
+        );
+        u.extend([
+            ("sigma_xy", format!("shear stress (contact virial, drag excluded), {stress}; a block-averaged mean")),
+            ("sigma_xx", format!("normal stress along the flow, {stress}; a block-averaged mean")),
+            ("sigma_yy", format!("normal stress along the gradient, {stress}; a block-averaged mean")),
+            ("pressure", format!("-(sigma_xx + sigma_yy) / 2, {stress}; a block-averaged mean")),
+            ("energy", "total contact energy U, in units of k; a block-averaged mean".into()),
+            ("sigma_drag_xy", format!("the drag's shear stress (pair drag; zero for mean drag), {stress}; a block-averaged mean")),
+        ]);
+        u
     }
 }

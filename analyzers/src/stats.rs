@@ -14,6 +14,37 @@ pub struct BlockMean {
     pub samples: usize,
 }
 
+impl BlockMean {
+    /// What each field of a block-averaged mean is, for a summary's
+    /// `"units"`: `sample` says what one sample is (an observables record or
+    /// a frame).
+    pub fn units(sample: &str) -> crate::framework::Units {
+        vec![
+            (
+                "mean",
+                "the mean over the window's samples, in the unit of the quantity".into(),
+            ),
+            (
+                "error",
+                "the standard error of the mean from the block means, in the unit of the quantity"
+                    .into(),
+            ),
+            ("samples", format!("samples averaged; a sample is {sample}")),
+            (
+                "block",
+                format!(
+                    "samples per block, a power of two at least 5 tau where the data allow; a sample is {sample}"
+                ),
+            ),
+            ("blocks", "number of blocks the error comes from".into()),
+            (
+                "tau",
+                format!("integrated autocorrelation time, in samples; a sample is {sample}"),
+            ),
+        ]
+    }
+}
+
 /// The autocovariance `sum_i (x_i - m)(x_{i+t} - m) / n` for every lag t,
 /// by FFT (zero-padded, so not circular): O(n log n).
 pub fn autocovariance(x: &[f64]) -> Vec<f64> {

@@ -4,7 +4,7 @@
 //! `dgamma = gdot dt`, and the strain `dgamma*` where it falls to 1/e
 //! (thesis Fig 4.5).
 
-use crate::framework::{Analyzer, Emitter, Params, known_keys, param_f64};
+use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64};
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
 
@@ -134,5 +134,14 @@ impl Analyzer for Vacf {
             "windows": c.iter().map(|p| p.0).collect::<Vec<_>>(),
             "c_vy": c.iter().map(|p| p.1).collect::<Vec<_>>(),
         })
+    }
+
+    fn units(&self) -> Units {
+        vec![
+            ("from", "strain from which frames are used".into()),
+            ("dgamma_star", "the strain window dgamma = gdot dt at which C'_vy falls to 1/e (null if it does not within max_window)".into()),
+            ("windows", "strain windows dgamma = gdot dt of c_vy, whole numbers of frame intervals (0 first)".into()),
+            ("c_vy", "C'_vy = <dv_y(t) dv_y(t + dt)> / <dv_y^2> at each window, dimensionless".into()),
+        ]
     }
 }

@@ -3,8 +3,10 @@
 //! `|dv_y| / gdot^(2/3)` that collapses the mean-drag rates (Fig 3.4b), and
 //! the mean square non-affine velocity, over the steady-state window.
 
-use crate::framework::{Analyzer, Emitter, Params, bins_per_decade, known_keys, steady_window};
-use crate::stats::{LogBins, block_mean};
+use crate::framework::{
+    Analyzer, Emitter, Params, Units, bins_per_decade, known_keys, steady_window,
+};
+use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
 
 pub struct Velocity {
@@ -86,5 +88,16 @@ impl Analyzer for Velocity {
             "mean_abs_dvy_scaled": self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
             "samples": h.samples,
         })
+    }
+
+    fn units(&self) -> Units {
+        let mut u = BlockMean::units("one frame in the window (one per frame_interval steps)");
+        u.extend([
+            ("mean_square_velocity", "<|dv|^2>, the mean square non-affine velocity, in (small diameters / tau_D)^2; a block-averaged mean over frames".into()),
+            ("mean_abs_dvy", "<|dv_y|>, in small diameters / tau_D".into()),
+            ("mean_abs_dvy_scaled", "<|dv_y|> / gdot^(2/3) with gdot in 1/tau_D (the variable that collapses the mean-drag rates)".into()),
+            ("samples", "at the top level: the |dv_y| values in the histograms (particles x frames in the window); inside mean_square_velocity: samples averaged, a sample being one frame in the window (one per frame_interval steps)".into()),
+        ]);
+        u
     }
 }

@@ -8,9 +8,9 @@
 //! window.
 
 use crate::field_stats::{
-    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, strain_family, summary_entry,
+    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, field_units, strain_family, summary_entry,
 };
-use crate::framework::{Analyzer, Emitter, Params, known_keys, steady_window, stride};
+use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, steady_window, stride};
 use durian_schema::v1::{Frame, RunInfo};
 use serde_json::{Value, json};
 
@@ -106,5 +106,17 @@ impl Analyzer for VelocityField {
             "fields": fields,
             "grid_failures": self.failures,
         })
+    }
+
+    fn units(&self) -> Units {
+        let mut u = field_units(1.0);
+        u.extend([
+            ("frames", "at the top level: the frames of the window averaged (after the stride); inside fields: the same per field".into()),
+            ("xi", "xi of vy: the first minimum of C_vy(x), in small diameters (null if none); inside fields: each field's".into()),
+            ("transverse_exponent_vy_kx", "the fit S_vy(kx) ~ kx^exponent: as exponent_kx".into()),
+            ("transverse_exponent_vx_ky", "the fit S_vx(ky) ~ ky^exponent: as exponent_kx, along ky".into()),
+            ("grid_failures", "frames whose grid could not be built, and why".into()),
+        ]);
+        u
     }
 }

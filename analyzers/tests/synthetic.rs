@@ -181,3 +181,91 @@ fn an_exponentially_correlated_velocity_gives_its_correlation_strain() {
     let c = floats(&out["c_vy"]);
     assert_eq!(c[0], 1.0);
 }
+
+/// The keys of `v` and of the objects inside it, by their own names; the
+/// entries of `grid` and `fields` are described by those keys' texts.
+fn keys(v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, v) in m {
+                out.push(k.clone());
+                if k != "grid" && k != "fields" {
+                    keys(v, out);
+                }
+            }
+        }
+        serde_json::Value::Array(a) => a.iter().for_each(|v| keys(v, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn every_summary_says_what_its_numbers_are() {
+    let (n, frames, frame_strain) = (50, 300, 5e-3);
+    let mut rng = Rng::new(5);
+    for reg in durian_analyzers::REGISTRY {
+        let mut src = stream_with(
+            n,
+            frames,
+            frame_strain,
+            |t, i| (t * i) as f64 * 1e-4,
+            |_, _| rng.normal(),
+        );
+        // Observables between the frames, for the analyzers that read them.
+        let items: Vec<Item> = src.items.drain(..).collect();
+        for item in items {
+            if let Item::Frame(f) = &item {
+                src.items
+                    .push_back(Item::Observables(durian_schema::v1::Observables {
+                        step: f.step,
+                        strain: f.strain,
+                        sigma_xy: 1e-3 + 1e-4 * rng.normal(),
+                        gamma: 1.6 + 0.1 * rng.normal(),
+                        energy: 0.1,
+                        ..Default::default()
+                    }));
+            }
+            src.items.push_back(item);
+        }
+        let s = analyze(reg.name, toml::Table::new(), &mut src, reg.name);
+        let units = s["units"]
+            .as_object()
+            .unwrap_or_else(|| panic!("{}: no units: {s}", reg.name));
+        let mut found = Vec::new();
+        keys(&s, &mut found);
+        for k in found {
+            if ["analyzer", "run_id", "units"].contains(&k.as_str()) {
+                continue;
+            }
+            assert!(
+                units.get(&k).is_some_and(|u| u.is_string()),
+                "{}: key {k:?} has no units entry: {}",
+                reg.name,
+                s["units"]
+            );
+        }
+    }
+    // What a sample of a block-averaged mean is, per analyzer.
+    let mut src = stream(n, frames, frame_strain, |_, _| 0.0);
+    let s = analyze("rheology", toml::Table::new(), &mut src, "rheology-units");
+    assert!(
+        s["units"]["tau"]
+            .as_str()
+            .unwrap()
+            .contains("observable_interval")
+    );
+    assert!(
+        s["units"]["sigma_xy"]
+            .as_str()
+            .unwrap()
+            .contains("k per unit area")
+    );
+    let mut src = stream(n, frames, frame_strain, |_, _| 0.0);
+    let s = analyze("velocity", toml::Table::new(), &mut src, "velocity-units");
+    assert!(
+        s["units"]["tau"]
+            .as_str()
+            .unwrap()
+            .contains("frame_interval")
+    );
+}
