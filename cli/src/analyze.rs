@@ -40,8 +40,9 @@ pub struct AnalyzeArgs {
 
 pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
     if args.list || args.name.is_none() {
+        let width = REGISTRY.iter().map(|r| r.name.len()).max().unwrap_or(0);
         for r in REGISTRY {
-            println!("{:<14} {}", r.name, r.about);
+            println!("{:<width$}  {}", r.name, r.about);
         }
         return Ok(());
     }

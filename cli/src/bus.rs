@@ -5,6 +5,7 @@ use clap::Subcommand;
 use durian_schema::bus;
 use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
+use durian_sim::human::{num, rate, strain};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -132,11 +133,12 @@ fn ls() -> anyhow::Result<()> {
     }
     for (run, services) in runs {
         println!("{run}");
+        let width = services.iter().map(|s| s.len()).max().unwrap_or(0);
         for svc in services {
             let counts = bus::port_counts(&node, &run, &svc)
                 .map(|(p, s)| format!("{p} publisher(s), {s} subscriber(s)"))
                 .unwrap_or_else(|| "event".into());
-            println!("  {svc:<12} {counts}");
+            println!("  {svc:<width$}  {counts}");
         }
     }
     Ok(())
@@ -152,7 +154,10 @@ fn echo(run_id: &str, wait: f64, every: u64) -> anyhow::Result<()> {
     let info = source.run_info();
     println!(
         "# run {} N={} gdot={} drag={}",
-        info.run_id, info.n, info.shear_rate, info.drag
+        info.run_id,
+        info.n,
+        rate(info.shear_rate),
+        info.drag
     );
     println!("# step strain sigma_xy energy gamma contacts");
     let mut k = 0u64;
@@ -167,7 +172,7 @@ fn echo(run_id: &str, wait: f64, every: u64) -> anyhow::Result<()> {
                 }
                 k += 1;
             }
-            Item::End(e) => println!("# end: {} at strain {}", e.reason, e.strain),
+            Item::End(e) => println!("# end: {} at strain {}", e.reason, strain(e.strain)),
             Item::Frame(_) => {}
         }
     }
@@ -229,15 +234,20 @@ fn results(run_id: &str, analyzer: &str, seconds: f64, count: u64) -> anyhow::Re
         }
         for r in sub.drain()? {
             let value = match &r.value {
-                Some(Value::Scalar(s)) => format!("scalar {} +- {}", s.value, s.error),
-                Some(Value::Point(p)) => format!("point ({}, {})", p.x, p.y),
+                Some(Value::Scalar(s)) => format!("scalar {} +- {}", num(s.value), num(s.error)),
+                Some(Value::Point(p)) => format!("point ({}, {})", num(p.x), num(p.y)),
                 Some(Value::Histogram(h)) => format!("histogram {} bins", h.counts.len()),
                 Some(Value::Curve(c)) => format!("curve {} points", c.x.len()),
                 Some(Value::Field(f)) => format!("field {}x{} {}", f.nx, f.ny, f.basis),
                 Some(Value::Table(t)) => format!("table {} rows", t.rows),
                 None => "empty".into(),
             };
-            println!("{} strain={} final={} {value}", r.path, r.strain, r.r#final);
+            println!(
+                "{} strain={} final={} {value}",
+                r.path,
+                strain(r.strain),
+                r.r#final
+            );
             seen += 1;
             if count > 0 && seen >= count {
                 return Ok(());
@@ -317,9 +327,9 @@ fn play(
             let done = (last.2 - info.initial_strain) / info.target_strain.max(f64::MIN_POSITIVE);
             let eta = started.elapsed().as_secs_f64() * (1.0 - done).max(0.0) / done.max(1e-9);
             eprint!(
-                "\rstrain {:.4} / {:.4}  replaying {}  ETA {:.0} s   ",
-                last.2,
-                target,
+                "\rstrain {} / {}  replaying {}  ETA {:.0} s   ",
+                strain(last.2),
+                strain(target),
                 log.display(),
                 eta
             );
@@ -338,9 +348,9 @@ fn play(
     });
     publisher.end(&end)?;
     eprintln!(
-        "\rdurian: replayed {} to strain {:.4} ({})",
+        "\rdurian: replayed {} to strain {} ({})",
         log.display(),
-        end.strain,
+        strain(end.strain),
         end.reason
     );
     if stop() {

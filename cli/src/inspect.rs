@@ -1,6 +1,7 @@
 //! `durian inspect FILE`.
 
 use durian_schema::mcap_log;
+use durian_sim::human::{num, rate, strain};
 use std::path::Path;
 
 pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
@@ -16,23 +17,37 @@ pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
         Some(why) => println!("status    TRUNCATED: {why}"),
     }
     if let Some(run) = &report.run {
+        // The cell is square; a log from elsewhere may not be.
+        let l = if run.lx == run.ly {
+            num(run.lx)
+        } else {
+            format!("{}x{}", num(run.lx), num(run.ly))
+        };
         println!(
-            "run       {}  N={}  L={}x{}  phi={}  drag={}  contact={} (k={})",
-            run.run_id, run.n, run.lx, run.ly, run.phi, run.drag, run.contact, run.k
+            "run       {}  N={}  L={l}  phi={}  drag={}  contact={} (k={})",
+            run.run_id,
+            run.n,
+            num(run.phi),
+            run.drag,
+            run.contact,
+            num(run.k)
         );
         println!(
             "          shear rate {}  target strain {}  dt {} ({})  mass {}  seed {}  threads {}",
-            run.shear_rate,
-            run.target_strain,
-            run.dt,
+            rate(run.shear_rate),
+            num(run.target_strain),
+            num(run.dt),
             run.integrator,
-            run.mass,
+            num(run.mass),
             run.seed,
             run.threads
         );
         println!(
             "          frames every {} strain ({} steps), observables every {} steps; durian {}",
-            run.frame_strain, run.frame_interval, run.observable_interval, run.software_version
+            num(run.frame_strain),
+            run.frame_interval,
+            run.observable_interval,
+            run.software_version
         );
     } else {
         println!("run       (no RunInfo read)");
@@ -41,7 +56,7 @@ pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
         Some(end) => println!(
             "end       {} at strain {} (step {}){}",
             end.reason,
-            end.strain,
+            strain(end.strain),
             end.step,
             if end.message.is_empty() {
                 String::new()
@@ -52,15 +67,24 @@ pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
         None => println!("end       none recorded (the writer was stopped before the run ended)"),
     }
     println!("channels");
+    let width = report
+        .channels
+        .iter()
+        .map(|c| c.topic.len())
+        .max()
+        .unwrap_or(0);
     for c in &report.channels {
         let range = c
             .strain_range
-            .map(|(a, b)| format!("strain {a:.6} .. {b:.6}"))
+            .map(|(a, b)| format!("strain {} .. {}", strain(a), strain(b)))
             .unwrap_or_default();
-        println!("  {:<32} {:>10} messages  {range}", c.topic, c.messages);
+        println!(
+            "  {:<width$}  {:>10} messages  {range}",
+            c.topic, c.messages
+        );
     }
     if let Some((a, b)) = report.strain_range {
-        println!("strain    {a:.6} .. {b:.6}");
+        println!("strain    {} .. {}", strain(a), strain(b));
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode, Viewer
 use crate::supervise::{Pipeline, Role, conclude};
 use anyhow::Context;
 use clap::Args;
+use durian_sim::human::{num, rate};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -156,11 +157,11 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let log = run_dir.join("frames.mcap");
     let sim = launch.sim.resolve()?;
     eprintln!(
-        "durian: launching {} (N={}, gdot={:e}, strain {}; {} analyzer(s), viewer {:?}) into {}",
+        "durian: launching {} (N={}, gdot={}, strain {}; {} analyzer(s), viewer {:?}) into {}",
         run,
         sim.n,
-        launch.sim.shear_rate,
-        launch.sim.strain,
+        rate(launch.sim.shear_rate),
+        num(launch.sim.strain),
         launch.analyzers.len(),
         launch.viewer.mode,
         run_dir.display()

@@ -19,7 +19,7 @@ struct Raw {
     #[serde(default)]
     sim: SimParams,
     #[serde(default)]
-    analyzer: Vec<toml::Spanned<toml::Table>>,
+    analyzer: Vec<toml::Table>,
     #[serde(default)]
     viewer: ViewerTable,
 }
@@ -121,32 +121,83 @@ pub struct Launch {
     pub viewer: ViewerTable,
 }
 
-/// The 1-based line of byte offset `at`.
-fn line_of(text: &str, at: usize) -> usize {
-    text[..at.min(text.len())].matches('\n').count() + 1
+/// A step into a TOML document: a table's key or an array's item.
+#[derive(Clone, Copy, Debug)]
+pub enum At<'a> {
+    Key(&'a str),
+    Item(usize),
 }
 
-/// The line of `key = ...` in the table that starts at `span` (up to the
-/// next table header), else the table's first line.
-fn key_line(text: &str, span: &std::ops::Range<usize>, key: &str) -> usize {
-    let rest = &text[span.start.min(text.len())..];
-    let first = rest.find('\n').map_or(rest.len(), |i| i + 1);
-    let end = rest[first..]
-        .find("\n[")
-        .map_or(rest.len(), |i| first + i + 1)
-        .max(span.end.saturating_sub(span.start).min(rest.len()));
-    let body = &rest[..end];
-    let mut offset = span.start;
-    for l in body.split_inclusive('\n') {
-        let t = l.trim_start();
-        if let Some(rest) = t.strip_prefix(key)
-            && rest.trim_start().starts_with('=')
-        {
-            return line_of(text, offset);
+/// Where things are in a TOML file, from the parser's spans (so dotted keys
+/// and inline tables are found as well as `[table]` headers): every error
+/// about it starts `file:line:`.
+pub struct Locator<'t> {
+    file: String,
+    text: &'t str,
+    doc: toml::de::DeTable<'t>,
+}
+
+impl<'t> Locator<'t> {
+    pub fn new(path: &Path, text: &'t str) -> Self {
+        Self {
+            file: path.display().to_string(),
+            text,
+            // A file that does not parse has its error from toml itself.
+            doc: toml::de::DeTable::parse(text)
+                .map_or_else(|_| Default::default(), |d| d.into_inner()),
         }
-        offset += l.len();
     }
-    line_of(text, span.start)
+
+    /// The 1-based line of byte offset `at`.
+    fn line_of(&self, at: usize) -> usize {
+        self.text[..at.min(self.text.len())].matches('\n').count() + 1
+    }
+
+    /// The line of the value at `path`; where that key is absent (a
+    /// default), the line of the deepest enclosing table in the file.
+    pub fn line(&self, path: &[At]) -> Option<usize> {
+        let mut here: Option<&toml::Spanned<toml::de::DeValue>> = None;
+        let mut line = None;
+        for step in path {
+            let next = match (step, here) {
+                (At::Key(k), None) => self.doc.get(*k),
+                (At::Key(k), Some(v)) => v.get_ref().get(*k),
+                (At::Item(i), Some(v)) => v.get_ref().get(*i),
+                (At::Item(_), None) => None,
+            };
+            let Some(v) = next else { break };
+            line = Some(self.line_of(v.span().start));
+            here = Some(v);
+        }
+        line
+    }
+
+    /// `file:line` of the value at `path` (just `file` if nothing of it is in the file).
+    pub fn at(&self, path: &[At]) -> String {
+        match self.line(path) {
+            Some(line) => format!("{}:{line}", self.file),
+            None => self.file.clone(),
+        }
+    }
+
+    /// A parse error of toml's (its message shows the line and the text
+    /// around it) after `file:line:`.
+    pub fn syntax(&self, e: &toml::de::Error) -> anyhow::Error {
+        match e.span() {
+            Some(span) => anyhow!("{}:{}: {e}", self.file, self.line_of(span.start)),
+            None => anyhow!("{}: {e}", self.file),
+        }
+    }
+}
+
+/// Whether an analyzer's message names parameter `key` (`key = ...` or "key").
+fn mentions(message: &str, key: &str) -> bool {
+    message.contains(&format!("{key:?}"))
+        || message.match_indices(key).any(|(i, _)| {
+            let before = message[..i].chars().next_back();
+            let after = message[i + key.len()..].trim_start();
+            !before.is_some_and(|c| c.is_alphanumeric() || c == '_') && after.starts_with('=')
+        })
 }
 
 impl Launch {
@@ -157,58 +208,56 @@ impl Launch {
     }
 
     pub fn parse(path: &Path, text: String) -> anyhow::Result<Self> {
-        let file = path.display();
-        // toml's messages carry the line, column and key already.
-        let raw: Raw = toml::from_str(&text).map_err(|e| anyhow!("{file}: {e}"))?;
+        use At::{Item, Key};
+        let loc = Locator::new(path, &text);
+        let raw: Raw = toml::from_str(&text).map_err(|e| loc.syntax(&e))?;
         raw.sim
-            .clone()
             .resolve()
-            .map_err(|e| anyhow!("{file}: [sim]: {e}"))?;
+            .map_err(|e| anyhow!("{}: {e}", loc.at(&[Key("sim"), Key(e.key)])))?;
         if raw.run.name.is_empty() || raw.run.name.contains(['/', ' ']) {
             bail!(
-                "{file}:{}: run.name = {:?}: a run name needs no '/' or spaces",
-                key_line(&text, &(0..text.len()), "name"),
+                "{}: run.name = {:?}: a run name needs no '/' or spaces",
+                loc.at(&[Key("run"), Key("name")]),
                 raw.run.name
             );
         }
         let v = &raw.viewer;
+        let viewer = |key: &str| loc.at(&[Key("viewer"), Key(key)]);
         if !["vx", "vy", "speed", "radius"].contains(&v.color_by.as_str()) {
             bail!(
-                "{file}:{}: viewer.color_by = {:?}: expected vx, vy, speed or radius",
-                key_line(&text, &(0..text.len()), "color_by"),
+                "{}: viewer.color_by = {:?}: expected vx, vy, speed or radius",
+                viewer("color_by"),
                 v.color_by
             );
         }
         if v.max_fps.is_nan() || v.max_fps <= 0.0 {
             bail!(
-                "{file}:{}: viewer.max_fps = {}: must be positive",
-                key_line(&text, &(0..text.len()), "max_fps"),
+                "{}: viewer.max_fps = {}: must be positive",
+                viewer("max_fps"),
                 v.max_fps
             );
         }
         if v.preview_every == 0 {
             bail!(
-                "{file}:{}: viewer.preview_every = 0: must be at least 1",
-                key_line(&text, &(0..text.len()), "preview_every")
+                "{}: viewer.preview_every = 0: must be at least 1",
+                viewer("preview_every")
             );
         }
         let mut analyzers = Vec::new();
-        for entry in &raw.analyzer {
-            let span = entry.span();
-            let mut table = entry.get_ref().clone();
-            let line = line_of(&text, span.start);
-            let at = |key: &str| key_line(&text, &span, key);
+        for (index, entry) in raw.analyzer.iter().enumerate() {
+            let mut table = entry.clone();
+            let at = |key: &str| loc.at(&[Key("analyzer"), Item(index), Key(key)]);
             let name = match table.remove("name") {
                 Some(toml::Value::String(s)) => s,
-                Some(other) => bail!(
-                    "{file}:{}: analyzer name = {other}: expected a string",
-                    at("name")
+                Some(other) => bail!("{}: analyzer name = {other}: expected a string", at("name")),
+                None => bail!(
+                    "{}: an [[analyzer]] entry needs a name",
+                    loc.at(&[Key("analyzer"), Item(index)])
                 ),
-                None => bail!("{file}:{line}: an [[analyzer]] entry needs a name"),
             };
             if analyzers.iter().any(|a: &AnalyzerEntry| a.name == name) {
                 bail!(
-                    "{file}:{}: analyzer {name:?} is listed twice (results are named after it)",
+                    "{}: analyzer {name:?} is listed twice (results are named after it)",
                     at("name")
                 );
             }
@@ -220,12 +269,12 @@ impl Launch {
                         .collect::<Option<Vec<_>>>()
                         .ok_or_else(|| {
                             anyhow!(
-                                "{file}:{}: analyzer {name:?}: command must be an array of strings",
+                                "{}: analyzer {name:?}: command must be an array of strings",
                                 at("command")
                             )
                         })?,
                     _ => bail!(
-                        "{file}:{}: analyzer {name:?}: command must be a non-empty array of strings",
+                        "{}: analyzer {name:?}: command must be a non-empty array of strings",
                         at("command")
                     ),
                 };
@@ -235,16 +284,22 @@ impl Launch {
                         .into_iter()
                         .map(|(k, v)| match v {
                             toml::Value::String(s) => Ok((k, s)),
-                            other => Err(anyhow!("{file}:{}: analyzer {name:?}: env.{k} = {other}: expected a string", at(&k))),
+                            other => Err(anyhow!(
+                                "{}: analyzer {name:?}: env.{k} = {other}: expected a string",
+                                loc.at(&[Key("analyzer"), Item(index), Key("env"), Key(&k)])
+                            )),
                         })
                         .collect::<Result<_, _>>()?,
-                    Some(other) => bail!("{file}:{}: analyzer {name:?}: env = {other}: expected a table", at("env")),
+                    Some(other) => bail!(
+                        "{}: analyzer {name:?}: env = {other}: expected a table",
+                        at("env")
+                    ),
                 };
                 let mut flag = |key: &str| match table.remove(key) {
                     None => Ok(true),
                     Some(toml::Value::Boolean(b)) => Ok(b),
                     Some(other) => Err(anyhow!(
-                        "{file}:{}: analyzer {name:?}: {key} = {other}: expected true or false",
+                        "{}: analyzer {name:?}: {key} = {other}: expected true or false",
                         at(key)
                     )),
                 };
@@ -252,7 +307,7 @@ impl Launch {
                 let observables = flag("observables")?;
                 if let Some(k) = table.keys().next() {
                     bail!(
-                        "{file}:{}: analyzer {name:?}: unknown key {k:?} for an external analyzer (known: name, command, env, frames, observables)",
+                        "{}: analyzer {name:?}: unknown key {k:?} for an external analyzer (known: name, command, env, frames, observables)",
                         at(k)
                     );
                 }
@@ -266,25 +321,24 @@ impl Launch {
                 let reg = durian_analyzers::find(&name).ok_or_else(|| {
                     let known: Vec<_> = durian_analyzers::REGISTRY.iter().map(|r| r.name).collect();
                     anyhow!(
-                        "{file}:{}: no built-in analyzer {name:?} (known: {}; or give a command for an external one)",
+                        "{}: no built-in analyzer {name:?} (known: {}; or give a command for an external one)",
                         at("name"),
                         known.join(", ")
                     )
                 })?;
                 // Building it checks the parameters now, not mid-run.
                 if let Err(e) = (reg.build)(&table) {
-                    let key = table
-                        .keys()
-                        .find(|k| e.contains(&format!("{k:?}")) || e.starts_with(&format!("{k} ")))
-                        .cloned();
-                    let line = key.as_deref().map_or(line, &at);
+                    let key = table.keys().find(|k| mentions(&e, k));
+                    let place =
+                        key.map_or_else(|| loc.at(&[Key("analyzer"), Item(index)]), |k| at(k));
                     let key = key.map(|k| format!(" (key {k})")).unwrap_or_default();
-                    bail!("{file}:{line}: analyzer {name:?}{key}: {e}");
+                    bail!("{place}: analyzer {name:?}{key}: {e}");
                 }
                 AnalyzerKind::Builtin { params: table }
             };
             analyzers.push(AnalyzerEntry { name, kind });
         }
+        drop(loc);
         Ok(Self {
             text,
             run: raw.run,
@@ -363,6 +417,45 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("t.toml:4") && e.contains("frame"), "{e}");
+    }
+
+    #[test]
+    fn value_errors_name_the_line() {
+        let err = |text: &str| parse(text).unwrap_err().to_string();
+        let e = err("[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = -1\n");
+        assert!(e.starts_with("t.toml:6: sim.shear_rate = -1: "), "{e}");
+        let e = err("[sim]\nphi = 1.2\n");
+        assert!(e.starts_with("t.toml:2: sim.phi = 1.2: "), "{e}");
+        // A dotted key and an inline table are found too.
+        let e = err("# comment\nsim.n = 300\nsim.phi = 0\n\n[run]\nname = \"x\"\n");
+        assert!(e.starts_with("t.toml:3: sim.phi = 0: "), "{e}");
+        let e = err("sim = { n = 300, threads = 0 }\n");
+        assert!(e.starts_with("t.toml:1: sim.threads = 0: "), "{e}");
+        // A default that does not fit the rest: the [sim] table's line.
+        let e = err("[run]\nname = \"x\"\n\n[sim]\nshear_rate = 0\n");
+        assert!(e.starts_with("t.toml:4: sim.steps = none: "), "{e}");
+        // The [run] and [viewer] keys of their own tables, wherever those are.
+        let e = err("[[analyzer]]\nname = \"rheology\"\n\n[run]\nname = \"a b\"\n");
+        assert!(e.starts_with("t.toml:5: run.name = "), "{e}");
+        let e = err("[viewer]\nmode = \"off\"\nmax_fps = -1\n");
+        assert!(e.starts_with("t.toml:3: viewer.max_fps = -1: "), "{e}");
+        // An analyzer's parameters: the line of the key its message names.
+        let e = err(
+            "[[analyzer]]\nname = \"rheology\"\n\n[[analyzer]]\nname = \"velocity_field\"\nmargin = 0.1\nspacing = -1\n",
+        );
+        assert!(
+            e.starts_with("t.toml:7: analyzer \"velocity_field\" (key spacing): spacing = -1: "),
+            "{e}"
+        );
+        let e = err("[[analyzer]]\nname = \"rheology\"\nfrom = 1.0\nto = 0.5\n");
+        assert!(
+            e.starts_with("t.toml:3: analyzer \"rheology\" (key from): "),
+            "{e}"
+        );
+        let e = err(
+            "[[analyzer]]\nname = \"dissipation\"\n\n[[analyzer]]\nname = \"velocity\"\nbins_per_decade = 0\n",
+        );
+        assert!(e.starts_with("t.toml:6: "), "{e}");
     }
 
     #[test]

@@ -1,11 +1,13 @@
 //! `durian sim`: one simulation into a run directory.
 
+use crate::launch_file::{At, Locator};
 use anyhow::{Context, bail};
 use clap::Args;
 use durian_schema::bus::{BusPublisher, PublishOptions};
 use durian_sim::contacts::ContactLaw;
+use durian_sim::human::{num, rate, strain};
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
+use durian_sim::params::{Drag, Resolved};
 use durian_sim::run::{BusSink, Control};
 use durian_sim::{SimParams, run_dir};
 use std::path::{Path, PathBuf};
@@ -118,9 +120,9 @@ fn parse_integrator(s: &str) -> Result<Integrator, String> {
     }
 }
 
-/// The `[sim]` table of a launch file; unknown keys and wrong types are
-/// errors naming the file, line and key.
-pub fn params_from_file(path: &Path) -> anyhow::Result<SimParams> {
+/// The `[sim]` table of a launch file and the file's text; unknown keys
+/// and wrong types are errors naming the file, line and key.
+pub fn params_from_file(path: &Path) -> anyhow::Result<(SimParams, String)> {
     #[derive(serde::Deserialize)]
     struct Launch {
         #[serde(default)]
@@ -130,22 +132,28 @@ pub fn params_from_file(path: &Path) -> anyhow::Result<SimParams> {
         _other: toml::Table,
     }
     let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-    let launch: Launch =
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(launch.sim)
+    let launch: Launch = toml::from_str(&text).map_err(|e| Locator::new(path, &text).syntax(&e))?;
+    Ok((launch.sim, text))
 }
 
 impl SimArgs {
-    pub fn params(&self) -> anyhow::Result<SimParams> {
-        let mut p = match &self.config {
-            Some(path) => params_from_file(path)?,
-            None => SimParams::default(),
+    /// The parameters (the `--config` file's, then the flags), checked: a
+    /// value from the file that cannot be used is an error naming its line.
+    pub fn resolve(&self) -> anyhow::Result<(SimParams, Resolved)> {
+        let (mut p, text) = match &self.config {
+            Some(path) => {
+                let (p, text) = params_from_file(path)?;
+                (p, Some(text))
+            }
+            None => (SimParams::default(), None),
         };
+        // The keys the flags set (their errors are the flags', not the file's).
+        let mut flags: Vec<&str> = Vec::new();
         macro_rules! set {
-            ($($f:ident),*) => {$( if let Some(v) = &self.$f { p.$f = v.clone(); } )*};
+            ($($f:ident),*) => {$( if let Some(v) = &self.$f { p.$f = v.clone(); flags.push(stringify!($f)); } )*};
         }
         macro_rules! set_opt {
-            ($($f:ident),*) => {$( if let Some(v) = &self.$f { p.$f = Some(v.clone()); } )*};
+            ($($f:ident),*) => {$( if let Some(v) = &self.$f { p.$f = Some(v.clone()); flags.push(stringify!($f)); } )*};
         }
         set!(
             phi,
@@ -164,8 +172,16 @@ impl SimArgs {
         if self.n.is_some() || self.l.is_some() {
             p.n = self.n;
             p.l = self.l;
+            flags.extend(["n", "l"]);
         }
-        Ok(p)
+        match (p.resolve(), &self.config, &text) {
+            (Ok(r), ..) => Ok((p, r)),
+            (Err(e), Some(path), Some(text)) if !flags.contains(&e.key) => {
+                let loc = Locator::new(path, text);
+                bail!("{}: {e}", loc.at(&[At::Key("sim"), At::Key(e.key)]))
+            }
+            (Err(e), ..) => Err(e.into()),
+        }
     }
 }
 
@@ -209,17 +225,16 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             Some(dir.clone()),
         )
     } else {
-        let params = args.params()?;
-        let resolved = params.resolve()?;
+        let (params, resolved) = args.resolve()?;
         if !args.quiet {
             eprintln!(
-                "durian: N={} L={:.4} phi={} {:?} drag, gdot={:e}, dt={}, {} steps, frames every {} steps; relaxing the packing...",
+                "durian: N={} L={} phi={} {:?} drag, gdot={}, dt={}, {} steps, frames every {} steps; relaxing the packing...",
                 resolved.n,
-                resolved.l,
-                params.phi,
+                num(resolved.l),
+                num(params.phi),
                 params.drag,
-                params.shear_rate,
-                resolved.dt,
+                rate(params.shear_rate),
+                num(resolved.dt),
                 resolved.steps,
                 resolved.frame_interval
             );
@@ -262,13 +277,13 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         None => "no log".to_string(),
     };
     eprintln!(
-        "durian: {} at strain {:.6} (step {}), {} steps in {:.1} s = {:.3e} particle-steps/s; {log}",
+        "durian: {} at strain {} (step {}), {} steps in {:.1} s = {} particle-steps/s; {log}",
         end.reason,
-        end.strain,
+        strain(end.strain),
         end.step,
         outcome.steps,
         outcome.wall.as_secs_f64(),
-        outcome.rate,
+        num(outcome.rate),
     );
     match end.reason.as_str() {
         "completed" => Ok(()),
@@ -281,5 +296,47 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             None => bail!("interrupted at step {} (no log was written)", end.step),
         },
         _ => bail!("the run failed: {}", end.message),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SimArgs;
+
+    #[test]
+    fn a_value_from_the_config_names_its_line_and_a_flag_does_not() {
+        let path =
+            std::env::temp_dir().join(format!("durian-sim-config-{}.toml", std::process::id()));
+        std::fs::write(
+            &path,
+            "[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = -1\n",
+        )
+        .unwrap();
+        let args = SimArgs {
+            config: Some(path.clone()),
+            ..Default::default()
+        };
+        let e = args.resolve().unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}:6: sim.shear_rate = -1: ", path.display())),
+            "{e}"
+        );
+        // The flag overrides the file's value: fine.
+        let args = SimArgs {
+            config: Some(path.clone()),
+            shear_rate: Some(1e-3),
+            ..Default::default()
+        };
+        assert!(args.resolve().is_ok());
+        // A bad flag is the flag's error, not the file's.
+        let args = SimArgs {
+            config: Some(path.clone()),
+            shear_rate: Some(1e-3),
+            phi: Some(2.0),
+            ..Default::default()
+        };
+        let e = args.resolve().unwrap_err().to_string();
+        assert!(e.starts_with("sim.phi = 2: "), "{e}");
+        std::fs::remove_file(&path).unwrap();
     }
 }

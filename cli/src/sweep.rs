@@ -302,6 +302,7 @@ fn eta(finished: &[f64], running: &[(f64, Option<f64>)], queued: usize, jobs: us
 pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
     let sweep = Sweep::load(&args.file)?;
     if args.list {
+        let width = sweep.runs.iter().map(|r| r.name.len()).max().unwrap_or(0);
         for (k, r) in sweep.runs.iter().enumerate() {
             let state = if sweep.finished(r) {
                 "finished"
@@ -310,7 +311,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
             } else {
                 "pending"
             };
-            println!("{k:>4}  {:<32} {state}", r.name);
+            println!("{k:>4}  {:<width$}  {state}", r.name);
         }
         return Ok(());
     }

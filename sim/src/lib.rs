@@ -5,7 +5,8 @@
 //! Reading order: [`lees_edwards`] (the sheared cell), [`contacts`] (pair
 //! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),
 //! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`],
-//! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`].
+//! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`];
+//! [`human`] formats numbers for terminal lines.
 
 // Index loops over several parallel columns (x, y, vx, ...) read better
 // than zipped iterators in numerical kernels.
@@ -15,6 +16,7 @@ pub mod checkpoint;
 pub mod contacts;
 pub mod drag;
 pub mod forces;
+pub mod human;
 pub mod lees_edwards;
 pub mod mean_drag;
 pub mod neighbors;

@@ -254,11 +254,19 @@ impl SimParams {
         };
         let reach = 2.0 * p.radius_large.max(p.radius_small) + p.skin;
         if l < 2.0 * reach {
+            // An l derived from n and phi is shown rounded; a given one as given.
+            let (shown, from) = match p.l {
+                Some(l) => (l.to_string(), ""),
+                None => (
+                    crate::human::num(l),
+                    " (l follows from n and phi: more particles)",
+                ),
+            };
             return Err(bad(
                 "l",
-                l,
+                shown,
                 format!(
-                    "the cell must be at least twice the interaction range plus skin ({:.2}) wide",
+                    "the cell must be at least twice the interaction range plus skin ({:.2}) wide{from}",
                     2.0 * reach
                 ),
             ));

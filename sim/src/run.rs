@@ -7,6 +7,7 @@
 
 use crate::checkpoint::{self, Checkpoint};
 use crate::drag::{DragLaw, Evaluation, Instability};
+use crate::human;
 use crate::lees_edwards::Cell;
 use crate::mean_drag::MeanDrag;
 use crate::packing;
@@ -281,22 +282,25 @@ impl Simulation {
             let bound = crate::stability::mean_drag_dt_bound(&sys);
             if res.dt > bound {
                 return Err(RunError::Setup(format!(
-                    "sim.dt = {}: above the stable bound 2 b / lambda_max(H) = {bound:.3} of this packing for mean drag (use dt <= {:.3})",
-                    res.dt,
-                    0.8 * bound
+                    "sim.dt = {}: above the stable bound 2 b / lambda_max(H) = {} of this packing for mean drag (use dt <= {})",
+                    human::num(res.dt),
+                    human::num(bound),
+                    human::num(0.8 * bound)
                 )));
             }
             if res.dt > 0.8 * bound {
                 eprintln!(
-                    "durian: warning: dt = {} is within 20% of the stable bound {bound:.3} of this packing; contacts stiffen under shear",
-                    res.dt
+                    "durian: warning: dt = {} is within 20% of the stable bound {} of this packing; contacts stiffen under shear",
+                    human::num(res.dt),
+                    human::num(bound)
                 );
             }
         }
         let strain_per_step = res.params.shear_rate * res.dt;
         if strain_per_step > 1e-4 {
             eprintln!(
-                "durian: warning: {strain_per_step:e} strain per step; the thesis kept gdot dt <= 1e-4 (dt = 0.1 up to gdot = 1e-3, smaller above)"
+                "durian: warning: {} strain per step; the thesis kept gdot dt <= 1e-4 (dt = 0.1 up to gdot = 1e-3, smaller above)",
+                human::num(strain_per_step)
             );
         }
         let law = drag_law(&res);
@@ -334,8 +338,11 @@ impl Simulation {
                     )));
                 }
                 let note = format!(
-                    "random, seed {}, FIRE to |F|max = {:.1e} in {} iterations (U = {:.6e})",
-                    p.seed, relax.max_force, relax.iterations, relax.energy
+                    "random, seed {}, FIRE to |F|max = {:.1e} in {} iterations (U = {})",
+                    p.seed,
+                    relax.max_force,
+                    relax.iterations,
+                    human::num(relax.energy)
                 );
                 (sys, 0.0, note)
             }
@@ -461,12 +468,12 @@ impl Simulation {
                 let rate = done * n / start.elapsed().as_secs_f64();
                 let eta = (total - self.step) as f64 * n / rate;
                 eprint!(
-                    "\rstrain {:.4} / {:.4}  step {} / {}  {:.3e} particle-steps/s  ETA {:.0} s   ",
-                    self.strain_at(self.step),
-                    self.strain_at(total),
+                    "\rstrain {} / {}  step {} / {}  {} particle-steps/s  ETA {:.0} s   ",
+                    human::strain(self.strain_at(self.step)),
+                    human::strain(self.strain_at(total)),
                     self.step,
                     total,
-                    rate,
+                    human::num(rate),
                     eta
                 );
             }
@@ -669,7 +676,7 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
     let cell = Cell::new(f.lx, f.ly, f.strain);
     let note = format!(
         "frame at strain {} (step {}) of {}",
-        f.strain,
+        human::strain(f.strain),
         f.step,
         path.display()
     );

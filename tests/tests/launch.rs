@@ -330,6 +330,23 @@ fn a_malformed_launch_file_names_the_line_and_key() {
         stderr.contains("bad.toml:3") && stderr.contains("fit_kmin"),
         "{stderr}"
     );
+    // A value that parses but cannot be used names its line too.
+    std::fs::write(
+        &bad,
+        "[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = -1\n",
+    )
+    .unwrap();
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("bad.toml:6: sim.shear_rate = -1: "),
+        "{stderr}"
+    );
 }
 
 #[test]
