@@ -3,28 +3,16 @@
 //! where the results, plots and recording are.
 
 use crate::supervise::{Report, describe};
+use durian_sim::human::num;
 use serde_json::Value;
 use std::path::Path;
 
-/// `value ± error` at three significant digits of the value.
+/// `value ± error`, each as people read it.
 fn with_error(value: f64, error: f64) -> String {
     if error > 0.0 && error.is_finite() {
-        format!("{} ± {}", short(value), short(error))
+        format!("{} ± {}", num(value), num(error))
     } else {
-        short(value)
-    }
-}
-
-/// Three significant digits: 4.12e-3, 0.0412, 41.2.
-pub fn short(v: f64) -> String {
-    if v == 0.0 || !v.is_finite() {
-        return format!("{v}");
-    }
-    let r: f64 = format!("{v:.2e}").parse().unwrap_or(v);
-    if (1e-2..1e4).contains(&r.abs()) {
-        format!("{r}")
-    } else {
-        format!("{r:e}")
+        num(value)
     }
 }
 
@@ -76,7 +64,7 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
     {
         out.push(format!(
             "xi = {} D_S (first minimum of C_vy along x)",
-            short(xi)
+            num(xi)
         ));
     }
     if let Some(d) = read(run_dir, "diffusion")
@@ -139,11 +127,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn numbers_read_at_three_digits() {
-        assert_eq!(short(0.004123456), "4.12e-3");
-        assert_eq!(short(41.23456), "41.2");
-        assert_eq!(short(0.9000000000000283), "0.9");
-        assert_eq!(with_error(4.123e-3, 5.1e-5), "4.12e-3 ± 5.1e-5");
+    fn a_value_and_its_error_read_short() {
+        assert_eq!(with_error(4.123456e-3, 5.1e-5), "4.123e-3 ± 5.1e-5");
+        assert_eq!(with_error(5.59, 0.0), "5.59");
     }
 
     #[test]
@@ -161,7 +147,7 @@ mod tests {
         assert_eq!(
             h,
             vec![
-                "sigma_xy = 4.12e-3 ± 5e-5 k/D_S^2 (steady window, strain 0.5 .. 1.5)".to_string(),
+                "sigma_xy = 4.123e-3 ± 5e-5 k/D_S^2 (steady window, strain 0.5 .. 1.5)".to_string(),
                 "xi = 5.25 D_S (first minimum of C_vy along x)".to_string(),
             ]
         );
