@@ -29,23 +29,32 @@ fn number(v: &Value, path: &[&str]) -> Option<f64> {
 /// each (none for an analyzer that did not run).
 pub fn headlines(run_dir: &Path) -> Vec<String> {
     let mut out = Vec::new();
+    let window = |s: &Value| {
+        s["window"]
+            .as_array()
+            .map(|w| format!("steady window, strain {} .. {}", w[0], w[1]))
+            .unwrap_or_default()
+    };
+    // A run that ended before the steady window has nothing to average.
+    let empty = |s: &Value, key: &str| number(s, &[key, "samples"]) == Some(0.0);
     if let Some(r) = read(run_dir, "rheology")
         && let (Some(m), Some(e)) = (
             number(&r, &["sigma_xy", "mean"]),
             number(&r, &["sigma_xy", "error"]),
         )
     {
-        let window = r["window"]
-            .as_array()
-            .map(|w| format!(" (steady window, strain {} .. {})", w[0], w[1]))
-            .unwrap_or_default();
-        out.push(format!("sigma_xy = {} k/D_S^2{window}", with_error(m, e)));
+        out.push(if empty(&r, "sigma_xy") {
+            format!("sigma_xy: no samples in the {}", window(&r))
+        } else {
+            format!("sigma_xy = {} k/D_S^2 ({})", with_error(m, e), window(&r))
+        });
     }
     if let Some(d) = read(run_dir, "dissipation")
         && let (Some(m), Some(e)) = (
             number(&d, &["gamma", "mean"]),
             number(&d, &["gamma", "error"]),
         )
+        && !empty(&d, "gamma")
     {
         let rule = match (
             number(&d, &["sum_rule_relative_difference"]),

@@ -140,6 +140,26 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
     assert_success(&out);
     let run = run_dir(&dir);
     complete_log(&run.join("frames.mcap"));
+    // The launch ends with the outcomes, the headline numbers as the
+    // summaries have them, and where the plots and the recording are.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let sigma = json(&run.join("rheology.json"))["sigma_xy"]["mean"]
+        .as_f64()
+        .unwrap();
+    for line in [
+        "durian: sim ok, rheology ok, dissipation ok, velocity_field ok, contacts ok, stress_stats ok, viewer ok".to_string(),
+        format!("sigma_xy = {} ± ", durian_sim::human::num(sigma)),
+        "<Gamma> = ".into(),
+        "sum rule <Gamma>/(L^2 <sigma_xy>) - 1 = ".into(),
+        "xi = ".into(),
+        format!("plots: {}/", run.join("plots").display()),
+        format!("recording: {}", run.join("view.rrd").display()),
+    ] {
+        assert!(stderr.contains(&line), "{line:?} missing from:\n{stderr}");
+    }
+    // The viewer's plots as PNG files, e.g. the C_vy map.
+    let png = std::fs::read(run.join("plots/velocity_field/vy/correlation.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"), "not a PNG");
     assert_eq!(
         std::fs::read_to_string(run.join("launch.toml")).unwrap(),
         std::fs::read_to_string(&file).unwrap()
@@ -402,4 +422,42 @@ fn ctrl_c_stops_everything_in_order_with_every_file_complete() {
         .output()
         .unwrap();
     assert_success(&verify);
+}
+
+#[test]
+fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
+    let dir = scratch("launch-serve");
+    let file = launch_file(&dir, 0.05, BUILTIN, "mode = \"serve\"");
+    // A PATH without `rerun` (the tests' venv has one).
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .env("PATH", "/usr/bin:/bin")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("viewer mode serve") && stderr.contains("`rerun`"),
+        "{stderr}"
+    );
+    assert!(!dir.join("runs").exists(), "a run directory was made");
+    // Connect with nothing listening: refused the same way.
+    let file = launch_file(
+        &dir,
+        0.05,
+        BUILTIN,
+        "mode = \"connect\"\nurl = \"rerun+http://127.0.0.1:9/proxy\"",
+    );
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("no Rerun viewer listens"),
+        "{stderr}"
+    );
+    assert!(!dir.join("runs").exists(), "a run directory was made");
 }

@@ -8,6 +8,7 @@ use anyhow::{Context, anyhow, bail};
 use clap::Parser;
 use durian_schema::bus;
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
+use durian_schema::v1;
 use durian_viewer::{layout, results, scene, set_strain};
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
@@ -262,20 +263,28 @@ fn run(args: Args) -> anyhow::Result<()> {
     // subscriber that joins late misses earlier ones.
     let done = Arc::new(AtomicBool::new(false));
     let shown = Arc::new(AtomicU64::new(0));
-    let results_thread = {
+    let join_results = {
         let (rec, done, shown, run) = (rec.clone(), done.clone(), shown.clone(), args.live.clone());
         let selection = results::Selection {
             show: args.show.clone(),
         };
         let plots = args.plots.clone();
-        std::thread::spawn(move || {
-            let logger = results_loop(&rec, &run, &selection, &done, &shown);
+        // One thread follows the bus, another draws: rendering a burst of
+        // plots must not keep the poller from a new analyzer's service.
+        let (tx, rx) = std::sync::mpsc::channel();
+        let poller = std::thread::spawn(move || poll_results(&run, &selection, &done, tx));
+        let drawer = std::thread::spawn(move || {
+            let logger = draw_results(&rec, rx, &shown);
             if let Some(dir) = plots
                 && let Err(e) = logger.write_plots(&dir)
             {
                 eprintln!("durian-viewer: writing the plots: {e}");
             }
-        })
+        });
+        move || {
+            let _ = poller.join();
+            let _ = drawer.join();
+        }
     };
 
     let streams = Streams {
@@ -342,7 +351,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     done.store(true, Ordering::Relaxed);
-    let _ = results_thread.join();
+    join_results();
     rec.flush_blocking()
         .map_err(|e| anyhow!("flushing the recording: {e}"))?;
     eprintln!(
@@ -357,27 +366,51 @@ fn run(args: Args) -> anyhow::Result<()> {
     }
 }
 
-/// Polls every analyzer's results service until the run is over and every
-/// analyzer has gone (they publish their final results after the run's end).
-fn results_loop(
+/// Draws the results as they come, everything waiting at once.
+fn draw_results(
     rec: &rerun::RecordingStream,
-    run: &str,
-    selection: &results::Selection,
-    done: &AtomicBool,
+    rx: std::sync::mpsc::Receiver<v1::Result>,
     shown: &AtomicU64,
 ) -> results::Logger {
     let mut logger = results::Logger::default();
+    while let Ok(first) = rx.recv() {
+        let batch: Vec<v1::Result> = std::iter::once(first).chain(rx.try_iter()).collect();
+        for e in logger.log_batch(rec, &batch) {
+            eprintln!("durian-viewer: {e}");
+        }
+        shown.store(logger.logged, Ordering::Relaxed);
+    }
+    logger
+}
+
+/// Polls every analyzer's results service until the run is over and every
+/// analyzer has gone (they publish their final results after the run's
+/// end), passing on the selected results.
+fn poll_results(
+    run: &str,
+    selection: &results::Selection,
+    done: &AtomicBool,
+    tx: std::sync::mpsc::Sender<v1::Result>,
+) {
     let node = match bus::node("durian-viewer") {
         Ok(n) => n,
         Err(e) => {
             eprintln!("durian-viewer: results: {e}");
-            return logger;
+            return;
         }
     };
     let mut subs: BTreeMap<String, bus::ResultsSubscriber> = BTreeMap::new();
     let mut last_scan = Instant::now() - Duration::from_secs(10);
     let mut last_cleanup = Instant::now();
     let mut done_at: Option<Instant> = None;
+    let pass_on = |sub: &bus::ResultsSubscriber, name: &str| match sub.drain() {
+        Ok(rs) => {
+            for r in rs.into_iter().filter(|r| selection.wants(&r.path)) {
+                let _ = tx.send(r);
+            }
+        }
+        Err(e) => eprintln!("durian-viewer: {name}: {e}"),
+    };
     loop {
         // Results have no history: subscribe to a new analyzer quickly.
         if last_scan.elapsed() >= Duration::from_millis(100) {
@@ -400,18 +433,8 @@ fn results_loop(
             }
         }
         for (name, sub) in &subs {
-            match sub.drain() {
-                Ok(rs) => {
-                    for r in rs.iter().filter(|r| selection.wants(&r.path)) {
-                        if let Err(e) = logger.log(rec, r) {
-                            eprintln!("durian-viewer: {name}: {e}");
-                        }
-                    }
-                }
-                Err(e) => eprintln!("durian-viewer: {name}: {e}"),
-            }
+            pass_on(sub, name);
         }
-        shown.store(logger.logged, Ordering::Relaxed);
         if done.load(Ordering::Relaxed) {
             let t = *done_at.get_or_insert_with(Instant::now);
             // A killed analyzer's publisher counts until its dead node is cleaned.
@@ -424,18 +447,10 @@ fn results_loop(
             if (!publishing && t.elapsed() > Duration::from_millis(500))
                 || t.elapsed() > Duration::from_secs(60)
             {
-                for sub in subs.values() {
-                    for r in sub
-                        .drain()
-                        .unwrap_or_default()
-                        .iter()
-                        .filter(|r| selection.wants(&r.path))
-                    {
-                        let _ = logger.log(rec, r);
-                    }
+                for (name, sub) in &subs {
+                    pass_on(sub, name);
                 }
-                shown.store(logger.logged, Ordering::Relaxed);
-                return logger;
+                return;
             }
         }
         // Bursts of results (a report) must not overflow the lossy buffer.

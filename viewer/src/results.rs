@@ -159,8 +159,51 @@ impl Logger {
         Ok(())
     }
 
-    pub fn log(&mut self, rec: &rerun::RecordingStream, r: &v1::Result) -> Result<(), LogError> {
+    /// Logs a batch of results in order. A plot is drawn only from the last
+    /// result of its path in the batch: a later curve, histogram, field or
+    /// table replaces an earlier one, and a growing series is drawn once
+    /// with all its new points (rendering is what costs, and a burst of
+    /// reports must not hold up the bus).
+    pub fn log_batch(
+        &mut self,
+        rec: &rerun::RecordingStream,
+        batch: &[v1::Result],
+    ) -> Vec<LogError> {
+        let mut last = BTreeMap::new();
+        for (i, r) in batch.iter().enumerate() {
+            last.insert(r.path.as_str(), i);
+        }
+        let mut errors = Vec::new();
+        for (i, r) in batch.iter().enumerate() {
+            let latest = last[r.path.as_str()] == i;
+            if let Err(e) = self.log(rec, r, latest) {
+                errors.push(e);
+            }
+        }
+        errors
+    }
+
+    /// Logs one result; `latest: false` says a later one of the same path
+    /// follows, so nothing is drawn (a series point is only kept).
+    pub fn log(
+        &mut self,
+        rec: &rerun::RecordingStream,
+        r: &v1::Result,
+        latest: bool,
+    ) -> Result<(), LogError> {
         let entity = format!("results/{}", r.path);
+        // Plots are drawn; scalars and series against strain are not.
+        let drawn = match &r.value {
+            Some(Value::Scalar(_)) | None => false,
+            Some(Value::Point(p)) => p.x_label != "strain",
+            Some(_) => true,
+        };
+        if !latest && drawn {
+            if let Some(Value::Point(p)) = &r.value {
+                self.points.entry(entity).or_default().push((p.x, p.y));
+            }
+            return Ok(());
+        }
         let latest = &mut self.latest;
         let mut plot = |png: Result<Vec<u8>, String>| {
             let png = png.map_err(|e| LogError::Plot(r.path.clone(), e))?;
