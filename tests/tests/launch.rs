@@ -116,6 +116,19 @@ fn printed(rrd: &Path) -> String {
     String::from_utf8_lossy(&print.stdout).into_owned()
 }
 
+/// `durian launch FILE` (with `env` set), which must fail: its stderr.
+fn launch_fails(file: &Path, env: &[(&str, &str)]) -> String {
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(file)
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "the launch succeeded:\n{stderr}");
+    stderr
+}
+
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
@@ -323,13 +336,7 @@ fn a_malformed_launch_file_names_the_line_and_key() {
         "[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrian = 0.2\n",
     )
     .unwrap();
-    let out = Command::new(durian_bin())
-        .arg("launch")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let stderr = launch_fails(&bad, &[]);
     assert!(
         stderr.contains("bad.toml") && stderr.contains("line 7") && stderr.contains("strian"),
         "{stderr}"
@@ -339,13 +346,7 @@ fn a_malformed_launch_file_names_the_line_and_key() {
         "[[analyzer]]\nname = \"velocity_field\"\nfit_kmin = -1\n",
     )
     .unwrap();
-    let out = Command::new(durian_bin())
-        .arg("launch")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let stderr = launch_fails(&bad, &[]);
     assert!(
         stderr.contains("bad.toml:3") && stderr.contains("fit_kmin"),
         "{stderr}"
@@ -356,13 +357,7 @@ fn a_malformed_launch_file_names_the_line_and_key() {
         "[run]\nname = \"x\"\n\n[sim]\nn = 300\nshear_rate = -1\n",
     )
     .unwrap();
-    let out = Command::new(durian_bin())
-        .arg("launch")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let stderr = launch_fails(&bad, &[]);
     assert!(
         stderr.contains("bad.toml:6: sim.shear_rate = -1: "),
         "{stderr}"
@@ -429,14 +424,7 @@ fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
     let dir = scratch("launch-serve");
     let file = launch_file(&dir, 0.05, BUILTIN, "mode = \"serve\"");
     // A PATH without `rerun` (the tests' venv has one).
-    let out = Command::new(durian_bin())
-        .arg("launch")
-        .arg(&file)
-        .env("PATH", "/usr/bin:/bin")
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let stderr = launch_fails(&file, &[("PATH", "/usr/bin:/bin")]);
     assert!(
         stderr.contains("viewer mode serve") && stderr.contains("`rerun`"),
         "{stderr}"
@@ -449,15 +437,7 @@ fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
         BUILTIN,
         "mode = \"connect\"\nurl = \"rerun+http://127.0.0.1:9/proxy\"",
     );
-    let out = Command::new(durian_bin())
-        .arg("launch")
-        .arg(&file)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && stderr.contains("no Rerun viewer listens"),
-        "{stderr}"
-    );
+    let stderr = launch_fails(&file, &[]);
+    assert!(stderr.contains("no Rerun viewer listens"), "{stderr}");
     assert!(!dir.join("runs").exists(), "a run directory was made");
 }
