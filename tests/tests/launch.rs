@@ -221,6 +221,8 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
         "/results/velocity_field/vy/spectrum_kx",
         "/results/contacts/steady/z",
         "/results/stress_stats/",
+        // The recording is named (the viewer lists it by its run id).
+        "/__properties@RecordingInfo:name",
     ] {
         assert!(text.contains(entity), "{entity} missing from the recording");
     }
