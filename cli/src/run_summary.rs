@@ -25,6 +25,11 @@ fn number(v: &Value, path: &[&str]) -> Option<f64> {
     path.iter().try_fold(v, |v, k| v.get(k))?.as_f64()
 }
 
+/// A block mean's `(mean, error)` under `key`.
+fn mean_error(v: &Value, key: &str) -> Option<(f64, f64)> {
+    Some((number(v, &[key, "mean"])?, number(v, &[key, "error"])?))
+}
+
 /// The headline numbers of the summaries present in `run_dir`, one line
 /// each (none for an analyzer that did not run).
 pub fn headlines(run_dir: &Path) -> Vec<String> {
@@ -38,10 +43,7 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
     // A run that ended before the steady window has nothing to average.
     let empty = |s: &Value, key: &str| number(s, &[key, "samples"]) == Some(0.0);
     if let Some(r) = read(run_dir, "rheology")
-        && let (Some(m), Some(e)) = (
-            number(&r, &["sigma_xy", "mean"]),
-            number(&r, &["sigma_xy", "error"]),
-        )
+        && let Some((m, e)) = mean_error(&r, "sigma_xy")
     {
         out.push(if empty(&r, "sigma_xy") {
             format!("sigma_xy: no samples in the {}", window(&r))
@@ -50,10 +52,7 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
         });
     }
     if let Some(d) = read(run_dir, "dissipation")
-        && let (Some(m), Some(e)) = (
-            number(&d, &["gamma", "mean"]),
-            number(&d, &["gamma", "error"]),
-        )
+        && let Some((m, e)) = mean_error(&d, "gamma")
         && !empty(&d, "gamma")
     {
         let rule = match (

@@ -29,7 +29,7 @@ struct Args {
     live: String,
     /// auto, connect, serve or save.
     #[arg(long, default_value = "auto")]
-    mode: String,
+    mode: Mode,
     /// The viewer's gRPC address (connect, serve, auto).
     #[arg(long, default_value = "rerun+http://127.0.0.1:9876/proxy")]
     url: String,
@@ -58,6 +58,28 @@ struct Args {
     /// listening viewer for connect) and exit: 0 if so, else 1 with why.
     #[arg(long)]
     check: bool,
+}
+
+/// Where the recording goes: see the module's comment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    Auto,
+    Connect,
+    Serve,
+    Save,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "connect" => Ok(Self::Connect),
+            "serve" => Ok(Self::Serve),
+            "save" => Ok(Self::Save),
+            _ => Err(format!("{s:?}: expected auto, connect, serve or save")),
+        }
+    }
 }
 
 /// The `host:port` of a `rerun+http://host:port/proxy` address.
@@ -117,6 +139,7 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
         }
         Err(e) => return Err(e),
     };
+    // Not empty: "save" comes only with --rrd.
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     if mode == "connect" {
         sinks.push(grpc()?);
@@ -124,18 +147,15 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
     if let Some(f) = file()? {
         sinks.push(f);
     }
-    if sinks.is_empty() {
-        bail!("--mode save needs --rrd FILE");
-    }
     Ok((builder().set_sinks(sinks)?, mode))
 }
 
 /// The mode that `--mode` comes to here: starts what it needs (a spawned
 /// viewer, a web server) unless `--check`.
 fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static str> {
-    Ok(match args.mode.as_str() {
-        "auto" if listening(addr) => "connect",
-        "auto"
+    Ok(match args.mode {
+        Mode::Auto if listening(addr) => "connect",
+        Mode::Auto
             if on_path("rerun")
                 && !args.check
                 && (std::env::var_os("DISPLAY").is_some()
@@ -148,9 +168,9 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
             rerun::spawn(&opts).map_err(|e| anyhow!("spawning the rerun viewer: {e}"))?;
             "connect"
         }
-        "auto" | "save" if args.check || args.rrd.is_some() => "save",
-        "auto" | "save" => bail!("--mode save needs --rrd FILE"),
-        "connect" => {
+        Mode::Auto | Mode::Save if args.check || args.rrd.is_some() => "save",
+        Mode::Auto | Mode::Save => bail!("--mode save needs --rrd FILE"),
+        Mode::Connect => {
             if !listening(addr) {
                 bail!(
                     "no Rerun viewer listens at {} (start one with `rerun`, or use --mode save)",
@@ -159,7 +179,7 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
             }
             "connect"
         }
-        "serve" => {
+        Mode::Serve => {
             if !on_path("rerun") {
                 bail!(
                     "--mode serve needs the `rerun` binary on PATH (pip install rerun-sdk==0.36.3), or use --mode save"
@@ -214,7 +234,6 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
             }
             "connect"
         }
-        other => bail!("--mode {other:?}: expected auto, connect, serve or save"),
     })
 }
 
@@ -243,16 +262,13 @@ fn run(args: Args) -> anyhow::Result<()> {
     if args.max_fps.is_nan() || args.max_fps <= 0.0 {
         bail!("--max-fps {}: must be positive", args.max_fps);
     }
-    if !["auto", "connect", "serve", "save"].contains(&args.mode.as_str()) {
-        bail!(
-            "--mode {:?}: expected auto, connect, serve or save",
-            args.mode
-        );
-    }
     if args.check {
         let addr = socket_of(&args.url)?;
         let mode = mode_for(&args, addr)?;
-        eprintln!("durian-viewer: --mode {} can work here ({mode})", args.mode);
+        eprintln!(
+            "durian-viewer: --mode {:?} can work here ({mode})",
+            args.mode
+        );
         return Ok(());
     }
     let (rec, mode) = recording(&args)?;

@@ -185,7 +185,7 @@ impl Logger {
 
     /// Logs one result; `latest: false` says a later one of the same path
     /// follows, so nothing is drawn (a series point is only kept).
-    pub fn log(
+    fn log(
         &mut self,
         rec: &rerun::RecordingStream,
         r: &v1::Result,
