@@ -1,6 +1,10 @@
 //! Simulator throughput in particle-steps per second, stress every step.
 //!
-//!     cargo bench -p durian-sim --bench sim [-- QUICK]
+//!     cargo bench -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3]
+//!
+//! Arguments narrow the table: numbers pick sizes, `MD-Euler`, `MD-Heun` or
+//! `PD` pick laws, `t1`/`t2` a thread count, `nolog` the runs without a log, `long`
+//! ten times the steps (for profiles), `best3` the best of three runs.
 //!
 //! For N = 1240, 4960, 19840 (the thesis's sizes at phi = 0.9): mean drag
 //! with Euler and Heun, pair drag (massless); 1 and 2 threads; with the MCAP
@@ -8,22 +12,54 @@
 //! made once (FIRE) and every configuration starts from it.
 
 use durian_schema::mcap_log::{LogWriter, WriterOptions};
+use durian_sim::checkpoint::{self, Header};
+use durian_sim::lees_edwards::Cell;
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
 use durian_sim::run::{Control, Discard, LogSink};
+use durian_sim::system::System;
 use durian_sim::{SimParams, Simulation, packing};
 use std::time::Instant;
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "QUICK");
-    let sizes: &[u64] = if quick { &[1240] } else { &[1240, 4960, 19840] };
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let quick = args.iter().any(|a| a == "QUICK");
+    // The best of three runs of each configuration (the machine is shared).
+    let repeats = if args.iter().any(|a| a == "best3") {
+        3
+    } else {
+        1
+    };
+    // Ten times the steps, for profiles.
+    let long = args.iter().any(|a| a == "long");
+    let mut sizes: Vec<u64> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    if sizes.is_empty() {
+        sizes = if quick {
+            vec![1240]
+        } else {
+            vec![1240, 4960, 19840]
+        };
+    }
+    let laws: Vec<&String> = args
+        .iter()
+        .filter(|a| a.contains('-') || *a == "PD")
+        .collect();
+    let thread_counts: Vec<usize> = match args.iter().find(|a| *a == "t1" || *a == "t2") {
+        Some(t) => vec![t[1..].parse().unwrap()],
+        None => vec![1, 2],
+    };
+    let logs: &[bool] = if args.iter().any(|a| a == "nolog") {
+        &[false]
+    } else {
+        &[false, true]
+    };
     let dir = std::env::temp_dir().join(format!("durian-sim-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     println!(
-        "{:>6} {:>10} {:>7} {:>5} {:>8} {:>14}",
-        "N", "law", "threads", "log", "steps", "particle-steps/s"
+        "{:>6} {:>10} {:>7} {:>5} {:>8} {:>7} {:>14}",
+        "N", "law", "threads", "log", "steps", "builds", "particle-steps/s"
     );
-    for &n in sizes {
+    for &n in &sizes {
         let base = SimParams {
             n: Some(n),
             shear_rate: 1e-3,
@@ -32,19 +68,19 @@ fn main() {
             ..Default::default()
         };
         let res = base.resolve().unwrap();
-        let radii = packing::bidisperse_radii(res.n, 0.5, 0.7, 0.5);
-        let mut sys = packing::random_system(radii, res.l, 1, base.model());
-        sys.set_threads(2);
-        packing::relax(&mut sys, 1e-9, 1_000_000, false);
+        let sys = relaxed_packing(&base, res.n, res.l);
         // About two seconds per configuration for mean drag on one core.
-        let budget = 4e7_f64;
+        let budget = if long { 4e8 } else { 4e7_f64 };
         for (label, drag, integrator) in [
             ("MD-Euler", Drag::Mean, Some(Integrator::Euler)),
             ("MD-Heun", Drag::Mean, Some(Integrator::Heun)),
             ("PD", Drag::Pair, None),
         ] {
-            for threads in [1usize, 2] {
-                for log in [false, true] {
+            if !laws.is_empty() && !laws.iter().any(|l| *l == label) {
+                continue;
+            }
+            for &threads in &thread_counts {
+                for &log in logs {
                     let cost = if drag == Drag::Pair {
                         20.0
                     } else if integrator == Some(Integrator::Heun) {
@@ -58,23 +94,11 @@ fn main() {
                     p.integrator = integrator;
                     p.threads = Some(threads);
                     p.steps = Some(steps);
-                    let mut sim =
-                        Simulation::with_system(&p, sys.clone(), 0.0, "bench".into()).unwrap();
-                    let t = Instant::now();
-                    let outcome = if log {
-                        let writer =
-                            LogWriter::create(dir.join("bench.mcap"), WriterOptions::default())
-                                .unwrap();
-                        let mut sink = LogSink { writer };
-                        let o = sim.run(&mut sink, &Control::default()).unwrap();
-                        sink.writer.finish().unwrap();
-                        o
-                    } else {
-                        sim.run(&mut Discard, &Control::default()).unwrap()
-                    };
-                    let rate = outcome.steps as f64 * n as f64 / t.elapsed().as_secs_f64();
+                    let (rate, builds) = (0..repeats)
+                        .map(|_| measure(&p, &sys, log.then_some(&dir)))
+                        .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
                     println!(
-                        "{n:>6} {label:>10} {threads:>7} {:>5} {steps:>8} {rate:>14.3e}",
+                        "{n:>6} {label:>10} {threads:>7} {:>5} {steps:>8} {builds:>7} {rate:>14.3e}",
                         if log { "on" } else { "off" }
                     );
                 }
@@ -82,4 +106,57 @@ fn main() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Particle-steps per second of one run from `sys`, with a log in `log_dir`.
+/// Also returns the number of neighbour-list builds.
+fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) -> (f64, u64) {
+    let n = sys.n() as f64;
+    let mut sim = Simulation::with_system(p, sys.clone(), 0.0, "bench".into()).unwrap();
+    let t = Instant::now();
+    let outcome = match log_dir {
+        Some(dir) => {
+            let writer =
+                LogWriter::create(dir.join("bench.mcap"), WriterOptions::default()).unwrap();
+            let mut sink = LogSink { writer };
+            let o = sim.run(&mut sink, &Control::default()).unwrap();
+            sink.writer.finish().unwrap();
+            o
+        }
+        None => sim.run(&mut Discard, &Control::default()).unwrap(),
+    };
+    let rate = outcome.steps as f64 * n / t.elapsed().as_secs_f64();
+    (rate, outcome.neighbor_builds)
+}
+
+/// The FIRE packing of seed 1, kept between runs of the bench (relaxing
+/// 19840 disks takes a minute; profiles should see the shear, not that).
+fn relaxed_packing(base: &SimParams, n: usize, l: f64) -> System {
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("bench-packing-{}-{n}.ck", packing::PACKING_VERSION));
+    if let Ok(ck) = checkpoint::read(&path) {
+        return System::new(
+            Cell::new(ck.header.lx, ck.header.ly, 0.0),
+            ck.x,
+            ck.y,
+            ck.radius,
+            base.model(),
+        );
+    }
+    let radii = packing::bidisperse_radii(n, 0.5, 0.7, 0.5);
+    let mut sys = packing::random_system(radii, l, 1, base.model());
+    sys.set_threads(2);
+    packing::relax(&mut sys, 1e-9, 1_000_000, false);
+    let header = Header {
+        step: 0,
+        strain: 0.0,
+        n,
+        lx: sys.cell.lx,
+        ly: sys.cell.ly,
+        params: serde_json::Value::Null,
+        run_id: "bench".into(),
+        start_time_unix_ns: 0,
+    };
+    checkpoint::write(&path, &header, &sys).expect("cache the bench packing");
+    sys
 }

@@ -66,9 +66,13 @@ pub trait DragLaw: Send {
 
 /// Moves every particle by `dt * (gdot * y_mid + v)` along x and `dt * v` along y
 /// and adds `dt * v` to its non-affine displacement, then wraps it into the
-/// cell at `strain_next`; returns the largest `|dt * v|` and its particle. `y_mid` is the y the scheme evaluates the affine
+/// cell at `strain_next`. `y_mid` is the y the scheme evaluates the affine
 /// flow at (the start of the step for Euler, the mean of start and predictor
 /// for Heun), so position and displacement stay exactly consistent.
+///
+/// Returns the largest `|dt * v|` (NaN if any is) and, where that is more
+/// than half the Verlet skin or not finite, the particle that made it (the
+/// search costs a second pass, so an ordinary step skips it).
 pub fn move_particles(
     sys: &mut System,
     gdot: f64,
@@ -78,27 +82,40 @@ pub fn move_particles(
     y_mid: Option<&[f64]>,
 ) -> (f64, usize) {
     let (vx, vy) = v;
-    let mut max2: f64 = 0.0;
-    let mut who = 0;
+    let n = sys.n();
     sys.cell.set_strain(strain_next);
     let cell = sys.cell;
-    for i in 0..sys.n() {
-        let ym = y_mid.map_or(sys.y[i], |m| m[i]);
+    let y_mid = y_mid.unwrap_or(&[]);
+    let (x, y) = (&mut sys.x[..n], &mut sys.y[..n]);
+    let (ux, uy) = (&mut sys.ux[..n], &mut sys.uy[..n]);
+    let (vx, vy) = (&vx[..n], &vy[..n]);
+    let mut max2: f64 = 0.0;
+    // A NaN displacement makes this NaN, where the max would skip it.
+    let mut all = 0.0;
+    for i in 0..n {
+        let ym = if y_mid.is_empty() { y[i] } else { y_mid[i] };
         let dux = dt * vx[i];
         let duy = dt * vy[i];
-        let (x, y) = cell.wrap(sys.x[i] + dt * gdot * ym + dux, sys.y[i] + duy);
-        sys.x[i] = x;
-        sys.y[i] = y;
-        sys.ux[i] += dux;
-        sys.uy[i] += duy;
+        let (xn, yn) = cell.wrap(x[i] + dt * gdot * ym + dux, y[i] + duy);
+        x[i] = xn;
+        y[i] = yn;
+        ux[i] += dux;
+        uy[i] += duy;
         let d2 = dux * dux + duy * duy;
-        // NaN compares false: keep the first non-finite particle too.
-        if d2 > max2 || (d2.is_nan() && !max2.is_nan()) {
-            max2 = d2;
-            who = i;
-        }
+        all += d2;
+        max2 = if d2 > max2 { d2 } else { max2 };
     }
-    (max2.sqrt(), who)
+    let moved = if all.is_nan() { f64::NAN } else { max2.sqrt() };
+    let who = if moved <= 0.5 * sys.neighbors.skin {
+        0
+    } else {
+        // The first particle whose step is the largest or not finite.
+        let step2 = |i: usize| (dt * vx[i]).powi(2) + (dt * vy[i]).powi(2);
+        (0..n)
+            .find(|&i| step2(i).is_nan() || step2(i) == max2 && !all.is_nan())
+            .unwrap_or(0)
+    };
+    (moved, who)
 }
 
 /// A forward-Euler step with the velocities the last `evaluate` left in

@@ -58,6 +58,8 @@ pub struct Config<'a> {
 pub struct PairBuffers {
     pub force: Vec<[f64; 2]>,
     pub separation: Vec<[f64; 2]>,
+    /// The one-pass loop's forces of cross entries, by slot.
+    pub cross: Vec<[f64; 2]>,
 }
 
 /// Computes the force on every particle into `fx`, `fy`, and returns the
@@ -70,6 +72,9 @@ pub fn compute(
     fy: &mut [f64],
     pool: Option<&rayon::ThreadPool>,
 ) -> Totals {
+    if !separations {
+        return one_pass(c, &mut buffers.cross, fx, fy, pool);
+    }
     let n = c.x.len();
     let nl = c.neighbors;
     let entries = nl.list.len();
@@ -135,6 +140,269 @@ pub fn compute(
             .for_each(|(b, (fxb, fyb))| gather(b * BLOCK, fxb, fyb)),
     }
     totals
+}
+
+/// Forces without the contact geometry, in one pass over the pairs: each
+/// block of particles adds a pair's force to both members where both are in
+/// the block, and keeps it in a slot where the higher member lies in a later
+/// block; a second, short pass adds those slots. For every particle the
+/// order of the sum is fixed by the indices alone: its pairs with lower
+/// members of its own block by rising i, then its own row by rising j, then
+/// its pairs with lower members of earlier blocks by rising i.
+fn one_pass(
+    c: &Config,
+    cross: &mut Vec<[f64; 2]>,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    pool: Option<&rayon::ThreadPool>,
+) -> Totals {
+    let n = c.x.len();
+    let nl = c.neighbors;
+    let blocks = n.div_ceil(BLOCK);
+    cross.resize(nl.cross_start[blocks] as usize, [0.0; 2]);
+    let pool = pool.filter(|_| n > BLOCK);
+    let totals = {
+        let mut slots = Vec::with_capacity(blocks);
+        let mut rest = &mut cross[..];
+        for b in 0..blocks {
+            let len = (nl.cross_start[b + 1] - nl.cross_start[b]) as usize;
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
+            slots.push(head);
+            rest = tail;
+        }
+        let items: Vec<_> = fx
+            .chunks_mut(BLOCK)
+            .zip(fy.chunks_mut(BLOCK))
+            .zip(slots)
+            .collect();
+        let wide = wide_vectors();
+        let totals = run_blocks(pool, blocks, items, |b, ((fxb, fyb), slots)| {
+            let start = b * BLOCK;
+            match (c.law, wide) {
+                #[cfg(target_arch = "x86_64")]
+                (ContactLaw::Harmonic, true) => {
+                    // SAFETY: `wide_vectors` found AVX2 on this CPU.
+                    unsafe { block_pairs_avx2::<HARMONIC>(c, start, fxb, fyb, slots) }
+                }
+                #[cfg(target_arch = "x86_64")]
+                (ContactLaw::Hertz, true) => {
+                    // SAFETY: as above.
+                    unsafe { block_pairs_avx2::<HERTZ>(c, start, fxb, fyb, slots) }
+                }
+                (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, fxb, fyb, slots),
+                (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, fxb, fyb, slots),
+            }
+        });
+        totals.into_iter().fold(Totals::default(), Totals::add)
+    };
+    let cross = &cross[..];
+    let add_cross = |start: usize, fxb: &mut [f64], fyb: &mut [f64]| {
+        for &(j, slot) in nl.cross_into_block(start / BLOCK) {
+            let [x, y] = cross[slot as usize];
+            fxb[j as usize - start] -= x;
+            fyb[j as usize - start] -= y;
+        }
+    };
+    match pool {
+        Some(pool) => pool.install(|| {
+            fx.par_chunks_mut(BLOCK)
+                .zip(fy.par_chunks_mut(BLOCK))
+                .enumerate()
+                .for_each(|(b, (fxb, fyb))| add_cross(b * BLOCK, fxb, fyb))
+        }),
+        None => fx
+            .chunks_mut(BLOCK)
+            .zip(fy.chunks_mut(BLOCK))
+            .enumerate()
+            .for_each(|(b, (fxb, fyb))| add_cross(b * BLOCK, fxb, fyb)),
+    }
+    totals
+}
+
+/// True where the CPU has AVX2 (checked at run time: the build targets
+/// baseline x86-64). The wide loop computes the same IEEE operations on the
+/// same lanes as the baseline one (Rust never fuses a multiply and an add),
+/// so both give the same bits.
+fn wide_vectors() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`block_pairs`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_pairs_avx2<const LAW: u8>(
+    c: &Config,
+    start: usize,
+    fxb: &mut [f64],
+    fyb: &mut [f64],
+    slots: &mut [[f64; 2]],
+) -> Totals {
+    block_pairs::<LAW>(c, start, fxb, fyb, slots)
+}
+
+/// Entries handled together by the one-pass loop: a chunk's scratch stays in
+/// L1, and its contacts go through the contact law side by side.
+const CHUNK: usize = 64;
+/// Lanes of the contact-law loop and of its sums. Fixed, so that the sums
+/// (energy, virial) do not depend on the vector width the CPU offers.
+const LANES: usize = 4;
+
+/// The touching pairs of one chunk of entries.
+struct Touching {
+    count: usize,
+    entry: [u32; CHUNK],
+    dx: [f64; CHUNK],
+    dy: [f64; CHUNK],
+    r2: [f64; CHUNK],
+    reach: [f64; CHUNK],
+    fx: [f64; CHUNK],
+    fy: [f64; CHUNK],
+}
+
+/// Sums of the contact-law loop, one per lane.
+#[derive(Default)]
+struct LaneSums {
+    energy: [f64; LANES],
+    xx: [f64; LANES],
+    xy: [f64; LANES],
+    yy: [f64; LANES],
+    max_overlap: [f64; LANES],
+    contacts: u64,
+}
+
+impl LaneSums {
+    fn totals(&self) -> Totals {
+        let sum = |l: &[f64; LANES]| (l[0] + l[1]) + (l[2] + l[3]);
+        Totals {
+            energy: sum(&self.energy),
+            virial_xx: sum(&self.xx),
+            virial_xy: sum(&self.xy),
+            virial_yy: sum(&self.yy),
+            contacts: self.contacts,
+            max_overlap: self.max_overlap.iter().copied().fold(0.0, f64::max),
+        }
+    }
+}
+
+/// The one-pass loop over the rows of the block `start..start + BLOCK`, a
+/// chunk of entries at a time: find the touching pairs (no branch), apply
+/// the contact law to all of them (no branch, vectorised), then add the
+/// forces to both members in entry order.
+#[inline(always)]
+fn block_pairs<const LAW: u8>(
+    c: &Config,
+    start: usize,
+    fxb: &mut [f64],
+    fyb: &mut [f64],
+    slots: &mut [[f64; 2]],
+) -> Totals {
+    let nl = c.neighbors;
+    let end = start + fxb.len();
+    fxb.fill(0.0);
+    fyb.fill(0.0);
+    slots.fill([0.0; 2]);
+    let slot0 = nl.cross_start[start / BLOCK] as usize;
+    let (first, last) = (nl.offsets[start] as usize, nl.offsets[end] as usize);
+    let (owner, list, cross_slot) = (&nl.owner[..], &nl.list[..], &nl.cross_slot[..]);
+    let mut sums = LaneSums::default();
+    let mut t = Touching {
+        count: 0,
+        entry: [0; CHUNK],
+        dx: [0.0; CHUNK],
+        dy: [0.0; CHUNK],
+        r2: [0.0; CHUNK],
+        reach: [0.0; CHUNK],
+        fx: [0.0; CHUNK],
+        fy: [0.0; CHUNK],
+    };
+    for from in (first..last).step_by(CHUNK) {
+        find_touching(c, from, (from + CHUNK).min(last), &mut t);
+        contact_law::<LAW>(c.k, &mut t, &mut sums);
+        for m in 0..t.count.min(CHUNK) {
+            let e = t.entry[m] as usize;
+            let i = owner[e] as usize - start;
+            let j = list[e] as usize;
+            let (gx, gy) = (t.fx[m], t.fy[m]);
+            fxb[i] += gx;
+            fyb[i] += gy;
+            if j < end {
+                fxb[j - start] -= gx;
+                fyb[j - start] -= gy;
+            } else {
+                slots[cross_slot[e] as usize - slot0] = [gx, gy];
+            }
+        }
+    }
+    sums.totals()
+}
+
+/// The entries `from..to` whose pair touches, with their minimum-image
+/// separations, in entry order.
+#[inline(always)]
+fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
+    let (x, y, cell, nl) = (c.x, c.y, c.cell, c.neighbors);
+    let owner = &nl.owner[from..to];
+    let list = &nl.list[from..to];
+    let reach = &nl.reach[from..to];
+    let mut m = 0;
+    for k in 0..to - from {
+        let (i, j) = (owner[k] as usize, list[k] as usize);
+        let (dx, dy, _) = cell.minimum_image(x[j] - x[i], y[j] - y[i]);
+        let r2 = dx * dx + dy * dy;
+        let s = reach[k];
+        // Written always, kept only if the pair touches (m <= k < CHUNK).
+        let w = m & (CHUNK - 1);
+        t.entry[w] = (from + k) as u32;
+        t.dx[w] = dx;
+        t.dy[w] = dy;
+        t.r2[w] = r2;
+        t.reach[w] = s;
+        m += usize::from(r2 < s * s);
+    }
+    t.count = m;
+    // Pad to whole lanes with pairs at zero overlap (zero force and energy).
+    let padded = (m.div_ceil(LANES) * LANES).min(CHUNK);
+    for k in m..padded {
+        t.dx[k] = 0.0;
+        t.dy[k] = 0.0;
+        t.r2[k] = 1.0;
+        t.reach[k] = 1.0;
+    }
+}
+
+/// The contact law on every touching pair of the chunk, lane by lane.
+#[inline(always)]
+fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, sums: &mut LaneSums) {
+    let law = match LAW {
+        HARMONIC => ContactLaw::Harmonic,
+        _ => ContactLaw::Hertz,
+    };
+    sums.contacts += t.count as u64;
+    let padded = t.count.div_ceil(LANES) * LANES;
+    for q in (0..padded.min(CHUNK)).step_by(LANES) {
+        for l in 0..LANES {
+            let m = q + l;
+            let (dx, dy) = (t.dx[m], t.dy[m]);
+            let (u, g, overlap) = law.pair(k, t.r2[m].sqrt(), t.reach[m]);
+            let (gx, gy) = (g * dx, g * dy);
+            t.fx[m] = gx;
+            t.fy[m] = gy;
+            sums.energy[l] += u;
+            sums.xx[l] += gx * dx;
+            sums.xy[l] += gx * dy;
+            sums.yy[l] += gy * dy;
+            if overlap > sums.max_overlap[l] {
+                sums.max_overlap[l] = overlap;
+            }
+        }
+    }
 }
 
 /// Runs `work` on every block (in parallel with a pool) and returns the

@@ -61,9 +61,11 @@ impl DragLaw for MeanDrag {
     ) -> Result<Evaluation, Instability> {
         let totals = sys.forces();
         let inv_b = 1.0 / sys.b;
-        for i in 0..sys.n() {
-            sys.vx[i] = sys.fx[i] * inv_b;
-            sys.vy[i] = sys.fy[i] * inv_b;
+        for (v, f) in sys.vx.iter_mut().zip(&sys.fx) {
+            *v = f * inv_b;
+        }
+        for (v, f) in sys.vy.iter_mut().zip(&sys.fy) {
+            *v = f * inv_b;
         }
         let (vx, vy) = (&sys.vx, &sys.vy);
         let dissipation = sys.b * ordered_sum(sys.n(), |i| vx[i] * vx[i] + vy[i] * vy[i]);

@@ -30,6 +30,19 @@ pub struct Neighbors {
     pub lower: Vec<u32>,
     /// The lower member i of each entry.
     pub owner: Vec<u32>,
+    /// Entries whose higher member j lies in a later block of
+    /// [`crate::forces::BLOCK`] particles than i ("cross" entries): the
+    /// one-pass force loop cannot add their force to j inside i's block.
+    /// They are numbered row by row; those of block b are the slots
+    /// `cross_start[b]..cross_start[b + 1]`.
+    pub cross_start: Vec<u32>,
+    /// The slot of each cross entry (unused for the others).
+    pub cross_slot: Vec<u32>,
+    /// Transposed: `(j, slot)` for every cross entry, by rising j and then
+    /// rising i; those with j in block b are
+    /// `cross_into[cross_into_start[b]..cross_into_start[b + 1]]`.
+    pub cross_into: Vec<(u32, u32)>,
+    pub cross_into_start: Vec<u32>,
     ref_ux: Vec<f64>,
     ref_uy: Vec<f64>,
     ref_strain: f64,
@@ -55,6 +68,12 @@ impl Neighbors {
     #[inline(always)]
     pub fn lower_of(&self, i: usize) -> &[u32] {
         &self.lower[self.lower_offsets[i] as usize..self.lower_offsets[i + 1] as usize]
+    }
+
+    /// `(j, slot)` of the cross entries whose higher member is in block b.
+    #[inline(always)]
+    pub fn cross_into_block(&self, b: usize) -> &[(u32, u32)] {
+        &self.cross_into[self.cross_into_start[b] as usize..self.cross_into_start[b + 1] as usize]
     }
 
     /// Every neighbour of i, both halves, in rising index order.
@@ -130,6 +149,38 @@ impl Neighbors {
         for (e, &j) in self.list.iter().enumerate() {
             self.lower[fill[j as usize] as usize] = e as u32;
             fill[j as usize] += 1;
+        }
+        self.index_cross_entries(n);
+    }
+
+    fn index_cross_entries(&mut self, n: usize) {
+        use crate::forces::BLOCK;
+        self.cross_start.clear();
+        self.cross_slot.clear();
+        self.cross_slot.resize(self.list.len(), u32::MAX);
+        self.cross_into.clear();
+        for i in 0..n {
+            if i % BLOCK == 0 {
+                self.cross_start.push(self.cross_into.len() as u32);
+            }
+            let block_end = (i / BLOCK + 1) * BLOCK;
+            for e in self.range(i) {
+                let j = self.list[e];
+                if j as usize >= block_end {
+                    let slot = self.cross_into.len() as u32;
+                    self.cross_slot[e] = slot;
+                    self.cross_into.push((j, slot));
+                }
+            }
+        }
+        self.cross_start.push(self.cross_into.len() as u32);
+        // Slots rise with i, so this orders by j and then by rising i.
+        self.cross_into.sort_unstable();
+        self.cross_into_start.clear();
+        for b in 0..=n.div_ceil(BLOCK) {
+            let first = (b * BLOCK) as u32;
+            let at = self.cross_into.partition_point(|&(j, _)| j < first);
+            self.cross_into_start.push(at as u32);
         }
     }
 

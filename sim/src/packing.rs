@@ -20,13 +20,65 @@ pub fn side_for(radii: &[f64], phi: f64) -> f64 {
     (area / phi).sqrt()
 }
 
-/// Uniformly random positions in an unsheared square cell of side `l`.
+/// Changes whenever the same seed would give a different packing (caches of
+/// packings, e.g. the bench's, key on it).
+pub const PACKING_VERSION: u32 = 2;
+
+/// Uniformly random positions in an unsheared square cell of side `l`,
+/// numbered along a Hilbert curve (see [`hilbert_order`]).
 pub fn random_system(radii: Vec<f64>, l: f64, seed: u64, model: Model) -> System {
     let mut rng = Rng::new(seed);
     let n = radii.len();
     let x: Vec<f64> = (0..n).map(|_| (rng.uniform() - 0.5) * l).collect();
     let y: Vec<f64> = (0..n).map(|_| (rng.uniform() - 0.5) * l).collect();
-    System::new(Cell::new(l, l, 0.0), x, y, radii, model)
+    let order = hilbert_order(&x, &y, l);
+    let pick = |v: &[f64]| order.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+    System::new(
+        Cell::new(l, l, 0.0),
+        pick(&x),
+        pick(&y),
+        pick(&radii),
+        model,
+    )
+}
+
+/// The particles of a square cell of side `l` in the order of a Hilbert
+/// curve through it. Particles close in space are then close in memory, so
+/// the force loop finds a particle's neighbours in cache. Shear keeps the
+/// order local: the affine flow does not change a particle's place in the
+/// sheared cell's own coordinates, and the flip only shifts each row; what
+/// mixes it is the slow non-affine diffusion.
+pub fn hilbert_order(x: &[f64], y: &[f64], l: f64) -> Vec<usize> {
+    const BITS: u32 = 16;
+    let side = (1u64 << BITS) as f64;
+    let cell = |v: f64| (((v / l + 0.5) * side) as u64).min((1 << BITS) - 1);
+    let mut keyed: Vec<(u64, usize)> = (0..x.len())
+        .map(|i| (hilbert_index(BITS, cell(x[i]), cell(y[i])), i))
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Distance along the Hilbert curve of order `bits` of the grid point (x, y).
+fn hilbert_index(bits: u32, mut x: u64, mut y: u64) -> u64 {
+    let n = 1u64 << bits;
+    let mut d = 0;
+    let mut s = n / 2;
+    while s > 0 {
+        let rx = u64::from(x & s != 0);
+        let ry = u64::from(y & s != 0);
+        d += s * s * ((3 * rx) ^ ry);
+        // Rotate the quadrant so the curve continues where it left off.
+        if ry == 0 {
+            if rx == 1 {
+                x = n - 1 - x;
+                y = n - 1 - y;
+            }
+            std::mem::swap(&mut x, &mut y);
+        }
+        s >>= 1;
+    }
+    d
 }
 
 #[derive(Clone, Debug)]
@@ -140,5 +192,60 @@ pub fn relax(
         energy: totals.energy,
         max_force: max_force(sys),
         energies,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hilbert_curve_visits_every_grid_point_once_by_unit_steps() {
+        let bits = 4;
+        let side = 1u64 << bits;
+        let mut at = vec![None; (side * side) as usize];
+        for x in 0..side {
+            for y in 0..side {
+                let d = hilbert_index(bits, x, y) as usize;
+                assert!(at[d].is_none(), "index {d} twice");
+                at[d] = Some((x as i64, y as i64));
+            }
+        }
+        let path: Vec<(i64, i64)> = at.into_iter().map(Option::unwrap).collect();
+        for w in path.windows(2) {
+            let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+            assert_eq!(
+                (x1 - x0).abs() + (y1 - y0).abs(),
+                1,
+                "{:?} -> {:?}",
+                w[0],
+                w[1]
+            );
+        }
+    }
+
+    #[test]
+    fn random_packings_are_numbered_along_the_curve() {
+        let radii = bidisperse_radii(400, 0.5, 0.7, 0.5);
+        let model = Model {
+            law: crate::contacts::ContactLaw::Harmonic,
+            k: 1.0,
+            b: 1.0,
+            skin: 0.3,
+        };
+        let l = side_for(&radii, 0.9);
+        let sys = random_system(radii.clone(), l, 3, model);
+        // Same radii, same multiset; consecutive particles are close.
+        let mut a = sys.radius.clone();
+        let mut b = radii;
+        a.sort_by(f64::total_cmp);
+        b.sort_by(f64::total_cmp);
+        assert_eq!(a, b);
+        let mean_step: f64 = (1..sys.n())
+            .map(|i| ((sys.x[i] - sys.x[i - 1]).powi(2) + (sys.y[i] - sys.y[i - 1]).powi(2)).sqrt())
+            .sum::<f64>()
+            / (sys.n() - 1) as f64;
+        // Random order: about l / 2; along the curve: about the spacing.
+        assert!(mean_step < 0.15 * l, "mean step {mean_step}, l = {l}");
     }
 }

@@ -164,16 +164,24 @@ impl System {
     }
 }
 
-/// Sum in a fixed order (blocks of `forces::BLOCK`, then the blocks), so
-/// scalar reductions do not depend on the thread count.
+/// Sum in a fixed order (blocks of `forces::BLOCK`, four lanes in each,
+/// then the blocks), so scalar reductions do not depend on the thread
+/// count; the lanes let the compiler vectorise the sum without changing it.
 pub fn ordered_sum(n: usize, term: impl Fn(usize) -> f64) -> f64 {
     let mut total = 0.0;
     for start in (0..n).step_by(forces::BLOCK) {
-        let mut s = 0.0;
-        for i in start..(start + forces::BLOCK).min(n) {
-            s += term(i);
+        let end = (start + forces::BLOCK).min(n);
+        let mut lanes = [0.0; 4];
+        let whole = start + (end - start) / 4 * 4;
+        for q in (start..whole).step_by(4) {
+            for (l, lane) in lanes.iter_mut().enumerate() {
+                *lane += term(q + l);
+            }
         }
-        total += s;
+        for (l, i) in (whole..end).enumerate() {
+            lanes[l] += term(i);
+        }
+        total += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
     }
     total
 }
