@@ -1,10 +1,11 @@
 //! Simulator throughput in particle-steps per second, stress every step.
 //!
-//!     cargo bench -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3]
+//!     cargo bench -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3] [skin=S]
 //!
 //! Arguments narrow the table: numbers pick sizes, `MD-Euler`, `MD-Heun` or
 //! `PD` pick laws, `t1`/`t2` a thread count, `nolog` the runs without a log, `long`
-//! ten times the steps (for profiles), `best3` the best of three runs.
+//! ten times the steps (for profiles), `best3` the best of three runs,
+//! `skin=S` another Verlet skin.
 //!
 //! For N = 1240, 4960, 19840 (the thesis's sizes at phi = 0.9): mean drag
 //! with Euler and Heun, pair drag (massless); 1 and 2 threads; with the MCAP
@@ -48,6 +49,10 @@ fn main() {
         Some(t) => vec![t[1..].parse().unwrap()],
         None => vec![1, 2],
     };
+    let skin: Option<f64> = args.iter().find_map(|a| {
+        a.strip_prefix("skin=")
+            .map(|v| v.parse().expect("skin=NUMBER"))
+    });
     let logs: &[bool] = if args.iter().any(|a| a == "nolog") {
         &[false]
     } else {
@@ -67,6 +72,10 @@ fn main() {
             checkpoint_strain: 0.0,
             ..Default::default()
         };
+        let base = SimParams {
+            skin: skin.unwrap_or(base.skin),
+            ..base
+        };
         let res = base.resolve().unwrap();
         let sys = relaxed_packing(&base, res.n, res.l);
         // About two seconds per configuration for mean drag on one core.
@@ -79,6 +88,7 @@ fn main() {
             if !laws.is_empty() && !laws.iter().any(|l| *l == label) {
                 continue;
             }
+            let mut runs = Vec::new();
             for &threads in &thread_counts {
                 for &log in logs {
                     let cost = if drag == Drag::Pair {
@@ -94,14 +104,26 @@ fn main() {
                     p.integrator = integrator;
                     p.threads = Some(threads);
                     p.steps = Some(steps);
-                    let (rate, builds) = (0..repeats)
-                        .map(|_| measure(&p, &sys, log.then_some(&dir)))
-                        .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
-                    println!(
-                        "{n:>6} {label:>10} {threads:>7} {:>5} {steps:>8} {builds:>7} {rate:>14.3e}",
-                        if log { "on" } else { "off" }
-                    );
+                    runs.push((p, log, (0.0, 0)));
                 }
+            }
+            // Repeats go round all configurations of a law, so that a slow
+            // spell of the machine does not fall on one of them only.
+            for _ in 0..repeats {
+                for (p, log, best) in &mut runs {
+                    let m = measure(p, &sys, log.then_some(&dir));
+                    if m.0 > best.0 {
+                        *best = m;
+                    }
+                }
+            }
+            for (p, log, (rate, builds)) in &runs {
+                println!(
+                    "{n:>6} {label:>10} {:>7} {:>5} {:>8} {builds:>7} {rate:>14.3e}",
+                    p.threads.unwrap(),
+                    if *log { "on" } else { "off" },
+                    p.steps.unwrap()
+                );
             }
         }
     }

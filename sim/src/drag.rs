@@ -1,8 +1,10 @@
 //! The drag-law interface: what a family of equations of motion provides
 //! to the run loop. Implementations: [`crate::mean_drag`], [`crate::pair_drag`].
 
+use crate::forces::BLOCK;
 use crate::forces::Totals;
-use crate::system::System;
+use crate::system::{System, pool_for};
+use rayon::prelude::*;
 
 /// The state at the current step, as the observables need it.
 #[derive(Clone, Copy, Debug, Default)]
@@ -86,36 +88,129 @@ pub fn move_particles(
     sys.cell.set_strain(strain_next);
     let cell = sys.cell;
     let y_mid = y_mid.unwrap_or(&[]);
-    let (x, y) = (&mut sys.x[..n], &mut sys.y[..n]);
-    let (ux, uy) = (&mut sys.ux[..n], &mut sys.uy[..n]);
     let (vx, vy) = (&vx[..n], &vy[..n]);
-    let mut max2: f64 = 0.0;
-    // A NaN displacement makes this NaN, where the max would skip it.
-    let mut all = 0.0;
-    for i in 0..n {
-        let ym = if y_mid.is_empty() { y[i] } else { y_mid[i] };
-        let dux = dt * vx[i];
-        let duy = dt * vy[i];
-        let (xn, yn) = cell.wrap(x[i] + dt * gdot * ym + dux, y[i] + duy);
-        x[i] = xn;
-        y[i] = yn;
-        ux[i] += dux;
-        uy[i] += duy;
-        let d2 = dux * dux + duy * duy;
-        all += d2;
-        max2 = if d2 > max2 { d2 } else { max2 };
+    // Per block: the largest squared step (NaN if a position became NaN)
+    // and the largest squared displacement since the neighbour list was
+    // built.
+    let (ref_ux, ref_uy) = sys.neighbors.reference();
+    let since_build = ref_ux.len() == n;
+    let zeros;
+    let (ref_ux, ref_uy) = if since_build {
+        (ref_ux, ref_uy)
+    } else {
+        zeros = vec![0.0; n];
+        (&zeros[..], &zeros[..])
+    };
+    let block = |b: usize, x: &mut [f64], y: &mut [f64], ux: &mut [f64], uy: &mut [f64]| {
+        let r = b * BLOCK..b * BLOCK + x.len();
+        let v = (&vx[r.clone()], &vy[r.clone()]);
+        let u_ref = (&ref_ux[r.clone()], &ref_uy[r.clone()]);
+        let (max2, moved2) = if y_mid.is_empty() {
+            move_block::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref)
+        } else {
+            move_block::<true>(dt, gdot, (x, y), (ux, uy), v, &y_mid[r], u_ref)
+        };
+        // Apart, so that the loop of the move has no branch: the few
+        // particles that left the cell (or whose position is NaN, which is
+        // in no cell: the max above would have skipped it).
+        let outside: usize = (0..x.len())
+            .map(|k| usize::from(!cell.contains_branchless(x[k], y[k])))
+            .sum();
+        let mut nan = false;
+        if outside > 0 {
+            for k in 0..x.len() {
+                if !cell.contains(x[k], y[k]) {
+                    nan |= x[k].is_nan() || y[k].is_nan();
+                    (x[k], y[k]) = cell.wrap(x[k], y[k]);
+                }
+            }
+        }
+        (if nan { f64::NAN } else { max2 }, moved2)
+    };
+    let (x, y, ux, uy) = (&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
+    let blocks: Vec<(f64, f64)> = match pool_for(&sys.pool, n) {
+        Some(pool) => pool.install(|| {
+            x.par_chunks_mut(BLOCK)
+                .zip(y.par_chunks_mut(BLOCK))
+                .zip(ux.par_chunks_mut(BLOCK))
+                .zip(uy.par_chunks_mut(BLOCK))
+                .enumerate()
+                .map(|(b, (((x, y), ux), uy))| block(b, x, y, ux, uy))
+                .collect()
+        }),
+        None => x
+            .chunks_mut(BLOCK)
+            .zip(y.chunks_mut(BLOCK))
+            .zip(ux.chunks_mut(BLOCK))
+            .zip(uy.chunks_mut(BLOCK))
+            .enumerate()
+            .map(|(b, (((x, y), ux), uy))| block(b, x, y, ux, uy))
+            .collect(),
+    };
+    // NaN sticks: a block's NaN makes the step's.
+    let larger = |a: f64, b: f64| if b > a || b.is_nan() { b } else { a };
+    let (max2, moved2) = blocks
+        .into_iter()
+        .fold((0.0, 0.0), |(m, d), b| (larger(m, b.0), larger(d, b.1)));
+    if since_build {
+        sys.neighbors.note_moved(moved2);
     }
-    let moved = if all.is_nan() { f64::NAN } else { max2.sqrt() };
+    let moved = max2.sqrt();
     let who = if moved <= 0.5 * sys.neighbors.skin {
         0
     } else {
         // The first particle whose step is the largest or not finite.
         let step2 = |i: usize| (dt * vx[i]).powi(2) + (dt * vy[i]).powi(2);
         (0..n)
-            .find(|&i| step2(i).is_nan() || step2(i) == max2 && !all.is_nan())
+            .find(|&i| {
+                let (x, y) = (sys.x[i], sys.y[i]);
+                x.is_nan() || y.is_nan() || step2(i).is_nan() || step2(i) == max2
+            })
             .unwrap_or(0)
     };
     (moved, who)
+}
+
+/// The move of one block, unwrapped: the largest squared step and the
+/// largest squared displacement from `u_ref`. With `MID`, the affine flow
+/// is taken at `y_mid`, else at the block's y before the step.
+#[inline(always)]
+fn move_block<const MID: bool>(
+    dt: f64,
+    gdot: f64,
+    (x, y): (&mut [f64], &mut [f64]),
+    (ux, uy): (&mut [f64], &mut [f64]),
+    (vx, vy): (&[f64], &[f64]),
+    y_mid: &[f64],
+    (rx, ry): (&[f64], &[f64]),
+) -> (f64, f64) {
+    let len = x.len();
+    let (y, ux, uy, vx, vy, rx, ry) = (
+        &mut y[..len],
+        &mut ux[..len],
+        &mut uy[..len],
+        &vx[..len],
+        &vy[..len],
+        &rx[..len],
+        &ry[..len],
+    );
+    let y_mid = if MID { &y_mid[..len] } else { &[][..] };
+    let (mut max2, mut moved2): (f64, f64) = (0.0, 0.0);
+    for k in 0..len {
+        let ym = if MID { y_mid[k] } else { y[k] };
+        let dux = dt * vx[k];
+        let duy = dt * vy[k];
+        x[k] = x[k] + dt * gdot * ym + dux;
+        y[k] += duy;
+        ux[k] += dux;
+        uy[k] += duy;
+        let d2 = dux * dux + duy * duy;
+        max2 = if d2 > max2 { d2 } else { max2 };
+        let (mx, my) = (ux[k] - rx[k], uy[k] - ry[k]);
+        let m2 = mx * mx + my * my;
+        moved2 = if m2 > moved2 { m2 } else { moved2 };
+    }
+    (max2, moved2)
 }
 
 /// A forward-Euler step with the velocities the last `evaluate` left in

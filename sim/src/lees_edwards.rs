@@ -70,12 +70,25 @@ impl Cell {
     /// whole Bravais vectors of the current cell.
     #[inline(always)]
     pub fn wrap(&self, x: f64, y: f64) -> (f64, f64) {
-        let (hx, hy) = (0.5 * self.lx, 0.5 * self.ly);
         // Almost every particle is still inside after a step.
-        if (-hy..hy).contains(&y) && (-hx..hx).contains(&x) {
+        if self.contains(x, y) {
             return (x, y);
         }
         self.wrap_far(x, y)
+    }
+
+    /// [`Cell::contains`] without short cuts, for vectorised scans.
+    #[inline(always)]
+    pub fn contains_branchless(&self, x: f64, y: f64) -> bool {
+        let (hx, hy) = (0.5 * self.lx, 0.5 * self.ly);
+        (y >= -hy) & (y < hy) & (x >= -hx) & (x < hx)
+    }
+
+    /// True for a position inside `[-lx/2, lx/2) x [-ly/2, ly/2)`.
+    #[inline(always)]
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        let (hx, hy) = (0.5 * self.lx, 0.5 * self.ly);
+        (-hy..hy).contains(&y) && (-hx..hx).contains(&x)
     }
 
     #[inline(never)]

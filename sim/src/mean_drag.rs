@@ -4,7 +4,9 @@
 //! first-order predictor-corrector, second-order accurate).
 
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step, move_particles};
-use crate::system::{System, ordered_sum};
+use crate::forces::BLOCK;
+use crate::system::{System, block_sum, pool_for};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,14 +63,30 @@ impl DragLaw for MeanDrag {
     ) -> Result<Evaluation, Instability> {
         let totals = sys.forces();
         let inv_b = 1.0 / sys.b;
-        for (v, f) in sys.vx.iter_mut().zip(&sys.fx) {
-            *v = f * inv_b;
-        }
-        for (v, f) in sys.vy.iter_mut().zip(&sys.fy) {
-            *v = f * inv_b;
-        }
-        let (vx, vy) = (&sys.vx, &sys.vy);
-        let dissipation = sys.b * ordered_sum(sys.n(), |i| vx[i] * vx[i] + vy[i] * vy[i]);
+        let (fx, fy) = (&sys.fx[..], &sys.fy[..]);
+        // v = F / b and the sum of v^2, block by block as `ordered_sum` adds.
+        let block = |b: usize, (vx, vy): (&mut [f64], &mut [f64])| {
+            let start = b * BLOCK;
+            for (k, (vx, vy)) in vx.iter_mut().zip(vy.iter_mut()).enumerate() {
+                *vx = fx[start + k] * inv_b;
+                *vy = fy[start + k] * inv_b;
+            }
+            block_sum(0..vx.len(), |k| vx[k] * vx[k] + vy[k] * vy[k])
+        };
+        let sums: Vec<f64> = match pool_for(&sys.pool, fx.len()) {
+            Some(pool) => pool.install(|| {
+                let chunks = sys
+                    .vx
+                    .par_chunks_mut(BLOCK)
+                    .zip(sys.vy.par_chunks_mut(BLOCK));
+                chunks.enumerate().map(|(b, c)| block(b, c)).collect()
+            }),
+            None => {
+                let chunks = sys.vx.chunks_mut(BLOCK).zip(sys.vy.chunks_mut(BLOCK));
+                chunks.enumerate().map(|(b, c)| block(b, c)).collect()
+            }
+        };
+        let dissipation = sys.b * sums.into_iter().fold(0.0, |t, s| t + s);
         Ok(Evaluation {
             totals,
             dissipation,

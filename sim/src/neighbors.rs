@@ -45,6 +45,9 @@ pub struct Neighbors {
     pub cross_into_start: Vec<u32>,
     ref_ux: Vec<f64>,
     ref_uy: Vec<f64>,
+    /// The largest squared displacement since the build, where the last
+    /// move measured it for the current u (see [`Neighbors::note_moved`]).
+    moved2: Option<f64>,
     ref_strain: f64,
     r_list: f64,
     pub builds: u64,
@@ -85,24 +88,51 @@ impl Neighbors {
         lower.chain(self.list[self.range(i)].iter().map(|&j| j as usize))
     }
 
+    /// The non-affine displacements at the last build, for a move that
+    /// measures the displacement since then as it goes.
+    pub fn reference(&self) -> (&[f64], &[f64]) {
+        (&self.ref_ux, &self.ref_uy)
+    }
+
+    /// The move that just set u found `moved2` as the largest squared
+    /// displacement since the build; the next [`Neighbors::needs_rebuild`]
+    /// uses it instead of a pass over the particles. Whatever changes u
+    /// other than that move must not call this.
+    pub fn note_moved(&mut self, moved2: f64) {
+        self.moved2 = Some(moved2);
+    }
+
     /// True when some pair may have come closer than its contact distance
     /// without being in the list.
-    pub fn needs_rebuild(&self, cell: &Cell, ux: &[f64], uy: &[f64]) -> bool {
+    pub fn needs_rebuild(&mut self, cell: &Cell, ux: &[f64], uy: &[f64]) -> bool {
         if self.offsets.len() != ux.len() + 1 {
             return true;
         }
-        let mut d2max: f64 = 0.0;
-        for i in 0..ux.len() {
-            let dx = ux[i] - self.ref_ux[i];
-            let dy = uy[i] - self.ref_uy[i];
-            d2max = d2max.max(dx * dx + dy * dy);
-        }
+        let d2max = match self.moved2.take() {
+            Some(d2) => d2,
+            None => self.largest_moved2(ux, uy),
+        };
         let dmax = d2max.sqrt();
         let affine = (cell.strain - self.ref_strain).abs() * (self.r_list + 2.0 * dmax);
         2.0 * dmax + affine >= self.skin
     }
 
-    /// Rebuilds the list for the current positions.
+    fn largest_moved2(&self, ux: &[f64], uy: &[f64]) -> f64 {
+        let (rx, ry) = (&self.ref_ux[..ux.len()], &self.ref_uy[..ux.len()]);
+        let mut d2max: f64 = 0.0;
+        for i in 0..ux.len() {
+            let dx = ux[i] - rx[i];
+            let dy = uy[i] - ry[i];
+            let d2 = dx * dx + dy * dy;
+            // NaN never rebuilds here; the run loop stops on it.
+            d2max = if d2 > d2max { d2 } else { d2max };
+        }
+        d2max
+    }
+
+    /// Rebuilds the list for the current positions (the search on `pool`
+    /// where there is one).
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         &mut self,
         cell: &Cell,
@@ -111,6 +141,7 @@ impl Neighbors {
         radius: &[f64],
         ux: &[f64],
         uy: &[f64],
+        pool: Option<&rayon::ThreadPool>,
     ) {
         let n = x.len();
         let rmax = radius.iter().copied().fold(0.0, f64::max);
@@ -121,10 +152,11 @@ impl Neighbors {
         self.ref_uy.clear();
         self.ref_uy.extend_from_slice(uy);
         self.ref_strain = cell.strain;
+        self.moved2 = None;
         self.offsets.clear();
         self.list.clear();
         self.builds += 1;
-        self.build_half(cell, x, y, radius, r_list);
+        self.build_half(cell, x, y, radius, r_list, pool);
         // Contact distances, owners and the transposed index.
         self.reach.clear();
         self.owner.clear();
@@ -184,7 +216,15 @@ impl Neighbors {
         }
     }
 
-    fn build_half(&mut self, cell: &Cell, x: &[f64], y: &[f64], radius: &[f64], r_list: f64) {
+    fn build_half(
+        &mut self,
+        cell: &Cell,
+        x: &[f64],
+        y: &[f64],
+        radius: &[f64],
+        r_list: f64,
+        pool: Option<&rayon::ThreadPool>,
+    ) {
         let n = x.len();
 
         // Widths of the oblique cell across its two families of edges.
@@ -229,24 +269,47 @@ impl Neighbors {
             sorted[fill[b] as usize] = i as u32;
             fill[b] += 1;
         }
-        let mut mine = Vec::new();
-        for (i, &(b1, b2)) in bins.iter().enumerate() {
-            mine.clear();
-            for db2 in [nb2 - 1, 0, 1] {
-                let c2 = (b2 + db2) % nb2;
-                for db1 in [nb1 - 1, 0, 1] {
-                    let c1 = (b1 + db1) % nb1;
-                    let b = c1 + nb1 * c2;
-                    for &j in &sorted[start[b] as usize..start[b + 1] as usize] {
-                        if j as usize > i && within(i, j as usize) {
-                            mine.push(j);
+        // The rows of particles `range`: their list entries and row ends.
+        let rows = |range: std::ops::Range<usize>| {
+            let mut list = Vec::with_capacity(4 * range.len());
+            let mut ends = Vec::with_capacity(range.len());
+            for i in range {
+                let (b1, b2) = bins[i];
+                let row = list.len();
+                for db2 in [nb2 - 1, 0, 1] {
+                    let c2 = (b2 + db2) % nb2;
+                    for db1 in [nb1 - 1, 0, 1] {
+                        let c1 = (b1 + db1) % nb1;
+                        let b = c1 + nb1 * c2;
+                        for &j in &sorted[start[b] as usize..start[b + 1] as usize] {
+                            if j as usize > i && within(i, j as usize) {
+                                list.push(j);
+                            }
                         }
                     }
                 }
+                list[row..].sort_unstable();
+                ends.push(list.len() as u32);
             }
-            mine.sort_unstable();
-            self.list.extend_from_slice(&mine);
-            self.offsets.push(self.list.len() as u32);
+            (list, ends)
+        };
+        const ROWS: usize = 1024;
+        let parts: Vec<(Vec<u32>, Vec<u32>)> = match pool.filter(|_| n > ROWS) {
+            Some(pool) => {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    (0..n.div_ceil(ROWS))
+                        .into_par_iter()
+                        .map(|c| rows(c * ROWS..((c + 1) * ROWS).min(n)))
+                        .collect()
+                })
+            }
+            None => vec![rows(0..n)],
+        };
+        for (list, ends) in parts {
+            let base = self.list.len() as u32;
+            self.offsets.extend(ends.iter().map(|&e| base + e));
+            self.list.extend_from_slice(&list);
         }
     }
 }

@@ -184,8 +184,15 @@ pub fn relax(
     sys.ux.fill(0.0);
     sys.uy.fill(0.0);
     // Rebuild against the zeroed displacements.
-    sys.neighbors
-        .build(&sys.cell, &sys.x, &sys.y, &sys.radius, &sys.ux, &sys.uy);
+    sys.neighbors.build(
+        &sys.cell,
+        &sys.x,
+        &sys.y,
+        &sys.radius,
+        &sys.ux,
+        &sys.uy,
+        None,
+    );
     let totals = sys.forces();
     Relaxation {
         iterations: it,

@@ -103,6 +103,7 @@ impl System {
                 &self.radius,
                 &self.ux,
                 &self.uy,
+                pool_for(&self.pool, self.x.len()),
             );
             true
         } else {
@@ -164,24 +165,36 @@ impl System {
     }
 }
 
-/// Sum in a fixed order (blocks of `forces::BLOCK`, four lanes in each,
-/// then the blocks), so scalar reductions do not depend on the thread
-/// count; the lanes let the compiler vectorise the sum without changing it.
+/// Sum in a fixed order (blocks of `forces::BLOCK`, then the blocks), so
+/// scalar reductions do not depend on the thread count.
 pub fn ordered_sum(n: usize, term: impl Fn(usize) -> f64) -> f64 {
-    let mut total = 0.0;
-    for start in (0..n).step_by(forces::BLOCK) {
-        let end = (start + forces::BLOCK).min(n);
-        let mut lanes = [0.0; 4];
-        let whole = start + (end - start) / 4 * 4;
-        for q in (start..whole).step_by(4) {
-            for (l, lane) in lanes.iter_mut().enumerate() {
-                *lane += term(q + l);
-            }
+    (0..n)
+        .step_by(forces::BLOCK)
+        .map(|start| block_sum(start..(start + forces::BLOCK).min(n), &term))
+        .fold(0.0, |total, s| total + s)
+}
+
+/// The sum of one block in [`ordered_sum`]'s order: four lanes, particle i
+/// in lane `(i - start) % 4`, so that the compiler can vectorise it.
+#[inline(always)]
+pub fn block_sum(r: std::ops::Range<usize>, term: impl Fn(usize) -> f64) -> f64 {
+    let mut lanes = [0.0; 4];
+    let whole = r.start + r.len() / 4 * 4;
+    for q in (r.start..whole).step_by(4) {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            *lane += term(q + l);
         }
-        for (l, i) in (whole..end).enumerate() {
-            lanes[l] += term(i);
-        }
-        total += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
     }
-    total
+    for (l, i) in (whole..r.end).enumerate() {
+        lanes[l] += term(i);
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
+/// The pool, where there is one and `n` particles make more than one block.
+pub fn pool_for(
+    pool: &Option<std::sync::Arc<rayon::ThreadPool>>,
+    n: usize,
+) -> Option<&rayon::ThreadPool> {
+    pool.as_deref().filter(|_| n > forces::BLOCK)
 }
