@@ -78,6 +78,17 @@ fn main() {
         };
         let res = base.resolve().unwrap();
         let sys = relaxed_packing(&base, res.n, res.l);
+        if std::env::var_os("DURIAN_BENCH_LIST").is_some() {
+            let mut probe = sys.clone();
+            let t = probe.forces();
+            let nl = &probe.neighbors;
+            eprintln!(
+                "N = {n}: {:.2} entries, {:.2} contacts per particle; {:.1}% of entries cross blocks",
+                nl.list.len() as f64 / n as f64,
+                t.contacts as f64 / n as f64,
+                100.0 * nl.cross_into.len() as f64 / nl.list.len() as f64
+            );
+        }
         // About two seconds per configuration for mean drag on one core.
         let budget = if long { 4e8 } else { 4e7_f64 };
         for (label, drag, integrator) in [

@@ -175,22 +175,23 @@ fn one_pass(
             .zip(fy.chunks_mut(BLOCK))
             .zip(slots)
             .collect();
-        let wide = wide_vectors();
-        let totals = run_blocks(pool, blocks, items, |b, ((fxb, fyb), slots)| {
+        let (wide, widest) = (wide_vectors(), widest_vectors());
+        let totals = run_blocks(pool, blocks, items, |b, (f, slots)| {
             let start = b * BLOCK;
             match (c.law, wide) {
                 #[cfg(target_arch = "x86_64")]
                 (ContactLaw::Harmonic, true) => {
-                    // SAFETY: `wide_vectors` found AVX2 on this CPU.
-                    unsafe { block_pairs_avx2::<HARMONIC>(c, start, fxb, fyb, slots) }
+                    // SAFETY: `wide_vectors` found AVX2 on this CPU, and
+                    // `widest_vectors` AVX-512F where `widest`.
+                    unsafe { block_pairs_avx2::<HARMONIC>(c, start, f, slots, widest) }
                 }
                 #[cfg(target_arch = "x86_64")]
                 (ContactLaw::Hertz, true) => {
                     // SAFETY: as above.
-                    unsafe { block_pairs_avx2::<HERTZ>(c, start, fxb, fyb, slots) }
+                    unsafe { block_pairs_avx2::<HERTZ>(c, start, f, slots, widest) }
                 }
-                (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, fxb, fyb, slots),
-                (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, fxb, fyb, slots),
+                (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, f, slots, false),
+                (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, f, slots, false),
             }
         });
         totals.into_iter().fold(Totals::default(), Totals::add)
@@ -235,16 +236,19 @@ fn wide_vectors() -> bool {
 }
 
 /// [`block_pairs`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2, and AVX-512F if `wide_search`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_pairs_avx2<const LAW: u8>(
     c: &Config,
     start: usize,
-    fxb: &mut [f64],
-    fyb: &mut [f64],
+    f: (&mut [f64], &mut [f64]),
     slots: &mut [[f64; 2]],
+    wide_search: bool,
 ) -> Totals {
-    block_pairs::<LAW>(c, start, fxb, fyb, slots)
+    block_pairs::<LAW>(c, start, f, slots, wide_search)
 }
 
 /// Entries handled together by the one-pass loop: a chunk's scratch stays in
@@ -254,16 +258,19 @@ const CHUNK: usize = 64;
 /// (energy, virial) do not depend on the vector width the CPU offers.
 const LANES: usize = 4;
 
+/// Room past a chunk's end for the wide search's whole-vector stores.
+const SLACK: usize = 8;
+
 /// The touching pairs of one chunk of entries.
 struct Touching {
     count: usize,
-    entry: [u32; CHUNK],
-    dx: [f64; CHUNK],
-    dy: [f64; CHUNK],
-    r2: [f64; CHUNK],
-    reach: [f64; CHUNK],
-    fx: [f64; CHUNK],
-    fy: [f64; CHUNK],
+    entry: [u32; CHUNK + SLACK],
+    dx: [f64; CHUNK + SLACK],
+    dy: [f64; CHUNK + SLACK],
+    r2: [f64; CHUNK + SLACK],
+    reach: [f64; CHUNK + SLACK],
+    fx: [f64; CHUNK + SLACK],
+    fy: [f64; CHUNK + SLACK],
 }
 
 /// Sums of the contact-law loop, one per lane.
@@ -299,9 +306,9 @@ impl LaneSums {
 fn block_pairs<const LAW: u8>(
     c: &Config,
     start: usize,
-    fxb: &mut [f64],
-    fyb: &mut [f64],
+    (fxb, fyb): (&mut [f64], &mut [f64]),
     slots: &mut [[f64; 2]],
+    wide_search: bool,
 ) -> Totals {
     let nl = c.neighbors;
     let end = start + fxb.len();
@@ -314,16 +321,22 @@ fn block_pairs<const LAW: u8>(
     let mut sums = LaneSums::default();
     let mut t = Touching {
         count: 0,
-        entry: [0; CHUNK],
-        dx: [0.0; CHUNK],
-        dy: [0.0; CHUNK],
-        r2: [0.0; CHUNK],
-        reach: [0.0; CHUNK],
-        fx: [0.0; CHUNK],
-        fy: [0.0; CHUNK],
+        entry: [0; CHUNK + SLACK],
+        dx: [0.0; CHUNK + SLACK],
+        dy: [0.0; CHUNK + SLACK],
+        r2: [0.0; CHUNK + SLACK],
+        reach: [0.0; CHUNK + SLACK],
+        fx: [0.0; CHUNK + SLACK],
+        fy: [0.0; CHUNK + SLACK],
     };
     for from in (first..last).step_by(CHUNK) {
-        find_touching(c, from, (from + CHUNK).min(last), &mut t);
+        let to = (from + CHUNK).min(last);
+        match wide_search {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the caller found AVX-512F on this CPU.
+            true => unsafe { find_touching_avx512(c, from, to, &mut t) },
+            _ => find_touching(c, from, to, &mut t),
+        }
         contact_law::<LAW>(c.k, &mut t, &mut sums);
         for m in 0..t.count.min(CHUNK) {
             let e = t.entry[m] as usize;
@@ -341,6 +354,81 @@ fn block_pairs<const LAW: u8>(
         }
     }
     sums.totals()
+}
+
+/// True where the CPU has AVX-512F (and AVX2), for the contact search.
+fn widest_vectors() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`find_touching`] eight entries at a time: gathered positions, the
+/// minimum image in vectors, and the touching pairs compressed into place.
+/// The same operations on the same values, so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touching) {
+    use std::arch::x86_64::*;
+    let nl = c.neighbors;
+    assert!(to <= nl.list.len() && to - from <= CHUNK);
+    let (x, y) = (c.x.as_ptr(), c.y.as_ptr());
+    let mut m = 0;
+    for q in (from..to).step_by(8) {
+        let len = (to - q).min(8);
+        let lanes = ((1u16 << len) - 1) as __mmask8;
+        let lanes16 = __mmask16::from(lanes);
+        // SAFETY: the masked loads read entries q..q + len < to only; the
+        // gathers read particle indices from the list, all below N.
+        let (i, j, s) = unsafe {
+            let i = _mm512_maskz_loadu_epi32(lanes16, nl.owner.as_ptr().add(q).cast());
+            let j = _mm512_maskz_loadu_epi32(lanes16, nl.list.as_ptr().add(q).cast());
+            let s = _mm512_maskz_loadu_pd(lanes, nl.reach.as_ptr().add(q));
+            (_mm512_castsi512_si256(i), _mm512_castsi512_si256(j), s)
+        };
+        let zero = _mm512_setzero_pd();
+        let (dx, dy) = unsafe {
+            let xi = _mm512_mask_i32gather_pd::<8>(zero, lanes, i, x);
+            let xj = _mm512_mask_i32gather_pd::<8>(zero, lanes, j, x);
+            let yi = _mm512_mask_i32gather_pd::<8>(zero, lanes, i, y);
+            let yj = _mm512_mask_i32gather_pd::<8>(zero, lanes, j, y);
+            (_mm512_sub_pd(xj, xi), _mm512_sub_pd(yj, yi))
+        };
+        let (dx, dy) = unsafe { c.cell.minimum_image8(dx, dy) };
+        let r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+        let touching = lanes & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(r2, _mm512_mul_pd(s, s));
+        let entries = _mm512_add_epi32(
+            _mm512_set1_epi32(q as i32),
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 0, 0, 0, 0, 0, 0, 0, 0),
+        );
+        // SAFETY: m <= q - from < CHUNK, and every array has SLACK = 8
+        // places past CHUNK for the whole-vector stores.
+        unsafe {
+            let e = _mm512_maskz_compress_epi32(__mmask16::from(touching), entries);
+            _mm256_storeu_si256(
+                t.entry.as_mut_ptr().add(m).cast(),
+                _mm512_castsi512_si256(e),
+            );
+            for (v, out) in [
+                (dx, t.dx.as_mut_ptr()),
+                (dy, t.dy.as_mut_ptr()),
+                (r2, t.r2.as_mut_ptr()),
+                (s, t.reach.as_mut_ptr()),
+            ] {
+                _mm512_storeu_pd(out.add(m), _mm512_maskz_compress_pd(touching, v));
+            }
+        }
+        m += touching.count_ones() as usize;
+    }
+    finish_touching(t, m);
 }
 
 /// The entries `from..to` whose pair touches, with their minimum-image
@@ -366,6 +454,12 @@ fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
         t.reach[w] = s;
         m += usize::from(r2 < s * s);
     }
+    finish_touching(t, m);
+}
+
+/// Records `m` touching pairs and pads them to whole lanes.
+#[inline(always)]
+fn finish_touching(t: &mut Touching, m: usize) {
     t.count = m;
     // Pad to whole lanes with pairs at zero overlap (zero force and energy).
     let padded = (m.div_ceil(LANES) * LANES).min(CHUNK);
@@ -519,4 +613,121 @@ pub fn energy(c: &Config) -> f64 {
         None,
     )
     .energy
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packing::{bidisperse_radii, random_system, side_for};
+    use crate::system::{Model, System};
+
+    /// A random (unrelaxed, so strongly overlapping) packing of three and a
+    /// bit blocks in a sheared cell, with its list built.
+    fn sheared_system() -> System {
+        let radii = bidisperse_radii(3 * BLOCK + 77, 0.5, 0.7, 0.5);
+        let model = Model {
+            law: ContactLaw::Harmonic,
+            k: 1.0,
+            b: 1.0,
+            skin: 0.3,
+        };
+        let l = side_for(&radii, 0.9);
+        let mut sys = random_system(radii, l, 11, model);
+        sys.cell.set_strain(0.37);
+        sys.wrap_all();
+        sys.refresh_neighbors();
+        sys
+    }
+
+    #[test]
+    fn every_vector_width_gives_the_same_bits() {
+        let sys = sheared_system();
+        for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+            let c = Config {
+                law,
+                ..sys.config()
+            };
+            let nl = c.neighbors;
+            let n = c.x.len();
+            let run = |variant: u8| {
+                let mut fx = vec![0.0; n];
+                let mut fy = vec![0.0; n];
+                let mut slots = vec![[0.0; 2]; nl.cross_start[n.div_ceil(BLOCK)] as usize];
+                let mut totals = Vec::new();
+                for (b, ((fxb, fyb), _)) in fx
+                    .chunks_mut(BLOCK)
+                    .zip(fy.chunks_mut(BLOCK))
+                    .zip(0..)
+                    .enumerate()
+                {
+                    let r = nl.cross_start[b] as usize..nl.cross_start[b + 1] as usize;
+                    let s = &mut slots[r];
+                    let start = b * BLOCK;
+                    let t = match (variant, law) {
+                        (0, ContactLaw::Harmonic) => {
+                            block_pairs::<HARMONIC>(&c, start, (fxb, fyb), s, false)
+                        }
+                        (0, ContactLaw::Hertz) => {
+                            block_pairs::<HERTZ>(&c, start, (fxb, fyb), s, false)
+                        }
+                        #[cfg(target_arch = "x86_64")]
+                        (w, ContactLaw::Harmonic) => unsafe {
+                            block_pairs_avx2::<HARMONIC>(&c, start, (fxb, fyb), s, w == 2)
+                        },
+                        #[cfg(target_arch = "x86_64")]
+                        (w, ContactLaw::Hertz) => unsafe {
+                            block_pairs_avx2::<HERTZ>(&c, start, (fxb, fyb), s, w == 2)
+                        },
+                        #[cfg(not(target_arch = "x86_64"))]
+                        _ => unreachable!(),
+                    };
+                    totals.push(t);
+                }
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+                let slot_bits: Vec<[u64; 2]> = slots
+                    .iter()
+                    .map(|[a, b]| [a.to_bits(), b.to_bits()])
+                    .collect();
+                (bits(&fx), bits(&fy), slot_bits, format!("{totals:?}"))
+            };
+            let baseline = run(0);
+            assert!(baseline.2.len() > 10, "too few cross entries to test");
+            let mut variants = Vec::new();
+            if wide_vectors() {
+                variants.push(1);
+            }
+            if widest_vectors() {
+                variants.push(2);
+            }
+            if variants.is_empty() {
+                eprintln!("this CPU has no AVX2: only the baseline loop was run");
+            }
+            for v in variants {
+                assert!(
+                    run(v) == baseline,
+                    "{law:?}: variant {v} differs from the baseline"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn one_pass_equals_the_two_pass_forces_and_obeys_newton() {
+        let mut sys = sheared_system();
+        let n = sys.n();
+        let one = sys.forces_with(false);
+        let (fx1, fy1) = (sys.fx.clone(), sys.fy.clone());
+        let two = sys.forces_with(true);
+        let scale = fx1.iter().map(|f| f.abs()).fold(0.0, f64::max);
+        for i in 0..n {
+            assert!((fx1[i] - sys.fx[i]).abs() <= 1e-13 * scale, "fx[{i}]");
+            assert!((fy1[i] - sys.fy[i]).abs() <= 1e-13 * scale, "fy[{i}]");
+        }
+        assert_eq!(one.contacts, two.contacts);
+        assert!((one.energy - two.energy).abs() <= 1e-12 * two.energy);
+        assert!((one.virial_xy - two.virial_xy).abs() <= 1e-12 * two.virial_xx.abs());
+        // Newton's third law: the forces sum to zero.
+        let (sx, sy): (f64, f64) = (fx1.iter().sum(), fy1.iter().sum());
+        assert!(sx.abs() < 1e-10 * scale * n as f64 && sy.abs() < 1e-10 * scale * n as f64);
+    }
 }

@@ -66,6 +66,30 @@ impl Cell {
         (dx, dy, k)
     }
 
+    /// [`Cell::minimum_image`] of eight separations at once (AVX-512), by
+    /// the same IEEE operations in the same order, so with the same bits.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub unsafe fn minimum_image8(
+        &self,
+        dx: std::arch::x86_64::__m512d,
+        dy: std::arch::x86_64::__m512d,
+    ) -> (std::arch::x86_64::__m512d, std::arch::x86_64::__m512d) {
+        use std::arch::x86_64::*;
+        let magic = _mm512_set1_pd(ROUND);
+        let round = |v: __m512d| _mm512_sub_pd(_mm512_add_pd(v, magic), magic);
+        let k = round(_mm512_mul_pd(dy, _mm512_set1_pd(self.inv_ly)));
+        let dy = _mm512_sub_pd(dy, _mm512_mul_pd(k, _mm512_set1_pd(self.ly)));
+        let dx = _mm512_sub_pd(dx, _mm512_mul_pd(k, _mm512_set1_pd(self.tilt)));
+        let n1 = round(_mm512_mul_pd(dx, _mm512_set1_pd(self.inv_lx)));
+        let dx = _mm512_sub_pd(dx, _mm512_mul_pd(_mm512_set1_pd(self.lx), n1));
+        (dx, dy)
+    }
+
     /// Wraps a position into `[-lx/2, lx/2) x [-ly/2, ly/2)`, moving it by
     /// whole Bravais vectors of the current cell.
     #[inline(always)]

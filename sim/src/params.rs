@@ -41,7 +41,7 @@ pub struct SimParams {
     /// Number of steps instead of a target strain (required without shear).
     pub steps: Option<u64>,
     pub seed: u64,
-    /// Worker threads; default: one per 4000 particles, at most the machine's
+    /// Worker threads; default: one per 2500 particles, at most the machine's
     /// cores. Results do not depend on it.
     pub threads: Option<usize>,
     /// Strain between frames.
@@ -338,7 +338,7 @@ impl SimParams {
             // fork-join of a thread pool to pay (see `cargo bench --bench sim`).
             None => {
                 let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-                cores.min((n / 4000).max(1))
+                cores.min((n / 2500).max(1))
             }
         };
         p.compression
