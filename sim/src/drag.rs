@@ -3,6 +3,7 @@
 
 use crate::forces::BLOCK;
 use crate::forces::Totals;
+use crate::lees_edwards::Cell;
 use crate::system::{System, pool_for};
 use rayon::prelude::*;
 
@@ -64,6 +65,21 @@ pub trait DragLaw: Send {
     /// `strain_next`; returns the largest non-affine displacement of the
     /// step and the particle that made it.
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize);
+    /// `evaluate`, then `advance`, in fewer passes where the law can. The
+    /// run loop calls it on steps that emit no frame (a frame needs the
+    /// state between the two); the state left and the results are the same
+    /// bits as the two calls give.
+    fn evaluate_and_advance(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        step: u64,
+        dt: f64,
+        strain_next: f64,
+    ) -> Result<(Evaluation, (f64, usize)), Instability> {
+        let e = self.evaluate(sys, gdot, step)?;
+        Ok((e, self.advance(sys, gdot, dt, strain_next)))
+    }
 }
 
 /// Moves every particle by `dt * (gdot * y_mid + v)` along x and `dt * v` along y
@@ -95,62 +111,121 @@ pub fn move_particles(
     let (ref_ux, ref_uy) = sys.neighbors.reference();
     let since_build = ref_ux.len() == n;
     let zeros;
-    let (ref_ux, ref_uy) = if since_build {
+    let u_ref = if since_build {
         (ref_ux, ref_uy)
     } else {
         zeros = vec![0.0; n];
         (&zeros[..], &zeros[..])
     };
-    let block = |b: usize, x: &mut [f64], y: &mut [f64], ux: &mut [f64], uy: &mut [f64]| {
-        let r = b * BLOCK..b * BLOCK + x.len();
-        let v = (&vx[r.clone()], &vy[r.clone()]);
-        let u_ref = (&ref_ux[r.clone()], &ref_uy[r.clone()]);
-        let (max2, moved2) = if y_mid.is_empty() {
-            move_block::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref)
+    let block = |b: usize, p: Particles| {
+        let r = b * BLOCK..b * BLOCK + p.x.len();
+        let y_mid = if y_mid.is_empty() {
+            y_mid
         } else {
-            move_block::<true>(dt, gdot, (x, y), (ux, uy), v, &y_mid[r], u_ref)
+            &y_mid[r.clone()]
         };
-        // Apart, so that the loop of the move has no branch: the few
-        // particles that left the cell (or whose position is NaN, which is
-        // in no cell: the max above would have skipped it).
-        let outside: usize = (0..x.len())
-            .map(|k| usize::from(!cell.contains_branchless(x[k], y[k])))
-            .sum();
-        let mut nan = false;
-        if outside > 0 {
-            for k in 0..x.len() {
-                if !cell.contains(x[k], y[k]) {
-                    nan |= x[k].is_nan() || y[k].is_nan();
-                    (x[k], y[k]) = cell.wrap(x[k], y[k]);
-                }
-            }
-        }
-        (if nan { f64::NAN } else { max2 }, moved2)
+        let v = (&vx[r.clone()], &vy[r.clone()]);
+        move_block(
+            &cell,
+            dt,
+            gdot,
+            p,
+            v,
+            y_mid,
+            (&u_ref.0[r.clone()], &u_ref.1[r]),
+        )
     };
-    let (x, y, ux, uy) = (&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
+    let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
     let blocks: Vec<(f64, f64)> = match pool_for(&sys.pool, n) {
         Some(pool) => pool.install(|| {
-            x.par_chunks_mut(BLOCK)
-                .zip(y.par_chunks_mut(BLOCK))
-                .zip(ux.par_chunks_mut(BLOCK))
-                .zip(uy.par_chunks_mut(BLOCK))
+            chunks
+                .into_par_iter()
                 .enumerate()
-                .map(|(b, (((x, y), ux), uy))| block(b, x, y, ux, uy))
+                .map(|(b, p)| block(b, p))
                 .collect()
         }),
-        None => x
-            .chunks_mut(BLOCK)
-            .zip(y.chunks_mut(BLOCK))
-            .zip(ux.chunks_mut(BLOCK))
-            .zip(uy.chunks_mut(BLOCK))
+        None => chunks
+            .into_iter()
             .enumerate()
-            .map(|(b, (((x, y), ux), uy))| block(b, x, y, ux, uy))
+            .map(|(b, p)| block(b, p))
             .collect(),
     };
+    move_outcome(sys, &blocks, since_build, dt, (vx, vy))
+}
+
+/// One block's positions and non-affine displacements, to be moved.
+pub struct Particles<'a> {
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub ux: &'a mut [f64],
+    pub uy: &'a mut [f64],
+}
+
+/// The arrays of the move, by blocks of [`BLOCK`].
+pub fn particle_chunks<'a>(
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    ux: &'a mut [f64],
+    uy: &'a mut [f64],
+) -> Vec<Particles<'a>> {
+    x.chunks_mut(BLOCK)
+        .zip(y.chunks_mut(BLOCK))
+        .zip(ux.chunks_mut(BLOCK).zip(uy.chunks_mut(BLOCK)))
+        .map(|((x, y), (ux, uy))| Particles { x, y, ux, uy })
+        .collect()
+}
+
+/// Moves one block (see [`move_particles`]) and wraps it into `cell`, the
+/// cell at the end of the step: the largest squared step (NaN if a position
+/// became NaN) and the largest squared displacement from `u_ref`. An empty
+/// `y_mid` takes the affine flow at the block's y before the step.
+#[inline(always)]
+pub fn move_block(
+    cell: &Cell,
+    dt: f64,
+    gdot: f64,
+    p: Particles,
+    v: (&[f64], &[f64]),
+    y_mid: &[f64],
+    u_ref: (&[f64], &[f64]),
+) -> (f64, f64) {
+    let Particles { x, y, ux, uy } = p;
+    let (max2, moved2) = if y_mid.is_empty() {
+        move_unwrapped::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref)
+    } else {
+        move_unwrapped::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref)
+    };
+    // Apart, so that the loop of the move has no branch: the few particles
+    // that left the cell (or whose position is NaN, which is in no cell:
+    // the max above would have skipped it).
+    let outside: usize = (0..x.len())
+        .map(|k| usize::from(!cell.contains_branchless(x[k], y[k])))
+        .sum();
+    let mut nan = false;
+    if outside > 0 {
+        for k in 0..x.len() {
+            if !cell.contains(x[k], y[k]) {
+                nan |= x[k].is_nan() || y[k].is_nan();
+                (x[k], y[k]) = cell.wrap(x[k], y[k]);
+            }
+        }
+    }
+    (if nan { f64::NAN } else { max2 }, moved2)
+}
+
+/// Combines the blocks' results of a move: notes the displacement since the
+/// list build, and finds the particle of a suspicious step.
+pub fn move_outcome(
+    sys: &mut System,
+    blocks: &[(f64, f64)],
+    since_build: bool,
+    dt: f64,
+    (vx, vy): (&[f64], &[f64]),
+) -> (f64, usize) {
     // NaN sticks: a block's NaN makes the step's.
     let larger = |a: f64, b: f64| if b > a || b.is_nan() { b } else { a };
     let (max2, moved2) = blocks
-        .into_iter()
+        .iter()
         .fold((0.0, 0.0), |(m, d), b| (larger(m, b.0), larger(d, b.1)));
     if since_build {
         sys.neighbors.note_moved(moved2);
@@ -161,7 +236,7 @@ pub fn move_particles(
     } else {
         // The first particle whose step is the largest or not finite.
         let step2 = |i: usize| (dt * vx[i]).powi(2) + (dt * vy[i]).powi(2);
-        (0..n)
+        (0..sys.n())
             .find(|&i| {
                 let (x, y) = (sys.x[i], sys.y[i]);
                 x.is_nan() || y.is_nan() || step2(i).is_nan() || step2(i) == max2
@@ -175,7 +250,7 @@ pub fn move_particles(
 /// largest squared displacement from `u_ref`. With `MID`, the affine flow
 /// is taken at `y_mid`, else at the block's y before the step.
 #[inline(always)]
-fn move_block<const MID: bool>(
+fn move_unwrapped<const MID: bool>(
     dt: f64,
     gdot: f64,
     (x, y): (&mut [f64], &mut [f64]),

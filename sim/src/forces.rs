@@ -11,6 +11,7 @@
 use crate::contacts::ContactLaw;
 use crate::lees_edwards::Cell;
 use crate::neighbors::Neighbors;
+use crate::system::block_sum;
 use rayon::prelude::*;
 
 /// Particles per block of the parallel loops: the unit of work and of the
@@ -73,7 +74,7 @@ pub fn compute(
     pool: Option<&rayon::ThreadPool>,
 ) -> Totals {
     if !separations {
-        return one_pass(c, &mut buffers.cross, fx, fy, pool);
+        return one_pass(c, &mut buffers.cross, (fx, fy), None, pool).0;
     }
     let n = c.x.len();
     let nl = c.neighbors;
@@ -152,8 +153,53 @@ pub fn compute(
 fn one_pass(
     c: &Config,
     cross: &mut Vec<[f64; 2]>,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
+    velocities: Option<Velocities>,
+    pool: Option<&rayon::ThreadPool>,
+) -> (Totals, f64) {
+    let totals = pair_pass(c, cross, (fx, fy), pool);
+    let sums = match velocities {
+        Some(v) => {
+            let items = v.vx.chunks_mut(BLOCK).zip(v.vy.chunks_mut(BLOCK)).collect();
+            cross_pass(
+                c.neighbors,
+                cross,
+                (fx, fy),
+                items,
+                pool,
+                |_, fxb, fyb, (vxb, vyb)| velocities_of(v.inv_b, (fxb, fyb), (vxb, vyb)),
+            )
+        }
+        None => {
+            let items = vec![(); c.x.len().div_ceil(BLOCK)];
+            cross_pass(c.neighbors, cross, (fx, fy), items, pool, |_, _, _, ()| 0.0)
+        }
+    };
+    (totals, sums.into_iter().fold(0.0, |t, s| t + s))
+}
+
+/// `v = F / b` on one block; returns the block's sum of `v^2`.
+#[inline(always)]
+pub fn velocities_of(
+    inv_b: f64,
+    (fx, fy): (&[f64], &[f64]),
+    (vx, vy): (&mut [f64], &mut [f64]),
+) -> f64 {
+    for (v, f) in vx.iter_mut().zip(fx) {
+        *v = f * inv_b;
+    }
+    for (v, f) in vy.iter_mut().zip(fy) {
+        *v = f * inv_b;
+    }
+    block_sum(0..vx.len(), |k| vx[k] * vx[k] + vy[k] * vy[k])
+}
+
+/// The first pass of the one-pass loop: every block's own pairs into `fx`,
+/// `fy`, and the cross entries' forces into `cross`.
+pub fn pair_pass(
+    c: &Config,
+    cross: &mut Vec<[f64; 2]>,
+    (fx, fy): (&mut [f64], &mut [f64]),
     pool: Option<&rayon::ThreadPool>,
 ) -> Totals {
     let n = c.x.len();
@@ -161,63 +207,68 @@ fn one_pass(
     let blocks = n.div_ceil(BLOCK);
     cross.resize(nl.cross_start[blocks] as usize, [0.0; 2]);
     let pool = pool.filter(|_| n > BLOCK);
-    let totals = {
-        let mut slots = Vec::with_capacity(blocks);
-        let mut rest = &mut cross[..];
-        for b in 0..blocks {
-            let len = (nl.cross_start[b + 1] - nl.cross_start[b]) as usize;
-            let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
-            slots.push(head);
-            rest = tail;
-        }
-        let items: Vec<_> = fx
-            .chunks_mut(BLOCK)
-            .zip(fy.chunks_mut(BLOCK))
-            .zip(slots)
-            .collect();
-        let (wide, widest) = (wide_vectors(), widest_vectors());
-        let totals = run_blocks(pool, blocks, items, |b, (f, slots)| {
-            let start = b * BLOCK;
-            match (c.law, wide) {
-                #[cfg(target_arch = "x86_64")]
-                (ContactLaw::Harmonic, true) => {
-                    // SAFETY: `wide_vectors` found AVX2 on this CPU, and
-                    // `widest_vectors` AVX-512F where `widest`.
-                    unsafe { block_pairs_avx2::<HARMONIC>(c, start, f, slots, widest) }
-                }
-                #[cfg(target_arch = "x86_64")]
-                (ContactLaw::Hertz, true) => {
-                    // SAFETY: as above.
-                    unsafe { block_pairs_avx2::<HERTZ>(c, start, f, slots, widest) }
-                }
-                (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, f, slots, false),
-                (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, f, slots, false),
+    let mut slots = Vec::with_capacity(blocks);
+    let mut rest = &mut cross[..];
+    for b in 0..blocks {
+        let len = (nl.cross_start[b + 1] - nl.cross_start[b]) as usize;
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        slots.push(head);
+        rest = tail;
+    }
+    let items: Vec<_> = fx
+        .chunks_mut(BLOCK)
+        .zip(fy.chunks_mut(BLOCK))
+        .zip(slots)
+        .collect();
+    let (wide, widest) = (wide_vectors(), widest_vectors());
+    let totals = run_blocks(pool, blocks, items, |b, (f, slots)| {
+        let start = b * BLOCK;
+        match (c.law, wide) {
+            #[cfg(target_arch = "x86_64")]
+            (ContactLaw::Harmonic, true) => {
+                // SAFETY: `wide_vectors` found AVX2 on this CPU, and
+                // `widest_vectors` AVX-512F where `widest`.
+                unsafe { block_pairs_avx2::<HARMONIC>(c, start, f, slots, widest) }
             }
-        });
-        totals.into_iter().fold(Totals::default(), Totals::add)
-    };
-    let cross = &cross[..];
-    let add_cross = |start: usize, fxb: &mut [f64], fyb: &mut [f64]| {
-        for &(j, slot) in nl.cross_into_block(start / BLOCK) {
+            #[cfg(target_arch = "x86_64")]
+            (ContactLaw::Hertz, true) => {
+                // SAFETY: as above.
+                unsafe { block_pairs_avx2::<HERTZ>(c, start, f, slots, widest) }
+            }
+            (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, f, slots, false),
+            (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, f, slots, false),
+        }
+    });
+    totals.into_iter().fold(Totals::default(), Totals::add)
+}
+
+/// The second pass: adds the cross entries' forces to their higher members,
+/// then runs `then` on each block's finished forces and its item (drag laws
+/// finish their step there, in the same pass). Results in block order.
+pub fn cross_pass<T: Send, R: Send>(
+    nl: &Neighbors,
+    cross: &[[f64; 2]],
+    (fx, fy): (&mut [f64], &mut [f64]),
+    items: Vec<T>,
+    pool: Option<&rayon::ThreadPool>,
+    then: impl Fn(usize, &mut [f64], &mut [f64], T) -> R + Sync + Send,
+) -> Vec<R> {
+    let n = fx.len();
+    let pool = pool.filter(|_| n > BLOCK);
+    let work: Vec<_> = fx
+        .chunks_mut(BLOCK)
+        .zip(fy.chunks_mut(BLOCK))
+        .zip(items)
+        .collect();
+    run_blocks(pool, n.div_ceil(BLOCK), work, |b, ((fxb, fyb), item)| {
+        let start = b * BLOCK;
+        for &(j, slot) in nl.cross_into_block(b) {
             let [x, y] = cross[slot as usize];
             fxb[j as usize - start] -= x;
             fyb[j as usize - start] -= y;
         }
-    };
-    match pool {
-        Some(pool) => pool.install(|| {
-            fx.par_chunks_mut(BLOCK)
-                .zip(fy.par_chunks_mut(BLOCK))
-                .enumerate()
-                .for_each(|(b, (fxb, fyb))| add_cross(b * BLOCK, fxb, fyb))
-        }),
-        None => fx
-            .chunks_mut(BLOCK)
-            .zip(fy.chunks_mut(BLOCK))
-            .enumerate()
-            .for_each(|(b, (fxb, fyb))| add_cross(b * BLOCK, fxb, fyb)),
-    }
-    totals
+        then(b, fxb, fyb, item)
+    })
 }
 
 /// True where the CPU has AVX2 (checked at run time: the build targets
@@ -497,6 +548,27 @@ fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, sums: &mut LaneSums) {
             }
         }
     }
+}
+
+/// Mean drag's non-affine velocities `v = F / b`, made by the force loop's
+/// last pass.
+pub struct Velocities<'a> {
+    pub inv_b: f64,
+    pub vx: &'a mut [f64],
+    pub vy: &'a mut [f64],
+}
+
+/// [`compute`] without the contact geometry, also setting `v.vx`, `v.vy` to
+/// `F / b`; returns the totals and the sum of `v^2` (in the order of
+/// [`crate::system::ordered_sum`]).
+pub fn compute_with_velocities(
+    c: &Config,
+    buffers: &mut PairBuffers,
+    (fx, fy): (&mut [f64], &mut [f64]),
+    v: Velocities,
+    pool: Option<&rayon::ThreadPool>,
+) -> (Totals, f64) {
+    one_pass(c, &mut buffers.cross, (fx, fy), Some(v), pool)
 }
 
 /// Runs `work` on every block (in parallel with a pool) and returns the

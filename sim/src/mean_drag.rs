@@ -3,10 +3,12 @@
 //! Integrated by forward Euler or by Heun's predictor-corrector (the thesis's
 //! first-order predictor-corrector, second-order accurate).
 
-use crate::drag::{DragLaw, Evaluation, Instability, euler_step, move_particles};
-use crate::forces::BLOCK;
-use crate::system::{System, block_sum, pool_for};
-use rayon::prelude::*;
+use crate::drag::{
+    DragLaw, Evaluation, Instability, euler_step, move_block, move_outcome, move_particles,
+    particle_chunks,
+};
+use crate::forces::{self, BLOCK};
+use crate::system::{System, pool_for};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,32 +63,8 @@ impl DragLaw for MeanDrag {
         _gdot: f64,
         _step: u64,
     ) -> Result<Evaluation, Instability> {
-        let totals = sys.forces();
-        let inv_b = 1.0 / sys.b;
-        let (fx, fy) = (&sys.fx[..], &sys.fy[..]);
-        // v = F / b and the sum of v^2, block by block as `ordered_sum` adds.
-        let block = |b: usize, (vx, vy): (&mut [f64], &mut [f64])| {
-            let start = b * BLOCK;
-            for (k, (vx, vy)) in vx.iter_mut().zip(vy.iter_mut()).enumerate() {
-                *vx = fx[start + k] * inv_b;
-                *vy = fy[start + k] * inv_b;
-            }
-            block_sum(0..vx.len(), |k| vx[k] * vx[k] + vy[k] * vy[k])
-        };
-        let sums: Vec<f64> = match pool_for(&sys.pool, fx.len()) {
-            Some(pool) => pool.install(|| {
-                let chunks = sys
-                    .vx
-                    .par_chunks_mut(BLOCK)
-                    .zip(sys.vy.par_chunks_mut(BLOCK));
-                chunks.enumerate().map(|(b, c)| block(b, c)).collect()
-            }),
-            None => {
-                let chunks = sys.vx.chunks_mut(BLOCK).zip(sys.vy.chunks_mut(BLOCK));
-                chunks.enumerate().map(|(b, c)| block(b, c)).collect()
-            }
-        };
-        let dissipation = sys.b * sums.into_iter().fold(0.0, |t, s| t + s);
+        let (totals, v2) = sys.forces_and_velocities();
+        let dissipation = sys.b * v2;
         Ok(Evaluation {
             totals,
             dissipation,
@@ -100,45 +78,144 @@ impl DragLaw for MeanDrag {
             Integrator::Heun => self.heun(sys, gdot, dt, strain_next),
         }
     }
+
+    fn evaluate_and_advance(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        _step: u64,
+        dt: f64,
+        strain_next: f64,
+    ) -> Result<(Evaluation, (f64, usize)), Instability> {
+        match self.integrator {
+            Integrator::Euler => Ok(euler_in_one_pass(sys, gdot, dt, strain_next)),
+            Integrator::Heun => Ok(self.heun_in_two_passes(sys, gdot, dt, strain_next)),
+        }
+    }
+}
+
+/// A whole Euler step in the force loop's two passes: the second, block by
+/// block, finishes the forces, sets `v = F / b` and moves the block (its
+/// neighbours' forces are done by then, so moving it changes no one's).
+fn euler_in_one_pass(
+    sys: &mut System,
+    gdot: f64,
+    dt: f64,
+    strain_next: f64,
+) -> (Evaluation, (f64, usize)) {
+    sys.refresh_neighbors();
+    let n = sys.n();
+    let pool = sys.pool.clone();
+    let pool = pool_for(&pool, n);
+    let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
+    let (mut vx, mut vy) = (std::mem::take(&mut sys.vx), std::mem::take(&mut sys.vy));
+    let mut pairs = std::mem::take(&mut sys.pairs);
+    let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+    let mut cell = sys.cell;
+    cell.set_strain(strain_next);
+    let inv_b = 1.0 / sys.b;
+    let (ref_ux, ref_uy) = sys.neighbors.reference();
+    let since_build = ref_ux.len() == n;
+    let zeros;
+    let u_ref = if since_build {
+        (ref_ux, ref_uy)
+    } else {
+        zeros = vec![0.0; n];
+        (&zeros[..], &zeros[..])
+    };
+    let items: Vec<_> = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy)
+        .into_iter()
+        .zip(vx.chunks_mut(BLOCK).zip(vy.chunks_mut(BLOCK)))
+        .collect();
+    let blocks = forces::cross_pass(
+        &sys.neighbors,
+        &pairs.cross,
+        (&mut fx, &mut fy),
+        items,
+        pool,
+        |b, fxb, fyb, (p, (vxb, vyb))| {
+            let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vxb, vyb));
+            let r = b * BLOCK..b * BLOCK + vxb.len();
+            let u_ref = (&u_ref.0[r.clone()], &u_ref.1[r]);
+            let moved = move_block(&cell, dt, gdot, p, (vxb, vyb), &[], u_ref);
+            (v2, moved)
+        },
+    );
+    sys.cell = cell;
+    let v2 = blocks.iter().fold(0.0, |t, b| t + b.0);
+    let moves: Vec<(f64, f64)> = blocks.iter().map(|b| b.1).collect();
+    (sys.fx, sys.fy, sys.pairs) = (fx, fy, pairs);
+    let moved = move_outcome(sys, &moves, since_build, dt, (&vx, &vy));
+    (sys.vx, sys.vy) = (vx, vy);
+    let e = Evaluation {
+        totals,
+        dissipation: sys.b * v2,
+        ..Default::default()
+    };
+    (e, moved)
 }
 
 impl MeanDrag {
     fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         let n = sys.n();
-        let inv_b = 1.0 / sys.b;
         // Predictor: an Euler step, unwrapped (minimum images cope), at the
-        // end-of-step strain. Its non-affine displacement goes into u so that
-        // the neighbour list sees it; the corrector starts from the saved u.
-        self.xp.clone_from(&sys.x);
-        self.yp.clone_from(&sys.y);
-        let (x0, y0) = (std::mem::take(&mut sys.x), std::mem::take(&mut sys.y));
-        self.ux0.clone_from(&sys.ux);
-        self.uy0.clone_from(&sys.uy);
-        let cell0 = sys.cell;
-        for i in 0..n {
-            self.xp[i] = x0[i] + dt * (gdot * y0[i] + sys.vx[i]);
-            self.yp[i] = y0[i] + dt * sys.vy[i];
-            sys.ux[i] += dt * sys.vx[i];
-            sys.uy[i] += dt * sys.vy[i];
+        // end-of-step strain, with its non-affine displacement (so that the
+        // neighbour list sees it). Built beside the state and swapped in,
+        // so nothing is copied.
+        for v in [&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0] {
+            v.resize(n, 0.0);
         }
-        sys.x = std::mem::take(&mut self.xp);
-        sys.y = std::mem::take(&mut self.yp);
+        let (ref_ux, ref_uy) = sys.neighbors.reference();
+        let since_build = ref_ux.len() == n;
+        let mut moved2: f64 = 0.0;
+        {
+            let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
+            let (xp, yp) = (&mut self.xp[..n], &mut self.yp[..n]);
+            let (upx, upy) = (&mut self.ux0[..n], &mut self.uy0[..n]);
+            for i in 0..n {
+                xp[i] = x[i] + dt * (gdot * y[i] + vx[i]);
+                yp[i] = y[i] + dt * vy[i];
+                upx[i] = ux[i] + dt * vx[i];
+                upy[i] = uy[i] + dt * vy[i];
+            }
+            if since_build {
+                for i in 0..n {
+                    let (mx, my) = (upx[i] - ref_ux[i], upy[i] - ref_uy[i]);
+                    let m2 = mx * mx + my * my;
+                    moved2 = if m2 > moved2 { m2 } else { moved2 };
+                }
+            }
+        }
+        if since_build {
+            sys.neighbors.note_moved(moved2);
+        }
+        let swap_state = |sys: &mut System, h: &mut MeanDrag| {
+            std::mem::swap(&mut sys.x, &mut h.xp);
+            std::mem::swap(&mut sys.y, &mut h.yp);
+            std::mem::swap(&mut sys.ux, &mut h.ux0);
+            std::mem::swap(&mut sys.uy, &mut h.uy0);
+        };
+        swap_state(sys, self);
+        let cell0 = sys.cell;
         sys.cell.set_strain(strain_next);
-        sys.forces();
-        // Corrector: the mean of the two velocities, the affine flow at the mean y.
-        self.vxm.resize(n, 0.0);
-        self.vym.resize(n, 0.0);
+        // The predictor's velocities go to vxm, vym; v of the step stays.
+        std::mem::swap(&mut sys.vx, &mut self.vxm);
+        std::mem::swap(&mut sys.vy, &mut self.vym);
+        sys.vx.resize(n, 0.0);
+        sys.vy.resize(n, 0.0);
+        sys.forces_and_velocities();
+        std::mem::swap(&mut sys.vx, &mut self.vxm);
+        std::mem::swap(&mut sys.vy, &mut self.vym);
+        swap_state(sys, self);
+        sys.cell = cell0;
+        // Corrector: the mean of the two velocities, the affine flow at the
+        // mean y (the predictor's y is in yp now).
         self.ym.resize(n, 0.0);
         for i in 0..n {
-            self.vxm[i] = 0.5 * (sys.vx[i] + sys.fx[i] * inv_b);
-            self.vym[i] = 0.5 * (sys.vy[i] + sys.fy[i] * inv_b);
-            self.ym[i] = 0.5 * (y0[i] + sys.y[i]);
+            self.vxm[i] = 0.5 * (sys.vx[i] + self.vxm[i]);
+            self.vym[i] = 0.5 * (sys.vy[i] + self.vym[i]);
+            self.ym[i] = 0.5 * (sys.y[i] + self.yp[i]);
         }
-        self.xp = std::mem::replace(&mut sys.x, x0);
-        self.yp = std::mem::replace(&mut sys.y, y0);
-        sys.ux.clone_from(&self.ux0);
-        sys.uy.clone_from(&self.uy0);
-        sys.cell = cell0;
         move_particles(
             sys,
             gdot,
@@ -147,5 +224,225 @@ impl MeanDrag {
             (&self.vxm, &self.vym),
             Some(&self.ym),
         )
+    }
+
+    /// [`MeanDrag::heun`] with its evaluation, in the two force loops'
+    /// passes: the first loop's last pass makes the velocities and the
+    /// predictor, block by block; the second's makes the predictor's
+    /// velocities, the corrector and the move. The same operations on the
+    /// same values as `evaluate` and `heun`, so the same bits.
+    fn heun_in_two_passes(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        dt: f64,
+        strain_next: f64,
+    ) -> (Evaluation, (f64, usize)) {
+        let n = sys.n();
+        let inv_b = 1.0 / sys.b;
+        let pool = sys.pool.clone();
+        let pool = pool_for(&pool, n);
+        for v in [
+            &mut self.xp,
+            &mut self.yp,
+            &mut self.ux0,
+            &mut self.uy0,
+            &mut self.vxm,
+            &mut self.vym,
+            &mut self.ym,
+        ] {
+            v.resize(n, 0.0);
+        }
+        // The step's forces and velocities, and the predictor.
+        sys.refresh_neighbors();
+        let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
+        let mut pairs = std::mem::take(&mut sys.pairs);
+        let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+        let (ref_ux, ref_uy) = sys.neighbors.reference();
+        let since_build = ref_ux.len() == n;
+        let zeros;
+        let (ref_ux, ref_uy) = if since_build {
+            (ref_ux, ref_uy)
+        } else {
+            zeros = vec![0.0; n];
+            (&zeros[..], &zeros[..])
+        };
+        let predictor = self
+            .xp
+            .chunks_mut(BLOCK)
+            .zip(self.yp.chunks_mut(BLOCK))
+            .zip(self.ux0.chunks_mut(BLOCK).zip(self.uy0.chunks_mut(BLOCK)));
+        let items: Vec<_> = sys
+            .vx
+            .chunks_mut(BLOCK)
+            .zip(sys.vy.chunks_mut(BLOCK))
+            .zip(predictor)
+            .collect();
+        let (x, y, ux, uy) = (&sys.x, &sys.y, &sys.ux, &sys.uy);
+        let first = forces::cross_pass(
+            &sys.neighbors,
+            &pairs.cross,
+            (&mut fx, &mut fy),
+            items,
+            pool,
+            |b, fxb, fyb, ((vx, vy), ((xp, yp), (upx, upy)))| {
+                let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vx, vy));
+                let r = b * BLOCK..b * BLOCK + vx.len();
+                let len = r.len();
+                let (x, y, ux, uy) = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
+                let (rx, ry) = (&ref_ux[r.clone()], &ref_uy[r]);
+                let (vy, xp, yp, upx, upy) = (
+                    &vy[..len],
+                    &mut xp[..len],
+                    &mut yp[..len],
+                    &mut upx[..len],
+                    &mut upy[..len],
+                );
+                let mut moved2: f64 = 0.0;
+                for k in 0..len {
+                    xp[k] = x[k] + dt * (gdot * y[k] + vx[k]);
+                    yp[k] = y[k] + dt * vy[k];
+                    upx[k] = ux[k] + dt * vx[k];
+                    upy[k] = uy[k] + dt * vy[k];
+                    let (mx, my) = (upx[k] - rx[k], upy[k] - ry[k]);
+                    let m2 = mx * mx + my * my;
+                    moved2 = if m2 > moved2 { m2 } else { moved2 };
+                }
+                (v2, moved2)
+            },
+        );
+        let v2 = first.iter().fold(0.0, |t, b| t + b.0);
+        if since_build {
+            let larger = |a: f64, b: f64| if b > a { b } else { a };
+            sys.neighbors
+                .note_moved(first.iter().fold(0.0, |m, b| larger(m, b.1)));
+        }
+        let evaluation = Evaluation {
+            totals,
+            dissipation: sys.b * v2,
+            ..Default::default()
+        };
+        // The predictor's forces; its state swapped in, the step's kept.
+        let swap_state = |sys: &mut System, h: &mut MeanDrag| {
+            std::mem::swap(&mut sys.x, &mut h.xp);
+            std::mem::swap(&mut sys.y, &mut h.yp);
+            std::mem::swap(&mut sys.ux, &mut h.ux0);
+            std::mem::swap(&mut sys.uy, &mut h.uy0);
+        };
+        swap_state(sys, self);
+        sys.cell.set_strain(strain_next);
+        let cell = sys.cell;
+        sys.refresh_neighbors();
+        forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+        // Corrector and move of the step's state (in the predictor's
+        // buffers now), block by block.
+        let (ref_ux, ref_uy) = sys.neighbors.reference();
+        let since_build = ref_ux.len() == n;
+        let zeros;
+        let u_ref = if since_build {
+            (ref_ux, ref_uy)
+        } else {
+            zeros = vec![0.0; n];
+            (&zeros[..], &zeros[..])
+        };
+        let state = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
+        let items: Vec<_> = state
+            .into_iter()
+            .zip(self.vxm.chunks_mut(BLOCK).zip(self.vym.chunks_mut(BLOCK)))
+            .zip(self.ym.chunks_mut(BLOCK))
+            .collect();
+        let (v0x, v0y, yp) = (&sys.vx, &sys.vy, &sys.y);
+        let moves = forces::cross_pass(
+            &sys.neighbors,
+            &pairs.cross,
+            (&mut fx, &mut fy),
+            items,
+            pool,
+            |b, fxb, fyb, ((p, (vxm, vym)), ym)| {
+                forces::velocities_of(inv_b, (fxb, fyb), (vxm, vym));
+                let r = b * BLOCK..b * BLOCK + vxm.len();
+                let len = r.len();
+                let (v0x, v0y, yp) = (&v0x[r.clone()], &v0y[r.clone()], &yp[r.clone()]);
+                let (vym, ym, y0) = (&mut vym[..len], &mut ym[..len], &p.y[..len]);
+                for k in 0..len {
+                    vxm[k] = 0.5 * (v0x[k] + vxm[k]);
+                    vym[k] = 0.5 * (v0y[k] + vym[k]);
+                    ym[k] = 0.5 * (y0[k] + yp[k]);
+                }
+                let u_ref = (&u_ref.0[r.clone()], &u_ref.1[r]);
+                move_block(&cell, dt, gdot, p, (vxm, vym), ym, u_ref)
+            },
+        );
+        swap_state(sys, self);
+        (sys.fx, sys.fy, sys.pairs) = (fx, fy, pairs);
+        let moved = move_outcome(sys, &moves, since_build, dt, (&self.vxm, &self.vym));
+        (evaluation, moved)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contacts::ContactLaw;
+    use crate::packing::{bidisperse_radii, random_system, relax, side_for};
+    use crate::system::Model;
+
+    /// Fingerprint of everything a step leaves.
+    fn state(sys: &System, e: &Evaluation, moved: (f64, usize)) -> Vec<u64> {
+        let mut v: Vec<u64> = [&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy]
+            .iter()
+            .flat_map(|a| a.iter().map(|x| x.to_bits()))
+            .collect();
+        let t = &e.totals;
+        for x in [
+            t.energy,
+            t.virial_xx,
+            t.virial_xy,
+            t.virial_yy,
+            e.dissipation,
+            moved.0,
+        ] {
+            v.push(x.to_bits());
+        }
+        v.extend([t.contacts, moved.1 as u64, sys.cell.strain.to_bits()]);
+        v
+    }
+
+    #[test]
+    fn whole_steps_equal_evaluate_then_advance_bit_for_bit() {
+        let radii = bidisperse_radii(700, 0.5, 0.7, 0.5);
+        let model = Model {
+            law: ContactLaw::Harmonic,
+            k: 1.0,
+            b: 1.0,
+            skin: 0.3,
+        };
+        let mut start = random_system(radii.clone(), side_for(&radii, 0.9), 5, model);
+        relax(&mut start, 1e-4, 100_000, false);
+        let (gdot, dt) = (1e-2, 0.05);
+        for integrator in [Integrator::Euler, Integrator::Heun] {
+            for threads in [1, 2] {
+                let mut split = start.clone();
+                let mut whole = start.clone();
+                split.set_threads(threads);
+                whole.set_threads(threads);
+                let (mut a, mut b) = (MeanDrag::new(integrator), MeanDrag::new(integrator));
+                // Long enough for list rebuilds at both the predictor and
+                // the corrector, and particles across the boundary.
+                for step in 0..400u64 {
+                    let next = (step + 1) as f64 * gdot * dt;
+                    let e = a.evaluate(&mut split, gdot, step).unwrap();
+                    let m = a.advance(&mut split, gdot, dt, next);
+                    let (ew, mw) = b
+                        .evaluate_and_advance(&mut whole, gdot, step, dt, next)
+                        .unwrap();
+                    assert!(
+                        state(&split, &e, m) == state(&whole, &ew, mw),
+                        "{integrator:?}, {threads} threads: step {step} differs"
+                    );
+                }
+                assert!(split.neighbors.builds > 2, "no rebuild in the test");
+            }
+        }
     }
 }

@@ -425,30 +425,45 @@ impl Simulation {
                 sink.checkpoint().map_err(sink_err)?;
                 self.checkpoint(path)?;
             }
-            let eval = match self.law.evaluate(&mut self.sys, gdot, step) {
-                Ok(e) => e,
-                Err(e) => break self.end_record("failed", e.to_string()),
+            let last = step >= total;
+            let next = self.strain_at(step + 1);
+            // A step that emits no frame and polls no stop signal is one
+            // call, which the drag law may do in fewer passes.
+            let whole = !(last || step.is_multiple_of(frame_every) || step.is_multiple_of(16));
+            let cell = self.sys.cell;
+            let (eval, moved) = if whole {
+                match self
+                    .law
+                    .evaluate_and_advance(&mut self.sys, gdot, step, dt, next)
+                {
+                    Ok((e, moved)) => (e, Some(moved)),
+                    Err(e) => break self.end_record("failed", e.to_string()),
+                }
+            } else {
+                match self.law.evaluate(&mut self.sys, gdot, step) {
+                    Ok(e) => (e, None),
+                    Err(e) => break self.end_record("failed", e.to_string()),
+                }
             };
             if let Some(e) = check(&eval, step) {
                 break self.end_record("failed", e.to_string());
             }
-            let last = step >= total;
             if step.is_multiple_of(obs_every) || last {
-                sink.observables(&self.observables(&eval))
+                sink.observables(&self.observables_at(&eval, &cell, step))
                     .map_err(sink_err)?;
             }
-            if step.is_multiple_of(frame_every) || last {
+            if moved.is_none() && (step.is_multiple_of(frame_every) || last) {
                 self.fill_frame(&eval);
                 sink.frame(&self.frame).map_err(sink_err)?;
             }
             if last {
                 break self.end_record("completed", String::new());
             }
-            if step.is_multiple_of(16) && (control.stop)() {
+            if moved.is_none() && step.is_multiple_of(16) && (control.stop)() {
                 break self.end_record("interrupted", "stopped by a signal".into());
             }
-            let next = self.strain_at(step + 1);
-            let (moved, particle) = self.law.advance(&mut self.sys, gdot, dt, next);
+            let (moved, particle) =
+                moved.unwrap_or_else(|| self.law.advance(&mut self.sys, gdot, dt, next));
             self.step += 1;
             if !moved.is_finite() {
                 break self.end_record("failed", Instability::NotFinite { step }.to_string());
@@ -504,13 +519,19 @@ impl Simulation {
     }
 
     fn observables(&self, e: &Evaluation) -> Observables {
-        let area = self.sys.cell.area();
+        self.observables_at(e, &self.sys.cell, self.step)
+    }
+
+    /// The observables of `step`, evaluated in `cell` (the cell of that
+    /// step, which a whole step has left behind).
+    fn observables_at(&self, e: &Evaluation, cell: &Cell, step: u64) -> Observables {
+        let area = cell.area();
         let gdot = self.res.params.shear_rate;
         Observables {
-            step: self.step,
-            time: self.res.dt * self.step as f64,
-            strain: self.sys.cell.strain,
-            tilt: self.sys.cell.tilt,
+            step,
+            time: self.res.dt * step as f64,
+            strain: cell.strain,
+            tilt: cell.tilt,
             sigma_xx: e.totals.virial_xx / area,
             sigma_xy: e.totals.virial_xy / area,
             sigma_yy: e.totals.virial_yy / area,

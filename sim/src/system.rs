@@ -144,6 +144,32 @@ impl System {
         t
     }
 
+    /// Elastic forces into `fx`, `fy` and mean drag's velocities `F / b`
+    /// into `vx`, `vy`, in the same passes; returns the totals and the sum
+    /// of `v^2` (as [`ordered_sum`] adds it).
+    pub fn forces_and_velocities(&mut self) -> (Totals, f64) {
+        self.refresh_neighbors();
+        let (mut fx, mut fy) = (std::mem::take(&mut self.fx), std::mem::take(&mut self.fy));
+        let (mut vx, mut vy) = (std::mem::take(&mut self.vx), std::mem::take(&mut self.vy));
+        let mut pairs = std::mem::take(&mut self.pairs);
+        let pool = self.pool.clone();
+        let pool = pool_for(&pool, fx.len());
+        let v = forces::Velocities {
+            inv_b: 1.0 / self.b,
+            vx: &mut vx,
+            vy: &mut vy,
+        };
+        let out = forces::compute_with_velocities(
+            &self.config(),
+            &mut pairs,
+            (&mut fx, &mut fy),
+            v,
+            pool,
+        );
+        (self.fx, self.fy, self.vx, self.vy, self.pairs) = (fx, fy, vx, vy, pairs);
+        out
+    }
+
     /// Elastic forces at the current positions into `fx`, `fy`.
     pub fn forces(&mut self) -> Totals {
         self.forces_with(false)
