@@ -30,6 +30,9 @@ pub struct Neighbors {
     pub lower: Vec<u32>,
     /// The lower member i of each entry.
     pub owner: Vec<u32>,
+    /// Whether `lower` and `lower_offsets` belong to this list (see
+    /// [`Neighbors::transpose`]).
+    transposed: bool,
     /// Entries whose higher member j lies in a later block of
     /// [`crate::forces::BLOCK`] particles than i ("cross" entries): the
     /// one-pass force loop cannot add their force to j inside i's block.
@@ -70,6 +73,7 @@ impl Neighbors {
     /// The entries of the pairs (j < i, i), by rising j.
     #[inline(always)]
     pub fn lower_of(&self, i: usize) -> &[u32] {
+        debug_assert!(self.transposed, "Neighbors::transpose first");
         &self.lower[self.lower_offsets[i] as usize..self.lower_offsets[i + 1] as usize]
     }
 
@@ -77,15 +81,6 @@ impl Neighbors {
     #[inline(always)]
     pub fn cross_into_block(&self, b: usize) -> &[(u32, u32)] {
         &self.cross_into[self.cross_into_start[b] as usize..self.cross_into_start[b + 1] as usize]
-    }
-
-    /// Every neighbour of i, both halves, in rising index order.
-    pub fn all_of(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        let lower = self
-            .lower_of(i)
-            .iter()
-            .map(move |&e| self.owner[e as usize] as usize);
-        lower.chain(self.list[self.range(i)].iter().map(|&j| j as usize))
     }
 
     /// The non-affine displacements at the last build, for a move that
@@ -166,6 +161,18 @@ impl Neighbors {
                 self.owner.push(i as u32);
             }
         }
+        self.transposed = false;
+        self.index_cross_entries(n);
+    }
+
+    /// Builds the transposed index (`lower`, `lower_offsets`) of this list
+    /// if it is not built yet: only the pair pass that records the contact
+    /// geometry (pair drag) reads it, so mean drag never pays for it.
+    pub fn transpose(&mut self) {
+        if self.transposed {
+            return;
+        }
+        let n = self.offsets.len().saturating_sub(1);
         self.lower_offsets.clear();
         self.lower_offsets.resize(n + 1, 0);
         for &j in &self.list {
@@ -182,7 +189,7 @@ impl Neighbors {
             self.lower[fill[j as usize] as usize] = e as u32;
             fill[j as usize] += 1;
         }
-        self.index_cross_entries(n);
+        self.transposed = true;
     }
 
     fn index_cross_entries(&mut self, n: usize) {

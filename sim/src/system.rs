@@ -126,6 +126,9 @@ impl System {
     /// `separations`, the contact geometry into `pairs.separation` too.
     pub fn forces_with(&mut self, separations: bool) -> Totals {
         self.refresh_neighbors();
+        if separations {
+            self.neighbors.transpose();
+        }
         let mut fx = std::mem::take(&mut self.fx);
         let mut fy = std::mem::take(&mut self.fy);
         let mut pairs = std::mem::take(&mut self.pairs);
