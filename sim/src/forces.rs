@@ -309,19 +309,21 @@ const CHUNK: usize = 64;
 /// (energy, virial) do not depend on the vector width the CPU offers.
 const LANES: usize = 4;
 
-/// Room past a chunk's end for the wide search's whole-vector stores.
-const SLACK: usize = 8;
+/// Room of the chunk scratch: the fewer than `LANES` contacts held over
+/// from the last chunk, a chunk, and the wide search's whole-vector stores
+/// past its end.
+const CAP: usize = LANES + CHUNK + 8;
 
 /// The touching pairs of one chunk of entries.
 struct Touching {
     count: usize,
-    entry: [u32; CHUNK + SLACK],
-    dx: [f64; CHUNK + SLACK],
-    dy: [f64; CHUNK + SLACK],
-    r2: [f64; CHUNK + SLACK],
-    reach: [f64; CHUNK + SLACK],
-    fx: [f64; CHUNK + SLACK],
-    fy: [f64; CHUNK + SLACK],
+    entry: [u32; CAP],
+    dx: [f64; CAP],
+    dy: [f64; CAP],
+    r2: [f64; CAP],
+    reach: [f64; CAP],
+    fx: [f64; CAP],
+    fy: [f64; CAP],
 }
 
 /// Sums of the contact-law loop, one per lane.
@@ -372,13 +374,13 @@ fn block_pairs<const LAW: u8>(
     let mut sums = LaneSums::default();
     let mut t = Touching {
         count: 0,
-        entry: [0; CHUNK + SLACK],
-        dx: [0.0; CHUNK + SLACK],
-        dy: [0.0; CHUNK + SLACK],
-        r2: [0.0; CHUNK + SLACK],
-        reach: [0.0; CHUNK + SLACK],
-        fx: [0.0; CHUNK + SLACK],
-        fy: [0.0; CHUNK + SLACK],
+        entry: [0; CAP],
+        dx: [0.0; CAP],
+        dy: [0.0; CAP],
+        r2: [0.0; CAP],
+        reach: [0.0; CAP],
+        fx: [0.0; CAP],
+        fy: [0.0; CAP],
     };
     for from in (first..last).step_by(CHUNK) {
         let to = (from + CHUNK).min(last);
@@ -388,8 +390,16 @@ fn block_pairs<const LAW: u8>(
             true => unsafe { find_touching_avx512(c, from, to, &mut t) },
             _ => find_touching(c, from, to, &mut t),
         }
-        contact_law::<LAW>(c.k, &mut t, &mut sums);
-        for m in 0..t.count.min(CHUNK) {
+        // Whole lanes only, but at the block's end: a contact's lane is its
+        // place among the block's contacts, whatever the chunks (which
+        // follow the list, and so the rebuilds).
+        let ready = if to == last {
+            t.count
+        } else {
+            t.count / LANES * LANES
+        };
+        contact_law::<LAW>(c.k, &mut t, ready, &mut sums);
+        for m in 0..ready.min(CAP) {
             let e = t.entry[m] as usize;
             let i = owner[e] as usize - start;
             let j = list[e] as usize;
@@ -403,6 +413,7 @@ fn block_pairs<const LAW: u8>(
                 slots[cross_slot[e] as usize - slot0] = [gx, gy];
             }
         }
+        t.hold_over(ready);
     }
     sums.totals()
 }
@@ -430,9 +441,9 @@ fn widest_vectors() -> bool {
 unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touching) {
     use std::arch::x86_64::*;
     let nl = c.neighbors;
-    assert!(to <= nl.list.len() && to - from <= CHUNK);
+    assert!(to <= nl.list.len() && to - from <= CHUNK && t.count < LANES);
     let (x, y) = (c.x.as_ptr(), c.y.as_ptr());
-    let mut m = 0;
+    let mut m = t.count;
     for q in (from..to).step_by(8) {
         let len = (to - q).min(8);
         let lanes = ((1u16 << len) - 1) as __mmask8;
@@ -460,8 +471,8 @@ unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touch
             _mm512_set1_epi32(q as i32),
             _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 0, 0, 0, 0, 0, 0, 0, 0),
         );
-        // SAFETY: m <= q - from < CHUNK, and every array has SLACK = 8
-        // places past CHUNK for the whole-vector stores.
+        // SAFETY: m < LANES + (q - from) <= LANES + CHUNK - 8, and the
+        // arrays hold CAP = LANES + CHUNK + 8 for the whole-vector stores.
         unsafe {
             let e = _mm512_maskz_compress_epi32(__mmask16::from(touching), entries);
             _mm256_storeu_si256(
@@ -490,14 +501,14 @@ fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
     let owner = &nl.owner[from..to];
     let list = &nl.list[from..to];
     let reach = &nl.reach[from..to];
-    let mut m = 0;
+    let mut m = t.count;
     for k in 0..to - from {
         let (i, j) = (owner[k] as usize, list[k] as usize);
         let (dx, dy, _) = cell.minimum_image(x[j] - x[i], y[j] - y[i]);
         let r2 = dx * dx + dy * dy;
         let s = reach[k];
-        // Written always, kept only if the pair touches (m <= k < CHUNK).
-        let w = m & (CHUNK - 1);
+        // Written always, kept only if the pair touches (m < LANES + k).
+        let w = m.min(CAP - 1);
         t.entry[w] = (from + k) as u32;
         t.dx[w] = dx;
         t.dy[w] = dy;
@@ -508,30 +519,43 @@ fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
     finish_touching(t, m);
 }
 
-/// Records `m` touching pairs and pads them to whole lanes.
+/// Records `m` touching pairs.
 #[inline(always)]
 fn finish_touching(t: &mut Touching, m: usize) {
     t.count = m;
-    // Pad to whole lanes with pairs at zero overlap (zero force and energy).
-    let padded = (m.div_ceil(LANES) * LANES).min(CHUNK);
-    for k in m..padded {
-        t.dx[k] = 0.0;
-        t.dy[k] = 0.0;
-        t.r2[k] = 1.0;
-        t.reach[k] = 1.0;
+}
+
+impl Touching {
+    /// Moves the pairs from `done` on to the front, for the next chunk.
+    #[inline(always)]
+    fn hold_over(&mut self, done: usize) {
+        let keep = done..self.count;
+        self.entry.copy_within(keep.clone(), 0);
+        self.dx.copy_within(keep.clone(), 0);
+        self.dy.copy_within(keep.clone(), 0);
+        self.r2.copy_within(keep.clone(), 0);
+        self.reach.copy_within(keep, 0);
+        self.count -= done;
     }
 }
 
-/// The contact law on every touching pair of the chunk, lane by lane.
+/// The contact law on the first `ready` touching pairs, lane by lane
+/// (padded to whole lanes with pairs at zero overlap: zero force, energy).
 #[inline(always)]
-fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, sums: &mut LaneSums) {
+fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, ready: usize, sums: &mut LaneSums) {
     let law = match LAW {
         HARMONIC => ContactLaw::Harmonic,
         _ => ContactLaw::Hertz,
     };
-    sums.contacts += t.count as u64;
-    let padded = t.count.div_ceil(LANES) * LANES;
-    for q in (0..padded.min(CHUNK)).step_by(LANES) {
+    sums.contacts += ready as u64;
+    let padded = (ready.div_ceil(LANES) * LANES).min(CAP);
+    for m in ready..padded {
+        t.dx[m] = 0.0;
+        t.dy[m] = 0.0;
+        t.r2[m] = 1.0;
+        t.reach[m] = 1.0;
+    }
+    for q in (0..padded).step_by(LANES) {
         for l in 0..LANES {
             let m = q + l;
             let (dx, dy) = (t.dx[m], t.dy[m]);
@@ -781,6 +805,22 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn forces_and_sums_do_not_depend_on_the_list() {
+        // A larger skin lists more pairs that do not touch, which moves
+        // every chunk boundary: the resumed run's list differs like that.
+        let sys = sheared_system();
+        let mut wide = sys.clone();
+        wide.neighbors = Neighbors::new(0.9);
+        wide.refresh_neighbors();
+        assert!(wide.neighbors.list.len() > sys.neighbors.list.len() + 100);
+        let (mut a, mut b) = (sys.clone(), wide);
+        let (ta, tb) = (a.forces(), b.forces());
+        assert_eq!(format!("{ta:?}"), format!("{tb:?}"));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert!(bits(&a.fx) == bits(&b.fx) && bits(&a.fy) == bits(&b.fy));
     }
 
     #[test]

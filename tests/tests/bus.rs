@@ -141,7 +141,8 @@ fn live_and_replay_sources_yield_the_same_items() {
 fn a_late_subscriber_still_learns_the_run() {
     let dir = scratch("bus-late");
     let run = run_id("late");
-    let s = sim(&run, &dir.join("sim"), &["--n", "1500", "--strain", "1.0"]);
+    // Long enough to be running still when the recorder joins 0.8 s in.
+    let s = sim(&run, &dir.join("sim"), &["--n", "1500", "--strain", "3.0"]);
     wait_for_file(&dir.join("sim/frames.mcap"), Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(800));
     let r = record(&run, &dir.join("late.mcap"));

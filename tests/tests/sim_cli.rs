@@ -102,6 +102,27 @@ fn sigint_stops_cleanly_with_a_complete_log() {
     assert_eq!(v["end_reason"], "interrupted");
 }
 
+/// Where two log messages differ (kind, step, first differing field).
+fn describe(a: &LogMessage, b: &LogMessage) -> String {
+    match (a, b) {
+        (LogMessage::Observables(a), LogMessage::Observables(b)) => {
+            format!("observables at step {}: {a:?} vs {b:?}", a.step)
+        }
+        (LogMessage::Frame(a), LogMessage::Frame(b)) => {
+            let first = |u: &[f64], v: &[f64]| u.iter().zip(v).position(|(p, q)| p != q);
+            format!(
+                "frame at step {} (vs {}): first differing x {:?}, vx {:?}, ux {:?}",
+                a.step,
+                b.step,
+                first(&a.x, &b.x),
+                first(&a.vx, &b.vx),
+                first(&a.ux, &b.ux)
+            )
+        }
+        _ => "different kinds of message".into(),
+    }
+}
+
 #[test]
 fn resume_after_kill_equals_an_uninterrupted_run() {
     let killed = scratch("sim-killed");
@@ -148,7 +169,11 @@ fn resume_after_kill_equals_an_uninterrupted_run() {
     let b = messages(&whole.join("frames.mcap"));
     assert_eq!(a.len(), b.len());
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-        assert!(x == y, "message {i} differs after resume");
+        assert!(
+            x == y,
+            "message {i} differs after resume: {}",
+            describe(x, y)
+        );
     }
     assert_eq!(
         inspect(&killed.join("frames.mcap"))["end_reason"],
