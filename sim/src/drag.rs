@@ -1,11 +1,10 @@
 //! The drag-law interface: what a family of equations of motion provides
 //! to the run loop. Implementations: [`crate::mean_drag`], [`crate::pair_drag`].
 
-use crate::forces::BLOCK;
 use crate::forces::Totals;
+use crate::forces::{self, BLOCK};
 use crate::lees_edwards::Cell;
 use crate::system::{System, pool_for};
-use rayon::prelude::*;
 
 /// The state at the current step, as the observables need it.
 #[derive(Clone, Copy, Debug, Default)]
@@ -108,15 +107,7 @@ pub fn move_particles(
     // Per block: the largest squared step (NaN if a position became NaN)
     // and the largest squared displacement since the neighbour list was
     // built.
-    let (ref_ux, ref_uy) = sys.neighbors.reference();
-    let since_build = ref_ux.len() == n;
-    let zeros;
-    let u_ref = if since_build {
-        (ref_ux, ref_uy)
-    } else {
-        zeros = vec![0.0; n];
-        (&zeros[..], &zeros[..])
-    };
+    let u_ref = sys.neighbors.reference(n);
     let block = |b: usize, p: Particles| {
         let r = b * BLOCK..b * BLOCK + p.x.len();
         let y_mid = if y_mid.is_empty() {
@@ -136,21 +127,8 @@ pub fn move_particles(
         )
     };
     let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
-    let blocks: Vec<(f64, f64)> = match pool_for(&sys.pool, n) {
-        Some(pool) => pool.install(|| {
-            chunks
-                .into_par_iter()
-                .enumerate()
-                .map(|(b, p)| block(b, p))
-                .collect()
-        }),
-        None => chunks
-            .into_iter()
-            .enumerate()
-            .map(|(b, p)| block(b, p))
-            .collect(),
-    };
-    move_outcome(sys, &blocks, since_build, dt, (vx, vy))
+    let blocks = forces::run_blocks(pool_for(&sys.pool, n), chunks.len(), chunks, block);
+    move_outcome(sys, &blocks, dt, (vx, vy))
 }
 
 /// One block's positions and non-affine displacements, to be moved.
@@ -218,7 +196,6 @@ pub fn move_block(
 pub fn move_outcome(
     sys: &mut System,
     blocks: &[(f64, f64)],
-    since_build: bool,
     dt: f64,
     (vx, vy): (&[f64], &[f64]),
 ) -> (f64, usize) {
@@ -227,9 +204,7 @@ pub fn move_outcome(
     let (max2, moved2) = blocks
         .iter()
         .fold((0.0, 0.0), |(m, d), b| (larger(m, b.0), larger(d, b.1)));
-    if since_build {
-        sys.neighbors.note_moved(moved2);
-    }
+    sys.neighbors.note_moved(moved2);
     let moved = max2.sqrt();
     let who = if moved <= 0.5 * sys.neighbors.skin {
         0

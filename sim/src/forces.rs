@@ -597,7 +597,7 @@ pub fn compute_with_velocities(
 
 /// Runs `work` on every block (in parallel with a pool) and returns the
 /// results in block order.
-fn run_blocks<T: Send, R: Send>(
+pub fn run_blocks<T: Send, R: Send>(
     pool: Option<&rayon::ThreadPool>,
     blocks: usize,
     items: Vec<T>,

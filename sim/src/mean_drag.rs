@@ -114,15 +114,7 @@ fn euler_in_one_pass(
     let mut cell = sys.cell;
     cell.set_strain(strain_next);
     let inv_b = 1.0 / sys.b;
-    let (ref_ux, ref_uy) = sys.neighbors.reference();
-    let since_build = ref_ux.len() == n;
-    let zeros;
-    let u_ref = if since_build {
-        (ref_ux, ref_uy)
-    } else {
-        zeros = vec![0.0; n];
-        (&zeros[..], &zeros[..])
-    };
+    let u_ref = sys.neighbors.reference(n);
     let items: Vec<_> = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy)
         .into_iter()
         .zip(vx.chunks_mut(BLOCK).zip(vy.chunks_mut(BLOCK)))
@@ -145,7 +137,7 @@ fn euler_in_one_pass(
     let v2 = blocks.iter().fold(0.0, |t, b| t + b.0);
     let moves: Vec<(f64, f64)> = blocks.iter().map(|b| b.1).collect();
     (sys.fx, sys.fy, sys.pairs) = (fx, fy, pairs);
-    let moved = move_outcome(sys, &moves, since_build, dt, (&vx, &vy));
+    let moved = move_outcome(sys, &moves, dt, (&vx, &vy));
     (sys.vx, sys.vy) = (vx, vy);
     let e = Evaluation {
         totals,
@@ -165,8 +157,7 @@ impl MeanDrag {
         for v in [&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0] {
             v.resize(n, 0.0);
         }
-        let (ref_ux, ref_uy) = sys.neighbors.reference();
-        let since_build = ref_ux.len() == n;
+        let (ref_ux, ref_uy) = sys.neighbors.reference(n);
         let mut moved2: f64 = 0.0;
         {
             let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
@@ -178,17 +169,13 @@ impl MeanDrag {
                 upx[i] = ux[i] + dt * vx[i];
                 upy[i] = uy[i] + dt * vy[i];
             }
-            if since_build {
-                for i in 0..n {
-                    let (mx, my) = (upx[i] - ref_ux[i], upy[i] - ref_uy[i]);
-                    let m2 = mx * mx + my * my;
-                    moved2 = if m2 > moved2 { m2 } else { moved2 };
-                }
+            for i in 0..n {
+                let (mx, my) = (upx[i] - ref_ux[i], upy[i] - ref_uy[i]);
+                let m2 = mx * mx + my * my;
+                moved2 = if m2 > moved2 { m2 } else { moved2 };
             }
         }
-        if since_build {
-            sys.neighbors.note_moved(moved2);
-        }
+        sys.neighbors.note_moved(moved2);
         let swap_state = |sys: &mut System, h: &mut MeanDrag| {
             std::mem::swap(&mut sys.x, &mut h.xp);
             std::mem::swap(&mut sys.y, &mut h.yp);
@@ -258,15 +245,7 @@ impl MeanDrag {
         let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
         let mut pairs = std::mem::take(&mut sys.pairs);
         let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
-        let (ref_ux, ref_uy) = sys.neighbors.reference();
-        let since_build = ref_ux.len() == n;
-        let zeros;
-        let (ref_ux, ref_uy) = if since_build {
-            (ref_ux, ref_uy)
-        } else {
-            zeros = vec![0.0; n];
-            (&zeros[..], &zeros[..])
-        };
+        let (ref_ux, ref_uy) = sys.neighbors.reference(n);
         let predictor = self
             .xp
             .chunks_mut(BLOCK)
@@ -312,11 +291,9 @@ impl MeanDrag {
             },
         );
         let v2 = first.iter().fold(0.0, |t, b| t + b.0);
-        if since_build {
-            let larger = |a: f64, b: f64| if b > a { b } else { a };
-            sys.neighbors
-                .note_moved(first.iter().fold(0.0, |m, b| larger(m, b.1)));
-        }
+        let larger = |a: f64, b: f64| if b > a { b } else { a };
+        sys.neighbors
+            .note_moved(first.iter().fold(0.0, |m, b| larger(m, b.1)));
         let evaluation = Evaluation {
             totals,
             dissipation: sys.b * v2,
@@ -336,15 +313,7 @@ impl MeanDrag {
         forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
         // Corrector and move of the step's state (in the predictor's
         // buffers now), block by block.
-        let (ref_ux, ref_uy) = sys.neighbors.reference();
-        let since_build = ref_ux.len() == n;
-        let zeros;
-        let u_ref = if since_build {
-            (ref_ux, ref_uy)
-        } else {
-            zeros = vec![0.0; n];
-            (&zeros[..], &zeros[..])
-        };
+        let u_ref = sys.neighbors.reference(n);
         let state = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
         let items: Vec<_> = state
             .into_iter()
@@ -375,7 +344,7 @@ impl MeanDrag {
         );
         swap_state(sys, self);
         (sys.fx, sys.fy, sys.pairs) = (fx, fy, pairs);
-        let moved = move_outcome(sys, &moves, since_build, dt, (&self.vxm, &self.vym));
+        let moved = move_outcome(sys, &moves, dt, (&self.vxm, &self.vym));
         (evaluation, moved)
     }
 }

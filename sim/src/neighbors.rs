@@ -83,9 +83,15 @@ impl Neighbors {
         &self.cross_into[self.cross_into_start[b] as usize..self.cross_into_start[b + 1] as usize]
     }
 
-    /// The non-affine displacements at the last build, for a move that
-    /// measures the displacement since then as it goes.
-    pub fn reference(&self) -> (&[f64], &[f64]) {
+    /// The non-affine displacements at the last build, for a move of `n`
+    /// particles that measures the displacement since then as it goes. A
+    /// move follows a force evaluation, which builds the list first.
+    pub fn reference(&self, n: usize) -> (&[f64], &[f64]) {
+        assert_eq!(
+            self.ref_ux.len(),
+            n,
+            "a move before the first force evaluation"
+        );
         (&self.ref_ux, &self.ref_uy)
     }
 
