@@ -81,56 +81,6 @@ pub trait DragLaw: Send {
     }
 }
 
-/// Moves every particle by `dt * (gdot * y_mid + v)` along x and `dt * v` along y
-/// and adds `dt * v` to its non-affine displacement, then wraps it into the
-/// cell at `strain_next`. `y_mid` is the y the scheme evaluates the affine
-/// flow at (the start of the step for Euler, the mean of start and predictor
-/// for Heun), so position and displacement stay exactly consistent.
-///
-/// Returns the largest `|dt * v|` (NaN if any is) and, where that is more
-/// than half the Verlet skin or not finite, the particle that made it (the
-/// search costs a second pass, so an ordinary step skips it).
-pub fn move_particles(
-    sys: &mut System,
-    gdot: f64,
-    dt: f64,
-    strain_next: f64,
-    v: (&[f64], &[f64]),
-    y_mid: Option<&[f64]>,
-) -> (f64, usize) {
-    let (vx, vy) = v;
-    let n = sys.n();
-    sys.cell.set_strain(strain_next);
-    let cell = sys.cell;
-    let y_mid = y_mid.unwrap_or(&[]);
-    let (vx, vy) = (&vx[..n], &vy[..n]);
-    // Per block: the largest squared step (NaN if a position became NaN)
-    // and the largest squared displacement since the neighbour list was
-    // built.
-    let u_ref = sys.neighbors.reference(n);
-    let block = |b: usize, p: Particles| {
-        let r = b * BLOCK..b * BLOCK + p.x.len();
-        let y_mid = if y_mid.is_empty() {
-            y_mid
-        } else {
-            &y_mid[r.clone()]
-        };
-        let v = (&vx[r.clone()], &vy[r.clone()]);
-        move_block(
-            &cell,
-            dt,
-            gdot,
-            p,
-            v,
-            y_mid,
-            (&u_ref.0[r.clone()], &u_ref.1[r]),
-        )
-    };
-    let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
-    let blocks = forces::run_blocks(pool_for(&sys.pool, n), chunks.len(), chunks, block);
-    move_outcome(sys, &blocks, dt, (vx, vy))
-}
-
 /// One block's positions and non-affine displacements, to be moved.
 pub struct Particles<'a> {
     pub x: &'a mut [f64],
@@ -153,7 +103,7 @@ pub fn particle_chunks<'a>(
         .collect()
 }
 
-/// Moves one block (see [`move_particles`]) and wraps it into `cell`, the
+/// Moves one block (see [`euler_step`]) and wraps it into `cell`, the
 /// cell at the end of the step: the largest squared step (NaN if a position
 /// became NaN) and the largest squared displacement from `u_ref`. An empty
 /// `y_mid` takes the affine flow at the block's y before the step.
@@ -264,12 +214,37 @@ fn move_unwrapped<const MID: bool>(
 }
 
 /// A forward-Euler step with the velocities the last `evaluate` left in
-/// `sys.vx`, `sys.vy` (mean drag's Euler, pair drag).
+/// `sys.vx`, `sys.vy` (mean drag's Euler, pair drag): every particle moves
+/// by `dt * (gdot * y + v)` along x and `dt * v` along y, `dt * v` is added to
+/// its non-affine displacement (so position and displacement stay exactly
+/// consistent), and it is wrapped into the cell at `strain_next`.
+///
+/// Returns the largest `|dt * v|` (NaN if any is) and, where that is more
+/// than half the Verlet skin or not finite, the particle that made it (the
+/// search costs a second pass, so an ordinary step skips it).
 pub fn euler_step(sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
-    let vx = std::mem::take(&mut sys.vx);
-    let vy = std::mem::take(&mut sys.vy);
-    let moved = move_particles(sys, gdot, dt, strain_next, (&vx, &vy), None);
-    sys.vx = vx;
-    sys.vy = vy;
+    let n = sys.n();
+    sys.cell.set_strain(strain_next);
+    let cell = sys.cell;
+    let (vx, vy) = (&sys.vx[..n], &sys.vy[..n]);
+    let u_ref = sys.neighbors.reference(n);
+    let block = |b: usize, p: Particles| {
+        let r = b * BLOCK..b * BLOCK + p.x.len();
+        let v = (&vx[r.clone()], &vy[r.clone()]);
+        move_block(
+            &cell,
+            dt,
+            gdot,
+            p,
+            v,
+            &[],
+            (&u_ref.0[r.clone()], &u_ref.1[r]),
+        )
+    };
+    let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
+    let blocks = forces::run_blocks(pool_for(&sys.pool, n), chunks.len(), chunks, block);
+    let (vx, vy) = (std::mem::take(&mut sys.vx), std::mem::take(&mut sys.vy));
+    let moved = move_outcome(sys, &blocks, dt, (&vx, &vy));
+    (sys.vx, sys.vy) = (vx, vy);
     moved
 }

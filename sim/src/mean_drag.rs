@@ -4,7 +4,7 @@
 //! first-order predictor-corrector, second-order accurate).
 
 use crate::drag::{
-    DragLaw, Evaluation, Instability, euler_step, move_block, move_outcome, move_particles,
+    DragLaw, Evaluation, Instability, Particles, euler_step, move_block, move_outcome,
     particle_chunks,
 };
 use crate::forces::{self, BLOCK};
@@ -147,70 +147,81 @@ fn euler_in_one_pass(
     (e, moved)
 }
 
+/// Heun's predictor on one block: an Euler step of the positions, unwrapped
+/// (minimum images cope), and of the non-affine displacement (so that the
+/// neighbour list sees it); returns the largest squared displacement of the
+/// predictor from `u_ref`.
+#[inline(always)]
+fn predict_block(
+    dt: f64,
+    gdot: f64,
+    (x, y, ux, uy): (&[f64], &[f64], &[f64], &[f64]),
+    (vx, vy): (&[f64], &[f64]),
+    out: Particles,
+    (rx, ry): (&[f64], &[f64]),
+) -> f64 {
+    let len = x.len();
+    let (y, ux, uy, vx, vy, rx, ry) = (
+        &y[..len],
+        &ux[..len],
+        &uy[..len],
+        &vx[..len],
+        &vy[..len],
+        &rx[..len],
+        &ry[..len],
+    );
+    let Particles {
+        x: xp,
+        y: yp,
+        ux: upx,
+        uy: upy,
+    } = out;
+    let (xp, yp, upx, upy) = (
+        &mut xp[..len],
+        &mut yp[..len],
+        &mut upx[..len],
+        &mut upy[..len],
+    );
+    let mut moved2: f64 = 0.0;
+    for k in 0..len {
+        xp[k] = x[k] + dt * (gdot * y[k] + vx[k]);
+        yp[k] = y[k] + dt * vy[k];
+        upx[k] = ux[k] + dt * vx[k];
+        upy[k] = uy[k] + dt * vy[k];
+        let (mx, my) = (upx[k] - rx[k], upy[k] - ry[k]);
+        let m2 = mx * mx + my * my;
+        moved2 = if m2 > moved2 { m2 } else { moved2 };
+    }
+    moved2
+}
+
+/// The larger of two, the second where the first is not larger.
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a { b } else { a }
+}
+
 impl MeanDrag {
+    /// Heun's step from the state of the last `evaluate`: the predictor,
+    /// then [`MeanDrag::correct_and_move`].
     fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         let n = sys.n();
-        // Predictor: an Euler step, unwrapped (minimum images cope), at the
-        // end-of-step strain, with its non-affine displacement (so that the
-        // neighbour list sees it). Built beside the state and swapped in,
-        // so nothing is copied.
-        for v in [&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0] {
-            v.resize(n, 0.0);
-        }
+        self.size_for(n);
+        let pool = sys.pool.clone();
+        let pool = pool_for(&pool, n);
         let (ref_ux, ref_uy) = sys.neighbors.reference(n);
-        let mut moved2: f64 = 0.0;
-        {
-            let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
-            let (xp, yp) = (&mut self.xp[..n], &mut self.yp[..n]);
-            let (upx, upy) = (&mut self.ux0[..n], &mut self.uy0[..n]);
-            for i in 0..n {
-                xp[i] = x[i] + dt * (gdot * y[i] + vx[i]);
-                yp[i] = y[i] + dt * vy[i];
-                upx[i] = ux[i] + dt * vx[i];
-                upy[i] = uy[i] + dt * vy[i];
-            }
-            for i in 0..n {
-                let (mx, my) = (upx[i] - ref_ux[i], upy[i] - ref_uy[i]);
-                let m2 = mx * mx + my * my;
-                moved2 = if m2 > moved2 { m2 } else { moved2 };
-            }
-        }
-        sys.neighbors.note_moved(moved2);
-        let swap_state = |sys: &mut System, h: &mut MeanDrag| {
-            std::mem::swap(&mut sys.x, &mut h.xp);
-            std::mem::swap(&mut sys.y, &mut h.yp);
-            std::mem::swap(&mut sys.ux, &mut h.ux0);
-            std::mem::swap(&mut sys.uy, &mut h.uy0);
-        };
-        swap_state(sys, self);
-        let cell0 = sys.cell;
-        sys.cell.set_strain(strain_next);
-        // The predictor's velocities go to vxm, vym; v of the step stays.
-        std::mem::swap(&mut sys.vx, &mut self.vxm);
-        std::mem::swap(&mut sys.vy, &mut self.vym);
-        sys.vx.resize(n, 0.0);
-        sys.vy.resize(n, 0.0);
-        sys.forces_and_velocities();
-        std::mem::swap(&mut sys.vx, &mut self.vxm);
-        std::mem::swap(&mut sys.vy, &mut self.vym);
-        swap_state(sys, self);
-        sys.cell = cell0;
-        // Corrector: the mean of the two velocities, the affine flow at the
-        // mean y (the predictor's y is in yp now).
-        self.ym.resize(n, 0.0);
-        for i in 0..n {
-            self.vxm[i] = 0.5 * (sys.vx[i] + self.vxm[i]);
-            self.vym[i] = 0.5 * (sys.vy[i] + self.vym[i]);
-            self.ym[i] = 0.5 * (sys.y[i] + self.yp[i]);
-        }
-        move_particles(
-            sys,
-            gdot,
-            dt,
-            strain_next,
-            (&self.vxm, &self.vym),
-            Some(&self.ym),
-        )
+        let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
+        let out = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
+        let moved2 = forces::run_blocks(pool, out.len(), out, |b, out| {
+            let r = b * BLOCK..b * BLOCK + out.x.len();
+            let state = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
+            let v = (&vx[r.clone()], &vy[r.clone()]);
+            predict_block(dt, gdot, state, v, out, (&ref_ux[r.clone()], &ref_uy[r]))
+        });
+        sys.neighbors
+            .note_moved(moved2.into_iter().fold(0.0, larger));
+        let forces = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
+        let pairs = std::mem::take(&mut sys.pairs);
+        self.correct_and_move(sys, forces, pairs, gdot, dt, strain_next)
     }
 
     /// [`MeanDrag::heun`] with its evaluation, in the two force loops'
@@ -226,9 +237,52 @@ impl MeanDrag {
         strain_next: f64,
     ) -> (Evaluation, (f64, usize)) {
         let n = sys.n();
+        self.size_for(n);
         let inv_b = 1.0 / sys.b;
         let pool = sys.pool.clone();
         let pool = pool_for(&pool, n);
+        // The step's forces and velocities, and the predictor.
+        sys.refresh_neighbors();
+        let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
+        let mut pairs = std::mem::take(&mut sys.pairs);
+        let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+        let (ref_ux, ref_uy) = sys.neighbors.reference(n);
+        let out = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
+        let items: Vec<_> = sys
+            .vx
+            .chunks_mut(BLOCK)
+            .zip(sys.vy.chunks_mut(BLOCK))
+            .zip(out)
+            .collect();
+        let (x, y, ux, uy) = (&sys.x, &sys.y, &sys.ux, &sys.uy);
+        let first = forces::cross_pass(
+            &sys.neighbors,
+            &pairs.cross,
+            (&mut fx, &mut fy),
+            items,
+            pool,
+            |b, fxb, fyb, ((vx, vy), out)| {
+                let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vx, vy));
+                let r = b * BLOCK..b * BLOCK + vx.len();
+                let state = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
+                let u_ref = (&ref_ux[r.clone()], &ref_uy[r]);
+                (v2, predict_block(dt, gdot, state, (vx, vy), out, u_ref))
+            },
+        );
+        let v2 = first.iter().fold(0.0, |t, b| t + b.0);
+        sys.neighbors
+            .note_moved(first.iter().fold(0.0, |m, b| larger(m, b.1)));
+        let evaluation = Evaluation {
+            totals,
+            dissipation: sys.b * v2,
+            ..Default::default()
+        };
+        let moved = self.correct_and_move(sys, (fx, fy), pairs, gdot, dt, strain_next);
+        (evaluation, moved)
+    }
+
+    /// The scratch of a step for `n` particles.
+    fn size_for(&mut self, n: usize) {
         for v in [
             &mut self.xp,
             &mut self.yp,
@@ -240,79 +294,42 @@ impl MeanDrag {
         ] {
             v.resize(n, 0.0);
         }
-        // The step's forces and velocities, and the predictor.
-        sys.refresh_neighbors();
-        let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
-        let mut pairs = std::mem::take(&mut sys.pairs);
-        let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
-        let (ref_ux, ref_uy) = sys.neighbors.reference(n);
-        let predictor = self
-            .xp
-            .chunks_mut(BLOCK)
-            .zip(self.yp.chunks_mut(BLOCK))
-            .zip(self.ux0.chunks_mut(BLOCK).zip(self.uy0.chunks_mut(BLOCK)));
-        let items: Vec<_> = sys
-            .vx
-            .chunks_mut(BLOCK)
-            .zip(sys.vy.chunks_mut(BLOCK))
-            .zip(predictor)
-            .collect();
-        let (x, y, ux, uy) = (&sys.x, &sys.y, &sys.ux, &sys.uy);
-        let first = forces::cross_pass(
-            &sys.neighbors,
-            &pairs.cross,
-            (&mut fx, &mut fy),
-            items,
-            pool,
-            |b, fxb, fyb, ((vx, vy), ((xp, yp), (upx, upy)))| {
-                let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vx, vy));
-                let r = b * BLOCK..b * BLOCK + vx.len();
-                let len = r.len();
-                let (x, y, ux, uy) = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
-                let (rx, ry) = (&ref_ux[r.clone()], &ref_uy[r]);
-                let (vy, xp, yp, upx, upy) = (
-                    &vy[..len],
-                    &mut xp[..len],
-                    &mut yp[..len],
-                    &mut upx[..len],
-                    &mut upy[..len],
-                );
-                let mut moved2: f64 = 0.0;
-                for k in 0..len {
-                    xp[k] = x[k] + dt * (gdot * y[k] + vx[k]);
-                    yp[k] = y[k] + dt * vy[k];
-                    upx[k] = ux[k] + dt * vx[k];
-                    upy[k] = uy[k] + dt * vy[k];
-                    let (mx, my) = (upx[k] - rx[k], upy[k] - ry[k]);
-                    let m2 = mx * mx + my * my;
-                    moved2 = if m2 > moved2 { m2 } else { moved2 };
-                }
-                (v2, moved2)
-            },
-        );
-        let v2 = first.iter().fold(0.0, |t, b| t + b.0);
-        let larger = |a: f64, b: f64| if b > a { b } else { a };
-        sys.neighbors
-            .note_moved(first.iter().fold(0.0, |m, b| larger(m, b.1)));
-        let evaluation = Evaluation {
-            totals,
-            dissipation: sys.b * v2,
-            ..Default::default()
-        };
-        // The predictor's forces; its state swapped in, the step's kept.
-        let swap_state = |sys: &mut System, h: &mut MeanDrag| {
-            std::mem::swap(&mut sys.x, &mut h.xp);
-            std::mem::swap(&mut sys.y, &mut h.yp);
-            std::mem::swap(&mut sys.ux, &mut h.ux0);
-            std::mem::swap(&mut sys.uy, &mut h.uy0);
-        };
-        swap_state(sys, self);
+    }
+
+    /// Swaps the predictor (in `xp`, `yp`, `ux0`, `uy0`) and the system's
+    /// positions and displacements.
+    fn swap_state(&mut self, sys: &mut System) {
+        std::mem::swap(&mut sys.x, &mut self.xp);
+        std::mem::swap(&mut sys.y, &mut self.yp);
+        std::mem::swap(&mut sys.ux, &mut self.ux0);
+        std::mem::swap(&mut sys.uy, &mut self.uy0);
+    }
+
+    /// The rest of Heun's step once the predictor is made: its forces (the
+    /// predictor swapped in at the end-of-step strain), then, in the force
+    /// loop's second pass, its velocities, the corrector (the mean of the two
+    /// velocities, the affine flow at the mean y) and the move of the
+    /// step's state, block by block. `forces` and `pairs` are the system's,
+    /// taken out for the passes and put back.
+    fn correct_and_move(
+        &mut self,
+        sys: &mut System,
+        (mut fx, mut fy): (Vec<f64>, Vec<f64>),
+        mut pairs: forces::PairBuffers,
+        gdot: f64,
+        dt: f64,
+        strain_next: f64,
+    ) -> (f64, usize) {
+        let n = sys.n();
+        let inv_b = 1.0 / sys.b;
+        let pool = sys.pool.clone();
+        let pool = pool_for(&pool, n);
+        self.swap_state(sys);
         sys.cell.set_strain(strain_next);
         let cell = sys.cell;
         sys.refresh_neighbors();
         forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
-        // Corrector and move of the step's state (in the predictor's
-        // buffers now), block by block.
+        // The step's state is in the predictor's buffers now.
         let u_ref = sys.neighbors.reference(n);
         let state = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
         let items: Vec<_> = state
@@ -342,10 +359,9 @@ impl MeanDrag {
                 move_block(&cell, dt, gdot, p, (vxm, vym), ym, u_ref)
             },
         );
-        swap_state(sys, self);
+        self.swap_state(sys);
         (sys.fx, sys.fy, sys.pairs) = (fx, fy, pairs);
-        let moved = move_outcome(sys, &moves, dt, (&self.vxm, &self.vym));
-        (evaluation, moved)
+        move_outcome(sys, &moves, dt, (&self.vxm, &self.vym))
     }
 }
 
