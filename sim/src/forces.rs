@@ -59,7 +59,9 @@ pub struct Config<'a> {
 pub struct PairBuffers {
     pub force: Vec<[f64; 2]>,
     pub separation: Vec<[f64; 2]>,
-    /// The one-pass loop's forces of cross entries, by slot.
+    /// The one-pass loop's scratch, block after block
+    /// ([`Neighbors::scratch`]): the forces from higher members, then minus
+    /// the force on the lower member of each cross entry.
     pub cross: Vec<[f64; 2]>,
 }
 
@@ -205,13 +207,12 @@ pub fn pair_pass(
     let n = c.x.len();
     let nl = c.neighbors;
     let blocks = n.div_ceil(BLOCK);
-    cross.resize(nl.cross_start[blocks] as usize, [0.0; 2]);
+    cross.resize(nl.scratch(blocks - 1).end, [0.0; 2]);
     let pool = pool.filter(|_| n > BLOCK);
     let mut slots = Vec::with_capacity(blocks);
     let mut rest = &mut cross[..];
     for b in 0..blocks {
-        let len = (nl.cross_start[b + 1] - nl.cross_start[b]) as usize;
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(nl.scratch(b).len());
         slots.push(head);
         rest = tail;
     }
@@ -220,29 +221,30 @@ pub fn pair_pass(
         .zip(fy.chunks_mut(BLOCK))
         .zip(slots)
         .collect();
-    let (wide, widest) = (wide_vectors(), widest_vectors());
+    let width = Width::of_this_cpu();
     let totals = run_blocks(pool, blocks, items, |b, (f, slots)| {
         let start = b * BLOCK;
-        match (c.law, wide) {
+        match (c.law, width) {
             #[cfg(target_arch = "x86_64")]
-            (ContactLaw::Harmonic, true) => {
-                // SAFETY: `wide_vectors` found AVX2 on this CPU, and
-                // `widest_vectors` AVX-512F where `widest`.
-                unsafe { block_pairs_avx2::<HARMONIC>(c, start, f, slots, widest) }
+            (ContactLaw::Harmonic, Width::Avx2 | Width::Avx512) => {
+                // SAFETY: `Width::of_this_cpu` found AVX2 (and AVX-512F for
+                // `Width::Avx512`) on this CPU.
+                unsafe { block_pairs_avx2::<HARMONIC>(c, start, f, slots, width) }
             }
             #[cfg(target_arch = "x86_64")]
-            (ContactLaw::Hertz, true) => {
+            (ContactLaw::Hertz, Width::Avx2 | Width::Avx512) => {
                 // SAFETY: as above.
-                unsafe { block_pairs_avx2::<HERTZ>(c, start, f, slots, widest) }
+                unsafe { block_pairs_avx2::<HERTZ>(c, start, f, slots, width) }
             }
-            (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, f, slots, false),
-            (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, f, slots, false),
+            (ContactLaw::Harmonic, _) => block_pairs::<HARMONIC>(c, start, f, slots, width),
+            (ContactLaw::Hertz, _) => block_pairs::<HERTZ>(c, start, f, slots, width),
         }
     });
     totals.into_iter().fold(Totals::default(), Totals::add)
 }
 
-/// The second pass: adds the cross entries' forces to their higher members,
+/// The second pass: adds the cross entries' slots (minus the force on the
+/// lower member) to their higher members,
 /// then runs `then` on each block's finished forces and its item (drag laws
 /// finish their step there, in the same pass). Results in block order.
 pub fn cross_pass<T: Send, R: Send>(
@@ -262,19 +264,16 @@ pub fn cross_pass<T: Send, R: Send>(
         .collect();
     run_blocks(pool, n.div_ceil(BLOCK), work, |b, ((fxb, fyb), item)| {
         let start = b * BLOCK;
-        for &(j, slot) in nl.cross_into_block(b) {
-            let [x, y] = cross[slot as usize];
-            fxb[j as usize - start] -= x;
-            fyb[j as usize - start] -= y;
+        for &(j, place) in nl.cross_into_block(b) {
+            let [x, y] = cross[place as usize];
+            fxb[j as usize - start] += x;
+            fyb[j as usize - start] += y;
         }
         then(b, fxb, fyb, item)
     })
 }
 
-/// True where the CPU has AVX2 (checked at run time: the build targets
-/// baseline x86-64). The wide loop computes the same IEEE operations on the
-/// same lanes as the baseline one (Rust never fuses a multiply and an add),
-/// so both give the same bits.
+/// True where the CPU has AVX2.
 fn wide_vectors() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -289,7 +288,7 @@ fn wide_vectors() -> bool {
 /// [`block_pairs`] compiled for AVX2.
 ///
 /// # Safety
-/// The CPU must have AVX2, and AVX-512F if `wide_search`.
+/// The CPU must have what `width` names.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_pairs_avx2<const LAW: u8>(
@@ -297,9 +296,9 @@ unsafe fn block_pairs_avx2<const LAW: u8>(
     start: usize,
     f: (&mut [f64], &mut [f64]),
     slots: &mut [[f64; 2]],
-    wide_search: bool,
+    width: Width,
 ) -> Totals {
-    block_pairs::<LAW>(c, start, f, slots, wide_search)
+    block_pairs::<LAW>(c, start, f, slots, width)
 }
 
 /// Entries handled together by the one-pass loop: a chunk's scratch stays in
@@ -317,7 +316,10 @@ const CAP: usize = LANES + CHUNK + 8;
 /// The touching pairs of one chunk of entries.
 struct Touching {
     count: usize,
-    entry: [u32; CAP],
+    /// The lower member, counted from the block's first particle.
+    row: [u32; CAP],
+    /// [`Neighbors::target`].
+    target: [u32; CAP],
     dx: [f64; CAP],
     dy: [f64; CAP],
     r2: [f64; CAP],
@@ -355,26 +357,30 @@ impl LaneSums {
 /// chunk of entries at a time: find the touching pairs (no branch), apply
 /// the contact law to all of them (no branch, vectorised), then add the
 /// forces to both members in entry order.
+///
+/// A particle's force is the sum of its pairs with lower members of the
+/// block (by rising i, scattered into `scratch`) plus the sum of its own
+/// row (by rising j, kept in registers while the row lasts), added at the
+/// end: a fixed order, whatever the list holds besides the touching pairs.
+/// `scratch` is the block's part of the buffer ([`Neighbors::scratch`]);
+/// its cross slots end up holding minus the force on the lower member.
 #[inline(always)]
 fn block_pairs<const LAW: u8>(
     c: &Config,
     start: usize,
     (fxb, fyb): (&mut [f64], &mut [f64]),
-    slots: &mut [[f64; 2]],
-    wide_search: bool,
+    scratch: &mut [[f64; 2]],
+    width: Width,
 ) -> Totals {
     let nl = c.neighbors;
     let end = start + fxb.len();
-    fxb.fill(0.0);
-    fyb.fill(0.0);
-    slots.fill([0.0; 2]);
-    let slot0 = nl.cross_start[start / BLOCK] as usize;
+    scratch.fill([0.0; 2]);
     let (first, last) = (nl.offsets[start] as usize, nl.offsets[end] as usize);
-    let (owner, list, cross_slot) = (&nl.owner[..], &nl.list[..], &nl.cross_slot[..]);
     let mut sums = LaneSums::default();
     let mut t = Touching {
         count: 0,
-        entry: [0; CAP],
+        row: [0; CAP],
+        target: [0; CAP],
         dx: [0.0; CAP],
         dy: [0.0; CAP],
         r2: [0.0; CAP],
@@ -382,13 +388,18 @@ fn block_pairs<const LAW: u8>(
         fx: [0.0; CAP],
         fy: [0.0; CAP],
     };
+    let mut rows = Rows {
+        done: [[0.0; 2]; BLOCK],
+        row: u32::MAX,
+        sum: [0.0; 2],
+    };
     for from in (first..last).step_by(CHUNK) {
         let to = (from + CHUNK).min(last);
-        match wide_search {
+        match width {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the caller found AVX-512F on this CPU.
-            true => unsafe { find_touching_avx512(c, from, to, &mut t) },
-            _ => find_touching(c, from, to, &mut t),
+            // SAFETY: `Width::Avx512` is only made where the CPU has it.
+            Width::Avx512 => unsafe { find_touching_avx512(c, start, from, to, &mut t) },
+            _ => find_touching(c, start, from, to, &mut t),
         }
         // Whole lanes only, but at the block's end: a contact's lane is its
         // place among the block's contacts, whatever the chunks (which
@@ -398,24 +409,81 @@ fn block_pairs<const LAW: u8>(
         } else {
             t.count / LANES * LANES
         };
-        contact_law::<LAW>(c.k, &mut t, ready, &mut sums);
-        for m in 0..ready.min(CAP) {
-            let e = t.entry[m] as usize;
-            let i = owner[e] as usize - start;
-            let j = list[e] as usize;
-            let (gx, gy) = (t.fx[m], t.fy[m]);
-            fxb[i] += gx;
-            fyb[i] += gy;
-            if j < end {
-                fxb[j - start] -= gx;
-                fyb[j - start] -= gy;
-            } else {
-                slots[cross_slot[e] as usize - slot0] = [gx, gy];
-            }
+        match (LAW, width) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Width::Avx2` and `Width::Avx512` are only made where
+            // the CPU has AVX2.
+            (HARMONIC, Width::Avx2 | Width::Avx512) => unsafe {
+                harmonic_avx2(c.k, &mut t, ready, &mut sums)
+            },
+            _ => contact_law::<LAW>(c.k, &mut t, ready, &mut sums),
         }
+        scatter(&t, ready, scratch, &mut rows);
         t.hold_over(ready);
     }
+    for (k, (fx, fy)) in fxb.iter_mut().zip(fyb.iter_mut()).enumerate() {
+        *fx = scratch[k][0] + rows.done[k][0];
+        *fy = scratch[k][1] + rows.done[k][1];
+    }
+    debug_assert!(end - start <= BLOCK);
     sums.totals()
+}
+
+/// The instruction sets a force loop may use, found at run time (the build
+/// targets baseline x86-64). Every width computes the same IEEE operations
+/// on the same values in the same order (Rust never fuses a multiply and an
+/// add), so all give the same bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Width {
+    Baseline,
+    /// AVX2 for the contact law.
+    Avx2,
+    /// AVX-512F for the contact search as well.
+    Avx512,
+}
+
+impl Width {
+    fn of_this_cpu() -> Width {
+        if widest_vectors() {
+            Width::Avx512
+        } else if wide_vectors() {
+            Width::Avx2
+        } else {
+            Width::Baseline
+        }
+    }
+}
+
+/// Each row's running sum, while the row lasts, and the finished ones.
+struct Rows {
+    done: [[f64; 2]; BLOCK],
+    row: u32,
+    sum: [f64; 2],
+}
+
+/// Adds the first `ready` contacts' forces: to the lower member's row sum,
+/// and from the higher member's place in `scratch` (its force, or its cross
+/// slot). No branch on the data: a row's sum is stored after each of its
+/// contacts (the last store holds it all).
+#[inline(always)]
+fn scatter(t: &Touching, ready: usize, scratch: &mut [[f64; 2]], rows: &mut Rows) {
+    let (mut row, [mut sx, mut sy]) = (rows.row, rows.sum);
+    for m in 0..ready.min(CAP) {
+        let (i, at) = (t.row[m], t.target[m] as usize);
+        let (gx, gy) = (t.fx[m], t.fy[m]);
+        // The running sum where the row goes on, else +0 (a bit mask, not a
+        // branch: rows end at random).
+        let keep = u64::from(i == row).wrapping_neg();
+        sx = f64::from_bits(sx.to_bits() & keep) + gx;
+        sy = f64::from_bits(sy.to_bits() & keep) + gy;
+        row = i;
+        rows.done[i as usize] = [sx, sy];
+        let f = &mut scratch[at];
+        f[0] -= gx;
+        f[1] -= gy;
+    }
+    rows.row = row;
+    rows.sum = [sx, sy];
 }
 
 /// True where the CPU has AVX-512F (and AVX2), for the contact search.
@@ -438,7 +506,7 @@ fn widest_vectors() -> bool {
 /// The CPU must have AVX-512F.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touching) {
+unsafe fn find_touching_avx512(c: &Config, start: usize, from: usize, to: usize, t: &mut Touching) {
     use std::arch::x86_64::*;
     let nl = c.neighbors;
     assert!(to <= nl.list.len() && to - from <= CHUNK && t.count < LANES);
@@ -450,11 +518,17 @@ unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touch
         let lanes16 = __mmask16::from(lanes);
         // SAFETY: the masked loads read entries q..q + len < to only; the
         // gathers read particle indices from the list, all below N.
-        let (i, j, s) = unsafe {
+        let (i, j, s, target) = unsafe {
             let i = _mm512_maskz_loadu_epi32(lanes16, nl.owner.as_ptr().add(q).cast());
             let j = _mm512_maskz_loadu_epi32(lanes16, nl.list.as_ptr().add(q).cast());
             let s = _mm512_maskz_loadu_pd(lanes, nl.reach.as_ptr().add(q));
-            (_mm512_castsi512_si256(i), _mm512_castsi512_si256(j), s)
+            let target = _mm512_maskz_loadu_epi32(lanes16, nl.target.as_ptr().add(q).cast());
+            (
+                _mm512_castsi512_si256(i),
+                _mm512_castsi512_si256(j),
+                s,
+                target,
+            )
         };
         let zero = _mm512_setzero_pd();
         let (dx, dy) = unsafe {
@@ -467,18 +541,15 @@ unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touch
         let (dx, dy) = unsafe { c.cell.minimum_image8(dx, dy) };
         let r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
         let touching = lanes & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(r2, _mm512_mul_pd(s, s));
-        let entries = _mm512_add_epi32(
-            _mm512_set1_epi32(q as i32),
-            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 0, 0, 0, 0, 0, 0, 0, 0),
-        );
+        let row = _mm512_sub_epi32(_mm512_castsi256_si512(i), _mm512_set1_epi32(start as i32));
         // SAFETY: m < LANES + (q - from) <= LANES + CHUNK - 8, and the
         // arrays hold CAP = LANES + CHUNK + 8 for the whole-vector stores.
         unsafe {
-            let e = _mm512_maskz_compress_epi32(__mmask16::from(touching), entries);
-            _mm256_storeu_si256(
-                t.entry.as_mut_ptr().add(m).cast(),
-                _mm512_castsi512_si256(e),
-            );
+            let touching16 = __mmask16::from(touching);
+            for (v, out) in [(row, t.row.as_mut_ptr()), (target, t.target.as_mut_ptr())] {
+                let v = _mm512_maskz_compress_epi32(touching16, v);
+                _mm256_storeu_si256(out.add(m).cast(), _mm512_castsi512_si256(v));
+            }
             for (v, out) in [
                 (dx, t.dx.as_mut_ptr()),
                 (dy, t.dy.as_mut_ptr()),
@@ -496,11 +567,12 @@ unsafe fn find_touching_avx512(c: &Config, from: usize, to: usize, t: &mut Touch
 /// The entries `from..to` whose pair touches, with their minimum-image
 /// separations, in entry order.
 #[inline(always)]
-fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
+fn find_touching(c: &Config, start: usize, from: usize, to: usize, t: &mut Touching) {
     let (x, y, cell, nl) = (c.x, c.y, c.cell, c.neighbors);
     let owner = &nl.owner[from..to];
     let list = &nl.list[from..to];
     let reach = &nl.reach[from..to];
+    let target = &nl.target[from..to];
     let mut m = t.count;
     for k in 0..to - from {
         let (i, j) = (owner[k] as usize, list[k] as usize);
@@ -509,7 +581,8 @@ fn find_touching(c: &Config, from: usize, to: usize, t: &mut Touching) {
         let s = reach[k];
         // Written always, kept only if the pair touches (m < LANES + k).
         let w = m.min(CAP - 1);
-        t.entry[w] = (from + k) as u32;
+        t.row[w] = (i - start) as u32;
+        t.target[w] = target[k];
         t.dx[w] = dx;
         t.dy[w] = dy;
         t.r2[w] = r2;
@@ -529,12 +602,18 @@ impl Touching {
     /// Moves the pairs from `done` on to the front, for the next chunk.
     #[inline(always)]
     fn hold_over(&mut self, done: usize) {
-        let keep = done..self.count;
-        self.entry.copy_within(keep.clone(), 0);
-        self.dx.copy_within(keep.clone(), 0);
-        self.dy.copy_within(keep.clone(), 0);
-        self.r2.copy_within(keep.clone(), 0);
-        self.reach.copy_within(keep, 0);
+        // Fewer than LANES are left (none at a block's end, where `done` is
+        // the count): a fixed copy of LANES, no call to memmove.
+        debug_assert!(self.count - done < LANES || self.count == done);
+        let from = done.min(CAP - LANES);
+        for k in 0..LANES {
+            self.row[k] = self.row[from + k];
+            self.target[k] = self.target[from + k];
+            self.dx[k] = self.dx[from + k];
+            self.dy[k] = self.dy[from + k];
+            self.r2[k] = self.r2[from + k];
+            self.reach[k] = self.reach[from + k];
+        }
         self.count -= done;
     }
 }
@@ -547,14 +626,7 @@ fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, ready: usize, sums: &mut
         HARMONIC => ContactLaw::Harmonic,
         _ => ContactLaw::Hertz,
     };
-    sums.contacts += ready as u64;
-    let padded = (ready.div_ceil(LANES) * LANES).min(CAP);
-    for m in ready..padded {
-        t.dx[m] = 0.0;
-        t.dy[m] = 0.0;
-        t.r2[m] = 1.0;
-        t.reach[m] = 1.0;
-    }
+    let padded = pad_to_lanes(t, ready, sums);
     for q in (0..padded).step_by(LANES) {
         for l in 0..LANES {
             let m = q + l;
@@ -571,6 +643,71 @@ fn contact_law<const LAW: u8>(k: f64, t: &mut Touching, ready: usize, sums: &mut
                 sums.max_overlap[l] = overlap;
             }
         }
+    }
+}
+
+/// Counts the `ready` contacts and pads them to whole lanes with pairs at
+/// zero overlap; returns the padded count.
+#[inline(always)]
+fn pad_to_lanes(t: &mut Touching, ready: usize, sums: &mut LaneSums) -> usize {
+    sums.contacts += ready as u64;
+    let padded = (ready.div_ceil(LANES) * LANES).min(CAP);
+    for m in ready..padded {
+        t.dx[m] = 0.0;
+        t.dy[m] = 0.0;
+        t.r2[m] = 1.0;
+        t.reach[m] = 1.0;
+    }
+    padded
+}
+
+/// [`contact_law`] for the harmonic law in AVX2 vectors of `LANES`: the
+/// operations of [`ContactLaw::pair`], in its order, on four pairs at once.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn harmonic_avx2(k: f64, t: &mut Touching, ready: usize, sums: &mut LaneSums) {
+    use std::arch::x86_64::*;
+    const _: () = assert!(LANES == 4);
+    let padded = pad_to_lanes(t, ready, sums);
+    let (one, kk, k2) = (
+        _mm256_set1_pd(1.0),
+        _mm256_set1_pd(k),
+        _mm256_set1_pd(-2.0 * k),
+    );
+    // SAFETY (all loads and stores): q + LANES <= padded <= CAP.
+    unsafe {
+        let load = |a: &[f64; CAP], q: usize| _mm256_loadu_pd(a.as_ptr().add(q));
+        let mut energy = _mm256_loadu_pd(sums.energy.as_ptr());
+        let mut xx = _mm256_loadu_pd(sums.xx.as_ptr());
+        let mut xy = _mm256_loadu_pd(sums.xy.as_ptr());
+        let mut yy = _mm256_loadu_pd(sums.yy.as_ptr());
+        let mut most = _mm256_loadu_pd(sums.max_overlap.as_ptr());
+        for q in (0..padded).step_by(LANES) {
+            let (dx, dy) = (load(&t.dx, q), load(&t.dy, q));
+            let (r2, s) = (load(&t.r2, q), load(&t.reach, q));
+            let d = _mm256_sqrt_pd(r2);
+            let inv = _mm256_div_pd(one, _mm256_mul_pd(s, d));
+            let overlap = _mm256_sub_pd(one, _mm256_mul_pd(_mm256_mul_pd(d, d), inv));
+            let u = _mm256_mul_pd(_mm256_mul_pd(kk, overlap), overlap);
+            let g = _mm256_mul_pd(_mm256_mul_pd(k2, overlap), inv);
+            let (gx, gy) = (_mm256_mul_pd(g, dx), _mm256_mul_pd(g, dy));
+            _mm256_storeu_pd(t.fx.as_mut_ptr().add(q), gx);
+            _mm256_storeu_pd(t.fy.as_mut_ptr().add(q), gy);
+            energy = _mm256_add_pd(energy, u);
+            xx = _mm256_add_pd(xx, _mm256_mul_pd(gx, dx));
+            xy = _mm256_add_pd(xy, _mm256_mul_pd(gx, dy));
+            yy = _mm256_add_pd(yy, _mm256_mul_pd(gy, dy));
+            // `if overlap > most { most = overlap }`, lane by lane.
+            most = _mm256_max_pd(overlap, most);
+        }
+        _mm256_storeu_pd(sums.energy.as_mut_ptr(), energy);
+        _mm256_storeu_pd(sums.xx.as_mut_ptr(), xx);
+        _mm256_storeu_pd(sums.xy.as_mut_ptr(), xy);
+        _mm256_storeu_pd(sums.yy.as_mut_ptr(), yy);
+        _mm256_storeu_pd(sums.max_overlap.as_mut_ptr(), most);
     }
 }
 
@@ -745,10 +882,10 @@ mod tests {
             };
             let nl = c.neighbors;
             let n = c.x.len();
-            let run = |variant: u8| {
+            let run = |variant: Width| {
                 let mut fx = vec![0.0; n];
                 let mut fy = vec![0.0; n];
-                let mut slots = vec![[0.0; 2]; nl.cross_start[n.div_ceil(BLOCK)] as usize];
+                let mut slots = vec![[0.0; 2]; nl.scratch(n.div_ceil(BLOCK) - 1).end];
                 let mut totals = Vec::new();
                 for (b, ((fxb, fyb), _)) in fx
                     .chunks_mut(BLOCK)
@@ -756,23 +893,22 @@ mod tests {
                     .zip(0..)
                     .enumerate()
                 {
-                    let r = nl.cross_start[b] as usize..nl.cross_start[b + 1] as usize;
-                    let s = &mut slots[r];
+                    let s = &mut slots[nl.scratch(b)];
                     let start = b * BLOCK;
                     let t = match (variant, law) {
-                        (0, ContactLaw::Harmonic) => {
-                            block_pairs::<HARMONIC>(&c, start, (fxb, fyb), s, false)
+                        (Width::Baseline, ContactLaw::Harmonic) => {
+                            block_pairs::<HARMONIC>(&c, start, (fxb, fyb), s, Width::Baseline)
                         }
-                        (0, ContactLaw::Hertz) => {
-                            block_pairs::<HERTZ>(&c, start, (fxb, fyb), s, false)
+                        (Width::Baseline, ContactLaw::Hertz) => {
+                            block_pairs::<HERTZ>(&c, start, (fxb, fyb), s, Width::Baseline)
                         }
                         #[cfg(target_arch = "x86_64")]
                         (w, ContactLaw::Harmonic) => unsafe {
-                            block_pairs_avx2::<HARMONIC>(&c, start, (fxb, fyb), s, w == 2)
+                            block_pairs_avx2::<HARMONIC>(&c, start, (fxb, fyb), s, w)
                         },
                         #[cfg(target_arch = "x86_64")]
                         (w, ContactLaw::Hertz) => unsafe {
-                            block_pairs_avx2::<HERTZ>(&c, start, (fxb, fyb), s, w == 2)
+                            block_pairs_avx2::<HERTZ>(&c, start, (fxb, fyb), s, w)
                         },
                         #[cfg(not(target_arch = "x86_64"))]
                         _ => unreachable!(),
@@ -786,14 +922,15 @@ mod tests {
                     .collect();
                 (bits(&fx), bits(&fy), slot_bits, format!("{totals:?}"))
             };
-            let baseline = run(0);
-            assert!(baseline.2.len() > 10, "too few cross entries to test");
+            let baseline = run(Width::Baseline);
+            let cross = nl.cross_start[n.div_ceil(BLOCK)];
+            assert!(cross > 10, "too few cross entries to test");
             let mut variants = Vec::new();
             if wide_vectors() {
-                variants.push(1);
+                variants.push(Width::Avx2);
             }
             if widest_vectors() {
-                variants.push(2);
+                variants.push(Width::Avx512);
             }
             if variants.is_empty() {
                 eprintln!("this CPU has no AVX2: only the baseline loop was run");
@@ -801,7 +938,7 @@ mod tests {
             for v in variants {
                 assert!(
                     run(v) == baseline,
-                    "{law:?}: variant {v} differs from the baseline"
+                    "{law:?}: {v:?} differs from the baseline"
                 );
             }
         }

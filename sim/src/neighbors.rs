@@ -39,10 +39,14 @@ pub struct Neighbors {
     /// They are numbered row by row; those of block b are the slots
     /// `cross_start[b]..cross_start[b + 1]`.
     pub cross_start: Vec<u32>,
-    /// The slot of each cross entry (unused for the others).
-    pub cross_slot: Vec<u32>,
-    /// Transposed: `(j, slot)` for every cross entry, by rising j and then
-    /// rising i; those with j in block b are
+    /// Where the one-pass loop adds the force on j of each entry, within its
+    /// block's scratch ([`Neighbors::scratch`]): `j - first` for a j in the
+    /// block (its first particle `first`), `BLOCK + local slot` for a cross
+    /// entry.
+    pub target: Vec<u32>,
+    /// Transposed: `(j, place)` for every cross entry, by rising j and then
+    /// rising i, with the slot's place in the blocks' scratch; those with j
+    /// in block b are
     /// `cross_into[cross_into_start[b]..cross_into_start[b + 1]]`.
     pub cross_into: Vec<(u32, u32)>,
     pub cross_into_start: Vec<u32>,
@@ -77,7 +81,15 @@ impl Neighbors {
         &self.lower[self.lower_offsets[i] as usize..self.lower_offsets[i + 1] as usize]
     }
 
-    /// `(j, slot)` of the cross entries whose higher member is in block b.
+    /// The places of block b's scratch in the one-pass loop's buffer: one
+    /// per particle of a full block, then one per cross slot.
+    #[inline(always)]
+    pub fn scratch(&self, b: usize) -> std::ops::Range<usize> {
+        use crate::forces::BLOCK;
+        b * BLOCK + self.cross_start[b] as usize..(b + 1) * BLOCK + self.cross_start[b + 1] as usize
+    }
+
+    /// `(j, place)` of the cross entries whose higher member is in block b.
     #[inline(always)]
     pub fn cross_into_block(&self, b: usize) -> &[(u32, u32)] {
         &self.cross_into[self.cross_into_start[b] as usize..self.cross_into_start[b + 1] as usize]
@@ -201,25 +213,31 @@ impl Neighbors {
     fn index_cross_entries(&mut self, n: usize) {
         use crate::forces::BLOCK;
         self.cross_start.clear();
-        self.cross_slot.clear();
-        self.cross_slot.resize(self.list.len(), u32::MAX);
+        self.target.clear();
+        self.target.resize(self.list.len(), 0);
         self.cross_into.clear();
+        let mut slots = 0u32;
         for i in 0..n {
+            let b = i / BLOCK;
             if i % BLOCK == 0 {
-                self.cross_start.push(self.cross_into.len() as u32);
+                self.cross_start.push(slots);
             }
-            let block_end = (i / BLOCK + 1) * BLOCK;
+            let (first, block_end) = (b * BLOCK, (b + 1) * BLOCK);
+            let local0 = self.cross_start[b];
             for e in self.range(i) {
                 let j = self.list[e];
                 if j as usize >= block_end {
-                    let slot = self.cross_into.len() as u32;
-                    self.cross_slot[e] = slot;
-                    self.cross_into.push((j, slot));
+                    self.target[e] = (BLOCK as u32) + slots - local0;
+                    let place = (block_end as u32) + slots;
+                    self.cross_into.push((j, place));
+                    slots += 1;
+                } else {
+                    self.target[e] = j - first as u32;
                 }
             }
         }
-        self.cross_start.push(self.cross_into.len() as u32);
-        // Slots rise with i, so this orders by j and then by rising i.
+        self.cross_start.push(slots);
+        // Places rise with i, so this orders by j and then by rising i.
         self.cross_into.sort_unstable();
         self.cross_into_start.clear();
         for b in 0..=n.div_ceil(BLOCK) {
