@@ -1,18 +1,20 @@
 //! Elastic forces, energy and virial stress over the Verlet list.
 //!
-//! Two passes. The pair pass computes each pair of the half list once and
-//! stores its force in a per-entry array; the gather pass sums, for every
-//! particle, the entries where it is the lower member minus those where it
-//! is the higher one, in index order. Both passes split into fixed blocks
-//! with no shared writes, so the result is the same bit for bit on any
-//! number of threads. Scalar totals are summed per block and the blocks in
-//! order, for the same reason.
+//! Mean drag uses the one-pass loop ([`pair_pass`] then [`cross_pass`]): each
+//! block of [`BLOCK`] particles finds its touching pairs, applies the contact
+//! law to them side by side and adds each force to both members, keeping the
+//! pairs whose higher member lies in a later block in slots that the short
+//! second pass adds. Pair drag, which needs the contact geometry too, uses
+//! the two-pass loop: per-entry forces, then a gather by the transposed
+//! index. Both split into fixed blocks with no shared writes, and every sum
+//! has an order fixed by the particle indices, so the result is the same bit
+//! for bit on any number of threads and whatever else the list holds.
 
 use crate::contacts::ContactLaw;
 use crate::lees_edwards::Cell;
 use crate::neighbors::Neighbors;
 use crate::system::block_sum;
-use rayon::prelude::*;
+use crate::team::Team;
 
 /// Particles per block of the parallel loops: the unit of work and of the
 /// fixed summation order.
@@ -73,7 +75,7 @@ pub fn compute(
     separations: bool,
     fx: &mut [f64],
     fy: &mut [f64],
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
 ) -> Totals {
     if !separations {
         return one_pass(c, &mut buffers.cross, (fx, fy), None, pool).0;
@@ -129,19 +131,10 @@ pub fn compute(
             *fyi = sy;
         }
     };
-    match pool {
-        Some(pool) => pool.install(|| {
-            fx.par_chunks_mut(BLOCK)
-                .zip(fy.par_chunks_mut(BLOCK))
-                .enumerate()
-                .for_each(|(b, (fxb, fyb))| gather(b * BLOCK, fxb, fyb))
-        }),
-        None => fx
-            .chunks_mut(BLOCK)
-            .zip(fy.chunks_mut(BLOCK))
-            .enumerate()
-            .for_each(|(b, (fxb, fyb))| gather(b * BLOCK, fxb, fyb)),
-    }
+    let items = fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).collect();
+    run_blocks(pool, blocks, items, |b, (fxb, fyb)| {
+        gather(b * BLOCK, fxb, fyb)
+    });
     totals
 }
 
@@ -157,7 +150,7 @@ fn one_pass(
     cross: &mut Vec<[f64; 2]>,
     (fx, fy): (&mut [f64], &mut [f64]),
     velocities: Option<Velocities>,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
 ) -> (Totals, f64) {
     let totals = pair_pass(c, cross, (fx, fy), pool);
     let sums = match velocities {
@@ -202,7 +195,7 @@ pub fn pair_pass(
     c: &Config,
     cross: &mut Vec<[f64; 2]>,
     (fx, fy): (&mut [f64], &mut [f64]),
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
 ) -> Totals {
     let n = c.x.len();
     let nl = c.neighbors;
@@ -252,7 +245,7 @@ pub fn cross_pass<T: Send, R: Send>(
     cross: &[[f64; 2]],
     (fx, fy): (&mut [f64], &mut [f64]),
     items: Vec<T>,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
     then: impl Fn(usize, &mut [f64], &mut [f64], T) -> R + Sync + Send,
 ) -> Vec<R> {
     let n = fx.len();
@@ -727,7 +720,7 @@ pub fn compute_with_velocities(
     buffers: &mut PairBuffers,
     (fx, fy): (&mut [f64], &mut [f64]),
     v: Velocities,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
 ) -> (Totals, f64) {
     one_pass(c, &mut buffers.cross, (fx, fy), Some(v), pool)
 }
@@ -735,20 +728,14 @@ pub fn compute_with_velocities(
 /// Runs `work` on every block (in parallel with a pool) and returns the
 /// results in block order.
 pub fn run_blocks<T: Send, R: Send>(
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&Team>,
     blocks: usize,
     items: Vec<T>,
     work: impl Fn(usize, T) -> R + Sync + Send,
 ) -> Vec<R> {
     debug_assert_eq!(items.len(), blocks);
     match pool {
-        Some(pool) => pool.install(|| {
-            items
-                .into_par_iter()
-                .enumerate()
-                .map(|(b, t)| work(b, t))
-                .collect()
-        }),
+        Some(team) => team.run_blocks(items, work),
         None => items
             .into_iter()
             .enumerate()

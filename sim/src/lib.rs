@@ -6,7 +6,8 @@
 //! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),
 //! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`],
 //! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`];
-//! [`human`] formats numbers for terminal lines.
+//! [`team`] runs the step's block loops on several threads; [`human`]
+//! formats numbers for terminal lines.
 
 // Index loops over several parallel columns (x, y, vx, ...) read better
 // than zipped iterators in numerical kernels.
@@ -27,6 +28,7 @@ pub mod run;
 pub mod run_dir;
 pub mod stability;
 pub mod system;
+pub mod team;
 
 pub use params::SimParams;
 pub use run::{Control, LogSink, Outcome, Simulation, Sink};

@@ -154,7 +154,7 @@ impl Neighbors {
         radius: &[f64],
         ux: &[f64],
         uy: &[f64],
-        pool: Option<&rayon::ThreadPool>,
+        pool: Option<&crate::team::Team>,
     ) {
         let n = x.len();
         let rmax = radius.iter().copied().fold(0.0, f64::max);
@@ -254,7 +254,7 @@ impl Neighbors {
         y: &[f64],
         radius: &[f64],
         r_list: f64,
-        pool: Option<&rayon::ThreadPool>,
+        pool: Option<&crate::team::Team>,
     ) {
         let n = x.len();
 
@@ -326,15 +326,9 @@ impl Neighbors {
         };
         const ROWS: usize = 1024;
         let parts: Vec<(Vec<u32>, Vec<u32>)> = match pool.filter(|_| n > ROWS) {
-            Some(pool) => {
-                use rayon::prelude::*;
-                pool.install(|| {
-                    (0..n.div_ceil(ROWS))
-                        .into_par_iter()
-                        .map(|c| rows(c * ROWS..((c + 1) * ROWS).min(n)))
-                        .collect()
-                })
-            }
+            Some(team) => team.run_blocks((0..n.div_ceil(ROWS)).collect(), |_, c| {
+                rows(c * ROWS..((c + 1) * ROWS).min(n))
+            }),
             None => vec![rows(0..n)],
         };
         for (list, ends) in parts {

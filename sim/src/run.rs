@@ -388,15 +388,6 @@ impl Simulation {
     /// Runs to the target, emitting into `sinks`. The run info is emitted
     /// first unless the run continues a checkpoint.
     pub fn run(&mut self, sink: &mut dyn Sink, control: &Control) -> Result<Outcome, RunError> {
-        // On a pool, the loop itself runs on one of its workers, which then
-        // takes part in every parallel pass instead of waiting for it.
-        match self.sys.pool.clone() {
-            Some(pool) => pool.install(|| self.run_loop(sink, control)),
-            None => self.run_loop(sink, control),
-        }
-    }
-
-    fn run_loop(&mut self, sink: &mut dyn Sink, control: &Control) -> Result<Outcome, RunError> {
         let sink_err = RunError::Sink;
         if self.step == 0 {
             sink.run_info(&self.info).map_err(sink_err)?;

@@ -39,7 +39,7 @@ pub struct System {
     /// Per-pair scratch of the force passes (and the contact geometry).
     pub pairs: forces::PairBuffers,
     /// Worker threads for the force loop; `None` runs on the calling thread.
-    pub pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    pub pool: Option<std::sync::Arc<crate::team::Team>>,
 }
 
 impl System {
@@ -70,15 +70,7 @@ impl System {
 
     /// Uses `threads` worker threads (1: the calling thread only).
     pub fn set_threads(&mut self, threads: usize) {
-        self.pool = (threads > 1).then(|| {
-            std::sync::Arc::new(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .thread_name(|i| format!("durian-force-{i}"))
-                    .build()
-                    .expect("thread pool"),
-            )
-        });
+        self.pool = (threads > 1).then(|| std::sync::Arc::new(crate::team::Team::new(threads)));
     }
 
     pub fn n(&self) -> usize {
@@ -222,8 +214,8 @@ pub fn block_sum(r: std::ops::Range<usize>, term: impl Fn(usize) -> f64) -> f64 
 
 /// The pool, where there is one and `n` particles make more than one block.
 pub fn pool_for(
-    pool: &Option<std::sync::Arc<rayon::ThreadPool>>,
+    pool: &Option<std::sync::Arc<crate::team::Team>>,
     n: usize,
-) -> Option<&rayon::ThreadPool> {
+) -> Option<&crate::team::Team> {
     pool.as_deref().filter(|_| n > forces::BLOCK)
 }
