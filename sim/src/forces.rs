@@ -75,10 +75,10 @@ pub fn compute(
     separations: bool,
     fx: &mut [f64],
     fy: &mut [f64],
-    pool: Option<&Team>,
+    team: Option<&Team>,
 ) -> Totals {
     if !separations {
-        return one_pass(c, &mut buffers.cross, (fx, fy), None, pool).0;
+        return one_pass(c, &mut buffers.cross, (fx, fy), None, team).0;
     }
     let n = c.x.len();
     let nl = c.neighbors;
@@ -87,7 +87,7 @@ pub fn compute(
     if separations {
         buffers.separation.resize(entries, [f64::NAN; 2]);
     }
-    let pool = pool.filter(|_| n > BLOCK);
+    let team = team.filter(|_| n > BLOCK);
     // Pass 1: pairs, by blocks of lower members.
     let blocks = n.div_ceil(BLOCK);
     let totals = {
@@ -95,7 +95,7 @@ pub fn compute(
         let totals: Vec<Totals> = if separations {
             let sep = split_by_blocks(nl, &mut buffers.separation, n);
             run_blocks(
-                pool,
+                team,
                 blocks,
                 force.into_iter().zip(sep).collect(),
                 |b, (f, s)| match c.law {
@@ -104,7 +104,7 @@ pub fn compute(
                 },
             )
         } else {
-            run_blocks(pool, blocks, force, |b, f| match c.law {
+            run_blocks(team, blocks, force, |b, f| match c.law {
                 ContactLaw::Harmonic => pairs::<false, HARMONIC>(c, b * BLOCK, f, &mut []),
                 ContactLaw::Hertz => pairs::<false, HERTZ>(c, b * BLOCK, f, &mut []),
             })
@@ -132,7 +132,7 @@ pub fn compute(
         }
     };
     let items = fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).collect();
-    run_blocks(pool, blocks, items, |b, (fxb, fyb)| {
+    run_blocks(team, blocks, items, |b, (fxb, fyb)| {
         gather(b * BLOCK, fxb, fyb)
     });
     totals
@@ -150,9 +150,9 @@ fn one_pass(
     cross: &mut Vec<[f64; 2]>,
     (fx, fy): (&mut [f64], &mut [f64]),
     velocities: Option<Velocities>,
-    pool: Option<&Team>,
+    team: Option<&Team>,
 ) -> (Totals, f64) {
-    let totals = pair_pass(c, cross, (fx, fy), pool);
+    let totals = pair_pass(c, cross, (fx, fy), team);
     let sums = match velocities {
         Some(v) => {
             let items = v.vx.chunks_mut(BLOCK).zip(v.vy.chunks_mut(BLOCK)).collect();
@@ -161,13 +161,13 @@ fn one_pass(
                 cross,
                 (fx, fy),
                 items,
-                pool,
+                team,
                 |_, fxb, fyb, (vxb, vyb)| velocities_of(v.inv_b, (fxb, fyb), (vxb, vyb)),
             )
         }
         None => {
             let items = vec![(); c.x.len().div_ceil(BLOCK)];
-            cross_pass(c.neighbors, cross, (fx, fy), items, pool, |_, _, _, ()| 0.0)
+            cross_pass(c.neighbors, cross, (fx, fy), items, team, |_, _, _, ()| 0.0)
         }
     };
     (totals, sums.into_iter().fold(0.0, |t, s| t + s))
@@ -195,13 +195,13 @@ pub fn pair_pass(
     c: &Config,
     cross: &mut Vec<[f64; 2]>,
     (fx, fy): (&mut [f64], &mut [f64]),
-    pool: Option<&Team>,
+    team: Option<&Team>,
 ) -> Totals {
     let n = c.x.len();
     let nl = c.neighbors;
     let blocks = n.div_ceil(BLOCK);
     cross.resize(nl.scratch(blocks - 1).end, [0.0; 2]);
-    let pool = pool.filter(|_| n > BLOCK);
+    let team = team.filter(|_| n > BLOCK);
     let mut slots = Vec::with_capacity(blocks);
     let mut rest = &mut cross[..];
     for b in 0..blocks {
@@ -215,7 +215,7 @@ pub fn pair_pass(
         .zip(slots)
         .collect();
     let width = Width::of_this_cpu();
-    let totals = run_blocks(pool, blocks, items, |b, (f, slots)| {
+    let totals = run_blocks(team, blocks, items, |b, (f, slots)| {
         let start = b * BLOCK;
         match (c.law, width) {
             #[cfg(target_arch = "x86_64")]
@@ -245,17 +245,17 @@ pub fn cross_pass<T: Send, R: Send>(
     cross: &[[f64; 2]],
     (fx, fy): (&mut [f64], &mut [f64]),
     items: Vec<T>,
-    pool: Option<&Team>,
+    team: Option<&Team>,
     then: impl Fn(usize, &mut [f64], &mut [f64], T) -> R + Sync + Send,
 ) -> Vec<R> {
     let n = fx.len();
-    let pool = pool.filter(|_| n > BLOCK);
+    let team = team.filter(|_| n > BLOCK);
     let work: Vec<_> = fx
         .chunks_mut(BLOCK)
         .zip(fy.chunks_mut(BLOCK))
         .zip(items)
         .collect();
-    run_blocks(pool, n.div_ceil(BLOCK), work, |b, ((fxb, fyb), item)| {
+    run_blocks(team, n.div_ceil(BLOCK), work, |b, ((fxb, fyb), item)| {
         let start = b * BLOCK;
         for &(j, place) in nl.cross_into_block(b) {
             let [x, y] = cross[place as usize];
@@ -264,18 +264,6 @@ pub fn cross_pass<T: Send, R: Send>(
         }
         then(b, fxb, fyb, item)
     })
-}
-
-/// True where the CPU has AVX2.
-fn wide_vectors() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// [`block_pairs`] compiled for AVX2.
@@ -426,7 +414,7 @@ fn block_pairs<const LAW: u8>(
 /// targets baseline x86-64). Every width computes the same IEEE operations
 /// on the same values in the same order (Rust never fuses a multiply and an
 /// add), so all give the same bits.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Width {
     Baseline,
     /// AVX2 for the contact law.
@@ -437,11 +425,18 @@ enum Width {
 
 impl Width {
     fn of_this_cpu() -> Width {
-        if widest_vectors() {
-            Width::Avx512
-        } else if wide_vectors() {
-            Width::Avx2
-        } else {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::is_x86_feature_detected!("avx2") {
+                Width::Baseline
+            } else if std::is_x86_feature_detected!("avx512f") {
+                Width::Avx512
+            } else {
+                Width::Avx2
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
             Width::Baseline
         }
     }
@@ -477,18 +472,6 @@ fn scatter(t: &Touching, ready: usize, scratch: &mut [[f64; 2]], rows: &mut Rows
     }
     rows.row = row;
     rows.sum = [sx, sy];
-}
-
-/// True where the CPU has AVX-512F (and AVX2), for the contact search.
-fn widest_vectors() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// [`find_touching`] eight entries at a time: gathered positions, the
@@ -720,21 +703,21 @@ pub fn compute_with_velocities(
     buffers: &mut PairBuffers,
     (fx, fy): (&mut [f64], &mut [f64]),
     v: Velocities,
-    pool: Option<&Team>,
+    team: Option<&Team>,
 ) -> (Totals, f64) {
-    one_pass(c, &mut buffers.cross, (fx, fy), Some(v), pool)
+    one_pass(c, &mut buffers.cross, (fx, fy), Some(v), team)
 }
 
-/// Runs `work` on every block (in parallel with a pool) and returns the
+/// Runs `work` on every block (in parallel with a team) and returns the
 /// results in block order.
 pub fn run_blocks<T: Send, R: Send>(
-    pool: Option<&Team>,
+    team: Option<&Team>,
     blocks: usize,
     items: Vec<T>,
     work: impl Fn(usize, T) -> R + Sync + Send,
 ) -> Vec<R> {
     debug_assert_eq!(items.len(), blocks);
-    match pool {
+    match team {
         Some(team) => team.run_blocks(items, work),
         None => items
             .into_iter()
@@ -912,13 +895,10 @@ mod tests {
             let baseline = run(Width::Baseline);
             let cross = nl.cross_start[n.div_ceil(BLOCK)];
             assert!(cross > 10, "too few cross entries to test");
-            let mut variants = Vec::new();
-            if wide_vectors() {
-                variants.push(Width::Avx2);
-            }
-            if widest_vectors() {
-                variants.push(Width::Avx512);
-            }
+            let variants: Vec<Width> = [Width::Avx2, Width::Avx512]
+                .into_iter()
+                .filter(|&w| w <= Width::of_this_cpu())
+                .collect();
             if variants.is_empty() {
                 eprintln!("this CPU has no AVX2: only the baseline loop was run");
             }

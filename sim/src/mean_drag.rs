@@ -8,7 +8,7 @@ use crate::drag::{
     particle_chunks,
 };
 use crate::forces::{self, BLOCK};
-use crate::system::{System, pool_for};
+use crate::system::{System, team_for};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -105,12 +105,12 @@ fn euler_in_one_pass(
 ) -> (Evaluation, (f64, usize)) {
     sys.refresh_neighbors();
     let n = sys.n();
-    let pool = sys.pool.clone();
-    let pool = pool_for(&pool, n);
+    let team = sys.team.clone();
+    let team = team_for(&team, n);
     let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
     let (mut vx, mut vy) = (std::mem::take(&mut sys.vx), std::mem::take(&mut sys.vy));
     let mut pairs = std::mem::take(&mut sys.pairs);
-    let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+    let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), team);
     let mut cell = sys.cell;
     cell.set_strain(strain_next);
     let inv_b = 1.0 / sys.b;
@@ -124,7 +124,7 @@ fn euler_in_one_pass(
         &pairs.cross,
         (&mut fx, &mut fy),
         items,
-        pool,
+        team,
         |b, fxb, fyb, (p, (vxb, vyb))| {
             let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vxb, vyb));
             let r = b * BLOCK..b * BLOCK + vxb.len();
@@ -206,12 +206,12 @@ impl MeanDrag {
     fn heun(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         let n = sys.n();
         self.size_for(n);
-        let pool = sys.pool.clone();
-        let pool = pool_for(&pool, n);
+        let team = sys.team.clone();
+        let team = team_for(&team, n);
         let (ref_ux, ref_uy) = sys.neighbors.reference(n);
         let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
         let out = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
-        let moved2 = forces::run_blocks(pool, out.len(), out, |b, out| {
+        let moved2 = forces::run_blocks(team, out.len(), out, |b, out| {
             let r = b * BLOCK..b * BLOCK + out.x.len();
             let state = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
             let v = (&vx[r.clone()], &vy[r.clone()]);
@@ -239,13 +239,13 @@ impl MeanDrag {
         let n = sys.n();
         self.size_for(n);
         let inv_b = 1.0 / sys.b;
-        let pool = sys.pool.clone();
-        let pool = pool_for(&pool, n);
+        let team = sys.team.clone();
+        let team = team_for(&team, n);
         // The step's forces and velocities, and the predictor.
         sys.refresh_neighbors();
         let (mut fx, mut fy) = (std::mem::take(&mut sys.fx), std::mem::take(&mut sys.fy));
         let mut pairs = std::mem::take(&mut sys.pairs);
-        let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+        let totals = forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), team);
         let (ref_ux, ref_uy) = sys.neighbors.reference(n);
         let out = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
         let items: Vec<_> = sys
@@ -260,7 +260,7 @@ impl MeanDrag {
             &pairs.cross,
             (&mut fx, &mut fy),
             items,
-            pool,
+            team,
             |b, fxb, fyb, ((vx, vy), out)| {
                 let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vx, vy));
                 let r = b * BLOCK..b * BLOCK + vx.len();
@@ -322,13 +322,13 @@ impl MeanDrag {
     ) -> (f64, usize) {
         let n = sys.n();
         let inv_b = 1.0 / sys.b;
-        let pool = sys.pool.clone();
-        let pool = pool_for(&pool, n);
+        let team = sys.team.clone();
+        let team = team_for(&team, n);
         self.swap_state(sys);
         sys.cell.set_strain(strain_next);
         let cell = sys.cell;
         sys.refresh_neighbors();
-        forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), pool);
+        forces::pair_pass(&sys.config(), &mut pairs.cross, (&mut fx, &mut fy), team);
         // The step's state is in the predictor's buffers now.
         let u_ref = sys.neighbors.reference(n);
         let state = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
@@ -343,7 +343,7 @@ impl MeanDrag {
             &pairs.cross,
             (&mut fx, &mut fy),
             items,
-            pool,
+            team,
             |b, fxb, fyb, ((p, (vxm, vym)), ym)| {
                 forces::velocities_of(inv_b, (fxb, fyb), (vxm, vym));
                 let r = b * BLOCK..b * BLOCK + vxm.len();

@@ -143,7 +143,7 @@ impl Neighbors {
         d2max
     }
 
-    /// Rebuilds the list for the current positions (the search on `pool`
+    /// Rebuilds the list for the current positions (the search on `team`
     /// where there is one).
     #[allow(clippy::too_many_arguments)]
     pub fn build(
@@ -154,7 +154,7 @@ impl Neighbors {
         radius: &[f64],
         ux: &[f64],
         uy: &[f64],
-        pool: Option<&crate::team::Team>,
+        team: Option<&crate::team::Team>,
     ) {
         let n = x.len();
         let rmax = radius.iter().copied().fold(0.0, f64::max);
@@ -169,7 +169,7 @@ impl Neighbors {
         self.offsets.clear();
         self.list.clear();
         self.builds += 1;
-        self.build_half(cell, x, y, radius, r_list, pool);
+        self.build_half(cell, x, y, radius, r_list, team);
         // Contact distances, owners and the transposed index.
         self.reach.clear();
         self.owner.clear();
@@ -254,7 +254,7 @@ impl Neighbors {
         y: &[f64],
         radius: &[f64],
         r_list: f64,
-        pool: Option<&crate::team::Team>,
+        team: Option<&crate::team::Team>,
     ) {
         let n = x.len();
 
@@ -325,7 +325,7 @@ impl Neighbors {
             (list, ends)
         };
         const ROWS: usize = 1024;
-        let parts: Vec<(Vec<u32>, Vec<u32>)> = match pool.filter(|_| n > ROWS) {
+        let parts: Vec<(Vec<u32>, Vec<u32>)> = match team.filter(|_| n > ROWS) {
             Some(team) => team.run_blocks((0..n.div_ceil(ROWS)).collect(), |_, c| {
                 rows(c * ROWS..((c + 1) * ROWS).min(n))
             }),

@@ -334,8 +334,8 @@ impl SimParams {
         let threads = match p.threads {
             Some(0) => return Err(bad("threads", 0, "must be at least 1")),
             Some(t) => t,
-            // Below a few thousand particles a step is too short for the
-            // fork-join of a thread pool to pay (see `cargo bench --bench sim`).
+            // Below a few thousand particles a step is too short for a
+            // second thread to pay (see `cargo bench --bench sim`).
             None => {
                 let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
                 cores.min((n / 2500).max(1))

@@ -22,8 +22,8 @@ use std::time::{Duration, Instant};
 pub type SinkError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Where a run's output goes.
-/// `Send` so that the run loop can run on a worker of the simulation's
-/// thread pool (no third thread competing with the pool's two).
+/// `Send`, so that a simulation and its sinks can run on a thread of
+/// their own.
 pub trait Sink: Send {
     fn run_info(&mut self, info: &RunInfo) -> Result<(), SinkError>;
     fn observables(&mut self, o: &Observables) -> Result<(), SinkError>;

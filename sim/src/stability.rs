@@ -12,7 +12,7 @@ use crate::system::System;
 pub fn max_stiffness(sys: &System, iterations: usize) -> f64 {
     let n = sys.n();
     let mut probe = sys.clone();
-    probe.pool = None;
+    probe.team = None;
     // A deterministic, non-special start vector.
     let mut vx: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
     let mut vy: Vec<f64> = (0..n).map(|i| ((i * 104729) % 97) as f64 - 48.0).collect();

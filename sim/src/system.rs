@@ -39,7 +39,7 @@ pub struct System {
     /// Per-pair scratch of the force passes (and the contact geometry).
     pub pairs: forces::PairBuffers,
     /// Worker threads for the force loop; `None` runs on the calling thread.
-    pub pool: Option<std::sync::Arc<crate::team::Team>>,
+    pub team: Option<std::sync::Arc<crate::team::Team>>,
 }
 
 impl System {
@@ -62,7 +62,7 @@ impl System {
             b,
             neighbors: Neighbors::new(skin),
             pairs: forces::PairBuffers::default(),
-            pool: None,
+            team: None,
         };
         s.wrap_all();
         s
@@ -70,7 +70,7 @@ impl System {
 
     /// Uses `threads` worker threads (1: the calling thread only).
     pub fn set_threads(&mut self, threads: usize) {
-        self.pool = (threads > 1).then(|| std::sync::Arc::new(crate::team::Team::new(threads)));
+        self.team = (threads > 1).then(|| std::sync::Arc::new(crate::team::Team::new(threads)));
     }
 
     pub fn n(&self) -> usize {
@@ -95,7 +95,7 @@ impl System {
                 &self.radius,
                 &self.ux,
                 &self.uy,
-                pool_for(&self.pool, self.x.len()),
+                team_for(&self.team, self.x.len()),
             );
             true
         } else {
@@ -124,14 +124,14 @@ impl System {
         let mut fx = std::mem::take(&mut self.fx);
         let mut fy = std::mem::take(&mut self.fy);
         let mut pairs = std::mem::take(&mut self.pairs);
-        let pool = self.pool.clone();
+        let team = self.team.clone();
         let t = forces::compute(
             &self.config(),
             &mut pairs,
             separations,
             &mut fx,
             &mut fy,
-            pool.as_deref(),
+            team.as_deref(),
         );
         self.fx = fx;
         self.fy = fy;
@@ -147,8 +147,8 @@ impl System {
         let (mut fx, mut fy) = (std::mem::take(&mut self.fx), std::mem::take(&mut self.fy));
         let (mut vx, mut vy) = (std::mem::take(&mut self.vx), std::mem::take(&mut self.vy));
         let mut pairs = std::mem::take(&mut self.pairs);
-        let pool = self.pool.clone();
-        let pool = pool_for(&pool, fx.len());
+        let team = self.team.clone();
+        let team = team_for(&team, fx.len());
         let v = forces::Velocities {
             inv_b: 1.0 / self.b,
             vx: &mut vx,
@@ -159,7 +159,7 @@ impl System {
             &mut pairs,
             (&mut fx, &mut fy),
             v,
-            pool,
+            team,
         );
         (self.fx, self.fy, self.vx, self.vy, self.pairs) = (fx, fy, vx, vy, pairs);
         out
@@ -212,10 +212,10 @@ pub fn block_sum(r: std::ops::Range<usize>, term: impl Fn(usize) -> f64) -> f64 
     (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
-/// The pool, where there is one and `n` particles make more than one block.
-pub fn pool_for(
-    pool: &Option<std::sync::Arc<crate::team::Team>>,
+/// The team, where there is one and `n` particles make more than one block.
+pub fn team_for(
+    team: &Option<std::sync::Arc<crate::team::Team>>,
     n: usize,
 ) -> Option<&crate::team::Team> {
-    pool.as_deref().filter(|_| n > forces::BLOCK)
+    team.as_deref().filter(|_| n > forces::BLOCK)
 }
