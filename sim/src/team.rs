@@ -153,6 +153,8 @@ impl Team {
             *s.job.get() = Some(job);
         }
         s.running.store(self.helpers.len(), Ordering::Relaxed);
+        // A flag left by a loop whose leader's share panicked too.
+        s.panicked.store(false, Ordering::Relaxed);
         s.epoch.fetch_add(1, Ordering::Release);
         if *s.sleeping.lock().unwrap() > 0 {
             s.wake.notify_all();
