@@ -242,7 +242,7 @@ pub fn euler_step(sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f6
         )
     };
     let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
-    let blocks = forces::run_blocks(team_for(&sys.team, n), chunks.len(), chunks, block);
+    let blocks = forces::run_blocks(team_for(&sys.team, n), chunks, block);
     let (vx, vy) = (std::mem::take(&mut sys.vx), std::mem::take(&mut sys.vy));
     let moved = move_outcome(sys, &blocks, dt, (&vx, &vy));
     (sys.vx, sys.vy) = (vx, vy);

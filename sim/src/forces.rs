@@ -89,14 +89,12 @@ pub fn compute(
     }
     let team = team.filter(|_| n > BLOCK);
     // Pass 1: pairs, by blocks of lower members.
-    let blocks = n.div_ceil(BLOCK);
     let totals = {
         let force = split_by_blocks(nl, &mut buffers.force, n);
         let totals: Vec<Totals> = if separations {
             let sep = split_by_blocks(nl, &mut buffers.separation, n);
             run_blocks(
                 team,
-                blocks,
                 force.into_iter().zip(sep).collect(),
                 |b, (f, s)| match c.law {
                     ContactLaw::Harmonic => pairs::<true, HARMONIC>(c, b * BLOCK, f, s),
@@ -104,7 +102,7 @@ pub fn compute(
                 },
             )
         } else {
-            run_blocks(team, blocks, force, |b, f| match c.law {
+            run_blocks(team, force, |b, f| match c.law {
                 ContactLaw::Harmonic => pairs::<false, HARMONIC>(c, b * BLOCK, f, &mut []),
                 ContactLaw::Hertz => pairs::<false, HERTZ>(c, b * BLOCK, f, &mut []),
             })
@@ -132,9 +130,7 @@ pub fn compute(
         }
     };
     let items = fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).collect();
-    run_blocks(team, blocks, items, |b, (fxb, fyb)| {
-        gather(b * BLOCK, fxb, fyb)
-    });
+    run_blocks(team, items, |b, (fxb, fyb)| gather(b * BLOCK, fxb, fyb));
     totals
 }
 
@@ -215,7 +211,7 @@ pub fn pair_pass(
         .zip(slots)
         .collect();
     let width = Width::of_this_cpu();
-    let totals = run_blocks(team, blocks, items, |b, (f, slots)| {
+    let totals = run_blocks(team, items, |b, (f, slots)| {
         let start = b * BLOCK;
         match (c.law, width) {
             #[cfg(target_arch = "x86_64")]
@@ -255,7 +251,7 @@ pub fn cross_pass<T: Send, R: Send>(
         .zip(fy.chunks_mut(BLOCK))
         .zip(items)
         .collect();
-    run_blocks(team, n.div_ceil(BLOCK), work, |b, ((fxb, fyb), item)| {
+    run_blocks(team, work, |b, ((fxb, fyb), item)| {
         let start = b * BLOCK;
         for &(j, place) in nl.cross_into_block(b) {
             let [x, y] = cross[place as usize];
@@ -712,11 +708,9 @@ pub fn compute_with_velocities(
 /// results in block order.
 pub fn run_blocks<T: Send, R: Send>(
     team: Option<&Team>,
-    blocks: usize,
     items: Vec<T>,
     work: impl Fn(usize, T) -> R + Sync + Send,
 ) -> Vec<R> {
-    debug_assert_eq!(items.len(), blocks);
     match team {
         Some(team) => team.run_blocks(items, work),
         None => items

@@ -211,7 +211,7 @@ impl MeanDrag {
         let (ref_ux, ref_uy) = sys.neighbors.reference(n);
         let (x, y, ux, uy, vx, vy) = (&sys.x, &sys.y, &sys.ux, &sys.uy, &sys.vx, &sys.vy);
         let out = particle_chunks(&mut self.xp, &mut self.yp, &mut self.ux0, &mut self.uy0);
-        let moved2 = forces::run_blocks(team, out.len(), out, |b, out| {
+        let moved2 = forces::run_blocks(team, out, |b, out| {
             let r = b * BLOCK..b * BLOCK + out.x.len();
             let state = (&x[r.clone()], &y[r.clone()], &ux[r.clone()], &uy[r.clone()]);
             let v = (&vx[r.clone()], &vy[r.clone()]);
