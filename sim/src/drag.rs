@@ -118,10 +118,15 @@ pub fn move_block(
     u_ref: (&[f64], &[f64]),
 ) -> (f64, f64) {
     let Particles { x, y, ux, uy } = p;
-    let (max2, moved2) = if y_mid.is_empty() {
-        move_unwrapped::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref)
-    } else {
-        move_unwrapped::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref)
+    let (max2, moved2) = match (y_mid.is_empty(), avx2()) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `avx2()` found AVX2 on this CPU.
+        (true, true) => unsafe { move_avx2::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        (false, true) => unsafe { move_avx2::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref) },
+        (true, _) => move_unwrapped::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref),
+        (false, _) => move_unwrapped::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref),
     };
     // Apart, so that the loop of the move has no branch: the few particles
     // that left the cell (or whose position is NaN, which is in no cell:
@@ -211,6 +216,104 @@ fn move_unwrapped<const MID: bool>(
         moved2 = if m2 > moved2 { m2 } else { moved2 };
     }
     (max2, moved2)
+}
+
+/// [`move_unwrapped`] four particles at a time in AVX2: the same operations
+/// in the same order, so the same positions; the maxima of non-negative
+/// numbers do not depend on the order they are taken in.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn move_avx2<const MID: bool>(
+    dt: f64,
+    gdot: f64,
+    (x, y): (&mut [f64], &mut [f64]),
+    (ux, uy): (&mut [f64], &mut [f64]),
+    (vx, vy): (&[f64], &[f64]),
+    y_mid: &[f64],
+    (rx, ry): (&[f64], &[f64]),
+) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let len = x.len();
+    assert!(
+        [
+            y.len(),
+            ux.len(),
+            uy.len(),
+            vx.len(),
+            vy.len(),
+            rx.len(),
+            ry.len()
+        ]
+        .iter()
+        .all(|&l| l >= len)
+    );
+    assert!(!MID || y_mid.len() >= len);
+    let whole = len / 4 * 4;
+    let (tdt, tdg) = (_mm256_set1_pd(dt), _mm256_set1_pd(dt * gdot));
+    let (mut max2, mut moved2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    // SAFETY: k + 4 <= whole <= len, within every slice (asserted above).
+    unsafe {
+        let at = |s: &[f64], k: usize| _mm256_loadu_pd(s.as_ptr().add(k));
+        let put = |s: &mut [f64], k: usize, v: __m256d| _mm256_storeu_pd(s.as_mut_ptr().add(k), v);
+        for k in (0..whole).step_by(4) {
+            let ym = if MID { at(y_mid, k) } else { at(y, k) };
+            let dux = _mm256_mul_pd(tdt, at(vx, k));
+            let duy = _mm256_mul_pd(tdt, at(vy, k));
+            put(
+                x,
+                k,
+                _mm256_add_pd(_mm256_add_pd(at(x, k), _mm256_mul_pd(tdg, ym)), dux),
+            );
+            put(y, k, _mm256_add_pd(at(y, k), duy));
+            let nux = _mm256_add_pd(at(ux, k), dux);
+            let nuy = _mm256_add_pd(at(uy, k), duy);
+            put(ux, k, nux);
+            put(uy, k, nuy);
+            let d2 = _mm256_add_pd(_mm256_mul_pd(dux, dux), _mm256_mul_pd(duy, duy));
+            // max_pd(b, a) is `if b > a { b } else { a }`: NaN never wins.
+            max2 = _mm256_max_pd(d2, max2);
+            let (mx, my) = (_mm256_sub_pd(nux, at(rx, k)), _mm256_sub_pd(nuy, at(ry, k)));
+            moved2 = _mm256_max_pd(
+                _mm256_add_pd(_mm256_mul_pd(mx, mx), _mm256_mul_pd(my, my)),
+                moved2,
+            );
+        }
+    }
+    let (mut m, mut d) = ([0.0; 4], [0.0; 4]);
+    // SAFETY: four f64 each.
+    unsafe {
+        _mm256_storeu_pd(m.as_mut_ptr(), max2);
+        _mm256_storeu_pd(d.as_mut_ptr(), moved2);
+    }
+    let (tail_max2, tail_moved2) = move_unwrapped::<MID>(
+        dt,
+        gdot,
+        (&mut x[whole..len], &mut y[whole..len]),
+        (&mut ux[whole..len], &mut uy[whole..len]),
+        (&vx[whole..len], &vy[whole..len]),
+        if MID { &y_mid[whole..len] } else { &[] },
+        (&rx[whole..len], &ry[whole..len]),
+    );
+    let larger = |a: f64, b: f64| if b > a { b } else { a };
+    (
+        m.into_iter().fold(tail_max2, larger),
+        d.into_iter().fold(tail_moved2, larger),
+    )
+}
+
+/// Whether this CPU has AVX2 (detected once, then a load).
+fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// A forward-Euler step with the velocities the last `evaluate` left in

@@ -171,7 +171,27 @@ fn one_pass(
 
 /// `v = F / b` on one block; returns the block's sum of `v^2`.
 #[inline(always)]
-pub fn velocities_of(
+pub fn velocities_of(inv_b: f64, f: (&[f64], &[f64]), v: (&mut [f64], &mut [f64])) -> f64 {
+    match Width::of_this_cpu() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Width::of_this_cpu` found AVX2.
+        Width::Avx2 | Width::Avx512 => unsafe { velocities_avx2(inv_b, f, v) },
+        _ => velocities_in(inv_b, f, v),
+    }
+}
+
+/// [`velocities_in`] compiled for AVX2 (the same operations, the same bits).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn velocities_avx2(inv_b: f64, f: (&[f64], &[f64]), v: (&mut [f64], &mut [f64])) -> f64 {
+    velocities_in(inv_b, f, v)
+}
+
+#[inline(always)]
+fn velocities_in(
     inv_b: f64,
     (fx, fy): (&[f64], &[f64]),
     (vx, vy): (&mut [f64], &mut [f64]),
