@@ -3,12 +3,14 @@
 //!     cargo bench -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3] [skin=S]
 //!
 //! Arguments narrow the table: numbers pick sizes, `MD-Euler`, `MD-Heun` or
-//! `PD` pick laws, `t1`/`t2` a thread count, `nolog` the runs without a log, `long`
+//! `PD`, `PD-mass` pick laws, `t1`/`t2` a thread count, `nolog` the runs without a log, `long`
 //! ten times the steps (for profiles), `best3` the best of three runs,
 //! `skin=S` another Verlet skin.
 //!
 //! For N = 1240, 4960, 19840 (the thesis's sizes at phi = 0.9): mean drag
-//! with Euler and Heun, pair drag (massless); 1 and 2 threads; with the MCAP
+//! with Euler and Heun, pair drag (massless, and `PD-mass` with m = 0.05);
+//! 1 and 2 threads; the pair-drag rows also give the velocity solver's
+//! iterations and factorisations per step; with the MCAP
 //! log (frames every 1e-3 strain at gdot = 1e-3) and without. Each packing is
 //! made once (FIRE) and every configuration starts from it.
 
@@ -43,7 +45,7 @@ fn main() {
     }
     let laws: Vec<&String> = args
         .iter()
-        .filter(|a| a.contains('-') || *a == "PD")
+        .filter(|a| a.contains('-') || a.starts_with("PD"))
         .collect();
     let thread_counts: Vec<usize> = match args.iter().find(|a| *a == "t1" || *a == "t2") {
         Some(t) => vec![t[1..].parse().unwrap()],
@@ -61,8 +63,16 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("durian-sim-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     println!(
-        "{:>6} {:>10} {:>7} {:>5} {:>8} {:>7} {:>14}",
-        "N", "law", "threads", "log", "steps", "builds", "particle-steps/s"
+        "{:>6} {:>10} {:>7} {:>5} {:>8} {:>7} {:>14} {:>9} {:>9}",
+        "N",
+        "law",
+        "threads",
+        "log",
+        "steps",
+        "builds",
+        "particle-steps/s",
+        "iter/step",
+        "fact/step"
     );
     for &n in &sizes {
         let base = SimParams {
@@ -95,6 +105,7 @@ fn main() {
             ("MD-Euler", Drag::Mean, Some(Integrator::Euler)),
             ("MD-Heun", Drag::Mean, Some(Integrator::Heun)),
             ("PD", Drag::Pair, None),
+            ("PD-mass", Drag::Pair, None),
         ] {
             if !laws.is_empty() && !laws.iter().any(|l| *l == label) {
                 continue;
@@ -103,7 +114,7 @@ fn main() {
             for &threads in &thread_counts {
                 for &log in logs {
                     let cost = if drag == Drag::Pair {
-                        20.0
+                        8.0
                     } else if integrator == Some(Integrator::Heun) {
                         2.0
                     } else {
@@ -112,10 +123,13 @@ fn main() {
                     let steps = ((budget / cost / n as f64) as u64).max(50);
                     let mut p = base.clone();
                     p.drag = drag;
+                    if label == "PD-mass" {
+                        p.mass = PD_MASS;
+                    }
                     p.integrator = integrator;
                     p.threads = Some(threads);
                     p.steps = Some(steps);
-                    runs.push((p, log, (0.0, 0)));
+                    runs.push((p, log, Measured::default()));
                 }
             }
             // Repeats go round all configurations of a law, so that a slow
@@ -123,17 +137,28 @@ fn main() {
             for _ in 0..repeats {
                 for (p, log, best) in &mut runs {
                     let m = measure(p, &sys, log.then_some(&dir));
-                    if m.0 > best.0 {
+                    if m.rate > best.rate {
                         *best = m;
                     }
                 }
             }
-            for (p, log, (rate, builds)) in &runs {
+            for (p, log, m) in &runs {
+                let steps = p.steps.unwrap();
+                let solver = if drag == Drag::Pair {
+                    format!(
+                        "{:>9.2} {:>9.4}",
+                        m.iterations as f64 / steps as f64,
+                        m.factorizations as f64 / steps as f64
+                    )
+                } else {
+                    String::new()
+                };
                 println!(
-                    "{n:>6} {label:>10} {:>7} {:>5} {:>8} {builds:>7} {rate:>14.3e}",
+                    "{n:>6} {label:>10} {:>7} {:>5} {steps:>8} {:>7} {:>14.3e} {solver}",
                     p.threads.unwrap(),
                     if *log { "on" } else { "off" },
-                    p.steps.unwrap()
+                    m.builds,
+                    m.rate,
                 );
             }
         }
@@ -141,9 +166,24 @@ fn main() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Particle-steps per second of one run from `sys`, with a log in `log_dir`.
-/// Also returns the number of neighbour-list builds.
-fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) -> (f64, u64) {
+/// Pair drag's mass in the `PD-mass` rows (overdamped: m / b << the
+/// contact time 1 / k).
+const PD_MASS: f64 = 0.05;
+
+/// What one run measured.
+#[derive(Default)]
+struct Measured {
+    /// Particle-steps per second.
+    rate: f64,
+    /// Neighbour-list builds.
+    builds: u64,
+    /// Pair drag: velocity-solver iterations and factorisations.
+    iterations: u64,
+    factorizations: u64,
+}
+
+/// One run from `sys`, with a log in `log_dir`.
+fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) -> Measured {
     let n = sys.n() as f64;
     let mut sim = Simulation::with_system(p, sys.clone(), 0.0, "bench".into()).unwrap();
     let t = Instant::now();
@@ -158,8 +198,12 @@ fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) ->
         }
         None => sim.run(&mut Discard, &Control::default()).unwrap(),
     };
-    let rate = outcome.steps as f64 * n / t.elapsed().as_secs_f64();
-    (rate, outcome.neighbor_builds)
+    Measured {
+        rate: outcome.steps as f64 * n / t.elapsed().as_secs_f64(),
+        builds: outcome.neighbor_builds,
+        iterations: outcome.solver_iterations,
+        factorizations: outcome.factorizations,
+    }
 }
 
 /// The FIRE packing of seed 1, kept between runs of the bench (relaxing

@@ -18,6 +18,8 @@ pub struct Evaluation {
     pub residual: f64,
     /// Solver iterations spent on this step (pair drag).
     pub iterations: u32,
+    /// Whether this step factorised the velocity system (pair drag).
+    pub factorized: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -79,6 +81,11 @@ pub trait DragLaw: Send {
         let e = self.evaluate(sys, gdot, step)?;
         Ok((e, self.advance(sys, gdot, dt, strain_next)))
     }
+    /// Drops what the law keeps from step to step besides the state in
+    /// [`System`] (pair drag's factor). The run loop calls it at every
+    /// checkpoint: a run resumed there starts without them, and so goes on
+    /// as the run that wrote it.
+    fn forget_caches(&mut self) {}
 }
 
 /// One block's positions and non-affine displacements, to be moved.

@@ -4,7 +4,8 @@
 //!
 //! Reading order: [`lees_edwards`] (the sheared cell), [`contacts`] (pair
 //! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),
-//! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`],
+//! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`]
+//! (its velocity system in [`contact_laplacian`]),
 //! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`];
 //! [`team`] runs the step's block loops on several threads; [`human`]
 //! formats numbers for terminal lines.
@@ -14,6 +15,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;
+pub mod contact_laplacian;
 pub mod contacts;
 pub mod drag;
 pub mod forces;

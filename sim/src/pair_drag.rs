@@ -8,7 +8,9 @@
 //!
 //! `(m/dt + eps b) w_i + b sum_j (w_i - w_j) = F_i + b gdot sum_j dy_ij x^ + (m/dt) w_i_old`
 //!
-//! by preconditioned conjugate gradients, warm-started from the last step.
+//! by conjugate gradients preconditioned with the Cholesky factor of an
+//! earlier step's matrix, warm-started from the last step's velocities
+//! ([`crate::contact_laplacian`]).
 //! - Massless (`m = 0`): the contact-network Laplacian is singular (rattlers,
 //!   loose clusters, the global translation). The regularisation `eps` is a
 //!   weak mean drag `eps b (v_i - gdot y_i x^)` on every particle: rattlers
@@ -19,6 +21,7 @@
 //!   is explicit. The affine-acceleration term `-m gdot w_y x^` is kept.
 //!   Positions then advance with the new velocity (semi-implicit Euler).
 
+use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
 use crate::system::{System, ordered_sum};
 
@@ -31,140 +34,11 @@ pub struct PairDrag {
     pub tolerance: f64,
     pub max_iterations: u32,
     net: Network,
-    scratch: Scratch,
+    solver: Solver,
     /// Largest |right-hand side| of the last solve: the tolerance's scale.
     scale: f64,
     old_x: Vec<f64>,
     old_y: Vec<f64>,
-}
-
-/// The contact network of one step, CSR: the contacts of i are
-/// `j[off[i]..off[i + 1]]` with minimum-image separations `dx`, `dy`.
-#[derive(Default)]
-struct Network {
-    off: Vec<u32>,
-    j: Vec<u32>,
-    dx: Vec<f64>,
-    dy: Vec<f64>,
-}
-
-impl Network {
-    fn range(&self, i: usize) -> std::ops::Range<usize> {
-        self.off[i] as usize..self.off[i + 1] as usize
-    }
-}
-
-#[derive(Default)]
-struct Scratch {
-    w: Vec<[f64; 2]>,
-    rhs: Vec<[f64; 2]>,
-    r: Vec<[f64; 2]>,
-    z: Vec<[f64; 2]>,
-    p: Vec<[f64; 2]>,
-    q: Vec<[f64; 2]>,
-    diag: Vec<f64>,
-}
-
-impl Network {
-    /// `q = (shift I + b L) p`, both components in one sweep of the network.
-    fn apply2(&self, shift: f64, b: f64, p: &[[f64; 2]], q: &mut [[f64; 2]]) {
-        for (i, qi) in q.iter_mut().enumerate() {
-            let r = self.range(i);
-            let degree = r.len() as f64;
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for &j in &self.j[r] {
-                let [x, y] = p[j as usize];
-                sx += x;
-                sy += y;
-            }
-            let [px, py] = p[i];
-            *qi = [
-                shift * px + b * (degree * px - sx),
-                shift * py + b * (degree * py - sy),
-            ];
-        }
-    }
-}
-
-/// Jacobi-preconditioned conjugate gradients for `(shift I + b L) w = rhs`,
-/// both components at once (they share the matrix, not the iteration), from
-/// the warm start in `s.w`, until each component's largest residual is at
-/// most `tol`. Returns the true final residual and the iterations.
-fn solve(
-    net: &Network,
-    s: &mut Scratch,
-    (shift, b): (f64, f64),
-    (tol, max_iterations): (f64, u32),
-) -> (f64, u32) {
-    let n = s.w.len();
-    for v in [&mut s.r, &mut s.z, &mut s.p, &mut s.q] {
-        v.resize(n, [0.0; 2]);
-    }
-    s.diag.resize(n, 0.0);
-    for i in 0..n {
-        s.diag[i] = shift + b * net.range(i).len() as f64;
-    }
-    net.apply2(shift, b, &s.w, &mut s.q);
-    let mut rmax = [0.0f64; 2];
-    for i in 0..n {
-        for c in 0..2 {
-            s.r[i][c] = s.rhs[i][c] - s.q[i][c];
-            rmax[c] = rmax[c].max(s.r[i][c].abs());
-            s.z[i][c] = s.r[i][c] / s.diag[i];
-            s.p[i][c] = s.z[i][c];
-        }
-    }
-    let dot = |a: &[[f64; 2]], b: &[[f64; 2]], c: usize| ordered_sum(n, |i| a[i][c] * b[i][c]);
-    let mut rz = [dot(&s.r, &s.z, 0), dot(&s.r, &s.z, 1)];
-    let mut active = [rmax[0] > tol, rmax[1] > tol];
-    let mut it = 0;
-    while (active[0] || active[1]) && it < max_iterations {
-        net.apply2(shift, b, &s.p, &mut s.q);
-        let mut alpha = [0.0; 2];
-        for c in 0..2 {
-            let pq = dot(&s.p, &s.q, c);
-            if active[c] && pq > 0.0 {
-                alpha[c] = rz[c] / pq;
-            } else {
-                active[c] = false;
-            }
-        }
-        rmax = [0.0; 2];
-        for i in 0..n {
-            for c in 0..2 {
-                s.w[i][c] += alpha[c] * s.p[i][c];
-                s.r[i][c] -= alpha[c] * s.q[i][c];
-                rmax[c] = rmax[c].max(s.r[i][c].abs());
-                s.z[i][c] = s.r[i][c] / s.diag[i];
-            }
-        }
-        let mut beta = [0.0; 2];
-        for c in 0..2 {
-            if active[c] {
-                let rz_new = dot(&s.r, &s.z, c);
-                beta[c] = rz_new / rz[c];
-                rz[c] = rz_new;
-                active[c] = rmax[c] > tol;
-            }
-        }
-        for i in 0..n {
-            for c in 0..2 {
-                s.p[i][c] = s.z[i][c] + beta[c] * s.p[i][c];
-            }
-        }
-        it += 1;
-    }
-    // The true residual, not the recursively updated one.
-    net.apply2(shift, b, &s.w, &mut s.q);
-    let true_max = (0..n)
-        .flat_map(|i| {
-            [
-                (s.rhs[i][0] - s.q[i][0]).abs(),
-                (s.rhs[i][1] - s.q[i][1]).abs(),
-            ]
-        })
-        .fold(0.0, f64::max);
-    (true_max, it)
 }
 
 impl PairDrag {
@@ -176,7 +50,7 @@ impl PairDrag {
             tolerance,
             max_iterations: 20_000,
             net: Network::default(),
-            scratch: Scratch::default(),
+            solver: Solver::default(),
             scale: 0.0,
             old_x: Vec::new(),
             old_y: Vec::new(),
@@ -289,7 +163,7 @@ impl DragLaw for PairDrag {
         // The old velocities: the warm start, and the inertia of finite mass.
         self.old_x.clone_from(&sys.vx);
         self.old_y.clone_from(&sys.vy);
-        let sc = &mut self.scratch;
+        let sc = &mut self.solver;
         sc.rhs.resize(n, [0.0; 2]);
         sc.w.resize(n, [0.0; 2]);
         let mut scale: f64 = 0.0;
@@ -305,14 +179,17 @@ impl DragLaw for PairDrag {
         }
         self.scale = scale;
         let tol = self.tolerance * scale;
-        let (residual, iterations) = solve(
-            &self.net,
-            &mut self.scratch,
-            (shift, b),
-            (tol, self.max_iterations),
-        );
+        let solve = self
+            .solver
+            .solve(&self.net, (shift, b), (tol, self.max_iterations))
+            .map_err(|_| Instability::Solver {
+                step,
+                residual: f64::NAN,
+                iterations: 0,
+            })?;
+        let (residual, iterations) = (solve.residual, solve.iterations);
         for i in 0..n {
-            [sys.vx[i], sys.vy[i]] = self.scratch.w[i];
+            [sys.vx[i], sys.vy[i]] = self.solver.w[i];
         }
         if residual.is_nan() || residual > 10.0 * tol {
             return Err(Instability::Solver {
@@ -322,42 +199,45 @@ impl DragLaw for PairDrag {
             });
         }
         // Over contacts, each once: Q = b sum |w_i - w_j - gdot dy x^|^2 and
-        // the drag virial sum f^D_a r_b with f^D = -b (relative velocity).
+        // the drag virial sum f^D_a r_b with f^D = -b (relative velocity),
+        // per particle in one sweep, then each summed in a fixed order.
         let (vx, vy) = (&sys.vx, &sys.vy);
         let net = &self.net;
-        let per_pair = |i: usize, what: usize| {
-            let mut s = 0.0;
-            for c in net.range(i) {
-                let j = net.j[c] as usize;
-                if j > i {
-                    let ex = vx[i] - vx[j] - gdot * net.dy[c];
-                    let ey = vy[i] - vy[j];
-                    s += match what {
-                        0 => ex * ex + ey * ey,
-                        1 => -b * ex * net.dx[c],
-                        2 => -b * ex * net.dy[c],
-                        _ => -b * ey * net.dy[c],
-                    };
+        let per_particle: Vec<[f64; 4]> = (0..n)
+            .map(|i| {
+                let mut s = [0.0; 4];
+                for c in net.range(i) {
+                    let j = net.j[c] as usize;
+                    if j > i {
+                        let ex = vx[i] - vx[j] - gdot * net.dy[c];
+                        let ey = vy[i] - vy[j];
+                        s[0] += ex * ex + ey * ey;
+                        s[1] += -b * ex * net.dx[c];
+                        s[2] += -b * ex * net.dy[c];
+                        s[3] += -b * ey * net.dy[c];
+                    }
                 }
-            }
-            s
-        };
-        let dissipation = b * ordered_sum(n, |i| per_pair(i, 0));
-        let drag_virial = [
-            ordered_sum(n, |i| per_pair(i, 1)),
-            ordered_sum(n, |i| per_pair(i, 2)),
-            ordered_sum(n, |i| per_pair(i, 3)),
-        ];
+                s
+            })
+            .collect();
+        let sum = |k: usize| ordered_sum(n, |i| per_particle[i][k]);
+        let dissipation = b * sum(0);
+        let drag_virial = [sum(1), sum(2), sum(3)];
         Ok(Evaluation {
             totals,
             dissipation,
             drag_virial,
             residual,
             iterations,
+            factorized: solve.factorized,
         })
     }
 
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
         euler_step(sys, gdot, dt, strain_next)
+    }
+
+    fn forget_caches(&mut self) {
+        self.solver.forget();
     }
 }

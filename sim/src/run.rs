@@ -245,6 +245,9 @@ pub struct Outcome {
     /// Particle-steps per second of wall time (set-up excluded).
     pub rate: f64,
     pub neighbor_builds: u64,
+    /// Pair drag: velocity-solver iterations and factorisations in all.
+    pub solver_iterations: u64,
+    pub factorizations: u64,
 }
 
 pub struct Simulation {
@@ -406,6 +409,7 @@ impl Simulation {
         let first_step = self.step;
         let mut last_report = Instant::now();
         let builds0 = self.sys.neighbors.builds;
+        let (mut solver_iterations, mut factorizations) = (0u64, 0u64);
         let end = loop {
             let step = self.step;
             if let Some(path) = &control.checkpoint
@@ -415,6 +419,7 @@ impl Simulation {
             {
                 sink.checkpoint().map_err(sink_err)?;
                 self.checkpoint(path)?;
+                self.law.forget_caches();
             }
             let last = step >= total;
             let next = self.strain_at(step + 1);
@@ -436,6 +441,8 @@ impl Simulation {
                     Err(e) => break self.end_record("failed", e.to_string()),
                 }
             };
+            solver_iterations += u64::from(eval.iterations);
+            factorizations += u64::from(eval.factorized);
             if let Some(e) = check(&eval, step) {
                 break self.end_record("failed", e.to_string());
             }
@@ -496,6 +503,8 @@ impl Simulation {
             wall,
             rate: steps as f64 * n / wall.as_secs_f64().max(1e-9),
             neighbor_builds: self.sys.neighbors.builds - builds0,
+            solver_iterations,
+            factorizations,
         })
     }
 

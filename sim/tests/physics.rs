@@ -316,6 +316,48 @@ fn pair_drag_velocities_balance_the_forces() {
 }
 
 #[test]
+fn a_pair_drag_run_resumed_from_a_checkpoint_goes_on_bit_for_bit() {
+    // The velocity solve keeps a factorisation from step to step; the
+    // resumed run must make its factorisations at the same steps. (A mass
+    // this small keeps the factor: m / dt = 0.02 b.)
+    for mass in [0.0, 0.001] {
+        let mut p = params(Drag::Pair, 500, 1e-3, 0.05);
+        p.mass = mass;
+        p.checkpoint_strain = 0.02;
+        let dir =
+            std::env::temp_dir().join(format!("durian-pd-resume-{}-{mass}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ck = dir.join("checkpoint.bin");
+        let mut whole = Collect::default();
+        let control = Control {
+            checkpoint: Some(ck.clone()),
+            ..Control::default()
+        };
+        let mut sim = Simulation::prepare(&p).unwrap();
+        let out = sim.run(&mut whole, &control).unwrap();
+        assert_eq!(out.end.reason, "completed");
+        assert!(out.factorizations > 2, "{}", out.factorizations);
+        // The last checkpoint (strain 0.04), resumed to the end.
+        let checkpoint = durian_sim::checkpoint::read(&ck).unwrap();
+        let from = checkpoint.header.step;
+        assert!(from > 0 && from < out.steps);
+        let mut resumed = Collect::default();
+        let mut sim = Simulation::from_checkpoint(checkpoint, whole.info.clone().unwrap()).unwrap();
+        sim.run(&mut resumed, &Control::default()).unwrap();
+        let tail: Vec<_> = whole
+            .observables
+            .iter()
+            .filter(|o| o.step >= from)
+            .collect();
+        assert_eq!(tail.len(), resumed.observables.len());
+        for (a, b) in tail.iter().zip(&resumed.observables) {
+            assert_eq!(**a, *b, "mass {mass}: step {} differs after resume", a.step);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
 fn trajectories_are_identical_across_runs_and_thread_counts() {
     for drag in [Drag::Mean, Drag::Pair] {
         let mut p = params(drag, 700, 1e-3, 0.02);
