@@ -26,8 +26,10 @@
 use crate::system::ordered_sum;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
@@ -114,6 +116,11 @@ pub struct Solve {
 /// every size.
 const JACOBI_SHIFT: f64 = 0.5;
 
+/// Sizes below which the factor is simplicial. At N = 4960 simplicial was
+/// 1.15x (gdot = 1e-3) and 1.23x (1e-4) faster than faer's automatic
+/// choice (supernodal); at N = 19840 it was 0.81x and 1.02x.
+const SIMPLICIAL_BELOW: usize = 10_000;
+
 /// `z = P^-1 r`, by the diagonal or by a factor.
 enum Precondition<'a> {
     Jacobi(Vec<f64>),
@@ -192,7 +199,17 @@ impl Factor {
             Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
             None => SymmetricOrdering::Amd,
         };
-        let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, order, Default::default())
+        // Below SIMPLICIAL_BELOW particles the column-by-column factor solves
+        // and factorises faster than faer's automatic (supernodal) choice.
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: if n < SIMPLICIAL_BELOW {
+                SupernodalThreshold::FORCE_SIMPLICIAL
+            } else {
+                SupernodalThreshold::AUTO
+            },
+            ..Default::default()
+        };
+        let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, order, params)
             .map_err(|e| fail(&e))?;
         let mut values = vec![0.0; symbolic.len_val()];
         let mut work = MemBuffer::new(
