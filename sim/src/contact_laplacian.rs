@@ -89,8 +89,8 @@ pub struct Solver {
     /// inverse), and how many have used it.
     ordering: Option<(Vec<u32>, Vec<u32>)>,
     ordering_uses: u32,
-    /// Factorisations since the solver was made.
-    pub factorizations: u64,
+    /// The diagonal, for the Jacobi preconditioner.
+    diag: Vec<f64>,
 }
 
 /// Factorisations that reuse one fill-reducing ordering: the network
@@ -109,11 +109,12 @@ pub struct Solve {
 }
 
 /// `shift / b` from which the solve is preconditioned by the diagonal
-/// (Jacobi) instead of a factor. At m = 0.05, dt = 0.05 (`m / dt = b`) the
-/// factor was 1.4x faster than Jacobi at N = 1240 but Jacobi 1.2x faster at
-/// N = 4960 (the matrix is diagonally dominant, and the factor's cost grows
-/// faster than N); massless (`shift = 1e-4 b`) the factor is 4-5x faster at
-/// every size.
+/// (Jacobi) instead of a factor. At m = 0.05, dt = 0.05 (`m / dt = b`,
+/// `cargo bench -p durian-sim --bench sim -- PD-mass` with and without this
+/// switch) the factor was 1.3-1.45x faster than Jacobi at N = 1240, Jacobi
+/// 1.2-1.3x faster at N = 4960 and 2x at N = 19840 (the matrix is
+/// diagonally dominant, and contacts change faster than the factor pays);
+/// massless (`shift = 1e-4 b`) the factor is 4-5x faster at every size.
 const JACOBI_SHIFT: f64 = 0.5;
 
 /// Sizes below which the factor is simplicial. At N = 4960 simplicial was
@@ -123,22 +124,11 @@ const SIMPLICIAL_BELOW: usize = 10_000;
 
 /// `z = P^-1 r`, by the diagonal or by a factor.
 enum Precondition<'a> {
-    Jacobi(Vec<f64>),
+    Jacobi(&'a [f64]),
     Cholesky(&'a mut Factor),
 }
 
-impl<'a> Precondition<'a> {
-    fn new(net: &Network, shift: f64, b: f64, factor: Option<&'a mut Factor>) -> Self {
-        match factor {
-            Some(f) => Precondition::Cholesky(f),
-            None => Precondition::Jacobi(
-                (0..net.off.len() - 1)
-                    .map(|i| shift + b * net.range(i).len() as f64)
-                    .collect(),
-            ),
-        }
-    }
-
+impl Precondition<'_> {
     fn apply(&mut self, r: &[[f64; 2]], z: &mut [[f64; 2]]) {
         match self {
             Precondition::Jacobi(diag) => {
@@ -293,10 +283,16 @@ impl Solver {
             }
             self.ordering_uses += 1;
             self.factor = Some(factor);
-            self.factorizations += 1;
         }
-        let mut precondition =
-            Precondition::new(net, shift, b, self.factor.as_mut().filter(|_| !jacobi));
+        let mut precondition = match self.factor.as_mut() {
+            Some(f) => Precondition::Cholesky(f),
+            None => {
+                self.diag.clear();
+                self.diag
+                    .extend((0..n).map(|i| shift + b * net.range(i).len() as f64));
+                Precondition::Jacobi(&self.diag)
+            }
+        };
         net.apply2(shift, b, &self.w, &mut self.q);
         let mut rmax = [0.0f64; 2];
         for i in 0..n {
@@ -350,7 +346,7 @@ impl Solver {
                 }
             }
         }
-        if it > REFACTOR_AFTER || jacobi {
+        if it > REFACTOR_AFTER {
             self.factor = None;
         }
         // The true residual, not the recursively updated one.

@@ -125,9 +125,10 @@ pub fn move_block(
     u_ref: (&[f64], &[f64]),
 ) -> (f64, f64) {
     let Particles { x, y, ux, uy } = p;
-    let (max2, moved2) = match (y_mid.is_empty(), avx2()) {
+    let avx2 = forces::Width::of_this_cpu() >= forces::Width::Avx2;
+    let (max2, moved2) = match (y_mid.is_empty(), avx2) {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `avx2()` found AVX2 on this CPU.
+        // SAFETY: `Width::of_this_cpu` found AVX2 on this CPU.
         (true, true) => unsafe { move_avx2::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
@@ -309,18 +310,6 @@ unsafe fn move_avx2<const MID: bool>(
         m.into_iter().fold(tail_max2, larger),
         d.into_iter().fold(tail_moved2, larger),
     )
-}
-
-/// Whether this CPU has AVX2 (detected once, then a load).
-fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// A forward-Euler step with the velocities the last `evaluate` left in

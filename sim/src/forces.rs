@@ -426,21 +426,22 @@ fn block_pairs<const LAW: u8>(
     sums.totals()
 }
 
-/// The instruction sets a force loop may use, found at run time (the build
-/// targets baseline x86-64). Every width computes the same IEEE operations
+/// The instruction sets the step's loops may use (the force loop here, the
+/// move in [`crate::drag`]), found at run time (the build targets baseline
+/// x86-64). Every width computes the same IEEE operations
 /// on the same values in the same order (Rust never fuses a multiply and an
 /// add), so all give the same bits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-enum Width {
+pub(crate) enum Width {
     Baseline,
-    /// AVX2 for the contact law.
+    /// AVX2 for the contact law, `v = F / b` and the move.
     Avx2,
     /// AVX-512F for the contact search as well.
     Avx512,
 }
 
 impl Width {
-    fn of_this_cpu() -> Width {
+    pub(crate) fn of_this_cpu() -> Width {
         #[cfg(target_arch = "x86_64")]
         {
             if !std::is_x86_feature_detected!("avx2") {
