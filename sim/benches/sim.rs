@@ -72,7 +72,7 @@ fn main() {
         "builds",
         "particle-steps/s",
         "iter/step",
-        "fact/step"
+        "fact/step  upd/step"
     );
     for &n in &sizes {
         let base = SimParams {
@@ -146,9 +146,10 @@ fn main() {
                 let steps = p.steps.unwrap();
                 let solver = if drag == Drag::Pair {
                     format!(
-                        "{:>9.2} {:>9.4}",
+                        "{:>9.2} {:>9.4} {:>9.3}",
                         m.iterations as f64 / steps as f64,
-                        m.factorizations as f64 / steps as f64
+                        m.factorizations as f64 / steps as f64,
+                        m.updates as f64 / steps as f64
                     )
                 } else {
                     String::new()
@@ -180,6 +181,7 @@ struct Measured {
     /// Pair drag: velocity-solver iterations and factorisations.
     iterations: u64,
     factorizations: u64,
+    updates: u64,
 }
 
 /// One run from `sys`, with a log in `log_dir`.
@@ -203,6 +205,7 @@ fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) ->
         builds: outcome.neighbor_builds,
         iterations: outcome.solver_iterations,
         factorizations: outcome.factorizations,
+        updates: outcome.factor_updates,
     }
 }
 

@@ -3,51 +3,59 @@
 //! the x and y components, and `shift` the regularising mean drag (massless)
 //! or `m / dt` (finite mass).
 //!
-//! The matrix depends on which pairs touch, not on where the particles are:
-//! from one step to the next it changes only where a contact opens or
-//! closes. So the solve is conjugate gradients preconditioned with the
-//! Cholesky factor of the matrix of an earlier step. While no contact has
-//! changed since that factorisation the factor is exact and the first
-//! iteration solves the system; k contacts changed since then change the
-//! matrix by a rank-k term, which CG absorbs in about k more iterations.
-//! When a solve needs more than [`REFACTOR_AFTER`] iterations, the next one
-//! factorises afresh (supernodal or simplicial as faer chooses, one
-//! thread), in the fill-reducing ordering (AMD) of the factorisations
-//! before it, made anew every [`ORDERING_REUSES`] factorisations. A large
-//! shift (finite mass) makes the matrix diagonally dominant, and there the
-//! diagonal preconditions it more cheaply ([`JACOBI_SHIFT`]).
+//! The matrix depends on which pairs touch, not on where the particles are,
+//! and every pair that can touch is in the Verlet list. So the solve is
+//! conjugate gradients preconditioned with a Cholesky factor (faer,
+//! simplicial) whose pattern is that of the whole list, with zero weight on
+//! the pairs apart: when a contact opens or closes, the factor follows by a
+//! rank-one update or downdate (`b (e_i - e_j)(e_i - e_j)^T`) along the
+//! elimination-tree path of the pair, which the list's pattern already holds,
+//! at a cost of one column per node of the path instead of a factorisation.
+//! The factor then stays the exact factor of the current matrix (to
+//! rounding) and CG stops after its first iteration. A new factor is made
+//! when the list is rebuilt, when an update fails, and after a solve of more
+//! than [`REFACTOR_AFTER`] iterations (rounding accumulated by updates), each
+//! in a fill-reducing ordering (AMD) of its own: an ordering kept from an
+//! earlier list gave 2-4 times the fill once the particles had moved (PD at
+//! N = 19840 3.5x slower, `cargo bench -p durian-sim --bench sim -- PD
+//! long`). A large shift (finite
+//! mass) makes the matrix diagonally dominant, and there the diagonal
+//! preconditions it more cheaply ([`JACOBI_SHIFT`]).
 //!
-//! A factorisation depends only on the contacts of its step and on the
-//! ordering, and so the trajectory only on the steps at which factors and
-//! orderings were made. The drag law forgets both at every checkpoint
-//! ([`Solver::forget`]): a run resumed from a checkpoint then factorises
-//! at the same step as the run that wrote it, and goes on bit for bit.
+//! A factor depends on the list it was made for and on the contact changes
+//! since. The drag law forgets the factor at every checkpoint and has the list rebuilt there ([`Solver::forget`]):
+//! a run resumed from a checkpoint then builds and factorises at the same
+//! step as the run that wrote it, and goes on bit for bit.
 
+use crate::neighbors::Neighbors;
 use crate::system::ordered_sum;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
-/// Iterations after which the next step factorises its own matrix. Of 2,
-/// 4, 8 and 16, 4 gave the most particle-steps per second at N = 1240, 4960
-/// and 19840 (`cargo bench -p durian-sim --bench sim -- PD`).
+/// Iterations after which the next step factorises its own matrix. A
+/// factor that follows the contacts solves in one; more means that
+/// rounding has built up in its updates (not seen in the benchmarks: one
+/// iteration per step at N = 1240 to 19840).
 pub const REFACTOR_AFTER: u32 = 4;
 
 /// The contact network of one step, CSR: the contacts of i are
 /// `j[off[i]..off[i + 1]]` (by rising j) with minimum-image separations
-/// `dx`, `dy`.
+/// `dx`, `dy`; and for every entry of the Verlet list whether its pair
+/// touches.
 #[derive(Default)]
 pub struct Network {
     pub off: Vec<u32>,
     pub j: Vec<u32>,
     pub dx: Vec<f64>,
     pub dy: Vec<f64>,
+    pub touching: Vec<bool>,
 }
 
 impl Network {
@@ -85,27 +93,19 @@ pub struct Solver {
     p: Vec<[f64; 2]>,
     q: Vec<[f64; 2]>,
     factor: Option<Factor>,
-    /// The fill-reducing ordering of the last factorisations (forward and
-    /// inverse), and how many have used it.
-    ordering: Option<(Vec<u32>, Vec<u32>)>,
-    ordering_uses: u32,
     /// The diagonal, for the Jacobi preconditioner.
     diag: Vec<f64>,
 }
 
-/// Factorisations that reuse one fill-reducing ordering: the network
-/// changes little over the strain they span, and the ordering (AMD) costs
-/// more than the numerical factorisation at these sizes.
-const ORDERING_REUSES: u32 = 8;
-
-/// What one solve did.
+/// What one solve did. (Its residual is the recursively updated one; the
+/// caller measures the true one, with what else it sums over the contacts.)
 #[derive(Clone, Copy, Debug)]
 pub struct Solve {
-    /// The largest component of the true residual `rhs - M w`.
-    pub residual: f64,
     pub iterations: u32,
     /// Whether this solve factorised its matrix.
     pub factorized: bool,
+    /// Contacts opened or closed in the factor (rank-one updates).
+    pub updates: u32,
 }
 
 /// `shift / b` from which the solve is preconditioned by the diagonal
@@ -116,11 +116,6 @@ pub struct Solve {
 /// diagonally dominant, and contacts change faster than the factor pays);
 /// massless (`shift = 1e-4 b`) the factor is 4-5x faster at every size.
 const JACOBI_SHIFT: f64 = 0.5;
-
-/// Sizes below which the factor is simplicial. At N = 4960 simplicial was
-/// 1.15x (gdot = 1e-3) and 1.23x (1e-4) faster than faer's automatic
-/// choice (supernodal); at N = 19840 it was 0.81x and 1.02x.
-const SIMPLICIAL_BELOW: usize = 10_000;
 
 /// `z = P^-1 r`, by the diagonal or by a factor.
 enum Precondition<'a> {
@@ -144,13 +139,30 @@ impl Precondition<'_> {
     }
 }
 
-/// A Cholesky factor `P P^T` of the matrix of one step, with the scratch of
-/// its solves.
+/// A Cholesky factor `P P^T` of the matrix of the current step, on the
+/// pattern of one Verlet list, with the scratch of its solves and updates.
 struct Factor {
     symbolic: SymbolicCholesky<u32>,
     values: Vec<f64>,
     scratch: MemBuffer,
+    /// The list's build count and the shift when the factor was made.
+    build: u64,
+    shift: f64,
+    /// Whether each entry of the list touches in the factored matrix.
+    touching: Vec<bool>,
+    /// The elimination tree (parent of each permuted column, [`ROOT`] at a
+    /// root) and the permuted index of each particle.
+    parent: Vec<u32>,
+    position: Vec<u32>,
+    /// One work column per change of a batch, and the changes of a step.
+    work: Vec<f64>,
+    changes: Vec<(u32, u32, f64)>,
 }
+
+/// Changes an update carries along the union of their paths at once.
+const BATCH: usize = 8;
+
+const ROOT: u32 = u32::MAX;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FactorError {
@@ -159,27 +171,29 @@ pub enum FactorError {
 }
 
 impl Factor {
-    /// Factorises `shift I + b L` of `net` (`shift > 0`: positive definite),
-    /// in the given fill-reducing ordering (forward, inverse) or a new one.
+    /// Factorises `shift I + b L` of `net` (`shift > 0`: positive definite)
+    /// on the pattern of the list `nl`, in the given fill-reducing ordering
+    /// (forward, inverse; the tests compare factors in one) or a new one.
     fn new(
         net: &Network,
+        nl: &Neighbors,
         shift: f64,
         b: f64,
         ordering: Option<&(Vec<u32>, Vec<u32>)>,
     ) -> Result<Factor, FactorError> {
         let n = net.off.len() - 1;
-        // The lower triangle by columns: the diagonal, then the j > i.
+        // The lower triangle by columns: the diagonal, then the list's
+        // partners j > i, a weight -b where they touch and 0 where not.
         let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut rows = Vec::with_capacity(n + net.j.len() / 2);
-        let mut vals = Vec::with_capacity(n + net.j.len() / 2);
+        let mut rows = Vec::with_capacity(n + nl.list.len());
+        let mut vals = Vec::with_capacity(n + nl.list.len());
         col_ptr.push(0u32);
         for i in 0..n {
-            let r = net.range(i);
             rows.push(i as u32);
-            vals.push(shift + b * r.len() as f64);
-            for &j in net.j[r].iter().filter(|&&j| j as usize > i) {
-                rows.push(j);
-                vals.push(-b);
+            vals.push(shift + b * net.range(i).len() as f64);
+            for e in nl.range(i) {
+                rows.push(nl.list[e]);
+                vals.push(if net.touching[e] { -b } else { 0.0 });
             }
             col_ptr.push(rows.len() as u32);
         }
@@ -189,14 +203,9 @@ impl Factor {
             Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
             None => SymmetricOrdering::Amd,
         };
-        // Below SIMPLICIAL_BELOW particles the column-by-column factor solves
-        // and factorises faster than faer's automatic (supernodal) choice.
+        // Column by column (simplicial): the updates walk its columns.
         let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: if n < SIMPLICIAL_BELOW {
-                SupernodalThreshold::FORCE_SIMPLICIAL
-            } else {
-                SupernodalThreshold::AUTO
-            },
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
             ..Default::default()
         };
         let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, order, params)
@@ -217,14 +226,155 @@ impl Factor {
             )
             .map_err(|e| fail(&e))?;
         let scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(2, Par::Seq));
+        let SymbolicCholeskyRaw::Simplicial(l) = symbolic.raw() else {
+            return Err(FactorError::Failed("a supernodal factor".into()));
+        };
+        // A column's rows rise from its diagonal; the first below it is the
+        // column's parent in the elimination tree.
+        let (lp, li) = (l.col_ptr(), l.row_idx());
+        let parent = (0..n)
+            .map(|k| {
+                let first = lp[k] as usize + 1;
+                if first < lp[k + 1] as usize {
+                    li[first]
+                } else {
+                    ROOT
+                }
+            })
+            .collect();
+        let position = match symbolic.perm() {
+            Some(p) => p.arrays().1.to_vec(),
+            None => (0..n as u32).collect(),
+        };
         Ok(Factor {
             symbolic,
             values,
             scratch,
+            build: nl.builds,
+            shift,
+            touching: net.touching.clone(),
+            parent,
+            position,
+            work: vec![0.0; BATCH * n],
+            changes: Vec::new(),
         })
     }
 
+    /// `P P^T += sign_t b (e_i - e_j)(e_i - e_j)^T` for each change t =
+    /// (i, j, sign_t) in turn: a contact of i and j opened (+1) or closed
+    /// (-1). Each is Carlson's rank-one update along the elimination-tree
+    /// path from the pair's first column (in Davis and Hager's sparse
+    /// form); the paths of a batch share their upper columns, so the batch
+    /// walks the union of its paths once, applying at each column the
+    /// changes whose path holds it in their order. Every entry sees the same
+    /// operations in the same order as one change after another, so the
+    /// factor is the same bits. False when a result would not be positive
+    /// definite (the factor is then spoilt).
+    fn update(&mut self, changes: &[(u32, u32, f64)], b: f64) -> bool {
+        let SymbolicCholeskyRaw::Simplicial(l) = self.symbolic.raw() else {
+            return false;
+        };
+        let (lp, li) = (l.col_ptr(), l.row_idx());
+        let n = self.parent.len();
+        let s = b.sqrt();
+        for batch in changes.chunks(BATCH) {
+            let k = batch.len();
+            // The next column on each change's path, and its running beta.
+            let mut next = [ROOT; BATCH];
+            let mut beta = [1.0f64; BATCH];
+            let mut sign = [0.0f64; BATCH];
+            for (t, &(i, j, sg)) in batch.iter().enumerate() {
+                let w = &mut self.work[t * n..(t + 1) * n];
+                let (pi, pj) = (self.position[i as usize], self.position[j as usize]);
+                let mut c = pi.min(pj);
+                next[t] = c;
+                while c != ROOT {
+                    w[c as usize] = 0.0;
+                    c = self.parent[c as usize];
+                }
+                w[pi as usize] = s;
+                w[pj as usize] = -s;
+                sign[t] = sg;
+            }
+            let x = &mut self.values;
+            let w = &mut self.work;
+            loop {
+                let c = next[..k].iter().copied().min().unwrap_or(ROOT);
+                if c == ROOT {
+                    break;
+                }
+                let col = c as usize;
+                let d = lp[col] as usize;
+                // The changes at this column, with their scalars from the
+                // diagonal as each leaves it.
+                let mut here = [(0usize, 0.0f64, 0.0f64, 0.0f64); BATCH];
+                let mut m = 0;
+                for t in 0..k {
+                    if next[t] != c {
+                        continue;
+                    }
+                    let alpha = w[t * n + col] / x[d];
+                    let beta2 = beta[t] * beta[t] + sign[t] * alpha * alpha;
+                    // Not positive (or NaN): the factor is spoilt.
+                    if beta2.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+                        return false;
+                    }
+                    let beta2 = beta2.sqrt();
+                    let gamma = sign[t] * alpha / (beta2 * beta[t]);
+                    let delta = if sign[t] > 0.0 {
+                        let delta = beta[t] / beta2;
+                        x[d] = delta * x[d] + gamma * w[t * n + col];
+                        delta
+                    } else {
+                        let delta = beta2 / beta[t];
+                        x[d] *= delta;
+                        delta
+                    };
+                    beta[t] = beta2;
+                    here[m] = (t, alpha, gamma, delta);
+                    m += 1;
+                    next[t] = self.parent[col];
+                }
+                for p in d + 1..lp[col + 1] as usize {
+                    let r = li[p] as usize;
+                    let mut xp = x[p];
+                    for &(t, alpha, gamma, delta) in &here[..m] {
+                        let w1 = w[t * n + r];
+                        let w2 = w1 - alpha * xp;
+                        w[t * n + r] = w2;
+                        xp = delta * xp + gamma * if sign[t] > 0.0 { w1 } else { w2 };
+                    }
+                    x[p] = xp;
+                }
+            }
+        }
+        true
+    }
+
+    /// Brings the factor to the contacts of `net`; None when it cannot
+    /// follow them (another list, or a failed update).
+    fn follow(&mut self, net: &Network, nl: &Neighbors, b: f64) -> Option<u32> {
+        if self.build != nl.builds || self.touching.len() != net.touching.len() {
+            return None;
+        }
+        self.changes.clear();
+        for e in 0..net.touching.len() {
+            let now = net.touching[e];
+            if now != self.touching[e] {
+                let sign = if now { 1.0 } else { -1.0 };
+                self.changes.push((nl.owner[e], nl.list[e], sign));
+                self.touching[e] = now;
+            }
+        }
+        let changes = std::mem::take(&mut self.changes);
+        let ok = self.update(&changes, b);
+        let updates = changes.len() as u32;
+        self.changes = changes;
+        ok.then_some(updates)
+    }
+
     /// The ordering, forward and inverse.
+    #[cfg(test)]
     fn ordering(&self) -> Option<(Vec<u32>, Vec<u32>)> {
         self.symbolic.perm().map(|p| {
             let (fwd, inv) = p.arrays();
@@ -246,10 +396,10 @@ impl Factor {
 }
 
 impl Solver {
-    /// Drops the factor: the next solve factorises its own matrix.
+    /// Drops the factor: the next solve factorises its own matrix (the
+    /// caller has the list rebuilt too, see the module).
     pub fn forget(&mut self) {
         self.factor = None;
-        self.ordering = None;
     }
 
     /// Solves `(shift I + b L) w = rhs` on `net` from the warm start in `w`,
@@ -259,6 +409,7 @@ impl Solver {
     pub fn solve(
         &mut self,
         net: &Network,
+        nl: &Neighbors,
         (shift, b): (f64, f64),
         (tol, max_iterations): (f64, u32),
     ) -> Result<Solve, FactorError> {
@@ -269,20 +420,16 @@ impl Solver {
         // A large shift (finite mass) makes the matrix diagonally dominant:
         // its diagonal alone preconditions it well, for less than a factor.
         let jacobi = shift >= JACOBI_SHIFT * b;
+        let mut updates = 0;
+        if let Some(f) = self.factor.as_mut() {
+            match f.follow(net, nl, b) {
+                Some(u) if f.shift == shift => updates = u,
+                _ => self.factor = None,
+            }
+        }
         let factorized = !jacobi && self.factor.is_none();
         if factorized {
-            if self.ordering_uses >= ORDERING_REUSES
-                || self.ordering.as_ref().is_some_and(|o| o.0.len() != n)
-            {
-                self.ordering = None;
-            }
-            let factor = Factor::new(net, shift, b, self.ordering.as_ref())?;
-            if self.ordering.is_none() {
-                self.ordering = factor.ordering();
-                self.ordering_uses = 0;
-            }
-            self.ordering_uses += 1;
-            self.factor = Some(factor);
+            self.factor = Some(Factor::new(net, nl, shift, b, None)?);
         }
         let mut precondition = match self.factor.as_mut() {
             Some(f) => Precondition::Cholesky(f),
@@ -349,20 +496,152 @@ impl Solver {
         if it > REFACTOR_AFTER {
             self.factor = None;
         }
-        // The true residual, not the recursively updated one.
-        net.apply2(shift, b, &self.w, &mut self.q);
-        let residual = (0..n)
-            .flat_map(|i| {
-                [
-                    (self.rhs[i][0] - self.q[i][0]).abs(),
-                    (self.rhs[i][1] - self.q[i][1]).abs(),
-                ]
-            })
-            .fold(0.0, f64::max);
         Ok(Solve {
-            residual,
             iterations: it,
             factorized,
+            updates,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random candidate list on `n` particles (each pair (i, j > i) with
+    /// probability `p`), and a network where each candidate touches with
+    /// probability 0.8, from a fixed xorshift stream.
+    fn random_list(n: usize, p: f64, seed: u64) -> (Neighbors, Vec<bool>) {
+        let mut state = seed;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut nl = Neighbors::default();
+        nl.offsets.push(0);
+        let mut touching = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                if uniform() < p {
+                    nl.list.push(j as u32);
+                    nl.owner.push(i as u32);
+                    touching.push(uniform() < 0.8);
+                }
+            }
+            nl.offsets.push(nl.list.len() as u32);
+        }
+        nl.builds = 1;
+        (nl, touching)
+    }
+
+    /// The network (both directions of each touching entry) of `touching`.
+    fn network(nl: &Neighbors, touching: &[bool]) -> Network {
+        let n = nl.offsets.len() - 1;
+        let mut partners = vec![Vec::new(); n];
+        for (e, &t) in touching.iter().enumerate() {
+            if t {
+                let (i, j) = (nl.owner[e] as usize, nl.list[e] as usize);
+                partners[i].push(j as u32);
+                partners[j].push(i as u32);
+            }
+        }
+        let mut net = Network {
+            off: vec![0],
+            touching: touching.to_vec(),
+            ..Default::default()
+        };
+        for mut p in partners {
+            p.sort_unstable();
+            net.dx.extend(p.iter().map(|_| 0.0));
+            net.dy.extend(p.iter().map(|_| 0.0));
+            net.j.extend(p);
+            net.off.push(net.j.len() as u32);
+        }
+        net
+    }
+
+    #[test]
+    fn a_factor_that_follows_opened_and_closed_contacts_is_the_factor_of_the_new_matrix() {
+        let (shift, b) = (1e-4, 1.0);
+        let (nl, mut touching) = random_list(300, 0.02, 7);
+        let before = network(&nl, &touching);
+        let mut followed = Factor::new(&before, &nl, shift, b, None).unwrap();
+        let ordering = followed.ordering();
+        // Change one candidate in five: opened and closed contacts, more
+        // than a batch, some particles left with no contact at all.
+        for (e, t) in touching.iter_mut().enumerate() {
+            if e % 5 == 2 {
+                *t = !*t;
+            }
+        }
+        let after = network(&nl, &touching);
+        let changes = followed.follow(&after, &nl, b).unwrap();
+        assert!(changes as usize > BATCH, "{changes} changes");
+        let fresh = Factor::new(&after, &nl, shift, b, ordering.as_ref()).unwrap();
+        let largest = fresh.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = followed
+            .values
+            .iter()
+            .zip(&fresh.values)
+            .fold(0.0f64, |m, (a, f)| m.max((a - f).abs()));
+        assert!(worst < 1e-10 * largest, "worst difference {worst:e}");
+        // And it solves the new system: M^-1 (M x) = x.
+        let x: Vec<[f64; 2]> = (0..300)
+            .map(|i| [i as f64 / 300.0, (i % 7) as f64])
+            .collect();
+        let mut z = vec![[0.0; 2]; 300];
+        after.apply2(shift, b, &x, &mut z);
+        followed.solve2(&mut z);
+        let err = x.iter().zip(&z).fold(0.0f64, |m, (a, c)| {
+            m.max((a[0] - c[0]).abs()).max((a[1] - c[1]).abs())
+        });
+        assert!(err < 1e-8, "solve error {err:e}");
+    }
+
+    #[test]
+    fn a_batch_of_changes_gives_the_same_bits_as_one_change_after_another() {
+        let (shift, b) = (1e-4, 1.0);
+        let (nl, touching) = random_list(200, 0.03, 11);
+        let net = network(&nl, &touching);
+        let mut batched = Factor::new(&net, &nl, shift, b, None).unwrap();
+        let mut single = Factor::new(&net, &nl, shift, b, batched.ordering().as_ref()).unwrap();
+        assert_eq!(batched.values, single.values);
+        // Changes whose paths cross: every third candidate flipped.
+        let changes: Vec<(u32, u32, f64)> = (0..touching.len())
+            .filter(|e| e % 3 == 0)
+            .map(|e| {
+                let sign = if touching[e] { -1.0 } else { 1.0 };
+                (nl.owner[e], nl.list[e], sign)
+            })
+            .collect();
+        assert!(changes.len() > 3 * BATCH);
+        assert!(batched.update(&changes, b));
+        for c in &changes {
+            assert!(single.update(std::slice::from_ref(c), b));
+        }
+        assert!(
+            batched.values == single.values,
+            "the batch changed the bits"
+        );
+    }
+
+    #[test]
+    fn a_downdate_that_would_lose_positive_definiteness_is_refused() {
+        // Closing all contacts of particle i is fine; closing one of them a
+        // second time leaves shift I + b L - b (e_i - e_j)(e_i - e_j)^T with
+        // i held by the shift alone, indefinite: the update must say so.
+        let (shift, b) = (1e-4, 1.0);
+        let (nl, touching) = random_list(50, 0.1, 3);
+        let net = network(&nl, &touching);
+        let mut f = Factor::new(&net, &nl, shift, b, None).unwrap();
+        let i = nl.owner[touching.iter().position(|&t| t).unwrap()];
+        let of_i: Vec<(u32, u32, f64)> = (0..touching.len())
+            .filter(|&e| touching[e] && (nl.owner[e] == i || nl.list[e] == i))
+            .map(|e| (nl.owner[e], nl.list[e], -1.0))
+            .collect();
+        assert!(f.update(&of_i, b), "closing existing contacts failed");
+        assert!(!f.update(&of_i[..1], b));
     }
 }

@@ -20,6 +20,8 @@ pub struct Evaluation {
     pub iterations: u32,
     /// Whether this step factorised the velocity system (pair drag).
     pub factorized: bool,
+    /// Contacts the factor followed by rank-one updates (pair drag).
+    pub updates: u32,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -82,10 +84,10 @@ pub trait DragLaw: Send {
         Ok((e, self.advance(sys, gdot, dt, strain_next)))
     }
     /// Drops what the law keeps from step to step besides the state in
-    /// [`System`] (pair drag's factor). The run loop calls it at every
-    /// checkpoint: a run resumed there starts without them, and so goes on
-    /// as the run that wrote it.
-    fn forget_caches(&mut self) {}
+    /// [`System`] (pair drag's factor, and the Verlet list it is made on).
+    /// The run loop calls it at every checkpoint: a run resumed there starts
+    /// without them, and so goes on as the run that wrote it.
+    fn forget_caches(&mut self, _sys: &mut System) {}
 }
 
 /// One block's positions and non-affine displacements, to be moved.

@@ -58,6 +58,8 @@ pub struct Neighbors {
     ref_strain: f64,
     r_list: f64,
     pub builds: u64,
+    /// Set by [`Neighbors::invalidate`]: rebuild at the next evaluation.
+    stale: bool,
 }
 
 impl Neighbors {
@@ -118,7 +120,7 @@ impl Neighbors {
     /// True when some pair may have come closer than its contact distance
     /// without being in the list.
     pub fn needs_rebuild(&mut self, cell: &Cell, ux: &[f64], uy: &[f64]) -> bool {
-        if self.offsets.len() != ux.len() + 1 {
+        if self.stale || self.offsets.len() != ux.len() + 1 {
             return true;
         }
         let d2max = match self.moved2.take() {
@@ -166,6 +168,7 @@ impl Neighbors {
         self.ref_uy.extend_from_slice(uy);
         self.ref_strain = cell.strain;
         self.moved2 = None;
+        self.stale = false;
         self.offsets.clear();
         self.list.clear();
         self.builds += 1;
@@ -181,6 +184,14 @@ impl Neighbors {
         }
         self.transposed = false;
         self.index_cross_entries(n);
+    }
+
+    /// Has the next force evaluation rebuild the list, wherever the
+    /// particles are (a pair-drag factor is made on the list: see
+    /// [`crate::contact_laplacian`]). Forces do not depend on when the list
+    /// was built, so this changes no trajectory by itself.
+    pub fn invalidate(&mut self) {
+        self.stale = true;
     }
 
     /// Builds the transposed index (`lower`, `lower_offsets`) of this list

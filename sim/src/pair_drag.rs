@@ -39,6 +39,10 @@ pub struct PairDrag {
     scale: f64,
     old_x: Vec<f64>,
     old_y: Vec<f64>,
+    /// Per particle: its contacts' `sum dy`, and the sums of the sweep after
+    /// the solve (|e|^2, three virial terms, the residual).
+    affine: Vec<f64>,
+    sums: Vec<[f64; 5]>,
 }
 
 impl PairDrag {
@@ -54,6 +58,8 @@ impl PairDrag {
             scale: 0.0,
             old_x: Vec::new(),
             old_y: Vec::new(),
+            affine: Vec::new(),
+            sums: Vec::new(),
         }
     }
 
@@ -66,36 +72,49 @@ impl PairDrag {
         }
     }
 
-    /// Both directions of every contact, from the half list's geometry.
+    /// Both directions of every contact, from the half list's geometry,
+    /// and the sum of each particle's contact separations `dy` (its shear
+    /// source) into `affine`.
     fn contact_network(&mut self, sys: &System) {
         let nl = &sys.neighbors;
         let sep = &sys.pairs.separation;
         let net = &mut self.net;
+        let n = sys.n();
+        net.touching.clear();
+        net.touching.extend(sep.iter().map(|s| !s[0].is_nan()));
+        // Every entry is written and kept only where it touches (no branch
+        // on the NaN: a list entry is apart about one time in seven).
+        let most = 2 * sep.len();
+        net.j.resize(most, 0);
+        net.dx.resize(most, 0.0);
+        net.dy.resize(most, 0.0);
         net.off.clear();
-        net.j.clear();
-        net.dx.clear();
-        net.dy.clear();
         net.off.push(0);
-        for i in 0..sys.n() {
+        self.affine.resize(n, 0.0);
+        let mut k = 0;
+        for i in 0..n {
             // Partners j < i (seen from j, so the separation flips sign), then j > i.
+            let start = k;
             for &e in nl.lower_of(i) {
                 let [dx, dy] = sep[e as usize];
-                if !dx.is_nan() {
-                    net.j.push(nl.owner[e as usize]);
-                    net.dx.push(-dx);
-                    net.dy.push(-dy);
-                }
+                net.j[k] = nl.owner[e as usize];
+                net.dx[k] = -dx;
+                net.dy[k] = -dy;
+                k += usize::from(!dx.is_nan());
             }
             for e in nl.range(i) {
                 let [dx, dy] = sep[e];
-                if !dx.is_nan() {
-                    net.j.push(nl.list[e]);
-                    net.dx.push(dx);
-                    net.dy.push(dy);
-                }
+                net.j[k] = nl.list[e];
+                net.dx[k] = dx;
+                net.dy[k] = dy;
+                k += usize::from(!dx.is_nan());
             }
-            net.off.push(net.j.len() as u32);
+            self.affine[i] = net.dy[start..k].iter().sum();
+            net.off.push(k as u32);
         }
+        net.j.truncate(k);
+        net.dx.truncate(k);
+        net.dy.truncate(k);
     }
 
     /// The force scale of the last solve (its tolerance is `tolerance * scale`).
@@ -168,9 +187,8 @@ impl DragLaw for PairDrag {
         sc.w.resize(n, [0.0; 2]);
         let mut scale: f64 = 0.0;
         for i in 0..n {
-            let affine: f64 = self.net.dy[self.net.range(i)].iter().sum();
             sc.rhs[i] = [
-                sys.fx[i] + b * gdot * affine + inertia * self.old_x[i]
+                sys.fx[i] + b * gdot * self.affine[i] + inertia * self.old_x[i]
                     - self.mass * gdot * self.old_y[i],
                 sys.fy[i] + inertia * self.old_y[i],
             ];
@@ -181,15 +199,48 @@ impl DragLaw for PairDrag {
         let tol = self.tolerance * scale;
         let solve = self
             .solver
-            .solve(&self.net, (shift, b), (tol, self.max_iterations))
+            .solve(
+                &self.net,
+                &sys.neighbors,
+                (shift, b),
+                (tol, self.max_iterations),
+            )
             .map_err(|_| Instability::Solver {
                 step,
                 residual: f64::NAN,
                 iterations: 0,
             })?;
-        let (residual, iterations) = (solve.residual, solve.iterations);
+        // One sweep over both directions of every contact: the true
+        // residual of the force balance, `rhs - shift w - b sum_j (w_i - w_j)`
+        // (written with the relative velocities e_ij = w_i - w_j - gdot dy x^),
+        // and Q = b sum |e|^2 and the drag virial sum f^D_a r_b (f^D = -b e),
+        // each contact counted from both ends (so halved), summed per
+        // particle and then in a fixed order.
+        let (w, net, rhs, affine) = (&self.solver.w, &self.net, &self.solver.rhs, &self.affine);
+        self.sums.resize(n, [0.0; 5]);
+        for (i, out) in self.sums.iter_mut().enumerate() {
+            let [wx, wy] = w[i];
+            let mut s = [0.0; 4];
+            let (mut sex, mut sey) = (0.0, 0.0);
+            for c in net.range(i) {
+                let [wjx, wjy] = w[net.j[c] as usize];
+                let ex = wx - wjx - gdot * net.dy[c];
+                let ey = wy - wjy;
+                sex += ex;
+                sey += ey;
+                s[0] += ex * ex + ey * ey;
+                s[1] += ex * net.dx[c];
+                s[2] += ex * net.dy[c];
+                s[3] += ey * net.dy[c];
+            }
+            let rx = rhs[i][0] - shift * wx - b * (sex + gdot * affine[i]);
+            let ry = rhs[i][1] - shift * wy - b * sey;
+            *out = [s[0], s[1], s[2], s[3], rx.abs().max(ry.abs())];
+        }
+        let residual = self.sums.iter().fold(0.0, |m: f64, s| m.max(s[4]));
+        let iterations = solve.iterations;
         for i in 0..n {
-            [sys.vx[i], sys.vy[i]] = self.solver.w[i];
+            [sys.vx[i], sys.vy[i]] = w[i];
         }
         if residual.is_nan() || residual > 10.0 * tol {
             return Err(Instability::Solver {
@@ -198,31 +249,10 @@ impl DragLaw for PairDrag {
                 iterations,
             });
         }
-        // Over contacts, each once: Q = b sum |w_i - w_j - gdot dy x^|^2 and
-        // the drag virial sum f^D_a r_b with f^D = -b (relative velocity),
-        // per particle in one sweep, then each summed in a fixed order.
-        let (vx, vy) = (&sys.vx, &sys.vy);
-        let net = &self.net;
-        let per_particle: Vec<[f64; 4]> = (0..n)
-            .map(|i| {
-                let mut s = [0.0; 4];
-                for c in net.range(i) {
-                    let j = net.j[c] as usize;
-                    if j > i {
-                        let ex = vx[i] - vx[j] - gdot * net.dy[c];
-                        let ey = vy[i] - vy[j];
-                        s[0] += ex * ex + ey * ey;
-                        s[1] += -b * ex * net.dx[c];
-                        s[2] += -b * ex * net.dy[c];
-                        s[3] += -b * ey * net.dy[c];
-                    }
-                }
-                s
-            })
-            .collect();
-        let sum = |k: usize| ordered_sum(n, |i| per_particle[i][k]);
+        let sums = &self.sums;
+        let sum = |k: usize| 0.5 * ordered_sum(n, |i| sums[i][k]);
         let dissipation = b * sum(0);
-        let drag_virial = [sum(1), sum(2), sum(3)];
+        let drag_virial = [-b * sum(1), -b * sum(2), -b * sum(3)];
         Ok(Evaluation {
             totals,
             dissipation,
@@ -230,6 +260,7 @@ impl DragLaw for PairDrag {
             residual,
             iterations,
             factorized: solve.factorized,
+            updates: solve.updates,
         })
     }
 
@@ -237,7 +268,8 @@ impl DragLaw for PairDrag {
         euler_step(sys, gdot, dt, strain_next)
     }
 
-    fn forget_caches(&mut self) {
+    fn forget_caches(&mut self, sys: &mut System) {
         self.solver.forget();
+        sys.neighbors.invalidate();
     }
 }

@@ -245,9 +245,11 @@ pub struct Outcome {
     /// Particle-steps per second of wall time (set-up excluded).
     pub rate: f64,
     pub neighbor_builds: u64,
-    /// Pair drag: velocity-solver iterations and factorisations in all.
+    /// Pair drag: velocity-solver iterations, factorisations and the
+    /// factor's rank-one updates in all.
     pub solver_iterations: u64,
     pub factorizations: u64,
+    pub factor_updates: u64,
 }
 
 pub struct Simulation {
@@ -409,7 +411,7 @@ impl Simulation {
         let first_step = self.step;
         let mut last_report = Instant::now();
         let builds0 = self.sys.neighbors.builds;
-        let (mut solver_iterations, mut factorizations) = (0u64, 0u64);
+        let (mut solver_iterations, mut factorizations, mut factor_updates) = (0u64, 0u64, 0u64);
         let end = loop {
             let step = self.step;
             if let Some(path) = &control.checkpoint
@@ -419,7 +421,7 @@ impl Simulation {
             {
                 sink.checkpoint().map_err(sink_err)?;
                 self.checkpoint(path)?;
-                self.law.forget_caches();
+                self.law.forget_caches(&mut self.sys);
             }
             let last = step >= total;
             let next = self.strain_at(step + 1);
@@ -443,6 +445,7 @@ impl Simulation {
             };
             solver_iterations += u64::from(eval.iterations);
             factorizations += u64::from(eval.factorized);
+            factor_updates += u64::from(eval.updates);
             if let Some(e) = check(&eval, step) {
                 break self.end_record("failed", e.to_string());
             }
@@ -505,6 +508,7 @@ impl Simulation {
             neighbor_builds: self.sys.neighbors.builds - builds0,
             solver_iterations,
             factorizations,
+            factor_updates,
         })
     }
 
