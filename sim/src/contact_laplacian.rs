@@ -18,9 +18,9 @@
 //! in a fill-reducing ordering (AMD) of its own: an ordering kept from an
 //! earlier list gave 2-4 times the fill once the particles had moved (PD at
 //! N = 19840 3.5x slower, `cargo bench -p durian-sim --bench sim -- PD
-//! long`). A large shift (finite
-//! mass) makes the matrix diagonally dominant, and there the diagonal
-//! preconditions it more cheaply ([`JACOBI_SHIFT`]).
+//! long`). With mass too (a larger shift, a diagonally dominant matrix) the
+//! factor beat the diagonal (Jacobi, about 20 iterations): 2.0x at N = 1240,
+//! 1.8x at 4960, 1.5x at 19840 at m = 0.05, dt = 0.05 (`-- PD-mass`).
 //!
 //! A factor depends on the list it was made for and on the contact changes
 //! since. The drag law forgets the factor at every checkpoint and has the list rebuilt there ([`Solver::forget`]):
@@ -93,8 +93,6 @@ pub struct Solver {
     p: Vec<[f64; 2]>,
     q: Vec<[f64; 2]>,
     factor: Option<Factor>,
-    /// The diagonal, for the Jacobi preconditioner.
-    diag: Vec<f64>,
 }
 
 /// What one solve did. (Its residual is the recursively updated one; the
@@ -106,37 +104,6 @@ pub struct Solve {
     pub factorized: bool,
     /// Contacts opened or closed in the factor (rank-one updates).
     pub updates: u32,
-}
-
-/// `shift / b` from which the solve is preconditioned by the diagonal
-/// (Jacobi) instead of a factor. At m = 0.05, dt = 0.05 (`m / dt = b`,
-/// `cargo bench -p durian-sim --bench sim -- PD-mass` with and without this
-/// switch) the factor was 1.3-1.45x faster than Jacobi at N = 1240, Jacobi
-/// 1.2-1.3x faster at N = 4960 and 2x at N = 19840 (the matrix is
-/// diagonally dominant, and contacts change faster than the factor pays);
-/// massless (`shift = 1e-4 b`) the factor is 4-5x faster at every size.
-const JACOBI_SHIFT: f64 = 0.5;
-
-/// `z = P^-1 r`, by the diagonal or by a factor.
-enum Precondition<'a> {
-    Jacobi(&'a [f64]),
-    Cholesky(&'a mut Factor),
-}
-
-impl Precondition<'_> {
-    fn apply(&mut self, r: &[[f64; 2]], z: &mut [[f64; 2]]) {
-        match self {
-            Precondition::Jacobi(diag) => {
-                for i in 0..r.len() {
-                    z[i] = [r[i][0] / diag[i], r[i][1] / diag[i]];
-                }
-            }
-            Precondition::Cholesky(f) => {
-                z.copy_from_slice(r);
-                f.solve2(z);
-            }
-        }
-    }
 }
 
 /// A Cholesky factor `P P^T` of the matrix of the current step, on the
@@ -417,9 +384,6 @@ impl Solver {
         for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
             v.resize(n, [0.0; 2]);
         }
-        // A large shift (finite mass) makes the matrix diagonally dominant:
-        // its diagonal alone preconditions it well, for less than a factor.
-        let jacobi = shift >= JACOBI_SHIFT * b;
         let mut updates = 0;
         if let Some(f) = self.factor.as_mut() {
             match f.follow(net, nl, b) {
@@ -427,18 +391,14 @@ impl Solver {
                 _ => self.factor = None,
             }
         }
-        let factorized = !jacobi && self.factor.is_none();
-        if factorized {
-            self.factor = Some(Factor::new(net, nl, shift, b, None)?);
-        }
-        let mut precondition = match self.factor.as_mut() {
-            Some(f) => Precondition::Cholesky(f),
-            None => {
-                self.diag.clear();
-                self.diag
-                    .extend((0..n).map(|i| shift + b * net.range(i).len() as f64));
-                Precondition::Jacobi(&self.diag)
-            }
+        let factorized = self.factor.is_none();
+        let factor = match self.factor.as_mut() {
+            Some(f) => f,
+            None => self.factor.insert(Factor::new(net, nl, shift, b, None)?),
+        };
+        let mut precondition = |r: &[[f64; 2]], z: &mut [[f64; 2]]| {
+            z.copy_from_slice(r);
+            factor.solve2(z);
         };
         net.apply2(shift, b, &self.w, &mut self.q);
         let mut rmax = [0.0f64; 2];
@@ -448,7 +408,7 @@ impl Solver {
                 rmax[c] = rmax[c].max(self.r[i][c].abs());
             }
         }
-        precondition.apply(&self.r, &mut self.z);
+        precondition(&self.r, &mut self.z);
         self.p.copy_from_slice(&self.z);
         let dot = |a: &[[f64; 2]], b: &[[f64; 2]], c: usize| ordered_sum(n, |i| a[i][c] * b[i][c]);
         let mut rz = [dot(&self.r, &self.z, 0), dot(&self.r, &self.z, 1)];
@@ -478,7 +438,7 @@ impl Solver {
             if !(active[0] || active[1]) {
                 break;
             }
-            precondition.apply(&self.r, &mut self.z);
+            precondition(&self.r, &mut self.z);
             let mut beta = [0.0; 2];
             for c in 0..2 {
                 if active[c] {

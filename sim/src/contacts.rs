@@ -38,6 +38,20 @@ impl ContactLaw {
         }
     }
 
+    /// `dg/dd` of [`ContactLaw::pair`]'s factor g at distance `d < s`: with
+    /// it the Hessian of a contact on a displacement difference D = v_j - v_i
+    /// is `-(g D + g' (r^.D) r)` on i (r = r_j - r_i, r^ = r / d).
+    pub fn pair_slope(self, k: f64, d: f64, s: f64) -> f64 {
+        let overlap = 1.0 - d / s;
+        match self {
+            ContactLaw::Harmonic => 2.0 * k / (s * d * d),
+            ContactLaw::Hertz => {
+                let root = overlap.sqrt();
+                2.5 * k * (1.5 * root / (s * s * d) + overlap * root / (s * d * d))
+            }
+        }
+    }
+
     /// Largest stiffness `d^2U/dr^2` of one contact at overlap `overlap`
     /// and contact distance `s`, for the time-step bound.
     pub fn stiffness(self, k: f64, overlap: f64, s: f64) -> f64 {
@@ -64,6 +78,22 @@ mod tests {
                 assert!(
                     (g * d - du).abs() < 1e-8 * du.abs().max(1e-3),
                     "{law:?} {d}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_slope_is_the_derivative_of_the_force_factor() {
+        for law in [ContactLaw::Harmonic, ContactLaw::Hertz] {
+            let (k, s) = (1.3, 1.2);
+            for d in [0.7, 1.0, 1.1, 1.19] {
+                let h = 1e-6;
+                let dg = (law.pair(k, d + h, s).1 - law.pair(k, d - h, s).1) / (2.0 * h);
+                let slope = law.pair_slope(k, d, s);
+                assert!(
+                    (slope - dg).abs() < 1e-7 * dg.abs(),
+                    "{law:?} {d}: {slope} vs {dg}"
                 );
             }
         }

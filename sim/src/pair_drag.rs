@@ -8,8 +8,9 @@
 //!
 //! `(m/dt + eps b) w_i + b sum_j (w_i - w_j) = F_i + b gdot sum_j dy_ij x^ + (m/dt) w_i_old`
 //!
-//! by conjugate gradients preconditioned with the Cholesky factor of an
-//! earlier step's matrix, warm-started from the last step's velocities
+//! by conjugate gradients preconditioned with a Cholesky factor of the
+//! matrix that follows the contacts as they open and close (so that one
+//! iteration solves it), warm-started from the last step's velocities
 //! ([`crate::contact_laplacian`]).
 //! - Massless (`m = 0`): the contact-network Laplacian is singular (rattlers,
 //!   loose clusters, the global translation). The regularisation `eps` is a
@@ -115,6 +116,74 @@ impl PairDrag {
         net.j.truncate(k);
         net.dx.truncate(k);
         net.dy.truncate(k);
+    }
+
+    /// The contact network of `sys` as it stands, for [`PairDrag::mobility`]
+    /// and [`PairDrag::hessian_times`].
+    pub fn take_network(&mut self, sys: &mut System) {
+        sys.forces_with(true);
+        self.contact_network(sys);
+    }
+
+    /// The velocities `w = M^-1 f` that the drag of the taken network
+    /// gives to the forces `f` (massless: `M = b (eps I + L)`), from rest.
+    pub fn mobility(&mut self, sys: &System, f: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let b = sys.b;
+        let sc = &mut self.solver;
+        sc.rhs.clear();
+        sc.rhs.extend_from_slice(f);
+        sc.w.clear();
+        sc.w.resize(f.len(), [0.0; 2]);
+        let scale = f
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v[0].abs()).max(v[1].abs()));
+        // A failed factorisation leaves w at rest: the caller's power
+        // iteration then sees a zero mobility (no bound), never a wrong one.
+        let _ = sc.solve(
+            &self.net,
+            &sys.neighbors,
+            (self.regularization * b, b),
+            (1e-10 * scale, self.max_iterations),
+        );
+        sc.w.clone()
+    }
+
+    /// `H v`, the Hessian of the elastic energy on the taken network's
+    /// contacts (the same contacts as the drag's, where finite differences
+    /// of the forces would also see pairs that a probe pushes into contact).
+    pub fn hessian_times(&self, sys: &System, v: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let net = &self.net;
+        (0..sys.n())
+            .map(|i| {
+                let mut h = [0.0; 2];
+                for c in net.range(i) {
+                    let j = net.j[c] as usize;
+                    let (rx, ry) = (net.dx[c], net.dy[c]);
+                    let d = rx.hypot(ry);
+                    let s = sys.radius[i] + sys.radius[j];
+                    let (_, g, _) = sys.law.pair(sys.k, d, s);
+                    let slope = sys.law.pair_slope(sys.k, d, s);
+                    let (ddx, ddy) = (v[j][0] - v[i][0], v[j][1] - v[i][1]);
+                    let along = slope * (rx * ddx + ry * ddy) / d;
+                    h[0] -= g * ddx + along * rx;
+                    h[1] -= g * ddy + along * ry;
+                }
+                h
+            })
+            .collect()
+    }
+
+    /// `(v . b L v) / (v . v)`: the drag coefficient of the pattern v.
+    pub fn drag_of(&self, b: f64, v: &[[f64; 2]]) -> f64 {
+        let mut q = vec![[0.0; 2]; v.len()];
+        self.net.apply2(0.0, b, v, &mut q);
+        let dot = |a: &[[f64; 2]], c: &[[f64; 2]]| -> f64 {
+            a.iter()
+                .zip(c)
+                .map(|(a, c)| a[0] * c[0] + a[1] * c[1])
+                .sum()
+        };
+        dot(v, &q) / dot(v, v)
     }
 
     /// The force scale of the last solve (its tolerance is `tolerance * scale`).

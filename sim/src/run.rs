@@ -283,11 +283,28 @@ impl Simulation {
         res.l = sys.cell.lx;
         sys.set_threads(res.threads);
         sys.cell.set_strain(initial_strain);
-        if res.params.drag == Drag::Mean {
-            let bound = crate::stability::mean_drag_dt_bound(&sys);
+        {
+            let p = &res.params;
+            let (bound, formula, law) = match p.drag {
+                Drag::Mean => (
+                    crate::stability::mean_drag_dt_bound(&sys),
+                    "2 b / lambda_max(H)",
+                    "mean drag",
+                ),
+                Drag::Pair if p.mass == 0.0 => (
+                    crate::stability::pair_drag_dt_bound(&sys, 0.0, p.regularization),
+                    "2 / lambda_max(M^-1 H)",
+                    "massless pair drag",
+                ),
+                Drag::Pair => (
+                    crate::stability::pair_drag_dt_bound(&sys, p.mass, p.regularization),
+                    "(1 + sqrt(1 + 4 lambda m / c)) / lambda",
+                    "pair drag with mass",
+                ),
+            };
             if res.dt > bound {
                 return Err(RunError::Setup(format!(
-                    "sim.dt = {}: above the stable bound 2 b / lambda_max(H) = {} of this packing for mean drag (use dt <= {})",
+                    "sim.dt = {}: above the stable bound {formula} = {} of this packing for {law} (use dt <= {})",
                     human::num(res.dt),
                     human::num(bound),
                     human::num(0.8 * bound)

@@ -1,11 +1,20 @@
-//! The time-step bound of the first-order (mean-drag) dynamics.
+//! The time-step bounds of the dynamics, for the actual packing.
 //!
-//! Linearised, `d(dr)/dt = -(H / b) dr` with H the Hessian of the elastic
-//! energy, so forward Euler and Heun (both stable on the real interval
-//! `[-2, 0]` of `-lambda dt`) need `dt < 2 b / lambda_max(H)`. `lambda_max` is
-//! found by power iteration, with `H v` from central differences of the
-//! forces of the actual packing.
+//! Mean drag, linearised, is `d(dr)/dt = -(H / b) dr` with H the Hessian of
+//! the elastic energy, so forward Euler and Heun (both stable on the real
+//! interval `[-2, 0]` of `-lambda dt`) need `dt < 2 b / lambda_max(H)`.
+//! Massless pair drag is `d(dr)/dt = -M^-1 H dr` with `M = b (eps I + L)` the
+//! drag matrix of the contact network; `M^-1 H` is similar to the symmetric
+//! `M^-1/2 H M^-1/2`, so its eigenvalues are real and non-negative and
+//! Euler needs `dt < 2 / lambda_max(M^-1 H)`. With mass m, the
+//! semi-implicit step (drag implicit, elastic force explicit) of a mode of
+//! stiffness k and drag c is stable for `dt^2 k < 2 c dt + 4 m`, which for
+//! the stiffest mode of `M^-1 H` (k / c = lambda) gives
+//! `dt < (1 + sqrt(1 + 4 lambda m / c)) / lambda`. The largest eigenvalues
+//! are found by power iteration, with `H v` from central differences of
+//! the forces.
 
+use crate::pair_drag::PairDrag;
 use crate::system::System;
 
 /// Largest eigenvalue of the Hessian of `sys`'s elastic energy.
@@ -13,19 +22,12 @@ pub fn max_stiffness(sys: &System, iterations: usize) -> f64 {
     let n = sys.n();
     let mut probe = sys.clone();
     probe.team = None;
-    // A deterministic, non-special start vector.
-    let mut vx: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
-    let mut vy: Vec<f64> = (0..n).map(|i| ((i * 104729) % 97) as f64 - 48.0).collect();
-    let norm = |vx: &[f64], vy: &[f64]| vx.iter().chain(vy).map(|v| v * v).sum::<f64>().sqrt();
-    let mut lambda = 0.0;
     let h = 1e-7;
-    for _ in 0..iterations {
-        let s = norm(&vx, &vy);
-        vx.iter_mut().chain(vy.iter_mut()).for_each(|v| *v /= s);
+    let hessian_times = |v: &[[f64; 2]]| {
         let mut force_at = |sign: f64| {
             for i in 0..n {
-                probe.x[i] = sys.x[i] + sign * h * vx[i];
-                probe.y[i] = sys.y[i] + sign * h * vy[i];
+                probe.x[i] = sys.x[i] + sign * h * v[i][0];
+                probe.y[i] = sys.y[i] + sign * h * v[i][1];
             }
             probe.forces();
             (probe.fx.clone(), probe.fy.clone())
@@ -33,16 +35,69 @@ pub fn max_stiffness(sys: &System, iterations: usize) -> f64 {
         let (fxp, fyp) = force_at(1.0);
         let (fxm, fym) = force_at(-1.0);
         // H v = -dF/dr . v
-        for i in 0..n {
-            vx[i] = -(fxp[i] - fxm[i]) / (2.0 * h);
-            vy[i] = -(fyp[i] - fym[i]) / (2.0 * h);
-        }
-        lambda = norm(&vx, &vy);
+        (0..n)
+            .map(|i| {
+                [
+                    -(fxp[i] - fxm[i]) / (2.0 * h),
+                    -(fyp[i] - fym[i]) / (2.0 * h),
+                ]
+            })
+            .collect()
+    };
+    power_iteration(n, iterations, hessian_times).0
+}
+
+/// Power iteration for the largest eigenvalue of the operator `apply`
+/// (real, non-negative spectrum), with the last iterate.
+fn power_iteration(
+    n: usize,
+    iterations: usize,
+    mut apply: impl FnMut(&[[f64; 2]]) -> Vec<[f64; 2]>,
+) -> (f64, Vec<[f64; 2]>) {
+    // A deterministic, non-special start vector.
+    let mut v: Vec<[f64; 2]> = (0..n)
+        .map(|i| {
+            [
+                ((i * 7919) % 101) as f64 - 50.0,
+                ((i * 104729) % 97) as f64 - 48.0,
+            ]
+        })
+        .collect();
+    let norm = |v: &[[f64; 2]]| {
+        v.iter()
+            .map(|a| a[0] * a[0] + a[1] * a[1])
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut lambda = 0.0;
+    for _ in 0..iterations {
+        let s = norm(&v);
+        v.iter_mut().for_each(|a| *a = [a[0] / s, a[1] / s]);
+        v = apply(&v);
+        lambda = norm(&v);
     }
-    lambda
+    (lambda, v)
 }
 
 /// The largest stable time step of mean drag for this packing.
 pub fn mean_drag_dt_bound(sys: &System) -> f64 {
     2.0 * sys.b / max_stiffness(sys, 60)
+}
+
+/// The largest stable time step of pair drag (mass `mass`, regularisation
+/// `eps`) for this packing.
+pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
+    let mut probe = sys.clone();
+    probe.team = None;
+    let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
+    law.take_network(&mut probe);
+    let (lambda, v) = power_iteration(sys.n(), 60, |v| {
+        let hv = law.hessian_times(&probe, v);
+        law.mobility(&probe, &hv)
+    });
+    if mass == 0.0 {
+        return 2.0 / lambda;
+    }
+    let c = law.drag_of(sys.b, &v);
+    (1.0 + (1.0 + 4.0 * lambda * mass / c).sqrt()) / lambda
 }

@@ -317,9 +317,9 @@ fn pair_drag_velocities_balance_the_forces() {
 
 #[test]
 fn a_pair_drag_run_resumed_from_a_checkpoint_goes_on_bit_for_bit() {
-    // The velocity solve keeps a factorisation from step to step; the
-    // resumed run must make its factorisations at the same steps. (A mass
-    // this small keeps the factor: m / dt = 0.02 b.)
+    // The velocity solve keeps a factor from step to step and updates it as
+    // contacts change; the resumed run must make its factors at the same
+    // steps, on the same Verlet lists.
     for mass in [0.0, 0.001] {
         let mut p = params(Drag::Pair, 500, 1e-3, 0.05);
         p.mass = mass;
@@ -400,4 +400,45 @@ fn the_time_step_bound_is_where_mean_drag_turns_unstable() {
     };
     assert!(growth(0.9) < 1.0, "stable just below the bound");
     assert!(growth(1.1) > 1e3, "unstable just above the bound");
+}
+
+#[test]
+fn the_time_step_bound_is_where_pair_drag_turns_unstable() {
+    let mut sys = dense(300, 0.0, ContactLaw::Harmonic, 17);
+    packing::relax(&mut sys, 1e-12, 1_000_000, false);
+    for mass in [0.0, 0.5] {
+        let bound = durian_sim::stability::pair_drag_dt_bound(&sys, mass, 1e-4);
+        assert!(bound > 0.2 && bound < 20.0, "mass {mass}: {bound}");
+        // A small kick, then unsheared pair drag: the dissipation of its
+        // motion decays below the bound and grows above it.
+        let growth = |factor: f64| {
+            let mut s = sys.clone();
+            for i in 0..s.n() {
+                s.x[i] += 1e-6 * ((i * 37 % 11) as f64 - 5.0);
+                s.y[i] += 1e-6 * ((i * 53 % 13) as f64 - 6.0);
+            }
+            let dt = factor * bound;
+            let mut law = PairDrag::new(mass, dt, 1e-4, 1e-12);
+            let mut first = 0.0;
+            let mut last = 0.0;
+            for step in 0..400u64 {
+                let e = law.evaluate(&mut s, 0.0, step).unwrap();
+                if step == 0 {
+                    first = e.dissipation;
+                }
+                last = e.dissipation;
+                law.advance(&mut s, 0.0, dt, 0.0);
+            }
+            last / first
+        };
+        let (below, above) = (growth(0.9), growth(1.1));
+        assert!(
+            below < 1.0,
+            "mass {mass}: grows by {below} just below the bound"
+        );
+        assert!(
+            above > 1e3,
+            "mass {mass}: grows by only {above} just above the bound"
+        );
+    }
 }

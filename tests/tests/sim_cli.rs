@@ -184,10 +184,22 @@ fn resume_after_kill_equals_an_uninterrupted_run() {
 #[test]
 fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
     let dir = scratch("sim-unstable");
-    // Massless pair drag at an absurd time step: a particle jumps beyond the skin.
+    // Massless pair drag at a time step just inside the packing's bound but
+    // with a strain of 0.01 per step: a particle soon jumps beyond the skin.
     let out = Command::new(durian_bin())
         .args([
-            "sim", "--quiet", "--drag", "pair", "--n", "400", "--dt", "3", "--strain", "0.5",
+            "sim",
+            "--quiet",
+            "--drag",
+            "pair",
+            "--n",
+            "400",
+            "--dt",
+            "1",
+            "--shear-rate",
+            "1e-2",
+            "--strain",
+            "0.5",
             "--out",
         ])
         .arg(&dir)
@@ -215,6 +227,24 @@ fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
         err.contains("sim.dt = 0.5") && err.contains("stable bound"),
         "{err}"
     );
+    // So does pair drag, massless and with mass, with its own bound (about
+    // 1 here, some 5 times mean drag's).
+    for mass in ["0", "0.05"] {
+        let out = Command::new(durian_bin())
+            .args([
+                "sim", "--quiet", "--n", "400", "--drag", "pair", "--dt", "5",
+            ])
+            .args(["--mass", mass, "--out"])
+            .arg(dir.join(format!("refused-pair-{mass}")))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("sim.dt = 5") && err.contains("stable bound") && err.contains("pair drag"),
+            "{err}"
+        );
+    }
 }
 
 #[test]
