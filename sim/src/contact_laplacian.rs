@@ -199,7 +199,7 @@ impl Factor {
         // A column's rows rise from its diagonal; the first below it is the
         // column's parent in the elimination tree.
         let (lp, li) = (l.col_ptr(), l.row_idx());
-        let parent = (0..n)
+        let parent: Vec<u32> = (0..n)
             .map(|k| {
                 let first = lp[k] as usize + 1;
                 if first < lp[k + 1] as usize {
@@ -377,6 +377,7 @@ impl Solver {
         &mut self,
         net: &Network,
         nl: &Neighbors,
+        ordering: &mut dyn FnMut() -> Option<Vec<u32>>,
         (shift, b): (f64, f64),
         (tol, max_iterations): (f64, u32),
     ) -> Result<Solve, FactorError> {
@@ -394,7 +395,17 @@ impl Solver {
         let factorized = self.factor.is_none();
         let factor = match self.factor.as_mut() {
             Some(f) => f,
-            None => self.factor.insert(Factor::new(net, nl, shift, b, None)?),
+            None => {
+                let order = ordering().map(|fwd| {
+                    let mut inv = vec![0u32; fwd.len()];
+                    for (k, &i) in fwd.iter().enumerate() {
+                        inv[i as usize] = k as u32;
+                    }
+                    (fwd, inv)
+                });
+                self.factor
+                    .insert(Factor::new(net, nl, shift, b, order.as_ref())?)
+            }
         };
         let mut precondition = |r: &[[f64; 2]], z: &mut [[f64; 2]]| {
             z.copy_from_slice(r);

@@ -17,6 +17,7 @@
 pub mod checkpoint;
 pub mod contact_laplacian;
 pub mod contacts;
+pub mod dissection;
 pub mod drag;
 pub mod forces;
 pub mod human;

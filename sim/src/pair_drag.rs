@@ -92,26 +92,28 @@ impl PairDrag {
         net.off.clear();
         net.off.push(0);
         self.affine.resize(n, 0.0);
+        let (js, dxs, dys) = (&mut net.j[..], &mut net.dx[..], &mut net.dy[..]);
+        let (off, affine) = (&mut net.off, &mut self.affine[..]);
         let mut k = 0;
-        for i in 0..n {
+        let mut keep = |k: &mut usize, aff: &mut f64, j: u32, [dx, dy]: [f64; 2]| {
+            js[*k] = j;
+            dxs[*k] = dx;
+            dys[*k] = dy;
+            let touching = !dx.is_nan();
+            *aff += if touching { dy } else { 0.0 };
+            *k += usize::from(touching);
+        };
+        for (i, aff) in affine.iter_mut().enumerate() {
             // Partners j < i (seen from j, so the separation flips sign), then j > i.
-            let start = k;
+            *aff = 0.0;
             for &e in nl.lower_of(i) {
                 let [dx, dy] = sep[e as usize];
-                net.j[k] = nl.owner[e as usize];
-                net.dx[k] = -dx;
-                net.dy[k] = -dy;
-                k += usize::from(!dx.is_nan());
+                keep(&mut k, aff, nl.owner[e as usize], [-dx, -dy]);
             }
             for e in nl.range(i) {
-                let [dx, dy] = sep[e];
-                net.j[k] = nl.list[e];
-                net.dx[k] = dx;
-                net.dy[k] = dy;
-                k += usize::from(!dx.is_nan());
+                keep(&mut k, aff, nl.list[e], sep[e]);
             }
-            self.affine[i] = net.dy[start..k].iter().sum();
-            net.off.push(k as u32);
+            off.push(k as u32);
         }
         net.j.truncate(k);
         net.dx.truncate(k);
@@ -142,6 +144,7 @@ impl PairDrag {
         let _ = sc.solve(
             &self.net,
             &sys.neighbors,
+            &mut || dissection_order(sys),
             (self.regularization * b, b),
             (1e-10 * scale, self.max_iterations),
         );
@@ -271,6 +274,7 @@ impl DragLaw for PairDrag {
             .solve(
                 &self.net,
                 &sys.neighbors,
+                &mut || dissection_order(sys),
                 (shift, b),
                 (tol, self.max_iterations),
             )
@@ -341,4 +345,30 @@ impl DragLaw for PairDrag {
         self.solver.forget();
         sys.neighbors.invalidate();
     }
+}
+
+/// The nested-dissection order of `sys`'s particles on its Verlet list
+/// ([`crate::dissection`]).
+fn dissection_order(sys: &System) -> Option<Vec<u32>> {
+    let nl = &sys.neighbors;
+    let n = sys.n();
+    let mut off = Vec::with_capacity(n + 1);
+    let mut adj = Vec::with_capacity(2 * nl.list.len());
+    off.push(0u32);
+    for i in 0..n {
+        adj.extend(nl.lower_of(i).iter().map(|&e| nl.owner[e as usize]));
+        adj.extend_from_slice(&nl.list[nl.range(i)]);
+        off.push(adj.len() as u32);
+    }
+    let coords: Vec<[f64; 2]> = (0..n)
+        .map(|i| {
+            let (a, b) = sys.cell.fractional(sys.x[i], sys.y[i]);
+            [a, b]
+        })
+        .collect();
+    let graph = crate::dissection::Graph {
+        off: &off,
+        adj: &adj,
+    };
+    Some(crate::dissection::nested_dissection(&graph, &coords))
 }
