@@ -45,40 +45,78 @@ use faer::{Conj, MatMut, Par, Side};
 /// iteration per step at N = 1240 to 19840).
 pub const REFACTOR_AFTER: u32 = 4;
 
-/// The contact network of one step, CSR: the contacts of i are
-/// `j[off[i]..off[i + 1]]` (by rising j) with minimum-image separations
-/// `dx`, `dy`; and for every entry of the Verlet list whether its pair
-/// touches.
+/// The contact network of one step: each contact once, as the touching
+/// entries of the Verlet list in its order (i < j, by rising i, then
+/// rising j), with the minimum-image separation `(dx, dy) = r_j - r_i`;
+/// each particle's number of contacts; and for every entry of the list
+/// whether its pair touches.
 #[derive(Default)]
 pub struct Network {
-    pub off: Vec<u32>,
+    pub i: Vec<u32>,
     pub j: Vec<u32>,
     pub dx: Vec<f64>,
     pub dy: Vec<f64>,
+    pub degree: Vec<f64>,
     pub touching: Vec<bool>,
 }
 
 impl Network {
-    pub fn range(&self, i: usize) -> std::ops::Range<usize> {
-        self.off[i] as usize..self.off[i + 1] as usize
+    /// The network of the list `nl` whose entries have the separations
+    /// `sep` (NaN where apart), with each particle's `sum_j dy_ij` (its
+    /// shear source) into `affine`.
+    pub fn build(&mut self, nl: &Neighbors, sep: &[[f64; 2]], affine: &mut Vec<f64>) {
+        let n = nl.offsets.len().saturating_sub(1);
+        let entries = sep.len();
+        self.touching.clear();
+        self.touching.extend(sep.iter().map(|s| !s[0].is_nan()));
+        self.i.resize(entries, 0);
+        self.j.resize(entries, 0);
+        self.dx.resize(entries, 0.0);
+        self.dy.resize(entries, 0.0);
+        // Every entry is written and kept only where it touches (no branch
+        // on the NaN: an entry of the list is apart about one time in seven).
+        let mut k = 0;
+        let (is, js, dxs, dys) = (
+            &mut self.i[..],
+            &mut self.j[..],
+            &mut self.dx[..],
+            &mut self.dy[..],
+        );
+        for (e, &[dx, dy]) in sep.iter().enumerate() {
+            is[k] = nl.owner[e];
+            js[k] = nl.list[e];
+            dxs[k] = dx;
+            dys[k] = dy;
+            k += usize::from(!dx.is_nan());
+        }
+        self.i.truncate(k);
+        self.j.truncate(k);
+        self.dx.truncate(k);
+        self.dy.truncate(k);
+        self.degree.clear();
+        self.degree.resize(n, 0.0);
+        affine.clear();
+        affine.resize(n, 0.0);
+        for c in 0..k {
+            let (i, j) = (self.i[c] as usize, self.j[c] as usize);
+            self.degree[i] += 1.0;
+            self.degree[j] += 1.0;
+            affine[i] += self.dy[c];
+            affine[j] -= self.dy[c];
+        }
     }
 
-    /// `q = (shift I + b L) p`, both components in one sweep of the network.
+    /// `q = (shift I + b L) p`, both components in one sweep of the contacts.
     pub fn apply2(&self, shift: f64, b: f64, p: &[[f64; 2]], q: &mut [[f64; 2]]) {
-        for (i, qi) in q.iter_mut().enumerate() {
-            let r = self.range(i);
-            let degree = r.len() as f64;
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for &j in &self.j[r] {
-                let [x, y] = p[j as usize];
-                sx += x;
-                sy += y;
-            }
-            let [px, py] = p[i];
-            *qi = [
-                shift * px + b * (degree * px - sx),
-                shift * py + b * (degree * py - sy),
-            ];
+        for ((qi, pi), d) in q.iter_mut().zip(p).zip(&self.degree) {
+            let a = shift + b * d;
+            *qi = [a * pi[0], a * pi[1]];
+        }
+        for (&i, &j) in self.i.iter().zip(&self.j) {
+            let (i, j) = (i as usize, j as usize);
+            let (pi, pj) = (p[i], p[j]);
+            q[i] = [q[i][0] - b * pj[0], q[i][1] - b * pj[1]];
+            q[j] = [q[j][0] - b * pi[0], q[j][1] - b * pi[1]];
         }
     }
 }
@@ -148,7 +186,7 @@ impl Factor {
         b: f64,
         ordering: Option<&(Vec<u32>, Vec<u32>)>,
     ) -> Result<Factor, FactorError> {
-        let n = net.off.len() - 1;
+        let n = net.degree.len();
         // The lower triangle by columns: the diagonal, then the list's
         // partners j > i, a weight -b where they touch and 0 where not.
         let mut col_ptr = Vec::with_capacity(n + 1);
@@ -157,7 +195,7 @@ impl Factor {
         col_ptr.push(0u32);
         for i in 0..n {
             rows.push(i as u32);
-            vals.push(shift + b * net.range(i).len() as f64);
+            vals.push(shift + b * net.degree[i]);
             for e in nl.range(i) {
                 rows.push(nl.list[e]);
                 vals.push(if net.touching[e] { -b } else { 0.0 });
@@ -507,29 +545,14 @@ mod tests {
         (nl, touching)
     }
 
-    /// The network (both directions of each touching entry) of `touching`.
+    /// The network of `touching` (separations of no interest here).
     fn network(nl: &Neighbors, touching: &[bool]) -> Network {
-        let n = nl.offsets.len() - 1;
-        let mut partners = vec![Vec::new(); n];
-        for (e, &t) in touching.iter().enumerate() {
-            if t {
-                let (i, j) = (nl.owner[e] as usize, nl.list[e] as usize);
-                partners[i].push(j as u32);
-                partners[j].push(i as u32);
-            }
-        }
-        let mut net = Network {
-            off: vec![0],
-            touching: touching.to_vec(),
-            ..Default::default()
-        };
-        for mut p in partners {
-            p.sort_unstable();
-            net.dx.extend(p.iter().map(|_| 0.0));
-            net.dy.extend(p.iter().map(|_| 0.0));
-            net.j.extend(p);
-            net.off.push(net.j.len() as u32);
-        }
+        let sep: Vec<[f64; 2]> = touching
+            .iter()
+            .map(|&t| if t { [0.0, 0.0] } else { [f64::NAN; 2] })
+            .collect();
+        let mut net = Network::default();
+        net.build(nl, &sep, &mut Vec::new());
         net
     }
 

@@ -129,6 +129,22 @@ pub fn compute(
             *fyi = sy;
         }
     };
+    if team.is_none() {
+        // On one thread, a pass over the entries that adds each force to
+        // both members adds them to every particle in the gather's order
+        // (its lower partners by rising i, then its higher ones by rising
+        // j), so the same bits, without the transposed index's indirection.
+        fx.fill(0.0);
+        fy.fill(0.0);
+        for (e, &[x, y]) in force.iter().enumerate() {
+            let (i, j) = (nl.owner[e] as usize, nl.list[e] as usize);
+            fx[i] += x;
+            fy[i] += y;
+            fx[j] -= x;
+            fy[j] -= y;
+        }
+        return totals;
+    }
     let items = fx.chunks_mut(BLOCK).zip(fy.chunks_mut(BLOCK)).collect();
     run_blocks(team, items, |b, (fxb, fyb)| gather(b * BLOCK, fxb, fyb));
     totals

@@ -24,7 +24,7 @@
 
 use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
-use crate::system::{System, ordered_sum};
+use crate::system::System;
 
 pub struct PairDrag {
     pub mass: f64,
@@ -40,10 +40,10 @@ pub struct PairDrag {
     scale: f64,
     old_x: Vec<f64>,
     old_y: Vec<f64>,
-    /// Per particle: its contacts' `sum dy`, and the sums of the sweep after
-    /// the solve (|e|^2, three virial terms, the residual).
+    /// Per particle: its contacts' `sum dy`, and `sum_j e_ij` of the sweep
+    /// after the solve.
     affine: Vec<f64>,
-    sums: Vec<[f64; 5]>,
+    rel: Vec<[f64; 2]>,
 }
 
 impl PairDrag {
@@ -60,7 +60,7 @@ impl PairDrag {
             old_x: Vec::new(),
             old_y: Vec::new(),
             affine: Vec::new(),
-            sums: Vec::new(),
+            rel: Vec::new(),
         }
     }
 
@@ -73,51 +73,11 @@ impl PairDrag {
         }
     }
 
-    /// Both directions of every contact, from the half list's geometry,
-    /// and the sum of each particle's contact separations `dy` (its shear
-    /// source) into `affine`.
+    /// The contacts of the list's geometry, and the shear source of each
+    /// particle into `affine`.
     fn contact_network(&mut self, sys: &System) {
-        let nl = &sys.neighbors;
-        let sep = &sys.pairs.separation;
-        let net = &mut self.net;
-        let n = sys.n();
-        net.touching.clear();
-        net.touching.extend(sep.iter().map(|s| !s[0].is_nan()));
-        // Every entry is written and kept only where it touches (no branch
-        // on the NaN: a list entry is apart about one time in seven).
-        let most = 2 * sep.len();
-        net.j.resize(most, 0);
-        net.dx.resize(most, 0.0);
-        net.dy.resize(most, 0.0);
-        net.off.clear();
-        net.off.push(0);
-        self.affine.resize(n, 0.0);
-        let (js, dxs, dys) = (&mut net.j[..], &mut net.dx[..], &mut net.dy[..]);
-        let (off, affine) = (&mut net.off, &mut self.affine[..]);
-        let mut k = 0;
-        let mut keep = |k: &mut usize, aff: &mut f64, j: u32, [dx, dy]: [f64; 2]| {
-            js[*k] = j;
-            dxs[*k] = dx;
-            dys[*k] = dy;
-            let touching = !dx.is_nan();
-            *aff += if touching { dy } else { 0.0 };
-            *k += usize::from(touching);
-        };
-        for (i, aff) in affine.iter_mut().enumerate() {
-            // Partners j < i (seen from j, so the separation flips sign), then j > i.
-            *aff = 0.0;
-            for &e in nl.lower_of(i) {
-                let [dx, dy] = sep[e as usize];
-                keep(&mut k, aff, nl.owner[e as usize], [-dx, -dy]);
-            }
-            for e in nl.range(i) {
-                keep(&mut k, aff, nl.list[e], sep[e]);
-            }
-            off.push(k as u32);
-        }
-        net.j.truncate(k);
-        net.dx.truncate(k);
-        net.dy.truncate(k);
+        self.net
+            .build(&sys.neighbors, &sys.pairs.separation, &mut self.affine);
     }
 
     /// The contact network of `sys` as it stands, for [`PairDrag::mobility`]
@@ -156,24 +116,22 @@ impl PairDrag {
     /// of the forces would also see pairs that a probe pushes into contact).
     pub fn hessian_times(&self, sys: &System, v: &[[f64; 2]]) -> Vec<[f64; 2]> {
         let net = &self.net;
-        (0..sys.n())
-            .map(|i| {
-                let mut h = [0.0; 2];
-                for c in net.range(i) {
-                    let j = net.j[c] as usize;
-                    let (rx, ry) = (net.dx[c], net.dy[c]);
-                    let d = rx.hypot(ry);
-                    let s = sys.radius[i] + sys.radius[j];
-                    let (_, g, _) = sys.law.pair(sys.k, d, s);
-                    let slope = sys.law.pair_slope(sys.k, d, s);
-                    let (ddx, ddy) = (v[j][0] - v[i][0], v[j][1] - v[i][1]);
-                    let along = slope * (rx * ddx + ry * ddy) / d;
-                    h[0] -= g * ddx + along * rx;
-                    h[1] -= g * ddy + along * ry;
-                }
-                h
-            })
-            .collect()
+        let mut h = vec![[0.0; 2]; sys.n()];
+        for c in 0..net.i.len() {
+            let (i, j) = (net.i[c] as usize, net.j[c] as usize);
+            let (rx, ry) = (net.dx[c], net.dy[c]);
+            let d = rx.hypot(ry);
+            let s = sys.radius[i] + sys.radius[j];
+            let (_, g, _) = sys.law.pair(sys.k, d, s);
+            let slope = sys.law.pair_slope(sys.k, d, s);
+            let (ddx, ddy) = (v[j][0] - v[i][0], v[j][1] - v[i][1]);
+            let along = slope * (rx * ddx + ry * ddy) / d;
+            let term = [g * ddx + along * rx, g * ddy + along * ry];
+            // On j the difference and the separation both flip: -term.
+            h[i] = [h[i][0] - term[0], h[i][1] - term[1]];
+            h[j] = [h[j][0] + term[0], h[j][1] + term[1]];
+        }
+        h
     }
 
     /// `(v . b L v) / (v . v)`: the drag coefficient of the pattern v.
@@ -205,14 +163,17 @@ impl PairDrag {
             0.0
         };
         let net = &self.net;
+        // sum_j (v_i - v_j - gdot dy_ij x^) for each i, from each contact once.
+        let mut rel = vec![[0.0; 2]; sys.n()];
+        for c in 0..net.i.len() {
+            let (i, j) = (net.i[c] as usize, net.j[c] as usize);
+            let ex = sys.vx[i] - sys.vx[j] - gdot * net.dy[c];
+            let ey = sys.vy[i] - sys.vy[j];
+            rel[i] = [rel[i][0] + ex, rel[i][1] + ey];
+            rel[j] = [rel[j][0] - ex, rel[j][1] - ey];
+        }
         let mut worst: f64 = 0.0;
-        for i in 0..sys.n() {
-            let (mut dx, mut dy) = (0.0, 0.0);
-            for c in net.range(i) {
-                let j = net.j[c] as usize;
-                dx += sys.vx[i] - sys.vx[j] - gdot * net.dy[c];
-                dy += sys.vy[i] - sys.vy[j];
-            }
+        for (i, [dx, dy]) in rel.into_iter().enumerate() {
             let ex = sys.fx[i] - sys.b * dx - shift * sys.vx[i] + inertia * self.old_x[i]
                 - self.mass * gdot * self.old_y[i];
             let ey = sys.fy[i] - sys.b * dy - shift * sys.vy[i] + inertia * self.old_y[i];
@@ -283,34 +244,35 @@ impl DragLaw for PairDrag {
                 residual: f64::NAN,
                 iterations: 0,
             })?;
-        // One sweep over both directions of every contact: the true
-        // residual of the force balance, `rhs - shift w - b sum_j (w_i - w_j)`
-        // (written with the relative velocities e_ij = w_i - w_j - gdot dy x^),
-        // and Q = b sum |e|^2 and the drag virial sum f^D_a r_b (f^D = -b e),
-        // each contact counted from both ends (so halved), summed per
-        // particle and then in a fixed order.
+        // One sweep over the contacts: with the relative velocities
+        // e_ij = w_i - w_j - gdot dy_ij x^, Q = b sum |e|^2 and the drag
+        // virial sum f^D_a r_b (f^D = -b e), and for each particle
+        // sum_j e_ij, which gives the true residual of its force balance,
+        // `rhs - shift w - b sum_j (w_i - w_j)` = `rhs - shift w - b (sum_j
+        // e_ij + gdot sum_j dy_ij x^)`.
         let (w, net, rhs, affine) = (&self.solver.w, &self.net, &self.solver.rhs, &self.affine);
-        self.sums.resize(n, [0.0; 5]);
-        for (i, out) in self.sums.iter_mut().enumerate() {
-            let [wx, wy] = w[i];
-            let mut s = [0.0; 4];
-            let (mut sex, mut sey) = (0.0, 0.0);
-            for c in net.range(i) {
-                let [wjx, wjy] = w[net.j[c] as usize];
-                let ex = wx - wjx - gdot * net.dy[c];
-                let ey = wy - wjy;
-                sex += ex;
-                sey += ey;
-                s[0] += ex * ex + ey * ey;
-                s[1] += ex * net.dx[c];
-                s[2] += ex * net.dy[c];
-                s[3] += ey * net.dy[c];
-            }
-            let rx = rhs[i][0] - shift * wx - b * (sex + gdot * affine[i]);
-            let ry = rhs[i][1] - shift * wy - b * sey;
-            *out = [s[0], s[1], s[2], s[3], rx.abs().max(ry.abs())];
+        let rel = &mut self.rel;
+        rel.clear();
+        rel.resize(n, [0.0; 2]);
+        let mut q = 0.0;
+        let mut virial = [0.0; 3];
+        for c in 0..net.i.len() {
+            let (i, j) = (net.i[c] as usize, net.j[c] as usize);
+            let ex = w[i][0] - w[j][0] - gdot * net.dy[c];
+            let ey = w[i][1] - w[j][1];
+            rel[i] = [rel[i][0] + ex, rel[i][1] + ey];
+            rel[j] = [rel[j][0] - ex, rel[j][1] - ey];
+            q += ex * ex + ey * ey;
+            virial[0] += ex * net.dx[c];
+            virial[1] += ex * net.dy[c];
+            virial[2] += ey * net.dy[c];
         }
-        let residual = self.sums.iter().fold(0.0, |m: f64, s| m.max(s[4]));
+        let mut residual: f64 = 0.0;
+        for i in 0..n {
+            let rx = rhs[i][0] - shift * w[i][0] - b * (rel[i][0] + gdot * affine[i]);
+            let ry = rhs[i][1] - shift * w[i][1] - b * rel[i][1];
+            residual = residual.max(rx.abs()).max(ry.abs());
+        }
         let iterations = solve.iterations;
         for i in 0..n {
             [sys.vx[i], sys.vy[i]] = w[i];
@@ -322,10 +284,8 @@ impl DragLaw for PairDrag {
                 iterations,
             });
         }
-        let sums = &self.sums;
-        let sum = |k: usize| 0.5 * ordered_sum(n, |i| sums[i][k]);
-        let dissipation = b * sum(0);
-        let drag_virial = [-b * sum(1), -b * sum(2), -b * sum(3)];
+        let dissipation = b * q;
+        let drag_virial = [-b * virial[0], -b * virial[1], -b * virial[2]];
         Ok(Evaluation {
             totals,
             dissipation,
@@ -352,13 +312,22 @@ impl DragLaw for PairDrag {
 fn dissection_order(sys: &System) -> Option<Vec<u32>> {
     let nl = &sys.neighbors;
     let n = sys.n();
-    let mut off = Vec::with_capacity(n + 1);
-    let mut adj = Vec::with_capacity(2 * nl.list.len());
-    off.push(0u32);
-    for i in 0..n {
-        adj.extend(nl.lower_of(i).iter().map(|&e| nl.owner[e as usize]));
-        adj.extend_from_slice(&nl.list[nl.range(i)]);
-        off.push(adj.len() as u32);
+    // Both directions of every entry of the list, CSR.
+    let mut off = vec![0u32; n + 1];
+    for (&i, &j) in nl.owner.iter().zip(&nl.list) {
+        off[i as usize + 1] += 1;
+        off[j as usize + 1] += 1;
+    }
+    for k in 0..n {
+        off[k + 1] += off[k];
+    }
+    let mut fill = off.clone();
+    let mut adj = vec![0u32; 2 * nl.list.len()];
+    for (&i, &j) in nl.owner.iter().zip(&nl.list) {
+        adj[fill[i as usize] as usize] = j;
+        fill[i as usize] += 1;
+        adj[fill[j as usize] as usize] = i;
+        fill[j as usize] += 1;
     }
     let coords: Vec<[f64; 2]> = (0..n)
         .map(|i| {
