@@ -12,7 +12,8 @@
 //! elimination-tree path of the pair, which the list's pattern already holds,
 //! at a cost of one column per node of the path instead of a factorisation.
 //! The factor then stays the exact factor of the current matrix (to
-//! rounding) and CG stops after its first iteration. A new factor is made
+//! rounding), and one correction `w += M^-1 r` solves the system; CG
+//! preconditioned by the factor takes over where rounding leaves more. A new factor is made
 //! when the list is rebuilt, when an update fails, and after a solve of more
 //! than [`REFACTOR_AFTER`] iterations (rounding accumulated by updates), each
 //! in a fill-reducing ordering (AMD) of its own: an ordering kept from an
@@ -133,10 +134,12 @@ pub struct Solver {
     factor: Option<Factor>,
 }
 
-/// What one solve did. (Its residual is the recursively updated one; the
-/// caller measures the true one, with what else it sums over the contacts.)
+/// What one solve did.
 #[derive(Clone, Copy, Debug)]
 pub struct Solve {
+    /// The largest component of the true residual `rhs - M w`.
+    pub residual: f64,
+    /// Corrections by the factor and CG iterations after them.
     pub iterations: u32,
     /// Whether this solve factorised its matrix.
     pub factorized: bool,
@@ -449,63 +452,88 @@ impl Solver {
             z.copy_from_slice(r);
             factor.solve2(z);
         };
-        net.apply2(shift, b, &self.w, &mut self.q);
-        let mut rmax = [0.0f64; 2];
-        for i in 0..n {
-            for c in 0..2 {
-                self.r[i][c] = self.rhs[i][c] - self.q[i][c];
-                rmax[c] = rmax[c].max(self.r[i][c].abs());
-            }
-        }
-        precondition(&self.r, &mut self.z);
-        self.p.copy_from_slice(&self.z);
-        let dot = |a: &[[f64; 2]], b: &[[f64; 2]], c: usize| ordered_sum(n, |i| a[i][c] * b[i][c]);
-        let mut rz = [dot(&self.r, &self.z, 0), dot(&self.r, &self.z, 1)];
-        let mut active = [rmax[0] > tol, rmax[1] > tol];
+        // r = rhs - M w, and each component's largest |r|.
+        let residual =
+            |w: &[[f64; 2]], q: &mut [[f64; 2]], r: &mut [[f64; 2]], rhs: &[[f64; 2]]| {
+                net.apply2(shift, b, w, q);
+                let mut rmax = [0.0f64; 2];
+                for i in 0..n {
+                    for c in 0..2 {
+                        r[i][c] = rhs[i][c] - q[i][c];
+                        rmax[c] = rmax[c].max(r[i][c].abs());
+                    }
+                }
+                rmax
+            };
+        let mut rmax = residual(&self.w, &mut self.q, &mut self.r, &self.rhs);
         let mut it = 0;
-        while (active[0] || active[1]) && it < max_iterations {
-            net.apply2(shift, b, &self.p, &mut self.q);
-            let mut alpha = [0.0; 2];
-            for c in 0..2 {
-                let pq = dot(&self.p, &self.q, c);
-                if active[c] && pq > 0.0 {
-                    alpha[c] = rz[c] / pq;
-                } else {
-                    active[c] = false;
-                }
-            }
-            rmax = [0.0; 2];
-            for i in 0..n {
-                for c in 0..2 {
-                    self.w[i][c] += alpha[c] * self.p[i][c];
-                    self.r[i][c] -= alpha[c] * self.q[i][c];
-                    rmax[c] = rmax[c].max(self.r[i][c].abs());
-                }
-            }
-            it += 1;
-            active = [active[0] && rmax[0] > tol, active[1] && rmax[1] > tol];
-            if !(active[0] || active[1]) {
-                break;
-            }
+        if rmax[0] > tol || rmax[1] > tol {
+            // The factor follows the contacts, so it is this matrix's: one
+            // correction w += M^-1 r solves the system to rounding (it is
+            // CG's first step, whose step length is then 1).
             precondition(&self.r, &mut self.z);
-            let mut beta = [0.0; 2];
-            for c in 0..2 {
-                if active[c] {
-                    let rz_new = dot(&self.r, &self.z, c);
-                    beta[c] = rz_new / rz[c];
-                    rz[c] = rz_new;
-                }
+            for (w, z) in self.w.iter_mut().zip(&self.z) {
+                *w = [w[0] + z[0], w[1] + z[1]];
             }
-            for i in 0..n {
+            it = 1;
+            rmax = residual(&self.w, &mut self.q, &mut self.r, &self.rhs);
+        }
+        let mut active = [rmax[0] > tol, rmax[1] > tol];
+        if active[0] || active[1] {
+            // Rounding built up in the factor's updates: conjugate gradients
+            // from here, preconditioned by it.
+            precondition(&self.r, &mut self.z);
+            self.p.copy_from_slice(&self.z);
+            let dot =
+                |a: &[[f64; 2]], b: &[[f64; 2]], c: usize| ordered_sum(n, |i| a[i][c] * b[i][c]);
+            let mut rz = [dot(&self.r, &self.z, 0), dot(&self.r, &self.z, 1)];
+            while (active[0] || active[1]) && it < max_iterations {
+                net.apply2(shift, b, &self.p, &mut self.q);
+                let mut alpha = [0.0; 2];
                 for c in 0..2 {
-                    self.p[i][c] = self.z[i][c] + beta[c] * self.p[i][c];
+                    let pq = dot(&self.p, &self.q, c);
+                    if active[c] && pq > 0.0 {
+                        alpha[c] = rz[c] / pq;
+                    } else {
+                        active[c] = false;
+                    }
+                }
+                rmax = [0.0; 2];
+                for i in 0..n {
+                    for c in 0..2 {
+                        self.w[i][c] += alpha[c] * self.p[i][c];
+                        self.r[i][c] -= alpha[c] * self.q[i][c];
+                        rmax[c] = rmax[c].max(self.r[i][c].abs());
+                    }
+                }
+                it += 1;
+                active = [active[0] && rmax[0] > tol, active[1] && rmax[1] > tol];
+                if !(active[0] || active[1]) {
+                    break;
+                }
+                precondition(&self.r, &mut self.z);
+                let mut beta = [0.0; 2];
+                for c in 0..2 {
+                    if active[c] {
+                        let rz_new = dot(&self.r, &self.z, c);
+                        beta[c] = rz_new / rz[c];
+                        rz[c] = rz_new;
+                    }
+                }
+                for i in 0..n {
+                    for c in 0..2 {
+                        self.p[i][c] = self.z[i][c] + beta[c] * self.p[i][c];
+                    }
                 }
             }
+            // The true residual, not the recursively updated one.
+            rmax = residual(&self.w, &mut self.q, &mut self.r, &self.rhs);
         }
         if it > REFACTOR_AFTER {
             self.factor = None;
         }
         Ok(Solve {
+            residual: rmax[0].max(rmax[1]),
             iterations: it,
             factorized,
             updates,

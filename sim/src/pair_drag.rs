@@ -40,10 +40,8 @@ pub struct PairDrag {
     scale: f64,
     old_x: Vec<f64>,
     old_y: Vec<f64>,
-    /// Per particle: its contacts' `sum dy`, and `sum_j e_ij` of the sweep
-    /// after the solve.
+    /// Per particle: its contacts' `sum dy`.
     affine: Vec<f64>,
-    rel: Vec<[f64; 2]>,
 }
 
 impl PairDrag {
@@ -60,7 +58,6 @@ impl PairDrag {
             old_x: Vec::new(),
             old_y: Vec::new(),
             affine: Vec::new(),
-            rel: Vec::new(),
         }
     }
 
@@ -246,33 +243,20 @@ impl DragLaw for PairDrag {
             })?;
         // One sweep over the contacts: with the relative velocities
         // e_ij = w_i - w_j - gdot dy_ij x^, Q = b sum |e|^2 and the drag
-        // virial sum f^D_a r_b (f^D = -b e), and for each particle
-        // sum_j e_ij, which gives the true residual of its force balance,
-        // `rhs - shift w - b sum_j (w_i - w_j)` = `rhs - shift w - b (sum_j
-        // e_ij + gdot sum_j dy_ij x^)`.
-        let (w, net, rhs, affine) = (&self.solver.w, &self.net, &self.solver.rhs, &self.affine);
-        let rel = &mut self.rel;
-        rel.clear();
-        rel.resize(n, [0.0; 2]);
+        // virial sum f^D_a r_b (f^D = -b e).
+        let (w, net) = (&self.solver.w, &self.net);
         let mut q = 0.0;
         let mut virial = [0.0; 3];
         for c in 0..net.i.len() {
             let (i, j) = (net.i[c] as usize, net.j[c] as usize);
             let ex = w[i][0] - w[j][0] - gdot * net.dy[c];
             let ey = w[i][1] - w[j][1];
-            rel[i] = [rel[i][0] + ex, rel[i][1] + ey];
-            rel[j] = [rel[j][0] - ex, rel[j][1] - ey];
             q += ex * ex + ey * ey;
             virial[0] += ex * net.dx[c];
             virial[1] += ex * net.dy[c];
             virial[2] += ey * net.dy[c];
         }
-        let mut residual: f64 = 0.0;
-        for i in 0..n {
-            let rx = rhs[i][0] - shift * w[i][0] - b * (rel[i][0] + gdot * affine[i]);
-            let ry = rhs[i][1] - shift * w[i][1] - b * rel[i][1];
-            residual = residual.max(rx.abs()).max(ry.abs());
-        }
+        let residual = solve.residual;
         let iterations = solve.iterations;
         for i in 0..n {
             [sys.vx[i], sys.vy[i]] = w[i];
