@@ -343,7 +343,27 @@ impl Factor {
                     m += 1;
                     next[t] = self.parent[col];
                 }
-                for p in d + 1..lp[col + 1] as usize {
+                // Each entry's changes run one after another (each needs the
+                // last's value); four entries side by side keep four such
+                // chains in flight. Their rows differ, so their w do too.
+                let (mut p, end) = (d + 1, lp[col + 1] as usize);
+                while p + 4 <= end {
+                    let r = [0, 1, 2, 3].map(|u| li[p + u] as usize);
+                    let mut xp = [x[p], x[p + 1], x[p + 2], x[p + 3]];
+                    for &(t, alpha, gamma, delta) in &here[..m] {
+                        let wt = &mut w[t * n..(t + 1) * n];
+                        let up = sign[t] > 0.0;
+                        for u in 0..4 {
+                            let w1 = wt[r[u]];
+                            let w2 = w1 - alpha * xp[u];
+                            wt[r[u]] = w2;
+                            xp[u] = delta * xp[u] + gamma * if up { w1 } else { w2 };
+                        }
+                    }
+                    x[p..p + 4].copy_from_slice(&xp);
+                    p += 4;
+                }
+                for p in p..end {
                     let r = li[p] as usize;
                     let mut xp = x[p];
                     for &(t, alpha, gamma, delta) in &here[..m] {
