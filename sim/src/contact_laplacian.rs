@@ -4,29 +4,30 @@
 //! or `m / dt` (finite mass).
 //!
 //! The matrix depends on which pairs touch, not on where the particles are,
-//! and every pair that can touch is in the Verlet list. So the solve is
-//! conjugate gradients preconditioned with a Cholesky factor (faer,
-//! simplicial) whose pattern is that of the whole list, with zero weight on
-//! the pairs apart: when a contact opens or closes, the factor follows by a
-//! rank-one update or downdate (`b (e_i - e_j)(e_i - e_j)^T`) along the
-//! elimination-tree path of the pair, which the list's pattern already holds,
-//! at a cost of one column per node of the path instead of a factorisation.
-//! The factor then stays the exact factor of the current matrix (to
-//! rounding), and one correction `w += M^-1 r` solves the system; CG
-//! preconditioned by the factor takes over where rounding leaves more. A new factor is made
-//! when the list is rebuilt, when an update fails, and after a solve of more
-//! than [`REFACTOR_AFTER`] iterations (rounding accumulated by updates), each
-//! in a fill-reducing ordering (AMD) of its own: an ordering kept from an
-//! earlier list gave 2-4 times the fill once the particles had moved (PD at
-//! N = 19840 3.5x slower, `cargo bench -p durian-sim --bench sim -- PD
-//! long`). With mass too (a larger shift, a diagonally dominant matrix) the
-//! factor beat the diagonal (Jacobi, about 20 iterations): 2.0x at N = 1240,
-//! 1.8x at 4960, 1.5x at 19840 at m = 0.05, dt = 0.05 (`-- PD-mass`).
+//! and every pair that can touch is in the Verlet list. The solve keeps a
+//! Cholesky factor (faer, simplicial) on the pattern of the whole list, with
+//! zero weight on the pairs apart: when a contact opens or closes, the factor
+//! follows by a rank-one update or downdate (`b (e_i - e_j)(e_i - e_j)^T`)
+//! along the elimination-tree path of the pair, which the list's pattern
+//! already holds, at the cost of one path instead of a factorisation. The
+//! factor so stays the exact factor of the current matrix (to rounding), and
+//! one correction `w += M^-1 r` from the warm start solves the system;
+//! conjugate gradients preconditioned by the factor take over where rounding
+//! leaves more. A new factor is made when the list is rebuilt, when an update
+//! fails, and after a solve of more than [`REFACTOR_AFTER`] iterations, each
+//! in a fill-reducing order of its own (the caller's nested dissection,
+//! [`crate::dissection`], or AMD): an order kept from an earlier list gave
+//! 2-4 times the fill once the particles had moved (pair drag at N = 19840
+//! 3.5x slower, `cargo bench -p durian-sim --bench sim -- PD long`). With
+//! mass too (a larger shift, a diagonally dominant matrix) the factor beat
+//! the diagonal (Jacobi, about 20 iterations): 2.0x at N = 1240, 1.8x at
+//! 4960, 1.5x at 19840 at m = 0.05, dt = 0.05 (`-- PD-mass`).
 //!
 //! A factor depends on the list it was made for and on the contact changes
-//! since. The drag law forgets the factor at every checkpoint and has the list rebuilt there ([`Solver::forget`]):
-//! a run resumed from a checkpoint then builds and factorises at the same
-//! step as the run that wrote it, and goes on bit for bit.
+//! since. The drag law forgets the factor at every checkpoint and has the
+//! list rebuilt there ([`Solver::forget`]): a run resumed from a checkpoint
+//! then builds and factorises at the same step as the run that wrote it, and
+//! goes on bit for bit.
 
 use crate::neighbors::Neighbors;
 use crate::system::ordered_sum;

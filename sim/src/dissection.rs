@@ -8,7 +8,8 @@
 //! halves. In 2D the separators are lines of about sqrt(N) particles, so
 //! the factor's fill grows like N log N and its elimination tree stays
 //! shallow, and a rank-one update walks one path of that tree. Pieces of
-//! [`LEAF`] particles or fewer are ordered by minimum degree (faer's AMD).
+//! 2048 particles or fewer (`LEAF`) are ordered by minimum degree (faer's
+//! AMD).
 //!
 //! Measured on the Verlet-list pattern at phi = 0.9 (fill per particle,
 //! mean nonzeros on a leaf-to-root path): N = 19840, AMD alone 39.8 and

@@ -8,10 +8,10 @@
 //!
 //! `(m/dt + eps b) w_i + b sum_j (w_i - w_j) = F_i + b gdot sum_j dy_ij x^ + (m/dt) w_i_old`
 //!
-//! by conjugate gradients preconditioned with a Cholesky factor of the
-//! matrix that follows the contacts as they open and close (so that one
-//! iteration solves it), warm-started from the last step's velocities
-//! ([`crate::contact_laplacian`]).
+//! from the last step's velocities by one correction with the Cholesky
+//! factor of the matrix, which follows the contacts as they open and close
+//! (conjugate gradients preconditioned by it where rounding leaves more;
+//! [`crate::contact_laplacian`]).
 //! - Massless (`m = 0`): the contact-network Laplacian is singular (rattlers,
 //!   loose clusters, the global translation). The regularisation `eps` is a
 //!   weak mean drag `eps b (v_i - gdot y_i x^)` on every particle: rattlers

@@ -372,32 +372,36 @@ fn trajectories_are_identical_across_runs_and_thread_counts() {
     }
 }
 
+/// A small kick to a relaxed packing, then 400 unsheared steps of `law` at
+/// `dt`: how much the dissipation of the kick's motion grew.
+fn kick_growth(sys: &System, law: &mut dyn DragLaw, dt: f64) -> f64 {
+    let mut s = sys.clone();
+    for i in 0..s.n() {
+        s.x[i] += 1e-6 * ((i * 37 % 11) as f64 - 5.0);
+        s.y[i] += 1e-6 * ((i * 53 % 13) as f64 - 6.0);
+    }
+    let mut first = 0.0;
+    let mut last = 0.0;
+    for step in 0..400u64 {
+        let e = law.evaluate(&mut s, 0.0, step).unwrap();
+        if step == 0 {
+            first = e.dissipation;
+        }
+        last = e.dissipation;
+        law.advance(&mut s, 0.0, dt, 0.0);
+    }
+    last / first
+}
+
 #[test]
 fn the_time_step_bound_is_where_mean_drag_turns_unstable() {
     let mut sys = dense(300, 0.0, ContactLaw::Harmonic, 17);
     packing::relax(&mut sys, 1e-12, 1_000_000, false);
     let bound = durian_sim::stability::mean_drag_dt_bound(&sys);
     assert!(bound > 0.1 && bound < 1.0, "{bound}");
-    // A small kick, then unsheared Euler: decays below the bound, grows above.
-    let growth = |factor: f64| {
-        let mut s = sys.clone();
-        for i in 0..s.n() {
-            s.x[i] += 1e-6 * ((i * 37 % 11) as f64 - 5.0);
-            s.y[i] += 1e-6 * ((i * 53 % 13) as f64 - 6.0);
-        }
-        let mut law = MeanDrag::new(Integrator::Euler);
-        let mut first = 0.0;
-        let mut last = 0.0;
-        for step in 0..400u64 {
-            let e = law.evaluate(&mut s, 0.0, step).unwrap();
-            if step == 0 {
-                first = e.dissipation;
-            }
-            last = e.dissipation;
-            law.advance(&mut s, 0.0, factor * bound, 0.0);
-        }
-        last / first
-    };
+    // Unsheared Euler after a kick: decays below the bound, grows above.
+    let growth =
+        |factor: f64| kick_growth(&sys, &mut MeanDrag::new(Integrator::Euler), factor * bound);
     assert!(growth(0.9) < 1.0, "stable just below the bound");
     assert!(growth(1.1) > 1e3, "unstable just above the bound");
 }
@@ -409,27 +413,9 @@ fn the_time_step_bound_is_where_pair_drag_turns_unstable() {
     for mass in [0.0, 0.5] {
         let bound = durian_sim::stability::pair_drag_dt_bound(&sys, mass, 1e-4);
         assert!(bound > 0.2 && bound < 20.0, "mass {mass}: {bound}");
-        // A small kick, then unsheared pair drag: the dissipation of its
-        // motion decays below the bound and grows above it.
         let growth = |factor: f64| {
-            let mut s = sys.clone();
-            for i in 0..s.n() {
-                s.x[i] += 1e-6 * ((i * 37 % 11) as f64 - 5.0);
-                s.y[i] += 1e-6 * ((i * 53 % 13) as f64 - 6.0);
-            }
             let dt = factor * bound;
-            let mut law = PairDrag::new(mass, dt, 1e-4, 1e-12);
-            let mut first = 0.0;
-            let mut last = 0.0;
-            for step in 0..400u64 {
-                let e = law.evaluate(&mut s, 0.0, step).unwrap();
-                if step == 0 {
-                    first = e.dissipation;
-                }
-                last = e.dissipation;
-                law.advance(&mut s, 0.0, dt, 0.0);
-            }
-            last / first
+            kick_growth(&sys, &mut PairDrag::new(mass, dt, 1e-4, 1e-12), dt)
         };
         let (below, above) = (growth(0.9), growth(1.1));
         assert!(
