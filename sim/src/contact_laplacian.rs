@@ -439,7 +439,7 @@ impl Solver {
         &mut self,
         net: &Network,
         nl: &Neighbors,
-        ordering: &mut dyn FnMut() -> Option<Vec<u32>>,
+        ordering: &mut dyn FnMut() -> Vec<u32>,
         (shift, b): (f64, f64),
         (tol, max_iterations): (f64, u32),
     ) -> Result<Solve, FactorError> {
@@ -458,15 +458,13 @@ impl Solver {
         let factor = match self.factor.as_mut() {
             Some(f) => f,
             None => {
-                let order = ordering().map(|fwd| {
-                    let mut inv = vec![0u32; fwd.len()];
-                    for (k, &i) in fwd.iter().enumerate() {
-                        inv[i as usize] = k as u32;
-                    }
-                    (fwd, inv)
-                });
+                let fwd = ordering();
+                let mut inv = vec![0u32; fwd.len()];
+                for (k, &i) in fwd.iter().enumerate() {
+                    inv[i as usize] = k as u32;
+                }
                 self.factor
-                    .insert(Factor::new(net, nl, shift, b, order.as_ref())?)
+                    .insert(Factor::new(net, nl, shift, b, Some(&(fwd, inv)))?)
             }
         };
         let mut precondition = |r: &[[f64; 2]], z: &mut [[f64; 2]]| {

@@ -293,25 +293,18 @@ impl DragLaw for PairDrag {
 
 /// The nested-dissection order of `sys`'s particles on its Verlet list
 /// ([`crate::dissection`]).
-fn dissection_order(sys: &System) -> Option<Vec<u32>> {
+fn dissection_order(sys: &System) -> Vec<u32> {
     let nl = &sys.neighbors;
     let n = sys.n();
-    // Both directions of every entry of the list, CSR.
-    let mut off = vec![0u32; n + 1];
-    for (&i, &j) in nl.owner.iter().zip(&nl.list) {
-        off[i as usize + 1] += 1;
-        off[j as usize + 1] += 1;
-    }
-    for k in 0..n {
-        off[k + 1] += off[k];
-    }
-    let mut fill = off.clone();
-    let mut adj = vec![0u32; 2 * nl.list.len()];
-    for (&i, &j) in nl.owner.iter().zip(&nl.list) {
-        adj[fill[i as usize] as usize] = j;
-        fill[i as usize] += 1;
-        adj[fill[j as usize] as usize] = i;
-        fill[j as usize] += 1;
+    // Both directions of every entry, through the list's transposed index
+    // (built by the force pass that records the contact geometry).
+    let mut off = Vec::with_capacity(n + 1);
+    let mut adj = Vec::with_capacity(2 * nl.list.len());
+    off.push(0u32);
+    for i in 0..n {
+        adj.extend(nl.lower_of(i).iter().map(|&e| nl.owner[e as usize]));
+        adj.extend_from_slice(&nl.list[nl.range(i)]);
+        off.push(adj.len() as u32);
     }
     let coords: Vec<[f64; 2]> = (0..n)
         .map(|i| {
@@ -323,5 +316,5 @@ fn dissection_order(sys: &System) -> Option<Vec<u32>> {
         off: &off,
         adj: &adj,
     };
-    Some(crate::dissection::nested_dissection(&graph, &coords))
+    crate::dissection::nested_dissection(&graph, &coords)
 }
