@@ -345,6 +345,7 @@ fn play(
         } else {
             format!("the log {} ends without an end record", log.display())
         },
+        ..Default::default()
     });
     publisher.end(&end)?;
     eprintln!(

@@ -66,6 +66,16 @@ pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
         ),
         None => println!("end       none recorded (the writer was stopped before the run ended)"),
     }
+    if let Some(end) = report.end.as_ref().filter(|e| e.steps_taken > 0) {
+        println!(
+            "steps     {} adaptive steps ({} refused), dt {} .. {}, {} force evaluations",
+            end.steps_taken,
+            end.steps_rejected,
+            num(end.dt_min),
+            num(end.dt_max),
+            end.force_evaluations
+        );
+    }
     println!("channels");
     let width = report
         .channels

@@ -38,10 +38,16 @@ pub struct SimArgs {
     pub drag: Option<Drag>,
     #[arg(long, value_parser = parse_contact)]
     pub contact: Option<ContactLaw>,
+    /// Time step (tau_D); with --integrator rkc the interval between samples
+    /// [default: 0.1 mean drag, 0.05 pair drag, smaller above gdot 1e-3; rkc: 1e-4/gdot]
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Mean drag: heun (fixed step), euler, or rkc (adaptive steps under --step-tolerance) [default: heun]
     #[arg(long, value_parser = parse_integrator)]
     pub integrator: Option<Integrator>,
+    /// rkc: largest local error of one step in any particle's non-affine displacement (diameters) [default: 1e-3]
+    #[arg(long)]
+    pub step_tolerance: Option<f64>,
     #[arg(long)]
     pub mass: Option<f64>,
     #[arg(long)]
@@ -116,7 +122,8 @@ fn parse_integrator(s: &str) -> Result<Integrator, String> {
     match s {
         "euler" => Ok(Integrator::Euler),
         "heun" => Ok(Integrator::Heun),
-        _ => Err(format!("{s:?}: expected euler or heun")),
+        "rkc" => Ok(Integrator::Rkc),
+        _ => Err(format!("{s:?}: expected euler, heun or rkc")),
     }
 }
 
@@ -166,6 +173,7 @@ impl SimArgs {
             frame_strain,
             observable_interval,
             checkpoint_strain,
+            step_tolerance,
             compression
         );
         set_opt!(dt, integrator, threads, steps, run_id, packing);
@@ -285,6 +293,18 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         outcome.wall.as_secs_f64(),
         num(outcome.rate),
     );
+    if let Some(st) = &outcome.step_stats {
+        let time = end.time.max(f64::MIN_POSITIVE);
+        eprintln!(
+            "durian: rkc: {} steps ({} refused), dt {} .. {}, {} force evaluations ({} per unit time; fixed-step Heun at dt = 0.1: 20)",
+            st.taken,
+            st.rejected,
+            num(st.dt_min),
+            num(st.dt_max),
+            st.force_evaluations,
+            num(st.force_evaluations as f64 / time),
+        );
+    }
     match end.reason.as_str() {
         "completed" => Ok(()),
         "interrupted" => match &dir {

@@ -248,6 +248,10 @@ pub struct ObservablesRecord {
     pub sigma_drag_xx: f64,
     pub sigma_drag_xy: f64,
     pub sigma_drag_yy: f64,
+    pub steps_taken: u64,
+    pub steps_rejected: u64,
+    pub force_evaluations: u64,
+    pub step_dt: f64,
 }
 
 impl From<&crate::v1::Observables> for ObservablesRecord {
@@ -268,6 +272,10 @@ impl From<&crate::v1::Observables> for ObservablesRecord {
             sigma_drag_xx: o.sigma_drag_xx,
             sigma_drag_xy: o.sigma_drag_xy,
             sigma_drag_yy: o.sigma_drag_yy,
+            steps_taken: o.steps_taken,
+            steps_rejected: o.steps_rejected,
+            force_evaluations: o.force_evaluations,
+            step_dt: o.step_dt,
         }
     }
 }
@@ -290,6 +298,10 @@ impl From<&ObservablesRecord> for crate::v1::Observables {
             sigma_drag_xx: o.sigma_drag_xx,
             sigma_drag_xy: o.sigma_drag_xy,
             sigma_drag_yy: o.sigma_drag_yy,
+            steps_taken: o.steps_taken,
+            steps_rejected: o.steps_rejected,
+            force_evaluations: o.force_evaluations,
+            step_dt: o.step_dt,
         }
     }
 }

@@ -151,6 +151,7 @@ impl SyntheticRun {
             strain: f.strain,
             reason: "completed".into(),
             message: String::new(),
+            ..Default::default()
         }));
         out
     }

@@ -15,13 +15,14 @@
 //! made once (FIRE) and every configuration starts from it.
 
 use durian_schema::mcap_log::{LogWriter, WriterOptions};
-use durian_sim::checkpoint::{self, Header};
-use durian_sim::lees_edwards::Cell;
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
 use durian_sim::run::{Control, Discard, LogSink};
 use durian_sim::system::System;
-use durian_sim::{SimParams, Simulation, packing};
+use durian_sim::{SimParams, Simulation};
+
+mod common;
+use common::relaxed_packing;
 use std::time::Instant;
 
 fn main() {
@@ -207,36 +208,4 @@ fn measure(p: &SimParams, sys: &System, log_dir: Option<&std::path::PathBuf>) ->
         factorizations: outcome.factorizations,
         updates: outcome.factor_updates,
     }
-}
-
-/// The FIRE packing of seed 1, kept between runs of the bench (relaxing
-/// 19840 disks takes a minute; profiles should see the shear, not that).
-fn relaxed_packing(base: &SimParams, n: usize, l: f64) -> System {
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("bench-packing-{}-{n}.ck", packing::PACKING_VERSION));
-    if let Ok(ck) = checkpoint::read(&path) {
-        return System::new(
-            Cell::new(ck.header.lx, ck.header.ly, 0.0),
-            ck.x,
-            ck.y,
-            ck.radius,
-            base.model(),
-        );
-    }
-    let radii = packing::bidisperse_radii(n, 0.5, 0.7, 0.5);
-    let mut sys = packing::random_system(radii, l, 1, base.model());
-    sys.set_threads(2);
-    packing::relax(&mut sys, 1e-9, 1_000_000, false);
-    let header = Header {
-        step: 0,
-        strain: 0.0,
-        n,
-        lx: sys.cell.lx,
-        ly: sys.cell.ly,
-        params: serde_json::Value::Null,
-        run_id: "bench".into(),
-        start_time_unix_ns: 0,
-    };
-    checkpoint::write(&path, &header, &sys).expect("cache the bench packing");
-    sys
 }

@@ -21,6 +21,10 @@ pub struct Header {
     pub params: serde_json::Value,
     pub run_id: String,
     pub start_time_unix_ns: i64,
+    /// The adaptive integrator's counts so far (a resumed run goes on
+    /// counting); absent for a fixed step and in older checkpoints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step_stats: Option<crate::rkc::StepStats>,
 }
 
 pub struct Checkpoint {

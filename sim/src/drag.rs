@@ -88,6 +88,14 @@ pub trait DragLaw: Send {
     /// The run loop calls it at every checkpoint: a run resumed there starts
     /// without them, and so goes on as the run that wrote it.
     fn forget_caches(&mut self, _sys: &mut System) {}
+    /// An adaptive integrator's counts (steps taken and refused, force
+    /// evaluations, step lengths); none for a fixed step.
+    fn step_stats(&self) -> Option<&crate::rkc::StepStats> {
+        None
+    }
+    fn step_stats_mut(&mut self) -> Option<&mut crate::rkc::StepStats> {
+        None
+    }
 }
 
 /// One block's positions and non-affine displacements, to be moved.

@@ -4,7 +4,8 @@
 //!
 //! Reading order: [`lees_edwards`] (the sheared cell), [`contacts`] (pair
 //! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),
-//! [`drag`] (the drag-law interface) with [`mean_drag`] and [`pair_drag`]
+//! [`drag`] (the drag-law interface) with [`mean_drag`] (adaptive steps in
+//! [`rkc`]) and [`pair_drag`]
 //! (its velocity system in [`contact_laplacian`]),
 //! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`];
 //! [`team`] runs the step's block loops on several threads; [`human`]
@@ -27,6 +28,7 @@ pub mod neighbors;
 pub mod packing;
 pub mod pair_drag;
 pub mod params;
+pub mod rkc;
 pub mod run;
 pub mod run_dir;
 pub mod stability;

@@ -1,13 +1,15 @@
 //! Mean drag: `F^D_i = -b (v_i - gdot y_i x^)`, massless, so
 //! `dr_i/dt = gdot y_i x^ + F_i / b` and the non-affine velocity is `F_i / b`.
 //! Integrated by forward Euler or by Heun's predictor-corrector (the thesis's
-//! first-order predictor-corrector, second-order accurate).
+//! first-order predictor-corrector, second-order accurate) at a fixed step,
+//! or by [`crate::rkc`] with a step under error control.
 
 use crate::drag::{
     DragLaw, Evaluation, Instability, Particles, euler_step, move_block, move_outcome,
     particle_chunks,
 };
 use crate::forces::{self, BLOCK};
+use crate::rkc::{Rkc, StepStats};
 use crate::system::{System, team_for};
 use serde::{Deserialize, Serialize};
 
@@ -16,6 +18,8 @@ use serde::{Deserialize, Serialize};
 pub enum Integrator {
     Euler,
     Heun,
+    /// Runge-Kutta-Chebyshev with adaptive steps ([`crate::rkc`]).
+    Rkc,
 }
 
 pub struct MeanDrag {
@@ -28,11 +32,16 @@ pub struct MeanDrag {
     vym: Vec<f64>,
     ux0: Vec<f64>,
     uy0: Vec<f64>,
+    rkc: Option<Rkc>,
 }
 
 impl MeanDrag {
+    /// A fixed-step integrator (Euler or Heun); `Integrator::Rkc` gets
+    /// [`MeanDrag::adaptive`]'s default tolerance.
     pub fn new(integrator: Integrator) -> Self {
         Self {
+            rkc: (integrator == Integrator::Rkc)
+                .then(|| Rkc::new(crate::params::DEFAULT_STEP_TOLERANCE)),
             integrator,
             xp: Vec::new(),
             yp: Vec::new(),
@@ -42,6 +51,18 @@ impl MeanDrag {
             ux0: Vec::new(),
             uy0: Vec::new(),
         }
+    }
+
+    /// The RKC integrator, if this is one (to set a fixed step).
+    pub fn rkc_mut(&mut self) -> Option<&mut Rkc> {
+        self.rkc.as_mut()
+    }
+
+    /// RKC with steps under the local error `tolerance` (a length).
+    pub fn adaptive(tolerance: f64) -> Self {
+        let mut m = Self::new(Integrator::Rkc);
+        m.rkc = Some(Rkc::new(tolerance));
+        m
     }
 }
 
@@ -54,6 +75,7 @@ impl DragLaw for MeanDrag {
         match self.integrator {
             Integrator::Euler => "euler",
             Integrator::Heun => "heun",
+            Integrator::Rkc => "rkc",
         }
     }
 
@@ -63,7 +85,10 @@ impl DragLaw for MeanDrag {
         _gdot: f64,
         _step: u64,
     ) -> Result<Evaluation, Instability> {
-        let (totals, v2) = sys.forces_and_velocities();
+        let (totals, v2) = match self.rkc.as_mut() {
+            Some(rkc) => rkc.evaluate(sys),
+            None => sys.forces_and_velocities(),
+        };
         let dissipation = sys.b * v2;
         Ok(Evaluation {
             totals,
@@ -76,6 +101,10 @@ impl DragLaw for MeanDrag {
         match self.integrator {
             Integrator::Euler => euler_step(sys, gdot, dt, strain_next),
             Integrator::Heun => self.heun(sys, gdot, dt, strain_next),
+            Integrator::Rkc => {
+                let rkc = self.rkc.as_mut().expect("an RKC integrator");
+                rkc.advance(sys, gdot, dt, strain_next)
+            }
         }
     }
 
@@ -83,13 +112,33 @@ impl DragLaw for MeanDrag {
         &mut self,
         sys: &mut System,
         gdot: f64,
-        _step: u64,
+        step: u64,
         dt: f64,
         strain_next: f64,
     ) -> Result<(Evaluation, (f64, usize)), Instability> {
         match self.integrator {
             Integrator::Euler => Ok(euler_in_one_pass(sys, gdot, dt, strain_next)),
             Integrator::Heun => Ok(self.heun_in_two_passes(sys, gdot, dt, strain_next)),
+            Integrator::Rkc => {
+                let e = self.evaluate(sys, gdot, step)?;
+                Ok((e, self.advance(sys, gdot, dt, strain_next)))
+            }
+        }
+    }
+
+    fn step_stats(&self) -> Option<&StepStats> {
+        self.rkc.as_ref().map(|r| &r.stats)
+    }
+
+    fn step_stats_mut(&mut self) -> Option<&mut StepStats> {
+        self.rkc.as_mut().map(|r| &mut r.stats)
+    }
+
+    fn forget_caches(&mut self, sys: &mut System) {
+        if let Some(rkc) = self.rkc.as_mut() {
+            rkc.forget();
+            // The list too, so that a resumed run builds where this one does.
+            sys.neighbors.invalidate();
         }
     }
 }

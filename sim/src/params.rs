@@ -31,10 +31,16 @@ pub struct SimParams {
     /// Particle mass (pair drag); 0 is the massless limit.
     pub mass: f64,
     /// Time step; default 0.1 (mean drag) or 0.05 (pair drag), scaled down
-    /// above gdot = 1e-3 as the thesis does.
+    /// above gdot = 1e-3 as the thesis does. With the adaptive integrator
+    /// ("rkc") the interval between samples of the state (observables,
+    /// frames), default 1e-4 / gdot (at least 0.1): it takes steps of its own.
     pub dt: Option<f64>,
-    /// Mean drag: "heun" (default, the thesis's predictor-corrector) or "euler".
+    /// Mean drag: "heun" (default, the thesis's predictor-corrector),
+    /// "euler", or "rkc" (Runge-Kutta-Chebyshev, adaptive steps).
     pub integrator: Option<Integrator>,
+    /// Adaptive integrator: the largest local error of one step in any
+    /// particle's non-affine displacement (length units).
+    pub step_tolerance: f64,
     pub shear_rate: f64,
     /// Target total strain.
     pub strain: f64,
@@ -86,6 +92,7 @@ impl Default for SimParams {
             mass: 0.0,
             dt: None,
             integrator: None,
+            step_tolerance: DEFAULT_STEP_TOLERANCE,
             shear_rate: 1e-3,
             strain: 1.5,
             steps: None,
@@ -108,6 +115,9 @@ impl Default for SimParams {
         }
     }
 }
+
+/// The adaptive integrator's default local error per step (length units).
+pub const DEFAULT_STEP_TOLERANCE: f64 = 1e-3;
 
 /// A parameter that cannot be used, with the key it came from.
 #[derive(Debug, thiserror::Error)]
@@ -215,6 +225,27 @@ impl SimParams {
                 "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
             ));
         }
+        let adaptive = p.integrator == Some(Integrator::Rkc);
+        if adaptive {
+            positive("step_tolerance", p.step_tolerance)?;
+            if p.step_tolerance > 0.1 * p.skin {
+                return Err(bad(
+                    "step_tolerance",
+                    p.step_tolerance,
+                    format!(
+                        "too loose: the error of one step may not exceed a tenth of the Verlet skin ({}), or pairs could pass through each other between two force evaluations",
+                        0.1 * p.skin
+                    ),
+                ));
+            }
+            if p.shear_rate == 0.0 && p.dt.is_none() {
+                return Err(bad(
+                    "dt",
+                    "none",
+                    "without shear the adaptive integrator needs dt, the interval between samples",
+                ));
+            }
+        }
         if p.observable_interval == 0 {
             return Err(bad("observable_interval", 0, "must be at least 1"));
         }
@@ -277,6 +308,7 @@ impl SimParams {
                 positive("dt", dt)?;
                 dt
             }
+            None if adaptive => (1e-4 / gdot).max(0.1),
             None => {
                 let base = if p.drag == Drag::Mean { 0.1 } else { 0.05 };
                 if gdot > 1e-3 {

@@ -9,10 +9,11 @@ use crate::checkpoint::{self, Checkpoint};
 use crate::drag::{DragLaw, Evaluation, Instability};
 use crate::human;
 use crate::lees_edwards::Cell;
-use crate::mean_drag::MeanDrag;
+use crate::mean_drag::{Integrator, MeanDrag};
 use crate::packing;
 use crate::pair_drag::PairDrag;
 use crate::params::{Drag, Resolved, SimParams};
+use crate::rkc::{DT_BINS, StepStats, dt_bin_edge};
 use crate::system::System;
 use durian_schema::mcap_log::{LogMessage, LogReader, LogWriter};
 use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
@@ -250,6 +251,8 @@ pub struct Outcome {
     pub solver_iterations: u64,
     pub factorizations: u64,
     pub factor_updates: u64,
+    /// The adaptive integrator's counts (none for a fixed step).
+    pub step_stats: Option<StepStats>,
 }
 
 pub struct Simulation {
@@ -265,6 +268,9 @@ pub struct Simulation {
 fn drag_law(res: &Resolved) -> Box<dyn DragLaw> {
     let p = &res.params;
     match p.drag {
+        Drag::Mean if res.integrator == Integrator::Rkc => {
+            Box::new(MeanDrag::adaptive(p.step_tolerance))
+        }
         Drag::Mean => Box::new(MeanDrag::new(res.integrator)),
         Drag::Pair => Box::new(PairDrag::new(p.mass, res.dt, p.regularization, p.tolerance)),
     }
@@ -283,7 +289,9 @@ impl Simulation {
         res.l = sys.cell.lx;
         sys.set_threads(res.threads);
         sys.cell.set_strain(initial_strain);
-        {
+        // An adaptive integrator's dt is the sampling interval, not a step.
+        let adaptive = res.integrator == Integrator::Rkc && res.params.drag == Drag::Mean;
+        if !adaptive {
             let p = &res.params;
             let (bound, formula, law) = match p.drag {
                 Drag::Mean => (
@@ -319,7 +327,7 @@ impl Simulation {
             }
         }
         let strain_per_step = res.params.shear_rate * res.dt;
-        if strain_per_step > 1e-4 {
+        if strain_per_step > 1e-4 && !adaptive {
             eprintln!(
                 "durian: warning: {} strain per step; the thesis kept gdot dt <= 1e-4 (dt = 0.1 up to gdot = 1e-3, smaller above)",
                 human::num(strain_per_step)
@@ -392,7 +400,10 @@ impl Simulation {
         sys.vx = ck.vx;
         sys.vy = ck.vy;
         sys.set_threads(res.threads);
-        let law = drag_law(&res);
+        let mut law = drag_law(&res);
+        if let (Some(stats), Some(kept)) = (law.step_stats_mut(), ck.header.step_stats) {
+            *stats = kept;
+        }
         Ok(Self {
             res,
             sys,
@@ -500,13 +511,32 @@ impl Simulation {
                 let done = (self.step - first_step) as f64;
                 let rate = done * n / start.elapsed().as_secs_f64();
                 let eta = (total - self.step) as f64 * n / rate;
+                let steps = match self.law.step_stats() {
+                    // The samples are the loop's steps; the integrator's own
+                    // steps are what costs.
+                    Some(st) => format!(
+                        "sample {} / {}  steps {} ({} refused, dt {}..{}, last {} in {} stages)  {} force evaluations/s",
+                        self.step,
+                        total,
+                        st.taken,
+                        st.rejected,
+                        human::num(st.dt_min),
+                        human::num(st.dt_max),
+                        human::num(st.dt_last),
+                        st.stages_last,
+                        human::num(st.force_evaluations as f64 / start.elapsed().as_secs_f64()),
+                    ),
+                    None => format!(
+                        "step {} / {}  {} particle-steps/s",
+                        self.step,
+                        total,
+                        human::num(rate)
+                    ),
+                };
                 eprint!(
-                    "\rstrain {} / {}  step {} / {}  {} particle-steps/s  ETA {:.0} s   ",
+                    "\rstrain {} / {}  {steps}  ETA {:.0} s   ",
                     human::strain(self.strain_at(self.step)),
                     human::strain(self.strain_at(total)),
-                    self.step,
-                    total,
-                    human::num(rate),
                     eta
                 );
             }
@@ -526,17 +556,29 @@ impl Simulation {
             solver_iterations,
             factorizations,
             factor_updates,
+            step_stats: self.law.step_stats().cloned(),
         })
     }
 
     fn end_record(&self, reason: &str, message: String) -> RunEnd {
-        RunEnd {
+        let mut end = RunEnd {
             step: self.step,
             time: self.res.dt * self.step as f64,
             strain: self.strain_at(self.step),
             reason: reason.into(),
             message,
+            ..Default::default()
+        };
+        if let Some(st) = self.law.step_stats() {
+            end.steps_taken = st.taken;
+            end.steps_rejected = st.rejected;
+            end.force_evaluations = st.force_evaluations;
+            end.dt_min = st.dt_min;
+            end.dt_max = st.dt_max;
+            end.dt_histogram_edges = (0..DT_BINS).map(dt_bin_edge).collect();
+            end.dt_histogram = st.dt_histogram.to_vec();
         }
+        end
     }
 
     fn observables(&self, e: &Evaluation) -> Observables {
@@ -568,6 +610,22 @@ impl Simulation {
             sigma_drag_xx: e.drag_virial[0] / area,
             sigma_drag_xy: e.drag_virial[1] / area,
             sigma_drag_yy: e.drag_virial[2] / area,
+            ..self.step_counts()
+        }
+    }
+
+    /// The adaptive integrator's counts in Observables' fields (zero for a
+    /// fixed step).
+    fn step_counts(&self) -> Observables {
+        match self.law.step_stats() {
+            Some(st) => Observables {
+                steps_taken: st.taken,
+                steps_rejected: st.rejected,
+                force_evaluations: st.force_evaluations,
+                step_dt: st.dt_last,
+                ..Default::default()
+            },
+            None => Observables::default(),
         }
     }
 
@@ -615,6 +673,7 @@ impl Simulation {
             params: serde_json::to_value(&self.res.params).expect("params serialise"),
             run_id: self.info.run_id.clone(),
             start_time_unix_ns: self.info.start_time_unix_ns,
+            step_stats: self.law.step_stats().cloned(),
         };
         Ok(checkpoint::write(path, &header, &self.sys)?)
     }
@@ -687,6 +746,11 @@ fn run_info(
         packing,
         skin: p.skin,
         config: toml::to_string(p).unwrap_or_default(),
+        step_tolerance: if res.integrator == Integrator::Rkc && p.drag == Drag::Mean {
+            p.step_tolerance
+        } else {
+            0.0
+        },
     }
 }
 

@@ -428,3 +428,271 @@ fn the_time_step_bound_is_where_pair_drag_turns_unstable() {
         );
     }
 }
+
+/// The non-affine displacement after `span` of sheared mean drag from the
+/// relaxed `start`, integrated by `law` in sampling intervals of `every`.
+fn displacement_after(
+    start: &System,
+    law: &mut dyn DragLaw,
+    gdot: f64,
+    span: f64,
+    every: f64,
+) -> Vec<f64> {
+    let mut sys = start.clone();
+    let steps = (span / every).round() as u64;
+    let strain0 = sys.cell.strain;
+    for step in 0..steps {
+        law.evaluate(&mut sys, gdot, step).unwrap();
+        let next = strain0 + gdot * every * (step + 1) as f64;
+        law.advance(&mut sys, gdot, every, next);
+    }
+    sys.ux.iter().chain(&sys.uy).copied().collect()
+}
+
+/// The largest difference of two displacement vectors.
+fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn rkc_is_second_order_and_its_error_falls_with_the_tolerance() {
+    let mut start = dense(200, 0.0, ContactLaw::Harmonic, 23);
+    packing::relax(&mut start, 1e-12, 1_000_000, false);
+    // The order, where the motion is smooth (no contact opens or closes):
+    // the relaxation of a small kick, unsheared, in fixed steps of two
+    // stages. Halving the step divides the error by 4.
+    let mut kicked = start.clone();
+    for i in 0..kicked.n() {
+        kicked.x[i] += 1e-4 * ((i * 37 % 11) as f64 - 5.0);
+        kicked.y[i] += 1e-4 * ((i * 53 % 7) as f64 - 3.0);
+    }
+    let span = 20.0;
+    let fine = displacement_after(
+        &kicked,
+        &mut MeanDrag::new(Integrator::Heun),
+        0.0,
+        span,
+        1e-3,
+    );
+    let fixed = |tau: f64| {
+        let mut law = MeanDrag::adaptive(1e-3);
+        law.rkc_mut().unwrap().fixed_step = Some(tau);
+        let u = displacement_after(&kicked, &mut law, 0.0, span, span);
+        let st = law.step_stats().unwrap();
+        assert_eq!(st.stages_last, 2, "tau {tau}");
+        assert_eq!(st.taken, (span / tau).round() as u64);
+        largest_difference(&u, &fine)
+    };
+    let (e1, e2) = (fixed(0.1), fixed(0.05));
+    let order = (e1 / e2).log2();
+    assert!(
+        (1.8..2.3).contains(&order),
+        "fixed-step errors {e1:e}, {e2:e}: order {order}"
+    );
+    // Under error control, sheared (contacts open and close): the error
+    // falls with the tolerance, in more steps. A second-order method held
+    // at an error tol per step takes steps ~ tol^(1/3) and ends between tol
+    // (errors damped) and tol^(2/3) (errors accumulated): measured here
+    // ~tol^0.5.
+    let (gdot, span) = (1e-3, 100.0);
+    let reference = displacement_after(
+        &start,
+        &mut MeanDrag::new(Integrator::Heun),
+        gdot,
+        span,
+        5e-4,
+    );
+    let mut last: Option<(f64, u64)> = None;
+    for tol in [1e-3, 1e-4, 1e-5, 1e-6] {
+        let mut law = MeanDrag::adaptive(tol);
+        let u = displacement_after(&start, &mut law, gdot, span, span);
+        let err = largest_difference(&u, &reference);
+        let taken = law.step_stats().unwrap().taken;
+        eprintln!("tol {tol:e}: error {err:e} in {taken} steps");
+        if let Some((e, steps)) = last {
+            let slope = (e / err).log10();
+            assert!(
+                (0.25..1.0).contains(&slope),
+                "tol {tol:e}: error {err:e} after {e:e} at 10x the tolerance (slope {slope})"
+            );
+            assert!(taken > steps, "tol {tol:e}: {taken} steps, {steps} at 10x");
+        }
+        assert!(err < 30.0 * tol, "tol {tol:e}: error {err:e}");
+        last = Some((err, taken));
+    }
+}
+
+/// The mean of `value` over the observables from `from` on, and its
+/// standard error from 8 block means.
+fn steady_mean(c: &Collect, from: f64, value: impl Fn(&Observables) -> f64) -> (f64, f64) {
+    let v: Vec<f64> = c
+        .observables
+        .iter()
+        .filter(|o| o.strain >= from)
+        .map(value)
+        .collect();
+    let block = v.len() / 8;
+    let means: Vec<f64> = v
+        .chunks_exact(block)
+        .map(|b| b.iter().sum::<f64>() / block as f64)
+        .collect();
+    let m = means.iter().sum::<f64>() / means.len() as f64;
+    let var = means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (means.len() - 1) as f64;
+    (m, (var / means.len() as f64).sqrt())
+}
+
+#[test]
+fn a_slow_rkc_run_samples_at_exact_strains_and_agrees_with_heun() {
+    let gdot = 1e-4;
+    let mut p = params(Drag::Mean, 300, gdot, 0.6);
+    p.frame_strain = 0.01;
+    // Heun's observables at the instants RKC samples (every 1e-4 strain).
+    p.observable_interval = 10;
+    let heun = run(&p);
+    p.integrator = Some(Integrator::Rkc);
+    p.observable_interval = 1;
+    let rkc = run(&p);
+    let info = rkc.info.as_ref().unwrap();
+    assert_eq!(info.integrator, "rkc");
+    assert!(
+        (info.dt - 1.0).abs() < 1e-12,
+        "sampling interval {}",
+        info.dt
+    );
+    assert_eq!(
+        info.step_tolerance,
+        durian_sim::params::DEFAULT_STEP_TOLERANCE
+    );
+    // Samples and frames on the same instants as Heun's, to rounding.
+    assert_eq!(rkc.observables.len(), heun.observables.len());
+    for (a, b) in rkc.observables.iter().zip(&heun.observables) {
+        assert!(
+            (a.strain - b.strain).abs() < 1e-12,
+            "{} vs {}",
+            a.strain,
+            b.strain
+        );
+    }
+    assert_eq!(rkc.frames.len(), heun.frames.len());
+    for (k, f) in rkc.frames.iter().enumerate() {
+        assert!(
+            (f.strain - 0.01 * k as f64).abs() < 1e-12,
+            "frame {k} at {}",
+            f.strain
+        );
+    }
+    // Steps far longer than the explicit bound in the quiet stretches,
+    // counted in the observables and the end record.
+    let end = rkc.end.as_ref().unwrap();
+    let last = rkc.observables.last().unwrap();
+    assert_eq!(end.steps_taken, last.steps_taken);
+    assert_eq!(end.dt_histogram.iter().sum::<u64>(), end.steps_taken);
+    assert_eq!(end.dt_histogram.len(), end.dt_histogram_edges.len());
+    // Heun: two evaluations a step.
+    let heun_evaluations = 2 * heun.end.as_ref().unwrap().step;
+    assert!(
+        2 * end.force_evaluations < heun_evaluations,
+        "{} evaluations, Heun {heun_evaluations}",
+        end.force_evaluations
+    );
+    // (The explicit bound here is about 0.2; steps reach the sampling
+    // interval, 1.)
+    assert!(end.dt_max > 0.999 * info.dt, "longest step {}", end.dt_max);
+    assert!(heun.observables.iter().all(|o| o.steps_taken == 0));
+    // The same steady state: sigma_xy and <Gamma> within three combined
+    // standard errors (here the trajectories stay close, so they agree to
+    // far better), and the dissipation sum rule as Heun has it.
+    for (name, value) in [
+        (
+            "sigma_xy",
+            (|o: &Observables| o.sigma_xy) as fn(&Observables) -> f64,
+        ),
+        ("gamma", |o: &Observables| o.gamma),
+    ] {
+        let (a, ea) = steady_mean(&heun, 0.2, value);
+        let (b, eb) = steady_mean(&rkc, 0.2, value);
+        let z = (a - b) / (ea * ea + eb * eb).sqrt();
+        eprintln!("{name}: Heun {a} +- {ea}, RKC {b} +- {eb}: z = {z}");
+        assert!(z.abs() < 3.0, "{name}: Heun {a} +- {ea}, RKC {b} +- {eb}");
+    }
+    let (_, gamma, virial) = sum_rule(&rkc, 0.2);
+    let (_, gamma_heun, virial_heun) = sum_rule(&heun, 0.2);
+    let (rel, rel_heun) = (
+        (gamma - virial) / virial,
+        (gamma_heun - virial_heun) / virial_heun,
+    );
+    eprintln!("sum rule: RKC {rel}, Heun {rel_heun}");
+    // (A short window: neither is at zero, both off by the same.)
+    assert!(
+        (rel - rel_heun).abs() < 0.01,
+        "sum rule: RKC {rel} (<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}), Heun {rel_heun}"
+    );
+}
+
+#[test]
+fn rkc_runs_are_identical_across_thread_counts_and_resume_bit_for_bit() {
+    let mut p = params(Drag::Mean, 700, 1e-4, 0.05);
+    p.integrator = Some(Integrator::Rkc);
+    let a = run(&p);
+    p.threads = Some(2);
+    let b = run(&p);
+    assert_eq!(a.frames, b.frames, "1 vs 2 threads");
+    assert_eq!(a.observables, b.observables);
+    p.threads = Some(1);
+    p.checkpoint_strain = 0.02;
+    let dir = std::env::temp_dir().join(format!("durian-rkc-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ck = dir.join("checkpoint.bin");
+    let mut whole = Collect::default();
+    let control = Control {
+        checkpoint: Some(ck.clone()),
+        ..Control::default()
+    };
+    let mut sim = Simulation::prepare(&p).unwrap();
+    sim.run(&mut whole, &control).unwrap();
+    let checkpoint = durian_sim::checkpoint::read(&ck).unwrap();
+    let from = checkpoint.header.step;
+    assert!(from > 0 && checkpoint.header.step_stats.is_some());
+    let mut resumed = Collect::default();
+    let mut sim = Simulation::from_checkpoint(checkpoint, whole.info.clone().unwrap()).unwrap();
+    sim.run(&mut resumed, &Control::default()).unwrap();
+    let tail: Vec<_> = whole
+        .observables
+        .iter()
+        .filter(|o| o.step >= from)
+        .collect();
+    assert_eq!(tail.len(), resumed.observables.len());
+    for (x, y) in tail.iter().zip(&resumed.observables) {
+        assert_eq!(**x, *y, "sample {} differs after resume", x.step);
+    }
+    assert_eq!(
+        whole.end.unwrap().force_evaluations,
+        resumed.end.unwrap().force_evaluations
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_adaptive_integrator_takes_no_fixed_step_bound_and_refuses_bad_tolerances() {
+    // A sampling interval of 100 is far above the explicit bound (~0.2).
+    let mut p = params(Drag::Mean, 300, 1e-6, 1e-3);
+    p.integrator = Some(Integrator::Rkc);
+    let sim = Simulation::prepare(&p).unwrap();
+    assert!((sim.res.dt - 100.0).abs() < 1e-9);
+    for (tol, why) in [
+        (0.0, "must be a positive number"),
+        (-1e-3, "must be a positive number"),
+        (0.05, "too loose"),
+    ] {
+        p.step_tolerance = tol;
+        let e = p.resolve().unwrap_err();
+        assert_eq!(e.key, "step_tolerance");
+        assert!(e.to_string().contains(why), "{e}");
+    }
+    // The tolerance means nothing to a fixed step.
+    p.integrator = None;
+    assert!(p.resolve().is_ok());
+}

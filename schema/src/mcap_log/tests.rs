@@ -98,6 +98,7 @@ fn messages(steps: u64, n: usize) -> Vec<LogMessage> {
         strain: steps as f64 * 1e-3,
         reason: "completed".into(),
         message: String::new(),
+        ..Default::default()
     }));
     out
 }

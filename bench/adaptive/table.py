@@ -1,0 +1,67 @@
+"""The fidelity table of bench/adaptive/fidelity: fixed-step Heun against
+adaptive RKC, N = 1240, from the runs in $DURIAN_FIDELITY_DIR."""
+import json, os, sys, glob, math
+import numpy as np
+from scipy import stats
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+DIR = os.environ.get('DURIAN_FIDELITY_DIR', '/tmp/durian-fidelity')
+
+
+def gammas(log, frm=0.3):
+    out = []
+    with open(log, 'rb') as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, ch, _, m in r.iter_decoded_messages(topics=['/durian/observables']):
+            if m.strain >= frm - 1e-12:
+                out.append(m.gamma)
+    return np.array(out)
+
+def get(d, path):
+    for k in path.split('.'):
+        d = d[k]
+    return d
+
+rows = [('sigma_xy', 'rheology', 'sigma_xy.mean'), ('<Gamma>', 'dissipation', 'gamma.mean'),
+        ('sum rule (rel.)', 'dissipation', 'sum_rule_relative_difference'),
+        ('D_e', 'diffusion', 'd_e'), ('xi (v_y)', 'velocity_field', 'fields.vy.xi')]
+for rate in sys.argv[1:]:
+    print(f"\n### gdot = {rate}, N = 1240, 4 seeds each, steady window strain 0.3 .. 1.0\n")
+    print("| quantity | Heun dt = 0.1 | RKC | difference / combined SE |")
+    print("| --- | --- | --- | --- |")
+    for name, an, path in rows:
+        vals = {}
+        for m in ['heun', 'rkc']:
+            v = []
+            for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]')):
+                try:
+                    v.append(float(get(json.load(open(f'{d}/{an}.json')), path)))
+                except (KeyError, FileNotFoundError, TypeError):
+                    pass
+            vals[m] = np.array(v)
+        h, k = vals['heun'], vals['rkc']
+        if len(h) < 2 or len(k) < 2:
+            print(f"| {name} | {h} | {k} | n/a |"); continue
+        se = math.sqrt(h.var(ddof=1) / len(h) + k.var(ddof=1) / len(k))
+        z = (k.mean() - h.mean()) / se if se > 0 else float('nan')
+        fmt = lambda a: f"{a.mean():.4g} ± {a.std(ddof=1)/math.sqrt(len(a)):.2g}"
+        print(f"| {name} | {fmt(h)} | {fmt(k)} | {z:+.2f} |")
+    # P(Gamma): pooled samples at the same instants, log bins, chi^2 on
+    # counts divided by the statistical inefficiency 1 + 2 tau of Gamma.
+    g = {m: np.concatenate([gammas(f'{d}/frames.mcap') for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]'))]) for m in ['heun', 'rkc']}
+    taus = [json.load(open(f'{d}/dissipation.json'))['gamma']['tau'] for d in glob.glob(f'{DIR}/*-r{rate}-s[1-4]')]
+    ineff = 1 + 2 * float(np.mean(taus))
+    lo = max(min(g['heun'][g['heun'] > 0].min(), g['rkc'][g['rkc'] > 0].min()), 1e-6)
+    edges = np.logspace(np.log10(lo), np.log10(max(g['heun'].max(), g['rkc'].max())) + 1e-9, 21)
+    a, _ = np.histogram(g['heun'], edges); b, _ = np.histogram(g['rkc'], edges)
+    keep = (a + b) >= 10 * ineff
+    a, b = a[keep] / ineff, b[keep] / ineff
+    na, nb = a.sum(), b.sum()
+    chi2 = float(np.sum((math.sqrt(nb / na) * a - math.sqrt(na / nb) * b) ** 2 / (a + b)))
+    dof = int(keep.sum()) - 1
+    p = 1 - stats.chi2.cdf(chi2, dof)
+    ks = stats.ks_2samp(g['heun'], g['rkc'])
+    print(f"\nP(Gamma): {len(g['heun'])} vs {len(g['rkc'])} samples, {dof + 1} log bins with enough counts, "
+          f"counts / (1 + 2 tau) = /{ineff:.1f}: chi2 = {chi2:.1f} for {dof} dof, p = {p:.2f} "
+          f"(KS on raw samples, ignoring correlation: D = {ks.statistic:.3f})")

@@ -1,0 +1,112 @@
+//! The adaptive integrator against fixed-step Heun at slow rates: force
+//! evaluations and wall time per unit strain, in one run of the bench.
+//!
+//!     cargo bench -p durian-sim --bench adaptive [-- N ...] [rate=GDOT ...] [tol=TOL]
+//!
+//! For each size (default 1240) and rate (default 1e-4, 1e-5, 1e-6) the
+//! packing (FIRE, seed 1) is first sheared by RKC to strain 0.3, past the
+//! start-up transient, and both integrators then shear that state over the
+//! same strain window: Heun at dt = 0.1 (2 force evaluations a step) and RKC
+//! at the default tolerance (or `tol=`), sampling every 1e-4 strain. The
+//! window is chosen so that Heun takes about 1e5 steps of 1240 disks.
+
+use durian_sim::mean_drag::Integrator;
+use durian_sim::run::{Control, Discard};
+use durian_sim::system::System;
+use durian_sim::{SimParams, Simulation};
+use std::time::Instant;
+
+mod common;
+use common::relaxed_packing;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut sizes: Vec<u64> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    if sizes.is_empty() {
+        sizes = vec![1240];
+    }
+    let mut rates: Vec<f64> = args
+        .iter()
+        .filter_map(|a| {
+            a.strip_prefix("rate=")
+                .map(|v| v.parse().expect("rate=NUMBER"))
+        })
+        .collect();
+    if rates.is_empty() {
+        rates = vec![1e-4, 1e-5, 1e-6];
+    }
+    let tolerance = args
+        .iter()
+        .find_map(|a| {
+            a.strip_prefix("tol=")
+                .map(|v| v.parse().expect("tol=NUMBER"))
+        })
+        .unwrap_or(durian_sim::params::DEFAULT_STEP_TOLERANCE);
+    println!(
+        "{:>6} {:>8} {:>8} {:>14} {:>14} {:>10} {:>10} {:>8} {:>8}",
+        "N",
+        "gdot",
+        "window",
+        "Heun eval/str",
+        "RKC eval/str",
+        "Heun s/str",
+        "RKC s/str",
+        "evals x",
+        "wall x"
+    );
+    for &n in &sizes {
+        for &gdot in &rates {
+            let base = SimParams {
+                n: Some(n),
+                shear_rate: gdot,
+                threads: Some(1),
+                checkpoint_strain: 0.0,
+                step_tolerance: tolerance,
+                ..Default::default()
+            };
+            let res = base.resolve().unwrap();
+            let start = relaxed_packing(&base, res.n, res.l);
+            // Past the transient of the first shear.
+            let (sheared, strain0) = shear(&base, Integrator::Rkc, start, 0.0, 0.3).0;
+            let window = 1e5 * 0.1 * gdot * 1240.0 / n as f64;
+            let ((_, _), heun) = shear(&base, Integrator::Heun, sheared.clone(), strain0, window);
+            let ((_, _), rkc) = shear(&base, Integrator::Rkc, sheared, strain0, window);
+            println!(
+                "{n:>6} {gdot:>8.0e} {window:>8.0e} {:>14.4e} {:>14.4e} {:>10.1} {:>10.1} {:>8.1} {:>8.1}",
+                heun.0 / window,
+                rkc.0 / window,
+                heun.1 / window,
+                rkc.1 / window,
+                heun.0 / rkc.0,
+                heun.1 / rkc.1
+            );
+        }
+    }
+}
+
+/// Shears `sys` from `strain0` by `window` with `integrator`: the state
+/// reached and its strain, and (force evaluations, wall seconds).
+fn shear(
+    base: &SimParams,
+    integrator: Integrator,
+    sys: System,
+    strain0: f64,
+    window: f64,
+) -> ((System, f64), (f64, f64)) {
+    let mut p = base.clone();
+    p.integrator = Some(integrator);
+    p.strain = window;
+    // Frames as a run records them (every 1e-3 strain).
+    let mut sim = Simulation::with_system(&p, sys, strain0, "bench".into()).unwrap();
+    let t = Instant::now();
+    let out = sim.run(&mut Discard, &Control::default()).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    assert_eq!(out.end.reason, "completed", "{}", out.end.message);
+    let evals = match &out.step_stats {
+        Some(st) => st.force_evaluations as f64,
+        // Heun: two a step.
+        None => 2.0 * out.steps as f64,
+    };
+    let strain = sim.sys.cell.strain;
+    ((sim.sys, strain), (evals, wall))
+}

@@ -1,0 +1,39 @@
+//! What the benches share: the relaxed packing they start from.
+
+use durian_sim::checkpoint::{self, Header};
+use durian_sim::lees_edwards::Cell;
+use durian_sim::system::System;
+use durian_sim::{SimParams, packing};
+
+/// The FIRE packing of seed 1, kept between runs of the bench (relaxing
+/// 19840 disks takes a minute; profiles should see the shear, not that).
+pub fn relaxed_packing(base: &SimParams, n: usize, l: f64) -> System {
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("bench-packing-{}-{n}.ck", packing::PACKING_VERSION));
+    if let Ok(ck) = checkpoint::read(&path) {
+        return System::new(
+            Cell::new(ck.header.lx, ck.header.ly, 0.0),
+            ck.x,
+            ck.y,
+            ck.radius,
+            base.model(),
+        );
+    }
+    let radii = packing::bidisperse_radii(n, 0.5, 0.7, 0.5);
+    let mut sys = packing::random_system(radii, l, 1, base.model());
+    sys.set_threads(2);
+    packing::relax(&mut sys, 1e-9, 1_000_000, false);
+    let header = Header {
+        step: 0,
+        strain: 0.0,
+        n,
+        lx: sys.cell.lx,
+        ly: sys.cell.ly,
+        params: serde_json::Value::Null,
+        run_id: "bench".into(),
+        start_time_unix_ns: 0,
+        step_stats: None,
+    };
+    checkpoint::write(&path, &header, &sys).expect("cache the bench packing");
+    sys
+}

@@ -1,0 +1,675 @@
+//! Mean drag with a step that follows the dynamics: the second-order
+//! Runge-Kutta-Chebyshev method (RKC; Sommeijer, Shampine and Verwer 1998)
+//! under local error control.
+//!
+//! Why this method: mean drag is `du/dt = F(u)/b` with Jacobian `-H/b`,
+//! whose spectrum is real and reaches `-lambda_max(H)/b` (about -10 here).
+//! An explicit method of fixed step must stay below `2 b / lambda_max`
+//! whatever the motion, so slow loading costs as many force evaluations as
+//! an avalanche. RKC's s stages are Chebyshev polynomials whose real
+//! stability interval grows like `0.65 s^2`: a step of length `tau` costs
+//! `s ~ sqrt(1.54 tau rho)` evaluations, so evaluations per unit time fall
+//! like `1/sqrt(tau)` as the error control lets the step grow. Each stage is
+//! one force evaluation, like an explicit step, so nothing else (no
+//! Hessian solve, no Newton iteration) enters, and the forces, the Verlet
+//! list and the Lees-Edwards cell are those of the fixed-step integrators.
+//!
+//! The run loop's step (`RunInfo.dt`) is then the interval between the
+//! instants the state is sampled (observables, frames): [`Rkc::advance`]
+//! takes as many steps of its own as the error allows and lands exactly on
+//! the next instant.
+//!
+//! Error control: the embedded estimate of RKC,
+//! `E = 0.8 (u_n - u_{n+1}) + 0.4 tau (v_n + v_{n+1})`, on every particle's
+//! non-affine displacement; a step is accepted when the largest `|E_i|` is at
+//! most the tolerance (a length), and the next step follows from the last
+//! two errors (RKC's controller). A step whose largest non-affine move would
+//! exceed a quarter of the Verlet skin is refused too, so that no pair can
+//! pass through another between two force evaluations.
+//!
+//! The spectral radius `rho = lambda_max(H)/b` sets the number of stages.
+//! It comes from power iteration on finite differences of the forces (each
+//! iteration one force evaluation, counted), at the start and every
+//! [`RHO_EVERY`] steps from the last eigenvector, times a safety of 1.2.
+
+use crate::forces::Totals;
+use crate::system::System;
+
+/// Accepted steps between two estimates of the spectral radius.
+pub const RHO_EVERY: u64 = 25;
+
+/// The most stages of one step: the stability interval is then
+/// `0.65 * 200^2 = 26000` in units of `1/rho`, i.e. steps of over 2000
+/// time units here, beyond what any sampling interval asks for.
+pub const MAX_STAGES: usize = 200;
+
+/// Bins of the histogram of accepted step lengths: decades from 1e-3 to
+/// 1e4 time units, one bin per half decade, below and above included.
+pub const DT_BINS: usize = 16;
+
+/// The lower edge of histogram bin `k` (bin 0 also holds everything below).
+pub fn dt_bin_edge(k: usize) -> f64 {
+    10f64.powf(-3.0 + 0.5 * (k as f64 - 1.0))
+}
+
+fn dt_bin(dt: f64) -> usize {
+    let k = ((dt.log10() + 3.0) / 0.5).floor() as i64 + 1;
+    k.clamp(0, DT_BINS as i64 - 1) as usize
+}
+
+/// The largest `|a - b|^2` over particles of the 2-vectors `a` and `b`
+/// (`b` = 0 when none), in four lanes so that it vectorises. NaN never wins
+/// a comparison, so it is not seen here (the caller checks the energy).
+fn largest_distance2((ax, ay): (&[f64], &[f64]), b: Option<(&[f64], &[f64])>) -> f64 {
+    let n = ax.len();
+    let (ay, (bx, by)) = (
+        &ay[..n],
+        b.map_or((&[][..], &[][..]), |(x, y)| (&x[..n], &y[..n])),
+    );
+    let at = |i: usize| match b {
+        Some(_) => (ax[i] - bx[i], ay[i] - by[i]),
+        None => (ax[i], ay[i]),
+    };
+    let mut lanes = [0.0f64; 4];
+    let whole = n / 4 * 4;
+    for c in (0..whole).step_by(4) {
+        for l in 0..4 {
+            let (dx, dy) = at(c + l);
+            let d2 = dx * dx + dy * dy;
+            lanes[l] = if d2 > lanes[l] { d2 } else { lanes[l] };
+        }
+    }
+    let mut m = lanes
+        .into_iter()
+        .fold(0.0, |m: f64, v| if v > m { v } else { m });
+    for i in whole..n {
+        let (dx, dy) = at(i);
+        let d2 = dx * dx + dy * dy;
+        m = if d2 > m { d2 } else { m };
+    }
+    m
+}
+
+/// What the integrator did, counted from the start of the run.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepStats {
+    /// Steps accepted.
+    pub taken: u64,
+    /// Steps refused by the error control (or the move limit) and retried.
+    pub rejected: u64,
+    /// Force evaluations, spectral-radius estimates included.
+    pub force_evaluations: u64,
+    /// Accepted steps by length ([`dt_bin_edge`]).
+    pub dt_histogram: [u64; DT_BINS],
+    /// Shortest and longest accepted step.
+    pub dt_min: f64,
+    pub dt_max: f64,
+    /// The last accepted step and its number of stages.
+    pub dt_last: f64,
+    pub stages_last: u32,
+}
+
+impl StepStats {
+    fn accept(&mut self, dt: f64, stages: usize) {
+        self.taken += 1;
+        self.dt_histogram[dt_bin(dt)] += 1;
+        self.dt_min = if self.taken == 1 {
+            dt
+        } else {
+            self.dt_min.min(dt)
+        };
+        self.dt_max = self.dt_max.max(dt);
+        self.dt_last = dt;
+        self.stages_last = stages as u32;
+    }
+}
+
+/// The coefficients of an s-stage RKC step (damping 2/13): stage j is
+/// `Y_j = mu_j Y_{j-1} + nu_j Y_{j-2} + mu~_j tau F(Y_{j-1}) + gamma~_j tau F(Y_0)`
+/// (displacements from `Y_0`), at time `c_j tau`.
+#[derive(Clone, Debug)]
+struct Coefficients {
+    mu: Vec<f64>,
+    nu: Vec<f64>,
+    mu_t: Vec<f64>,
+    gamma_t: Vec<f64>,
+    c: Vec<f64>,
+}
+
+impl Coefficients {
+    fn new(s: usize) -> Self {
+        assert!(s >= 2);
+        let eps = 2.0 / 13.0;
+        let w0 = 1.0 + eps / (s * s) as f64;
+        // Chebyshev T_j(w0) and its first two derivatives, j = 0..=s.
+        let (mut t, mut t1, mut t2) = (vec![0.0; s + 1], vec![0.0; s + 1], vec![0.0; s + 1]);
+        t[0] = 1.0;
+        t[1] = w0;
+        t1[1] = 1.0;
+        for j in 2..=s {
+            t[j] = 2.0 * w0 * t[j - 1] - t[j - 2];
+            t1[j] = 2.0 * t[j - 1] + 2.0 * w0 * t1[j - 1] - t1[j - 2];
+            t2[j] = 4.0 * t1[j - 1] + 2.0 * w0 * t2[j - 1] - t2[j - 2];
+        }
+        let w1 = t1[s] / t2[s];
+        let mut b = vec![0.0; s + 1];
+        for j in 2..=s {
+            b[j] = t2[j] / (t1[j] * t1[j]);
+        }
+        b[0] = b[2];
+        b[1] = b[2];
+        let (mut mu, mut nu, mut mu_t, mut gamma_t, mut c) = (
+            vec![0.0; s + 1],
+            vec![0.0; s + 1],
+            vec![0.0; s + 1],
+            vec![0.0; s + 1],
+            vec![0.0; s + 1],
+        );
+        mu_t[1] = b[1] * w1;
+        c[1] = mu_t[1];
+        for j in 2..=s {
+            mu[j] = 2.0 * w0 * b[j] / b[j - 1];
+            nu[j] = -b[j] / b[j - 2];
+            mu_t[j] = 2.0 * w1 * b[j] / b[j - 1];
+            gamma_t[j] = -(1.0 - b[j - 1] * t[j - 1]) * mu_t[j];
+            // The scheme applied to y' = 1, so the stage times are its own.
+            c[j] = mu[j] * c[j - 1] + nu[j] * c[j - 2] + mu_t[j] + gamma_t[j];
+        }
+        Coefficients {
+            mu,
+            nu,
+            mu_t,
+            gamma_t,
+            c,
+        }
+    }
+}
+
+/// The fewest stages (at least 2) whose stability interval,
+/// `(s^2 - 1) / 1.54` (within RKC's `0.653 (s^2 - 1)`), holds `tau rho`.
+fn stages_for(tau: f64, rho: f64) -> usize {
+    let s = (1.0 + 1.54 * tau * rho).sqrt().ceil();
+    (s as usize).clamp(2, MAX_STAGES)
+}
+
+/// The longest step that `s` stages keep stable at spectral radius `rho`.
+fn longest_step(s: usize, rho: f64) -> f64 {
+    let s = s as f64;
+    (s * s - 1.0) / (1.54 * rho)
+}
+
+/// A displacement of every particle from the start of the step: x (with
+/// the affine flow), y, and the non-affine x (the non-affine y is y's).
+#[derive(Clone, Default)]
+struct Displacement {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    ux: Vec<f64>,
+}
+
+impl Displacement {
+    fn resize(&mut self, n: usize) {
+        for v in [&mut self.x, &mut self.y, &mut self.ux] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+    }
+}
+
+pub struct Rkc {
+    /// Largest error of a step in any particle's non-affine displacement.
+    pub tolerance: f64,
+    /// Steps of exactly this length, every one accepted (no error
+    /// control): for measuring the method's order.
+    pub fixed_step: Option<f64>,
+    pub stats: StepStats,
+    /// The step the controller proposes next (none: the first step).
+    proposal: Option<f64>,
+    /// The last accepted step and its error, for the controller.
+    last: Option<(f64, f64)>,
+    /// Spectral radius of `H/b` (with the safety factor), its eigenvector,
+    /// and the accepted steps since it was estimated.
+    rho: Option<f64>,
+    eigenvector: Vec<[f64; 2]>,
+    since_rho: u64,
+    /// The state at the start of the step and its non-affine velocities.
+    x0: Vec<f64>,
+    y0: Vec<f64>,
+    ux0: Vec<f64>,
+    uy0: Vec<f64>,
+    v0x: Vec<f64>,
+    v0y: Vec<f64>,
+    f0x: Vec<f64>,
+    f0y: Vec<f64>,
+    prev: Displacement,
+    cur: Displacement,
+    next: Displacement,
+    /// Totals and `sum v^2` of the last force evaluation, at the state the
+    /// step left (the next sample's evaluation), while that state stands.
+    fresh: Option<(Totals, f64)>,
+}
+
+/// The state an RKC step starts from must have been evaluated (forces and
+/// velocities in `sys`): the run loop's evaluation does it.
+impl Rkc {
+    pub fn new(tolerance: f64) -> Self {
+        Rkc {
+            tolerance,
+            fixed_step: None,
+            stats: StepStats::default(),
+            proposal: None,
+            last: None,
+            rho: None,
+            eigenvector: Vec::new(),
+            since_rho: 0,
+            x0: Vec::new(),
+            y0: Vec::new(),
+            ux0: Vec::new(),
+            uy0: Vec::new(),
+            v0x: Vec::new(),
+            v0y: Vec::new(),
+            f0x: Vec::new(),
+            f0y: Vec::new(),
+            prev: Displacement::default(),
+            cur: Displacement::default(),
+            next: Displacement::default(),
+            fresh: None,
+        }
+    }
+
+    /// The forces and velocities at the current state: those the last step
+    /// ended with when the state has not changed since, else evaluated.
+    pub fn evaluate(&mut self, sys: &mut System) -> (Totals, f64) {
+        match self.fresh.take() {
+            Some(e) => e,
+            None => {
+                self.stats.force_evaluations += 1;
+                sys.forces_and_velocities()
+            }
+        }
+    }
+
+    /// Drops what carries from step to step (the step proposal, the
+    /// spectral radius): a run resumed from a checkpoint starts there
+    /// without them, and so does the run that wrote it.
+    pub fn forget(&mut self) {
+        self.proposal = None;
+        self.last = None;
+        self.rho = None;
+        self.eigenvector.clear();
+        self.since_rho = 0;
+        self.fresh = None;
+    }
+
+    /// Advances by `span` (time) from the evaluated state in `sys` to the
+    /// strain `strain_next`, in steps of its own, the last one clipped to
+    /// land there. Returns the largest non-affine move of one step and the
+    /// particle that made it.
+    pub fn advance(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        span: f64,
+        strain_next: f64,
+    ) -> (f64, usize) {
+        let strain0 = sys.cell.strain;
+        let mut done = 0.0;
+        let mut largest = (0.0f64, 0usize);
+        loop {
+            let remaining = span - done;
+            let rho = self.spectral_radius(sys);
+            let wanted = self
+                .fixed_step
+                .or(self.proposal)
+                .unwrap_or(1.0 / rho)
+                .min(longest_step(MAX_STAGES, rho));
+            // The last step lands on the sample: what remains is cut into
+            // equal steps no longer than the proposal.
+            // (A rounding hair above a whole number of steps is not one more.)
+            let pieces = (remaining / wanted - 1e-9).ceil().max(1.0);
+            let (tau, last) = if pieces <= 1.0 {
+                (remaining, true)
+            } else {
+                (remaining / pieces, false)
+            };
+            let strain_end = if last {
+                strain_next
+            } else {
+                strain0 + gdot * (done + tau)
+            };
+            match self.step(sys, gdot, tau, rho, strain_end) {
+                Ok(moved) => {
+                    if moved.0 > largest.0 || moved.0.is_nan() {
+                        largest = moved;
+                    }
+                    if moved.0.is_nan() {
+                        return largest;
+                    }
+                    if last {
+                        return largest;
+                    }
+                    done += tau;
+                }
+                Err(()) => {
+                    // Refused down to nothing (or a fixed step refused): hand
+                    // the failure to the run loop's checks (a NaN move).
+                    let shortest = 1e-12 * span.max(1.0);
+                    let hopeless = self.fixed_step.is_some()
+                        || self.proposal.is_none_or(|h| h.is_nan() || h <= shortest);
+                    if hopeless {
+                        return (f64::NAN, 0);
+                    }
+                }
+            }
+        }
+    }
+
+    /// One RKC step of length `tau` from the evaluated state in `sys`.
+    /// Accepted: the state is the step's end, evaluated, and the result is
+    /// its largest non-affine move. Refused: the state is back where it
+    /// was and the proposal is shorter.
+    fn step(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        tau: f64,
+        rho: f64,
+        strain_end: f64,
+    ) -> Result<(f64, usize), ()> {
+        let n = sys.n();
+        let s = stages_for(tau, rho);
+        let k = Coefficients::new(s);
+        let strain0 = sys.cell.strain;
+        let strain_at = |c: f64| strain0 + (strain_end - strain0) * c;
+        // The start is kept aside (swapped, not copied: every stage
+        // overwrites the system's arrays).
+        self.swap_start(sys);
+        self.prev.resize(n);
+        self.cur.resize(n);
+        self.next.resize(n);
+        // Y_1 = mu~_1 tau F(Y_0), placed in `sys` for its evaluation.
+        let h1 = k.mu_t[1] * tau;
+        {
+            let c = &mut self.cur;
+            let (x0, y0) = (&self.x0[..n], &self.y0[..n]);
+            let (ux0, uy0) = (&self.ux0[..n], &self.uy0[..n]);
+            let (v0x, v0y) = (&self.v0x[..n], &self.v0y[..n]);
+            let (cx, cy, cux) = (&mut c.x[..n], &mut c.y[..n], &mut c.ux[..n]);
+            let (x, y) = (&mut sys.x[..n], &mut sys.y[..n]);
+            let (ux, uy) = (&mut sys.ux[..n], &mut sys.uy[..n]);
+            for i in 0..n {
+                cx[i] = h1 * (gdot * y0[i] + v0x[i]);
+                cy[i] = h1 * v0y[i];
+                cux[i] = h1 * v0x[i];
+                x[i] = x0[i] + cx[i];
+                y[i] = y0[i] + cy[i];
+                ux[i] = ux0[i] + cux[i];
+                uy[i] = uy0[i] + cy[i];
+            }
+            let (rx, ry) = sys.neighbors.reference(n);
+            let r2 = largest_distance2((ux, uy), Some((rx, ry)));
+            sys.neighbors.note_moved(r2);
+        }
+        let mut totals = (Totals::default(), 0.0);
+        let mut moved2 = 0.0f64;
+        for j in 2..=s {
+            // F at Y_{j-1}, at its time; then Y_j, placed for the next.
+            sys.cell.set_strain(strain_at(k.c[j - 1]));
+            totals = sys.forces_and_velocities();
+            self.stats.force_evaluations += 1;
+            let (mu, nu) = (k.mu[j], k.nu[j]);
+            let (ht, hg) = (k.mu_t[j] * tau, k.gamma_t[j] * tau);
+            let (p, c, q) = (&self.prev, &self.cur, &mut self.next);
+            let (x0, y0) = (&self.x0[..n], &self.y0[..n]);
+            let (ux0, uy0) = (&self.ux0[..n], &self.uy0[..n]);
+            let (v0x, v0y) = (&self.v0x[..n], &self.v0y[..n]);
+            let (px, py, pux) = (&p.x[..n], &p.y[..n], &p.ux[..n]);
+            let (cx, cy, cux) = (&c.x[..n], &c.y[..n], &c.ux[..n]);
+            let (qx, qy, qux) = (&mut q.x[..n], &mut q.y[..n], &mut q.ux[..n]);
+            let (vx, vy) = (&sys.vx[..n], &sys.vy[..n]);
+            let (x, y) = (&mut sys.x[..n], &mut sys.y[..n]);
+            let (ux, uy) = (&mut sys.ux[..n], &mut sys.uy[..n]);
+            for i in 0..n {
+                let yj = y0[i] + cy[i];
+                qx[i] = mu * cx[i]
+                    + nu * px[i]
+                    + ht * (gdot * yj + vx[i])
+                    + hg * (gdot * y0[i] + v0x[i]);
+                qy[i] = mu * cy[i] + nu * py[i] + ht * vy[i] + hg * v0y[i];
+                qux[i] = mu * cux[i] + nu * pux[i] + ht * vx[i] + hg * v0x[i];
+                x[i] = x0[i] + qx[i];
+                y[i] = y0[i] + qy[i];
+                ux[i] = ux0[i] + qux[i];
+                uy[i] = uy0[i] + qy[i];
+            }
+            // The largest move of the step so far, and the largest since
+            // the list was built (so the list needs no pass of its own).
+            moved2 = largest_distance2((qux, qy), None);
+            let (rx, ry) = sys.neighbors.reference(n);
+            let r2 = largest_distance2((ux, uy), Some((rx, ry)));
+            sys.neighbors.note_moved(r2);
+            std::mem::swap(&mut self.prev, &mut self.cur);
+            std::mem::swap(&mut self.cur, &mut self.next);
+        }
+        // The largest non-affine move, and the error from F at the end.
+        let moved = moved2.sqrt();
+        let mut err = f64::INFINITY;
+        if moved.is_finite() && moved <= 0.25 * sys.neighbors.skin {
+            sys.cell.set_strain(strain_end);
+            totals = sys.forces_and_velocities();
+            self.stats.force_evaluations += 1;
+            let c = &self.cur;
+            let (cy, cux) = (&c.y[..n], &c.ux[..n]);
+            let (v0x, v0y) = (&self.v0x[..n], &self.v0y[..n]);
+            let (vx, vy) = (&sys.vx[..n], &sys.vy[..n]);
+            let (ex, ey) = (&mut self.next.x[..n], &mut self.next.y[..n]);
+            for i in 0..n {
+                ex[i] = -0.8 * cux[i] + 0.4 * tau * (v0x[i] + vx[i]);
+                ey[i] = -0.8 * cy[i] + 0.4 * tau * (v0y[i] + vy[i]);
+            }
+            err = largest_distance2((ex, ey), None).sqrt() / self.tolerance;
+        }
+        // A position gone NaN leaves the maxima above alone (NaN never
+        // wins a comparison) but not the energy.
+        if err.is_nan() || !totals.0.energy.is_finite() {
+            err = f64::INFINITY;
+        }
+        if err <= 1.0 || (self.fixed_step.is_some() && err.is_finite()) {
+            // The controller of RKC: the plain estimate, and where the last
+            // step was accepted the one that also uses its error.
+            let mut fac = if err > 0.0 {
+                0.8 * err.powf(-1.0 / 3.0)
+            } else {
+                10.0
+            };
+            if let Some((h_last, err_last)) = self.last
+                && err > 0.0
+                && err_last > 0.0
+            {
+                fac = fac.min(0.8 * (tau / h_last) * err_last.cbrt() / err.powf(2.0 / 3.0));
+            }
+            let fac = fac.clamp(0.1, 10.0);
+            self.proposal = Some(tau * fac);
+            self.last = Some((tau, err));
+            self.stats.accept(tau, s);
+            self.since_rho += 1;
+            sys.wrap_all();
+            self.fresh = Some(totals);
+            // The particle of the largest move, for the run loop's message.
+            let c = &self.cur;
+            let who = (0..n)
+                .find(|&i| c.ux[i] * c.ux[i] + c.y[i] * c.y[i] == moved2)
+                .unwrap_or(0);
+            Ok((moved, who))
+        } else {
+            self.stats.rejected += 1;
+            let fac = if err.is_finite() {
+                (0.8 * err.powf(-1.0 / 3.0)).clamp(0.1, 0.9)
+            } else {
+                0.25
+            };
+            self.proposal = Some(tau * fac);
+            // An error far above the tolerance is the mark of a stiff mode
+            // outside the stability interval: the packing stiffened.
+            if err > 100.0 {
+                self.rho = None;
+            }
+            self.restore(sys, strain0);
+            Err(())
+        }
+    }
+
+    /// Back to the start of a refused step, forces and velocities included.
+    fn restore(&mut self, sys: &mut System, strain0: f64) {
+        sys.cell.set_strain(strain0);
+        self.swap_start(sys);
+        self.fresh = None;
+    }
+
+    /// Exchanges the system's state (positions, displacements, velocities,
+    /// forces) with the start kept aside.
+    fn swap_start(&mut self, sys: &mut System) {
+        let n = sys.n();
+        for (a, b) in [
+            (&mut sys.x, &mut self.x0),
+            (&mut sys.y, &mut self.y0),
+            (&mut sys.ux, &mut self.ux0),
+            (&mut sys.uy, &mut self.uy0),
+            (&mut sys.vx, &mut self.v0x),
+            (&mut sys.vy, &mut self.v0y),
+            (&mut sys.fx, &mut self.f0x),
+            (&mut sys.fy, &mut self.f0y),
+        ] {
+            b.resize(n, 0.0);
+            std::mem::swap(a, b);
+        }
+    }
+
+    /// `rho = 1.2 lambda_max(H) / b`, estimated afresh when there is none
+    /// or it is [`RHO_EVERY`] steps old. Leaves the state of `sys` as it
+    /// was (its forces and velocities too).
+    fn spectral_radius(&mut self, sys: &mut System) -> f64 {
+        if let Some(rho) = self.rho
+            && self.since_rho < RHO_EVERY
+        {
+            return rho;
+        }
+        let n = sys.n();
+        let iterations = if self.eigenvector.len() == n { 8 } else { 40 };
+        if self.eigenvector.len() != n {
+            // A deterministic, non-special start.
+            self.eigenvector = (0..n)
+                .map(|i| {
+                    [
+                        ((i * 7919) % 101) as f64 - 50.0,
+                        ((i * 104729) % 97) as f64 - 48.0,
+                    ]
+                })
+                .collect();
+        }
+        let fresh = self.fresh.take();
+        self.x0.clone_from(&sys.x);
+        self.y0.clone_from(&sys.y);
+        self.ux0.clone_from(&sys.ux);
+        self.uy0.clone_from(&sys.uy);
+        self.v0x.clone_from(&sys.vx);
+        self.v0y.clone_from(&sys.vy);
+        let strain0 = sys.cell.strain;
+        let f0: Vec<[f64; 2]> = (0..n).map(|i| [sys.fx[i], sys.fy[i]]).collect();
+        let mut lambda = 0.0;
+        for _ in 0..iterations {
+            let v = &mut self.eigenvector;
+            let norm = v
+                .iter()
+                .map(|a| a[0] * a[0] + a[1] * a[1])
+                .sum::<f64>()
+                .sqrt();
+            v.iter_mut().for_each(|a| *a = [a[0] / norm, a[1] / norm]);
+            // H v ~ -(F(r + h v) - F(r)) / h, with h v at most 1e-7 long.
+            let vmax = v.iter().map(|a| a[0].hypot(a[1])).fold(0.0, f64::max);
+            let h = 1e-7 / vmax.max(1e-300);
+            for i in 0..n {
+                sys.x[i] = self.x0[i] + h * v[i][0];
+                sys.y[i] = self.y0[i] + h * v[i][1];
+                sys.ux[i] = self.ux0[i] + h * v[i][0];
+                sys.uy[i] = self.uy0[i] + h * v[i][1];
+            }
+            sys.forces();
+            self.stats.force_evaluations += 1;
+            let mut hv_norm2 = 0.0;
+            for i in 0..n {
+                let hv = [-(sys.fx[i] - f0[i][0]) / h, -(sys.fy[i] - f0[i][1]) / h];
+                hv_norm2 += hv[0] * hv[0] + hv[1] * hv[1];
+                v[i] = hv;
+            }
+            lambda = hv_norm2.sqrt();
+        }
+        // Back to the evaluated state, forces, velocities and all.
+        sys.x.clone_from(&self.x0);
+        sys.y.clone_from(&self.y0);
+        sys.ux.clone_from(&self.ux0);
+        sys.uy.clone_from(&self.uy0);
+        sys.vx.clone_from(&self.v0x);
+        sys.vy.clone_from(&self.v0y);
+        for i in 0..n {
+            [sys.fx[i], sys.fy[i]] = f0[i];
+        }
+        sys.cell.set_strain(strain0);
+        self.fresh = fresh;
+        let rho = 1.2 * lambda / sys.b;
+        self.rho = Some(rho);
+        self.since_rho = 0;
+        rho
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stage_coefficients_integrate_a_constant_and_a_linear_rate_exactly() {
+        // y' = 1 gives c_s = 1 (the step's end); second order: a scalar
+        // linear problem y' = -lambda y over a small step matches
+        // exp(-lambda tau) to O(tau^3).
+        for s in [2, 3, 5, 10, 50, 200] {
+            let k = Coefficients::new(s);
+            assert!((k.c[s] - 1.0).abs() < 1e-12, "s = {s}: c_s = {}", k.c[s]);
+            let step = |z: f64| {
+                // Y_j for y' = lambda y with z = lambda tau, y0 = 1.
+                let (mut p, mut c) = (1.0, 1.0 + k.mu_t[1] * z);
+                for j in 2..=s {
+                    let q = (1.0 - k.mu[j] - k.nu[j])
+                        + k.mu[j] * c
+                        + k.nu[j] * p
+                        + k.mu_t[j] * z * c
+                        + k.gamma_t[j] * z;
+                    (p, c) = (c, q);
+                }
+                c
+            };
+            let (z1, z2) = (-1e-2, -2e-2);
+            let e1 = (step(z1) - z1.exp()).abs();
+            let e2 = (step(z2) - z2.exp()).abs();
+            let order = (e2 / e1).log2();
+            assert!(order > 2.7, "s = {s}: local error order {order}");
+            // Stable (|R| <= 1) over the whole interval that `stages_for` uses.
+            let beta = longest_step(s, 1.0);
+            for m in 1..=400 {
+                let z = -beta * m as f64 / 400.0;
+                assert!(step(z).abs() <= 1.0 + 1e-12, "s = {s}: |R({z})| > 1");
+            }
+        }
+    }
+
+    #[test]
+    fn stages_grow_with_the_square_root_of_the_step() {
+        assert_eq!(stages_for(0.01, 10.0), 2);
+        for s in [3, 10, 100] {
+            let tau = longest_step(s, 10.0);
+            assert_eq!(stages_for(tau * 0.999, 10.0), s);
+            assert_eq!(stages_for(tau * 1.001, 10.0), s + 1);
+        }
+        assert_eq!(stages_for(1e9, 10.0), MAX_STAGES);
+    }
+}
