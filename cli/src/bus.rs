@@ -293,7 +293,7 @@ fn play(
     let started = std::time::Instant::now();
     let mut first_time: Option<f64> = None;
     let (mut last, mut last_print) = ((0u64, 0.0, 0.0), std::time::Instant::now());
-    let target = info.initial_strain + info.target_strain;
+    let target = info.target_strain;
     let mut end: Option<RunEnd> = None;
     while let Some(item) = source.next_item()? {
         if stop() {
@@ -324,7 +324,7 @@ fn play(
         }
         if last_print.elapsed() >= Duration::from_secs(1) {
             last_print = std::time::Instant::now();
-            let done = (last.2 - info.initial_strain) / info.target_strain.max(f64::MIN_POSITIVE);
+            let done = replayed_fraction(&info, last.2);
             let eta = started.elapsed().as_secs_f64() * (1.0 - done).max(0.0) / done.max(1e-9);
             eprint!(
                 "\rstrain {} / {}  replaying {}  ETA {:.0} s   ",
@@ -358,4 +358,30 @@ fn play(
         anyhow::bail!("interrupted");
     }
     Ok(())
+}
+
+/// How far a replay has come: the fraction of the run's own strain (from
+/// its initial strain, which a continued run does not start at zero, to
+/// `RunInfo.target_strain`, which already includes it) reached at `strain`.
+fn replayed_fraction(info: &durian_schema::v1::RunInfo, strain: f64) -> f64 {
+    let span = info.target_strain - info.initial_strain;
+    (strain - info.initial_strain) / span.max(f64::MIN_POSITIVE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_continued_run_replays_towards_its_own_target_strain() {
+        // Continued from strain 1.5 by 1.0: the log says 1.5 and 2.5.
+        let info = durian_schema::v1::RunInfo {
+            initial_strain: 1.5,
+            target_strain: 2.5,
+            ..Default::default()
+        };
+        assert_eq!(replayed_fraction(&info, 1.5), 0.0);
+        assert!((replayed_fraction(&info, 2.0) - 0.5).abs() < 1e-12);
+        assert!((replayed_fraction(&info, 2.5) - 1.0).abs() < 1e-12);
+    }
 }

@@ -235,14 +235,29 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     } else {
         let (params, resolved) = args.resolve()?;
         if !args.quiet {
+            // With adaptive steps the loop's step is a sample, not a step.
+            let (step, steps) = match resolved.integrator {
+                durian_sim::mean_drag::Integrator::Rkc
+                    if params.drag == durian_sim::params::Drag::Mean =>
+                {
+                    (
+                        format!(
+                            "rkc: adaptive steps, tolerance {}, a sample every dt = {}",
+                            num(params.step_tolerance),
+                            num(resolved.dt)
+                        ),
+                        "samples",
+                    )
+                }
+                _ => (format!("dt={}", num(resolved.dt)), "steps"),
+            };
             eprintln!(
-                "durian: N={} L={} phi={} {:?} drag, gdot={}, dt={}, {} steps, frames every {} steps; relaxing the packing...",
+                "durian: N={} L={} phi={} {:?} drag, gdot={}, {step}, {} {steps}, frames every {} {steps}; relaxing the packing...",
                 resolved.n,
                 num(resolved.l),
                 num(params.phi),
                 params.drag,
                 rate(params.shear_rate),
-                num(resolved.dt),
                 resolved.steps,
                 resolved.frame_interval
             );
