@@ -14,6 +14,7 @@ const PROTOS: &[&str] = &[
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("cargo:rerun-if-changed=proto");
+    software_version();
     let fds = protox::compile(PROTOS, ["proto"])?;
     let out = PathBuf::from(env::var("OUT_DIR")?);
     fs::write(out.join("durian_v1.fds.bin"), fds.encode_to_vec())?;
@@ -24,4 +25,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .enable_type_names()
         .compile_fds(fds)?;
     Ok(())
+}
+
+/// `DURIAN_VERSION`: the crate version, plus `+<git revision>` of the
+/// commit checked out when built from a git checkout with git on the PATH
+/// (uncommitted changes are not marked: watching the index would rebuild
+/// the workspace at every `git add`); the crate version alone otherwise.
+fn software_version() {
+    let version = env::var("CARGO_PKG_VERSION").unwrap_or_default();
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let full = match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(rev) if !rev.is_empty() => format!("{version}+{rev}"),
+        _ => version,
+    };
+    println!("cargo:rustc-env=DURIAN_VERSION={full}");
+    // A new commit or checkout moves HEAD or the branch it names.
+    if let Some(dir) = git(&["rev-parse", "--absolute-git-dir"]) {
+        println!("cargo:rerun-if-changed={dir}/HEAD");
+        if let Some(head) = git(&["symbolic-ref", "-q", "HEAD"]) {
+            println!("cargo:rerun-if-changed={dir}/{head}");
+        }
+    }
 }

@@ -23,19 +23,25 @@ pub struct SimArgs {
     /// Run directory (the log is DIR/frames.mcap); default runs/<run id>.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Number of disks (give --n or --l) [default: 1240]
     #[arg(long)]
     pub n: Option<u64>,
+    /// Side of the square cell, in small-disk diameters (give --n or --l; n follows from --phi)
     #[arg(long)]
     pub l: Option<f64>,
+    /// Packing fraction [default: 0.9]
     #[arg(long)]
     pub phi: Option<f64>,
+    /// Shear rate gdot, in 1/tau_D (tau_D = b/k) [default: 1e-3]
     #[arg(long)]
     pub shear_rate: Option<f64>,
-    /// Target total strain.
+    /// Strain to apply (from the packing's strain) [default: 1.5]
     #[arg(long)]
     pub strain: Option<f64>,
+    /// Drag law: mean (against the affine flow) or pair (between touching disks) [default: mean]
     #[arg(long, value_parser = parse_drag)]
     pub drag: Option<Drag>,
+    /// Contact law: harmonic (U = k delta^2) or hertz (U = k |delta|^(5/2)) [default: harmonic]
     #[arg(long, value_parser = parse_contact)]
     pub contact: Option<ContactLaw>,
     /// Time step (tau_D); with --integrator rkc the interval between samples
@@ -48,27 +54,31 @@ pub struct SimArgs {
     /// rkc: largest local error of one step in any particle's non-affine displacement (diameters) [default: 1e-3]
     #[arg(long)]
     pub step_tolerance: Option<f64>,
+    /// Pair drag: disk mass, in units of b tau_D (0: massless) [default: 0]
     #[arg(long)]
     pub mass: Option<f64>,
+    /// Seed of the random initial placement [default: 1]
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Worker threads; results do not depend on it [default: one per 2500 disks, at most the cores]
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Strain between frames.
+    /// Strain between frames [default: 1e-3]
     #[arg(long)]
     pub frame_strain: Option<f64>,
-    /// Steps between observables.
+    /// Steps (rkc: samples) between observables [default: 1]
     #[arg(long)]
     pub observable_interval: Option<u64>,
-    /// Strain between checkpoints (0: none).
+    /// Strain between checkpoints, 0 for none [default: 0.1]
     #[arg(long)]
     pub checkpoint_strain: Option<f64>,
-    /// Number of steps instead of a target strain.
+    /// Number of steps instead of a target strain (required without shear)
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Log compression: zstd, lz4 or none.
+    /// Log compression: zstd, lz4 or none [default: zstd]
     #[arg(long)]
     pub compression: Option<String>,
+    /// Run id, also the stem of its bus services [default: <drag>-n<N>-g<gdot>-s<seed>-<start ms>]
     #[arg(long)]
     pub run_id: Option<String>,
     /// Start from this packing (a durian log's last frame, or a checkpoint).

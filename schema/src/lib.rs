@@ -24,4 +24,4 @@ pub const FILE_DESCRIPTOR_SET: &[u8] =
     include_bytes!(concat!(env!("OUT_DIR"), "/durian_v1.fds.bin"));
 
 /// durian's version as recorded in `RunInfo.software_version`.
-pub const SOFTWARE_VERSION: &str = env!("CARGO_PKG_VERSION");
+pub const SOFTWARE_VERSION: &str = env!("DURIAN_VERSION");

@@ -252,6 +252,8 @@ pub struct ObservablesRecord {
     pub steps_rejected: u64,
     pub force_evaluations: u64,
     pub step_dt: f64,
+    pub solver_iterations: u64,
+    pub solver_residual: f64,
 }
 
 impl From<&crate::v1::Observables> for ObservablesRecord {
@@ -276,6 +278,8 @@ impl From<&crate::v1::Observables> for ObservablesRecord {
             steps_rejected: o.steps_rejected,
             force_evaluations: o.force_evaluations,
             step_dt: o.step_dt,
+            solver_iterations: o.solver_iterations,
+            solver_residual: o.solver_residual,
         }
     }
 }
@@ -302,6 +306,8 @@ impl From<&ObservablesRecord> for crate::v1::Observables {
             steps_rejected: o.steps_rejected,
             force_evaluations: o.force_evaluations,
             step_dt: o.step_dt,
+            solver_iterations: o.solver_iterations,
+            solver_residual: o.solver_residual,
         }
     }
 }

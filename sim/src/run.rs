@@ -610,6 +610,8 @@ impl Simulation {
             sigma_drag_xx: e.drag_virial[0] / area,
             sigma_drag_xy: e.drag_virial[1] / area,
             sigma_drag_yy: e.drag_virial[2] / area,
+            solver_residual: e.residual,
+            solver_iterations: u64::from(e.iterations),
             ..self.step_counts()
         }
     }

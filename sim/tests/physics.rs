@@ -276,6 +276,14 @@ fn mean_drag_dissipation_sum_rule() {
 #[test]
 fn pair_drag_dissipation_sum_rule() {
     let c = run(&params(Drag::Pair, 600, 1e-2, 1.5));
+    // Every step's solve is in the observables: converged, and not trivially.
+    let worst = c
+        .observables
+        .iter()
+        .map(|o| o.solver_residual)
+        .fold(0.0, f64::max);
+    assert!(worst > 0.0 && worst < 1e-7, "largest residual {worst}");
+    assert!(c.observables.iter().any(|o| o.solver_iterations > 0));
     let (balance, gamma, virial) = sum_rule(&c, 0.5);
     let elastic: f64 = c
         .observables

@@ -428,7 +428,8 @@ fn poll_results(
         Err(e) => eprintln!("durian-viewer: {name}: {e}"),
     };
     loop {
-        // Results have no history: subscribe to a new analyzer quickly.
+        // Results keep a short history (bus::RESULTS_HISTORY), so a new
+        // analyzer found within a few of its reports loses none: scan often.
         if last_scan.elapsed() >= Duration::from_millis(100) {
             last_scan = Instant::now();
             for name in bus::result_services(run).unwrap_or_default() {

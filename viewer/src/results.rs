@@ -1,5 +1,7 @@
-//! Any analyzer's generic results in Rerun, with no knowledge of the
-//! analyzer: the entity is `results/<result path>`; scalars and series
+//! Any analyzer's generic results in Rerun, drawn from the result alone
+//! (the only analyzer names known here are those of the two field analyzers
+//! in [`Selection`], whose hundreds of entities are cut to their headlines
+//! by default): the entity is `results/<result path>`; scalars and series
 //! points against strain become time series; curves, histograms, growing
 //! series and 2D fields become plots rendered by the report's plotting code
 //! (Rerun's own views draw no axes for an x-y curve and no colour bar for an
