@@ -30,13 +30,19 @@
 //! The spectral radius `rho = lambda_max(H)/b` sets the number of stages.
 //! It comes from power iteration on finite differences of the forces (each
 //! iteration one force evaluation, counted), at the start and every
-//! [`RHO_EVERY`] steps from the last eigenvector, times a safety of 1.2.
+//! [`RHO_EVERY`] steps from the last eigenvector, times a safety of 1.1
+//! (an underestimate shows as an error far above the tolerance, which
+//! refuses the step and has rho estimated again).
 
 use crate::forces::Totals;
 use crate::system::System;
 
 /// Accepted steps between two estimates of the spectral radius.
-pub const RHO_EVERY: u64 = 25;
+pub const RHO_EVERY: u64 = 50;
+
+/// The factor on the estimated spectral radius (power iteration approaches
+/// it from below).
+const SAFETY: f64 = 1.1;
 
 /// The most stages of one step: the stability interval is then
 /// `0.65 * 200^2 = 26000` in units of `1/rho`, i.e. steps of over 2000
@@ -208,9 +214,17 @@ struct Displacement {
 }
 
 impl Displacement {
-    fn resize(&mut self, n: usize) {
+    /// `n` zeros (the start of a step, `Y_0 - Y_0`).
+    fn zero(&mut self, n: usize) {
         for v in [&mut self.x, &mut self.y, &mut self.ux] {
             v.clear();
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// `n` entries, whatever they hold (a stage about to be written whole).
+    fn size(&mut self, n: usize) {
+        for v in [&mut self.x, &mut self.y, &mut self.ux] {
             v.resize(n, 0.0);
         }
     }
@@ -384,9 +398,9 @@ impl Rkc {
         // The start is kept aside (swapped, not copied: every stage
         // overwrites the system's arrays).
         self.swap_start(sys);
-        self.prev.resize(n);
-        self.cur.resize(n);
-        self.next.resize(n);
+        self.prev.zero(n);
+        self.cur.size(n);
+        self.next.size(n);
         // Y_1 = mu~_1 tau F(Y_0), placed in `sys` for its evaluation.
         let h1 = k.mu_t[1] * tau;
         {
@@ -545,7 +559,7 @@ impl Rkc {
         }
     }
 
-    /// `rho = 1.2 lambda_max(H) / b`, estimated afresh when there is none
+    /// `rho = 1.1 lambda_max(H) / b`, estimated afresh when there is none
     /// or it is [`RHO_EVERY`] steps old. Leaves the state of `sys` as it
     /// was (its forces and velocities too).
     fn spectral_radius(&mut self, sys: &mut System) -> f64 {
@@ -568,14 +582,10 @@ impl Rkc {
                 .collect();
         }
         let fresh = self.fresh.take();
-        self.x0.clone_from(&sys.x);
-        self.y0.clone_from(&sys.y);
-        self.ux0.clone_from(&sys.ux);
-        self.uy0.clone_from(&sys.uy);
-        self.v0x.clone_from(&sys.vx);
-        self.v0y.clone_from(&sys.vy);
+        // The evaluated state aside (its forces are F(r) below), and back
+        // unchanged at the end.
+        self.swap_start(sys);
         let strain0 = sys.cell.strain;
-        let f0: Vec<[f64; 2]> = (0..n).map(|i| [sys.fx[i], sys.fy[i]]).collect();
         let mut lambda = 0.0;
         for _ in 0..iterations {
             let v = &mut self.eigenvector;
@@ -598,25 +608,19 @@ impl Rkc {
             self.stats.force_evaluations += 1;
             let mut hv_norm2 = 0.0;
             for i in 0..n {
-                let hv = [-(sys.fx[i] - f0[i][0]) / h, -(sys.fy[i] - f0[i][1]) / h];
+                let hv = [
+                    -(sys.fx[i] - self.f0x[i]) / h,
+                    -(sys.fy[i] - self.f0y[i]) / h,
+                ];
                 hv_norm2 += hv[0] * hv[0] + hv[1] * hv[1];
                 v[i] = hv;
             }
             lambda = hv_norm2.sqrt();
         }
-        // Back to the evaluated state, forces, velocities and all.
-        sys.x.clone_from(&self.x0);
-        sys.y.clone_from(&self.y0);
-        sys.ux.clone_from(&self.ux0);
-        sys.uy.clone_from(&self.uy0);
-        sys.vx.clone_from(&self.v0x);
-        sys.vy.clone_from(&self.v0y);
-        for i in 0..n {
-            [sys.fx[i], sys.fy[i]] = f0[i];
-        }
+        self.swap_start(sys);
         sys.cell.set_strain(strain0);
         self.fresh = fresh;
-        let rho = 1.2 * lambda / sys.b;
+        let rho = SAFETY * lambda / sys.b;
         self.rho = Some(rho);
         self.since_rho = 0;
         rho

@@ -323,6 +323,41 @@ fn pair_drag_velocities_balance_the_forces() {
     }
 }
 
+/// A run of `p` that checkpoints (every `p.checkpoint_strain`), then the
+/// same run resumed from its last checkpoint: the whole run, its outcome,
+/// and the samples of the resumed part, after checking that they are the
+/// whole run's from the checkpoint on, bit for bit.
+fn run_and_resume(p: &SimParams, tag: &str) -> (Collect, durian_sim::Outcome, Collect) {
+    let dir = std::env::temp_dir().join(format!("durian-resume-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ck = dir.join("checkpoint.bin");
+    let mut whole = Collect::default();
+    let control = Control {
+        checkpoint: Some(ck.clone()),
+        ..Control::default()
+    };
+    let mut sim = Simulation::prepare(p).unwrap();
+    let out = sim.run(&mut whole, &control).unwrap();
+    assert_eq!(out.end.reason, "completed");
+    let checkpoint = durian_sim::checkpoint::read(&ck).unwrap();
+    let from = checkpoint.header.step;
+    assert!(from > 0 && from < out.steps, "{tag}: checkpoint at {from}");
+    let mut resumed = Collect::default();
+    let mut sim = Simulation::from_checkpoint(checkpoint, whole.info.clone().unwrap()).unwrap();
+    sim.run(&mut resumed, &Control::default()).unwrap();
+    let tail: Vec<_> = whole
+        .observables
+        .iter()
+        .filter(|o| o.step >= from)
+        .collect();
+    assert_eq!(tail.len(), resumed.observables.len());
+    for (a, b) in tail.iter().zip(&resumed.observables) {
+        assert_eq!(**a, *b, "{tag}: step {} differs after resume", a.step);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    (whole, out, resumed)
+}
+
 #[test]
 fn a_pair_drag_run_resumed_from_a_checkpoint_goes_on_bit_for_bit() {
     // The velocity solve keeps a factor from step to step and updates it as
@@ -332,36 +367,8 @@ fn a_pair_drag_run_resumed_from_a_checkpoint_goes_on_bit_for_bit() {
         let mut p = params(Drag::Pair, 500, 1e-3, 0.05);
         p.mass = mass;
         p.checkpoint_strain = 0.02;
-        let dir =
-            std::env::temp_dir().join(format!("durian-pd-resume-{}-{mass}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let ck = dir.join("checkpoint.bin");
-        let mut whole = Collect::default();
-        let control = Control {
-            checkpoint: Some(ck.clone()),
-            ..Control::default()
-        };
-        let mut sim = Simulation::prepare(&p).unwrap();
-        let out = sim.run(&mut whole, &control).unwrap();
-        assert_eq!(out.end.reason, "completed");
+        let (_, out, _) = run_and_resume(&p, &format!("pd-{mass}"));
         assert!(out.factorizations > 2, "{}", out.factorizations);
-        // The last checkpoint (strain 0.04), resumed to the end.
-        let checkpoint = durian_sim::checkpoint::read(&ck).unwrap();
-        let from = checkpoint.header.step;
-        assert!(from > 0 && from < out.steps);
-        let mut resumed = Collect::default();
-        let mut sim = Simulation::from_checkpoint(checkpoint, whole.info.clone().unwrap()).unwrap();
-        sim.run(&mut resumed, &Control::default()).unwrap();
-        let tail: Vec<_> = whole
-            .observables
-            .iter()
-            .filter(|o| o.step >= from)
-            .collect();
-        assert_eq!(tail.len(), resumed.observables.len());
-        for (a, b) in tail.iter().zip(&resumed.observables) {
-            assert_eq!(**a, *b, "mass {mass}: step {} differs after resume", a.step);
-        }
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -651,36 +658,12 @@ fn rkc_runs_are_identical_across_thread_counts_and_resume_bit_for_bit() {
     assert_eq!(a.observables, b.observables);
     p.threads = Some(1);
     p.checkpoint_strain = 0.02;
-    let dir = std::env::temp_dir().join(format!("durian-rkc-resume-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let ck = dir.join("checkpoint.bin");
-    let mut whole = Collect::default();
-    let control = Control {
-        checkpoint: Some(ck.clone()),
-        ..Control::default()
-    };
-    let mut sim = Simulation::prepare(&p).unwrap();
-    sim.run(&mut whole, &control).unwrap();
-    let checkpoint = durian_sim::checkpoint::read(&ck).unwrap();
-    let from = checkpoint.header.step;
-    assert!(from > 0 && checkpoint.header.step_stats.is_some());
-    let mut resumed = Collect::default();
-    let mut sim = Simulation::from_checkpoint(checkpoint, whole.info.clone().unwrap()).unwrap();
-    sim.run(&mut resumed, &Control::default()).unwrap();
-    let tail: Vec<_> = whole
-        .observables
-        .iter()
-        .filter(|o| o.step >= from)
-        .collect();
-    assert_eq!(tail.len(), resumed.observables.len());
-    for (x, y) in tail.iter().zip(&resumed.observables) {
-        assert_eq!(**x, *y, "sample {} differs after resume", x.step);
-    }
+    let (whole, _, resumed) = run_and_resume(&p, "rkc");
+    // The counts go on from the checkpoint's.
     assert_eq!(
         whole.end.unwrap().force_evaluations,
         resumed.end.unwrap().force_evaluations
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
