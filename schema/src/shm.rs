@@ -256,61 +256,47 @@ pub struct ObservablesRecord {
     pub solver_residual: f64,
 }
 
-impl From<&crate::v1::Observables> for ObservablesRecord {
-    fn from(o: &crate::v1::Observables) -> Self {
-        Self {
-            step: o.step,
-            contacts: o.contacts,
-            time: o.time,
-            strain: o.strain,
-            tilt: o.tilt,
-            sigma_xx: o.sigma_xx,
-            sigma_xy: o.sigma_xy,
-            sigma_yy: o.sigma_yy,
-            energy: o.energy,
-            dissipation: o.dissipation,
-            gamma: o.gamma,
-            max_overlap: o.max_overlap,
-            sigma_drag_xx: o.sigma_drag_xx,
-            sigma_drag_xy: o.sigma_drag_xy,
-            sigma_drag_yy: o.sigma_drag_yy,
-            steps_taken: o.steps_taken,
-            steps_rejected: o.steps_rejected,
-            force_evaluations: o.force_evaluations,
-            step_dt: o.step_dt,
-            solver_iterations: o.solver_iterations,
-            solver_residual: o.solver_residual,
+/// The two conversions between `Observables` and `ObservablesRecord`, from
+/// one list of their (same-named) fields.
+macro_rules! observables_record_fields {
+    ($($field:ident),* $(,)?) => {
+        impl From<&crate::v1::Observables> for ObservablesRecord {
+            fn from(o: &crate::v1::Observables) -> Self {
+                Self { $($field: o.$field),* }
+            }
         }
-    }
+
+        impl From<&ObservablesRecord> for crate::v1::Observables {
+            fn from(o: &ObservablesRecord) -> Self {
+                Self { $($field: o.$field),* }
+            }
+        }
+    };
 }
 
-impl From<&ObservablesRecord> for crate::v1::Observables {
-    fn from(o: &ObservablesRecord) -> Self {
-        Self {
-            step: o.step,
-            contacts: o.contacts,
-            time: o.time,
-            strain: o.strain,
-            tilt: o.tilt,
-            sigma_xx: o.sigma_xx,
-            sigma_xy: o.sigma_xy,
-            sigma_yy: o.sigma_yy,
-            energy: o.energy,
-            dissipation: o.dissipation,
-            gamma: o.gamma,
-            max_overlap: o.max_overlap,
-            sigma_drag_xx: o.sigma_drag_xx,
-            sigma_drag_xy: o.sigma_drag_xy,
-            sigma_drag_yy: o.sigma_drag_yy,
-            steps_taken: o.steps_taken,
-            steps_rejected: o.steps_rejected,
-            force_evaluations: o.force_evaluations,
-            step_dt: o.step_dt,
-            solver_iterations: o.solver_iterations,
-            solver_residual: o.solver_residual,
-        }
-    }
-}
+observables_record_fields!(
+    step,
+    contacts,
+    time,
+    strain,
+    tilt,
+    sigma_xx,
+    sigma_xy,
+    sigma_yy,
+    energy,
+    dissipation,
+    gamma,
+    max_overlap,
+    sigma_drag_xx,
+    sigma_drag_xy,
+    sigma_drag_yy,
+    steps_taken,
+    steps_rejected,
+    force_evaluations,
+    step_dt,
+    solver_iterations,
+    solver_residual,
+);
 
 /// A frame as an owned header and particle vector (tests, and small copies).
 pub fn to_shm(frame: &Frame) -> Result<(FrameHeader, Vec<Particle>), ShmError> {

@@ -352,12 +352,10 @@ impl Rkc {
                 strain0 + gdot * (done + tau)
             };
             match self.step(sys, gdot, tau, rho, strain_end) {
+                // (An accepted step's move is finite: `step` refuses others.)
                 Ok(moved) => {
-                    if moved.0 > largest.0 || moved.0.is_nan() {
+                    if moved.0 > largest.0 {
                         largest = moved;
-                    }
-                    if moved.0.is_nan() {
-                        return largest;
                     }
                     if last {
                         return largest;
@@ -569,54 +567,35 @@ impl Rkc {
             return rho;
         }
         let n = sys.n();
-        let iterations = if self.eigenvector.len() == n { 8 } else { 40 };
-        if self.eigenvector.len() != n {
-            // A deterministic, non-special start.
-            self.eigenvector = (0..n)
-                .map(|i| {
-                    [
-                        ((i * 7919) % 101) as f64 - 50.0,
-                        ((i * 104729) % 97) as f64 - 48.0,
-                    ]
-                })
-                .collect();
-        }
+        let (start, iterations) = if self.eigenvector.len() == n {
+            (std::mem::take(&mut self.eigenvector), 8)
+        } else {
+            (crate::stability::power_start(n), 40)
+        };
         let fresh = self.fresh.take();
         // The evaluated state aside (its forces are F(r) below), and back
         // unchanged at the end.
         self.swap_start(sys);
         let strain0 = sys.cell.strain;
-        let mut lambda = 0.0;
-        for _ in 0..iterations {
-            let v = &mut self.eigenvector;
-            let norm = v
-                .iter()
-                .map(|a| a[0] * a[0] + a[1] * a[1])
-                .sum::<f64>()
-                .sqrt();
-            v.iter_mut().for_each(|a| *a = [a[0] / norm, a[1] / norm]);
-            // H v ~ -(F(r + h v) - F(r)) / h, with h v at most 1e-7 long.
+        let (x0, y0, ux0, uy0) = (&self.x0, &self.y0, &self.ux0, &self.uy0);
+        let (f0x, f0y, stats) = (&self.f0x, &self.f0y, &mut self.stats);
+        // H v ~ -(F(r + h v) - F(r)) / h, with h v at most 1e-7 long.
+        let (lambda, v) = crate::stability::power_iteration(start, iterations, |v| {
             let vmax = v.iter().map(|a| a[0].hypot(a[1])).fold(0.0, f64::max);
             let h = 1e-7 / vmax.max(1e-300);
             for i in 0..n {
-                sys.x[i] = self.x0[i] + h * v[i][0];
-                sys.y[i] = self.y0[i] + h * v[i][1];
-                sys.ux[i] = self.ux0[i] + h * v[i][0];
-                sys.uy[i] = self.uy0[i] + h * v[i][1];
+                sys.x[i] = x0[i] + h * v[i][0];
+                sys.y[i] = y0[i] + h * v[i][1];
+                sys.ux[i] = ux0[i] + h * v[i][0];
+                sys.uy[i] = uy0[i] + h * v[i][1];
             }
             sys.forces();
-            self.stats.force_evaluations += 1;
-            let mut hv_norm2 = 0.0;
-            for i in 0..n {
-                let hv = [
-                    -(sys.fx[i] - self.f0x[i]) / h,
-                    -(sys.fy[i] - self.f0y[i]) / h,
-                ];
-                hv_norm2 += hv[0] * hv[0] + hv[1] * hv[1];
-                v[i] = hv;
-            }
-            lambda = hv_norm2.sqrt();
-        }
+            stats.force_evaluations += 1;
+            (0..n)
+                .map(|i| [-(sys.fx[i] - f0x[i]) / h, -(sys.fy[i] - f0y[i]) / h])
+                .collect()
+        });
+        self.eigenvector = v;
         self.swap_start(sys);
         sys.cell.set_strain(strain0);
         self.fresh = fresh;

@@ -44,25 +44,29 @@ pub fn max_stiffness(sys: &System, iterations: usize) -> f64 {
             })
             .collect()
     };
-    power_iteration(n, iterations, hessian_times).0
+    power_iteration(power_start(n), iterations, hessian_times).0
 }
 
-/// Power iteration for the largest eigenvalue of the operator `apply`
-/// (real, non-negative spectrum), with the last iterate.
-fn power_iteration(
-    n: usize,
-    iterations: usize,
-    mut apply: impl FnMut(&[[f64; 2]]) -> Vec<[f64; 2]>,
-) -> (f64, Vec<[f64; 2]>) {
-    // A deterministic, non-special start vector.
-    let mut v: Vec<[f64; 2]> = (0..n)
+/// A deterministic, non-special start vector for [`power_iteration`].
+pub fn power_start(n: usize) -> Vec<[f64; 2]> {
+    (0..n)
         .map(|i| {
             [
                 ((i * 7919) % 101) as f64 - 50.0,
                 ((i * 104729) % 97) as f64 - 48.0,
             ]
         })
-        .collect();
+        .collect()
+}
+
+/// Power iteration for the largest eigenvalue of the operator `apply`
+/// (real, non-negative spectrum) from `v` (its length is the operator's
+/// size), with the last iterate.
+pub fn power_iteration(
+    mut v: Vec<[f64; 2]>,
+    iterations: usize,
+    mut apply: impl FnMut(&[[f64; 2]]) -> Vec<[f64; 2]>,
+) -> (f64, Vec<[f64; 2]>) {
     let norm = |v: &[[f64; 2]]| {
         v.iter()
             .map(|a| a[0] * a[0] + a[1] * a[1])
@@ -91,7 +95,7 @@ pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
     probe.team = None;
     let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
     law.take_network(&mut probe);
-    let (lambda, v) = power_iteration(sys.n(), 60, |v| {
+    let (lambda, v) = power_iteration(power_start(sys.n()), 60, |v| {
         let hv = law.hessian_times(&probe, v);
         law.mobility(&probe, &hv)
     });
