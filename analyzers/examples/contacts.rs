@@ -14,12 +14,40 @@
 //!
 //! Run it by hand: `contacts --log runs/X/frames.mcap --out /tmp/f`.
 
-use durian_analyzers::framework::{self, Analyzer, Emitter};
-use durian_analyzers::stats::block_mean;
-use durian_schema::source::{FrameSource, LiveSource, ReplaySource, Streams};
+use durian_analyzers::framework::params::{self, STEADY_FROM};
+use durian_analyzers::framework::summary::to_object;
+use durian_analyzers::framework::{self, Analyzer, Emitter, ParamError, Params};
+use durian_analyzers::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
-use serde_json::json;
-use std::time::Duration;
+use serde::{Deserialize, Serialize};
+
+/// Its parameters (`--param from=0.5`, or keys of its `[[analyzer]]` entry).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct Parameters {
+    /// Records from this strain on make the steady-state means.
+    from: f64,
+    /// Every how many records one series point is emitted.
+    every: u64,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        Self {
+            from: STEADY_FROM,
+            every: 10,
+        }
+    }
+}
+
+/// contacts.json (beside the framework's keys).
+#[derive(Serialize)]
+struct Summary {
+    from: f64,
+    /// None with fewer than 16 records in the steady state.
+    z: Option<BlockMean>,
+    max_overlap: Option<BlockMean>,
+}
 
 struct Contacts {
     from: f64,
@@ -28,6 +56,18 @@ struct Contacts {
     overlap: Vec<f64>,
     every: u64,
     seen: u64,
+}
+
+fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let p: Parameters = params::parse(p)?;
+    Ok(Box::new(Contacts {
+        from: p.from,
+        n: 1.0,
+        z: Vec::new(),
+        overlap: Vec::new(),
+        every: p.every.max(1),
+        seen: 0,
+    }))
 }
 
 impl Analyzer for Contacts {
@@ -66,79 +106,15 @@ impl Analyzer for Contacts {
     }
 
     fn summary(&self) -> serde_json::Value {
-        let stat = |v: &[f64]| {
-            if v.len() < 16 {
-                return serde_json::Value::Null;
-            }
-            let b = block_mean(v);
-            json!({"mean": b.mean, "error": b.error, "samples": v.len()})
-        };
-        json!({"from": self.from, "z": stat(&self.z), "max_overlap": stat(&self.overlap)})
+        let stat = |v: &[f64]| (v.len() >= 16).then(|| block_mean(v));
+        to_object(&Summary {
+            from: self.from,
+            z: stat(&self.z),
+            max_overlap: stat(&self.overlap),
+        })
     }
 }
 
 fn main() -> std::process::ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
-    let usage = "usage: contacts (--live RUN_ID | --log FILE) --out DIR [--from STRAIN]";
-    let (Some(out), source) = (value("--out"), (value("--live"), value("--log"))) else {
-        eprintln!("{usage}");
-        return std::process::ExitCode::FAILURE;
-    };
-    let from = value("--from").and_then(|s| s.parse().ok()).unwrap_or(0.5);
-    let source: Result<Box<dyn FrameSource>, String> = match source {
-        (Some(run), None) => LiveSource::connect(&run, Streams::default(), Duration::from_secs(60))
-            .map(|s| Box::new(s) as Box<dyn FrameSource>)
-            .map_err(|e| e.to_string()),
-        (None, Some(log)) => ReplaySource::open(&log, Streams::default())
-            .map(|s| Box::new(s) as Box<dyn FrameSource>)
-            .map_err(|e| e.to_string()),
-        _ => Err(usage.into()),
-    };
-    let mut source = match source {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("contacts: {e}");
-            return std::process::ExitCode::FAILURE;
-        }
-    };
-    let mut analyzer = Contacts {
-        from,
-        n: 1.0,
-        z: Vec::new(),
-        overlap: Vec::new(),
-        every: 10,
-        seen: 0,
-    };
-    match framework::run(
-        &mut analyzer,
-        source.as_mut(),
-        std::path::Path::new(&out),
-        &Default::default(),
-    ) {
-        Ok(outcome) if outcome.error.is_none() => {
-            eprintln!(
-                "contacts: {} results, summary {}",
-                outcome.results,
-                outcome.json.display()
-            );
-            std::process::ExitCode::SUCCESS
-        }
-        Ok(outcome) => {
-            eprintln!(
-                "contacts: stopped early: {}",
-                outcome.error.expect("checked")
-            );
-            std::process::ExitCode::FAILURE
-        }
-        Err(e) => {
-            eprintln!("contacts: {e}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    framework::main("contacts", build)
 }

@@ -6,7 +6,10 @@
 //! Displacements are the frames' cumulative non-affine `uy`, which along the
 //! gradient is the whole displacement: no affine part to remove.
 
-use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64};
+use crate::framework::params::{self, STEADY_FROM};
+use crate::framework::summary::{nan_if_null, nans_if_null, to_object};
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use serde::{Deserialize, Serialize};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
@@ -26,27 +29,60 @@ pub struct Diffusion {
     hist: Vec<(u64, LogBins)>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "plateau_from", "max_window", "to", "windows"])?;
-    let show = match p.get("windows") {
-        None => vec![0.01, 0.1, 1.0],
-        Some(toml::Value::Array(a)) => a
-            .iter()
-            .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-            .collect::<Option<Vec<f64>>>()
-            .ok_or_else(|| format!("windows = {a:?}: expected numbers (strain windows)"))?,
-        Some(other) => {
-            return Err(format!(
-                "windows = {other}: expected an array of strain windows"
-            ));
+/// diffusion's parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Parameters {
+    /// Frames from this strain on are used (time origins and ends).
+    pub from: f64,
+    /// Frames after this strain are not used.
+    pub to: f64,
+    /// The strain window from which <dy^2>/(2 dgamma) counts as the plateau.
+    pub plateau_from: f64,
+    /// The longest strain window measured.
+    pub max_window: f64,
+    /// Windows whose displacement distribution is kept (strain).
+    pub windows: Vec<f64>,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        Self {
+            from: STEADY_FROM,
+            to: f64::INFINITY,
+            plateau_from: 0.5,
+            max_window: 3.0,
+            windows: vec![0.01, 0.1, 1.0],
         }
-    };
+    }
+}
+
+/// diffusion.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub from: f64,
+    pub plateau_from: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub d_e: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub d_e_error: f64,
+    pub plateau_windows: usize,
+    pub windows: Vec<f64>,
+    #[serde(deserialize_with = "nans_if_null")]
+    pub msd_over_2dgamma: Vec<f64>,
+    #[serde(deserialize_with = "nans_if_null")]
+    pub alpha: Vec<f64>,
+    pub samples: Vec<u64>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let c: Parameters = params::parse(p)?;
     Ok(Box::new(Diffusion {
-        from: param_f64(p, "from", 0.5)?,
-        to: param_f64(p, "to", f64::INFINITY)?,
-        plateau_from: param_f64(p, "plateau_from", 0.5)?,
-        max_window: param_f64(p, "max_window", 3.0)?,
-        show,
+        from: c.from,
+        to: c.to,
+        plateau_from: c.plateau_from,
+        max_window: c.max_window,
+        show: c.windows,
         frame_strain: 0.0,
         ladder: None,
         acc: Default::default(),
@@ -190,16 +226,16 @@ impl Analyzer for Diffusion {
     fn summary(&self) -> serde_json::Value {
         let (d, err, n) = self.plateau();
         let points = self.points();
-        serde_json::json!({
-            "from": self.from,
-            "plateau_from": self.plateau_from,
-            "d_e": d,
-            "d_e_error": err,
-            "plateau_windows": n,
-            "windows": points.iter().map(|p| p.window).collect::<Vec<_>>(),
-            "msd_over_2dgamma": points.iter().map(|p| p.msd_over_2g).collect::<Vec<_>>(),
-            "alpha": points.iter().map(|p| p.alpha).collect::<Vec<_>>(),
-            "samples": points.iter().map(|p| p.samples).collect::<Vec<_>>(),
+        to_object(&Summary {
+            from: self.from,
+            plateau_from: self.plateau_from,
+            d_e: d,
+            d_e_error: err,
+            plateau_windows: n,
+            windows: points.iter().map(|p| p.window).collect(),
+            msd_over_2dgamma: points.iter().map(|p| p.msd_over_2g).collect(),
+            alpha: points.iter().map(|p| p.alpha).collect(),
+            samples: points.iter().map(|p| p.samples).collect(),
         })
     }
 

@@ -16,12 +16,15 @@
 //! the short frame intervals so no window's displacement wraps.
 
 use crate::field_stats::{
-    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, field_units, strain_family, summary_entry,
+    FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
-use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, steady_window, stride};
+use crate::framework::summary::to_object;
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units, params};
 use crate::oblique_grid::ObliqueGrid;
+use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
@@ -63,32 +66,94 @@ pub struct DisplacementField {
     notes: Vec<String>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    let mut keys = vec!["from", "to", "stride", "windows"];
-    keys.extend(GRID_KEYS);
-    known_keys(p, &keys)?;
-    let (from, to) = steady_window(p)?;
-    let stride = stride(p)?;
-    let windows = match p.get("windows") {
-        None => WINDOWS.to_vec(),
-        Some(toml::Value::Array(a)) => a
-            .iter()
-            .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-            .collect::<Option<Vec<f64>>>()
-            .filter(|w| !w.is_empty() && w.iter().all(|&w| w > 0.0))
-            .ok_or_else(|| format!("windows = {a:?}: expected positive strain windows"))?,
-        Some(other) => {
-            return Err(format!(
-                "windows = {other}: expected an array of strain windows"
-            ));
+/// displacement_field's parameters: those of every field analyzer and
+/// the strain windows.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Parameters {
+    pub from: f64,
+    pub to: f64,
+    pub stride: u64,
+    pub spacing: f64,
+    pub margin: f64,
+    pub fit_kmin: f64,
+    pub fit_kmax: f64,
+    /// The strain windows dgamma.
+    pub windows: Vec<f64>,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        let f = FieldParameters::default();
+        Self {
+            from: f.from,
+            to: f.to,
+            stride: f.stride,
+            spacing: f.spacing,
+            margin: f.margin,
+            fit_kmin: f.fit_kmin,
+            fit_kmax: f.fit_kmax,
+            windows: WINDOWS.to_vec(),
         }
-    };
+    }
+}
+
+/// displacement_field.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    /// The steady-state window the time origins are taken from.
+    pub steady: [f64; 2],
+    pub stride: u64,
+    pub frame_strain: f64,
+    /// How the displacements were obtained.
+    pub displacements: String,
+    pub grid: GridOptions,
+    pub tau_angles: Vec<f64>,
+    pub windows: Vec<WindowSummary>,
+    pub notes: Vec<String>,
+}
+
+/// One strain window's entry of [`Summary`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct WindowSummary {
+    /// As asked for and as measured (whole frame intervals).
+    pub window: f64,
+    pub measured_window: f64,
+    pub lag_frames: usize,
+    pub origins: u64,
+    /// xi of uy (None without a minimum of C_uy inside the box).
+    pub xi: Option<f64>,
+    pub transverse_exponent_uy_kx: Option<PowerLaw>,
+    pub transverse_exponent_ux_ky: Option<PowerLaw>,
+    pub eps_exponent_kx: Option<PowerLaw>,
+    pub fields: Option<Fields>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let c: Parameters = params::parse(p)?;
+    let grid = FieldParameters {
+        from: c.from,
+        to: c.to,
+        stride: c.stride,
+        spacing: c.spacing,
+        margin: c.margin,
+        fit_kmin: c.fit_kmin,
+        fit_kmax: c.fit_kmax,
+    }
+    .check()?;
+    if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
+        return Err(ParamError::new(
+            "windows",
+            format!("windows = {:?}: expected positive strain windows", c.windows),
+        ));
+    }
     Ok(Box::new(DisplacementField {
-        from,
-        to,
-        stride,
-        grid: GridOptions::from_params(p)?,
-        windows: windows
+        from: c.from,
+        to: c.to,
+        stride: c.stride,
+        grid,
+        windows: c
+            .windows
             .into_iter()
             .map(|asked| Window {
                 asked,
@@ -134,7 +199,7 @@ impl DisplacementField {
     }
 
     /// The window family's results and summary.
-    fn emit(&self, out: &mut Emitter, maps: bool) -> Vec<Value> {
+    fn emit(&self, out: &mut Emitter, maps: bool) -> Vec<WindowSummary> {
         self.windows
             .iter()
             .map(|w| {
@@ -142,18 +207,18 @@ impl DisplacementField {
                     .fields
                     .as_ref()
                     .map(|f| f.emit(&Self::window_name(w.asked), out, maps));
-                let get = |field: &str, key: &str| summary_entry(&fields, field, key);
-                json!({
-                    "window": w.asked,
-                    "measured_window": w.lag as f64 * self.frame_strain,
-                    "lag_frames": w.lag,
-                    "origins": w.origins,
-                    "xi": get("uy", "xi"),
-                    "transverse_exponent_uy_kx": get("uy", "exponent_kx"),
-                    "transverse_exponent_ux_ky": get("ux", "exponent_ky"),
-                    "eps_exponent_kx": get("eps", "exponent_kx"),
-                    "fields": fields,
-                })
+                let field = |name: &str| fields.as_ref().and_then(|f| f.get(name));
+                WindowSummary {
+                    window: w.asked,
+                    measured_window: w.lag as f64 * self.frame_strain,
+                    lag_frames: w.lag,
+                    origins: w.origins,
+                    xi: field("uy").and_then(|f| f.correlation.as_ref()?.xi),
+                    transverse_exponent_uy_kx: field("uy").and_then(|f| f.exponent_kx),
+                    transverse_exponent_ux_ky: field("ux").and_then(|f| f.exponent_ky),
+                    eps_exponent_kx: field("eps").and_then(|f| f.exponent_kx),
+                    fields,
+                }
             })
             .collect()
     }
@@ -289,15 +354,20 @@ impl Analyzer for DisplacementField {
 
     fn summary(&self) -> Value {
         let windows = self.emit(&mut Emitter::new("displacement_field"), false);
-        json!({
-            "steady": [self.from, self.to],
-            "stride": self.stride,
-            "frame_strain": self.frame_strain,
-            "displacements": if self.rebuilt { "rebuilt from positions (mid-point rule)" } else { "cumulative, from the frames" },
-            "grid": { "spacing": self.grid.spacing, "margin": self.grid.margin, "fit_k": [self.grid.fit_k.0, self.grid.fit_k.1] },
-            "tau_angles": TAU_ANGLES.iter().map(|t| t.1).collect::<Vec<_>>(),
-            "windows": windows,
-            "notes": self.notes,
+        to_object(&Summary {
+            steady: [self.from, self.to],
+            stride: self.stride,
+            frame_strain: self.frame_strain,
+            displacements: if self.rebuilt {
+                "rebuilt from positions (mid-point rule)"
+            } else {
+                "cumulative, from the frames"
+            }
+            .into(),
+            grid: self.grid.clone(),
+            tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
+            windows,
+            notes: self.notes.clone(),
         })
     }
 

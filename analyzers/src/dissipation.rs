@@ -3,11 +3,28 @@
 //! rule `<Gamma> = L^2 <sigma_tot>` over the steady-state window
 //! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
 
-use crate::framework::{
-    Analyzer, Emitter, Params, Units, bins_per_decade, known_keys, steady_window,
-};
+use crate::framework::params::HistogramWindow;
+use crate::framework::summary::{nan_if_null, to_object};
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use serde::{Deserialize, Serialize};
 use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
+
+/// dissipation.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub window: [f64; 2],
+    pub gamma: BlockMean,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub variance: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub skewness: f64,
+    pub virial: BlockMean,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub sum_rule_relative_difference: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub sum_rule_error: f64,
+}
 
 pub struct Dissipation {
     from: f64,
@@ -20,10 +37,15 @@ pub struct Dissipation {
     virial: Vec<f64>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "to", "bins_per_decade"])?;
-    let (from, to) = steady_window(p)?;
-    let per_decade = bins_per_decade(p)?;
+/// The parameters: the steady-state window and the bins per decade.
+pub type Parameters = HistogramWindow;
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let HistogramWindow {
+        from,
+        to,
+        bins_per_decade: per_decade,
+    } = HistogramWindow::parse(p)?;
     Ok(Box::new(Dissipation {
         from,
         to,
@@ -74,14 +96,14 @@ impl Analyzer for Dissipation {
         let m2 = self.gamma.iter().map(|v| (v - g.mean).powi(2)).sum::<f64>() / n;
         let m3 = self.gamma.iter().map(|v| (v - g.mean).powi(3)).sum::<f64>() / n;
         let (rel, err) = self.sum_rule();
-        serde_json::json!({
-            "window": [self.from, self.to],
-            "gamma": g,
-            "variance": m2,
-            "skewness": m3 / m2.powf(1.5),
-            "virial": block_mean(&self.virial),
-            "sum_rule_relative_difference": rel,
-            "sum_rule_error": err,
+        to_object(&Summary {
+            window: [self.from, self.to],
+            gamma: g,
+            variance: m2,
+            skewness: m3 / m2.powf(1.5),
+            virial: block_mean(&self.virial),
+            sum_rule_relative_difference: rel,
+            sum_rule_error: err,
         })
     }
 

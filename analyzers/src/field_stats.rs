@@ -4,17 +4,19 @@
 //! correlation length and power-law exponents, as generic results (so a
 //! viewer shows them as images and plots with no special code).
 
-use crate::framework::{Emitter, Params, param_f64};
-use crate::oblique_grid::{ObliqueGrid, SPACING};
+use crate::framework::{Emitter, ParamError};
+use crate::oblique_grid::ObliqueGrid;
 use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
 use crate::spectra::Fft2;
-use crate::stats::{PowerLaw, first_minimum, interpolate, power_law_fit};
+use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8};
 
-/// The grid and fit settings of a field analyzer (its parameters).
-#[derive(Clone, Debug)]
+/// The grid and fit settings of a field analyzer (from its parameters),
+/// written into its summary as `grid`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct GridOptions {
     /// Grid spacing (`Ng = L / spacing`).
     pub spacing: f64,
@@ -24,34 +26,77 @@ pub struct GridOptions {
     pub fit_k: (f64, f64),
 }
 
-pub const GRID_KEYS: [&str; 4] = ["spacing", "margin", "fit_kmin", "fit_kmax"];
+/// The parameters of a field analyzer over the steady-state window.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldParameters {
+    /// The steady-state window, in strain.
+    pub from: f64,
+    pub to: f64,
+    /// Use every stride-th frame of the window.
+    pub stride: u64,
+    /// Grid spacing, small diameters.
+    pub spacing: f64,
+    /// Periodic-image margin, a fraction of the cell per side.
+    pub margin: f64,
+    /// The k range of the power-law fits, 1/small diameter.
+    pub fit_kmin: f64,
+    pub fit_kmax: f64,
+}
+
+impl Default for FieldParameters {
+    fn default() -> Self {
+        let (spacing, margin, fit_kmin, fit_kmax) = GRID_DEFAULTS;
+        Self {
+            from: crate::framework::params::STEADY_FROM,
+            to: crate::framework::params::STEADY_TO,
+            stride: 1,
+            spacing,
+            margin,
+            fit_kmin,
+            fit_kmax,
+        }
+    }
+}
+
+impl FieldParameters {
+    /// The checked window, stride and grid.
+    pub fn check(&self) -> Result<GridOptions, ParamError> {
+        crate::framework::params::check_window(self.from, self.to)?;
+        crate::framework::params::check_stride(self.stride)?;
+        GridOptions::new(self.spacing, self.margin, self.fit_kmin, self.fit_kmax)
+    }
+}
+
+/// The defaults of the grid parameters: spacing (small diameters), margin
+/// (a fraction of the cell), the k range of the fits (1/small diameter).
+pub const GRID_DEFAULTS: (f64, f64, f64, f64) = (crate::oblique_grid::SPACING, 0.1, 0.5, 2.5);
 
 impl GridOptions {
-    pub fn from_params(p: &Params) -> Result<Self, String> {
-        let spacing = param_f64(p, "spacing", SPACING)?;
-        let margin = param_f64(p, "margin", 0.1)?;
-        let fit_k = (
-            param_f64(p, "fit_kmin", 0.5)?,
-            param_f64(p, "fit_kmax", 2.5)?,
-        );
+    /// Checked options; errors name the parameter.
+    pub fn new(spacing: f64, margin: f64, fit_kmin: f64, fit_kmax: f64) -> Result<Self, ParamError> {
         if spacing.is_nan() || spacing <= 0.0 {
-            return Err(format!("spacing = {spacing}: must be positive"));
-        }
-        if !(0.0..=0.5).contains(&margin) {
-            return Err(format!(
-                "margin = {margin}: must be between 0 and 0.5 of the cell"
+            return Err(ParamError::new(
+                "spacing",
+                format!("spacing = {spacing}: must be positive"),
             ));
         }
-        if fit_k.1.partial_cmp(&fit_k.0) != Some(std::cmp::Ordering::Greater) || fit_k.0 <= 0.0 {
-            return Err(format!(
-                "fit_kmin = {}, fit_kmax = {}: need 0 < fit_kmin < fit_kmax",
-                fit_k.0, fit_k.1
+        if !(0.0..=0.5).contains(&margin) {
+            return Err(ParamError::new(
+                "margin",
+                format!("margin = {margin}: must be between 0 and 0.5 of the cell"),
+            ));
+        }
+        if fit_kmax.partial_cmp(&fit_kmin) != Some(std::cmp::Ordering::Greater) || fit_kmin <= 0.0 {
+            return Err(ParamError::new(
+                "fit_kmin",
+                format!("fit_kmin = {fit_kmin}, fit_kmax = {fit_kmax}: need 0 < fit_kmin < fit_kmax"),
             ));
         }
         Ok(Self {
             spacing,
             margin,
-            fit_k,
+            fit_k: (fit_kmin, fit_kmax),
         })
     }
 
@@ -176,8 +221,8 @@ impl FieldSet {
     /// Emits every field's results under `prefix/<field>/` (the 2D maps
     /// only with `maps`: they are most of the bytes) and returns the
     /// summary: xi for correlated fields, exponents along each cut.
-    pub fn emit(&self, prefix: &str, out: &mut Emitter, maps: bool) -> Value {
-        let mut summary = serde_json::Map::new();
+    pub fn emit(&self, prefix: &str, out: &mut Emitter, maps: bool) -> Fields {
+        let mut summary = Fields::new();
         let ng = self.ng;
         let d = self.l / ng as f64;
         let dk = std::f64::consts::TAU / self.l;
@@ -186,7 +231,8 @@ impl FieldSet {
                 continue;
             }
             let path = |what: &str| format!("{prefix}{}/{what}", f.name);
-            let mut entry = serde_json::Map::new();
+            let mut correlation = None;
+            let mut cuts: Vec<(Option<crate::stats::PowerLaw>, Pairs)> = Vec::new();
             if let Some(map) = f.latest.as_ref().filter(|_| maps) {
                 out.field(&path("map"), map.clone());
             }
@@ -236,8 +282,10 @@ impl FieldSet {
                         if let Some(xi) = xi {
                             out.scalar(&path("xi"), xi, d, "xi");
                         }
-                        entry.insert("xi".into(), json!(xi));
-                        entry.insert("correlation_x".into(), pairs(&scaled));
+                        correlation = Some(Correlation {
+                            xi,
+                            correlation_x: pairs(&scaled),
+                        });
                     }
                 }
             }
@@ -288,14 +336,55 @@ impl FieldSet {
                         &format!("S_{} ~ k^a along {cut}", f.name),
                     );
                 }
-                entry.insert(format!("exponent_{cut}"), fit_json(fit));
-                entry.insert(format!("spectrum_{cut}"), pairs(&points));
+                cuts.push((fit, pairs(&points)));
             }
-            entry.insert("frames".into(), json!(f.spectrum.frames));
-            summary.insert(f.name.clone(), Value::Object(entry));
+            let [(exponent_kx, spectrum_kx), (exponent_diagonal, spectrum_diagonal), (exponent_ky, spectrum_ky)]: [_; 3] =
+                cuts.try_into().expect("one entry per cut");
+            summary.insert(
+                f.name.clone(),
+                FieldSummary {
+                    correlation,
+                    exponent_kx,
+                    exponent_diagonal,
+                    exponent_ky,
+                    spectrum_kx,
+                    spectrum_diagonal,
+                    spectrum_ky,
+                    frames: f.spectrum.frames,
+                },
+            );
         }
-        Value::Object(summary)
+        summary
     }
+}
+
+/// A curve in a summary, `[[x, y], ...]`, y null where it is not finite.
+pub type Pairs = Vec<(f64, Option<f64>)>;
+
+/// Each field's entry of a field analyzer's summary, by field name.
+pub type Fields = BTreeMap<String, FieldSummary>;
+
+/// One field's summary: its correlation (for correlated fields), the
+/// power-law fits and the spectrum along each cut.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FieldSummary {
+    #[serde(flatten)]
+    pub correlation: Option<Correlation>,
+    pub exponent_kx: Option<crate::stats::PowerLaw>,
+    pub exponent_diagonal: Option<crate::stats::PowerLaw>,
+    pub exponent_ky: Option<crate::stats::PowerLaw>,
+    pub spectrum_kx: Pairs,
+    pub spectrum_diagonal: Pairs,
+    pub spectrum_ky: Pairs,
+    pub frames: u64,
+}
+
+/// The correlation of a field along x: `xi` at its first minimum (None if
+/// it has none) and the normalised cut.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Correlation {
+    pub xi: Option<f64>,
+    pub correlation_x: Pairs,
 }
 
 /// What the entries of a [`FieldSet::emit`] summary are (the `"fields"` of
@@ -311,30 +400,12 @@ pub fn field_units(norm_at: f64) -> crate::framework::Units {
     ]
 }
 
-/// `summary[field][key]` of an [`FieldSet::emit`] summary (null if absent).
-pub fn summary_entry(summary: &Option<Value>, field: &str, key: &str) -> Value {
-    summary
-        .as_ref()
-        .and_then(|f| f.get(field))
-        .and_then(|f| f.get(key))
-        .cloned()
-        .unwrap_or(Value::Null)
-}
-
-fn fit_json(fit: Option<PowerLaw>) -> Value {
-    fit.map_or(Value::Null, |f| {
-        serde_json::to_value(f).expect("serialises")
-    })
-}
-
 /// `[[x, y], ...]`, with non-finite values as null.
-fn pairs(points: &[(f64, f64)]) -> Value {
-    Value::Array(
-        points
-            .iter()
-            .map(|&(x, y)| json!([x, if y.is_finite() { Some(y) } else { None }]))
-            .collect(),
-    )
+fn pairs(points: &[(f64, f64)]) -> Pairs {
+    points
+        .iter()
+        .map(|&(x, y)| (x, y.is_finite().then_some(y)))
+        .collect()
 }
 
 fn curve(points: &[(f64, f64)], x_label: &str, y_label: &str, log: bool) -> Curve {
@@ -440,14 +511,15 @@ mod tests {
         set.add(vec![("uy", uy)], &grid);
         let mut out = Emitter::new("test");
         let summary = set.emit("", &mut out, false);
-        let xi = summary["uy"]["xi"].as_f64().unwrap();
+        let uy = summary["uy"].correlation.as_ref().unwrap();
+        let xi = uy.xi.unwrap();
         assert!(
             (xi - lambda / 2.0).abs() < 0.1,
             "xi = {xi}, want {}",
             lambda / 2.0
         );
         // The curve is normalised by C(0) there and starts at +1.
-        let c = summary["uy"]["correlation_x"][0][1].as_f64().unwrap();
+        let c = uy.correlation_x[0].1.unwrap();
         assert!((c - 1.0).abs() < 1e-12, "{c}");
     }
 

@@ -4,9 +4,46 @@
 //! against strain; the mean of each over the steady-state window (default
 //! strain 0.5 to 1.5, the thesis's) with a block-averaged standard error.
 
-use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64, steady_window};
+use crate::framework::params::{self, STEADY_FROM, STEADY_TO, check_window};
+use crate::framework::summary::to_object;
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
 use crate::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
+use serde::{Deserialize, Serialize};
+
+/// rheology's parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Parameters {
+    /// The steady-state window, in strain.
+    pub from: f64,
+    pub to: f64,
+    /// Every how many observables records one series point is emitted.
+    pub every: u64,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        Self {
+            from: STEADY_FROM,
+            to: STEADY_TO,
+            every: 10,
+        }
+    }
+}
+
+/// rheology.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub window: [f64; 2],
+    pub shear_rate: f64,
+    pub sigma_xy: BlockMean,
+    pub sigma_xx: BlockMean,
+    pub sigma_yy: BlockMean,
+    pub pressure: BlockMean,
+    pub energy: BlockMean,
+    pub sigma_drag_xy: BlockMean,
+}
 
 pub struct Rheology {
     from: f64,
@@ -22,14 +59,13 @@ pub struct Rheology {
     shear_rate: f64,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "to", "every"])?;
-    let (from, to) = steady_window(p)?;
-    let every = param_f64(p, "every", 10.0)?.max(1.0) as u64;
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let c: Parameters = params::parse(p)?;
+    check_window(c.from, c.to)?;
     Ok(Box::new(Rheology {
-        from,
-        to,
-        every,
+        from: c.from,
+        to: c.to,
+        every: c.every.max(1),
         seen: 0,
         sxy: Vec::new(),
         sxx: Vec::new(),
@@ -99,17 +135,17 @@ impl Analyzer for Rheology {
     }
 
     fn summary(&self) -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        m.insert("window".into(), serde_json::json!([self.from, self.to]));
-        m.insert("shear_rate".into(), self.shear_rate.into());
-        for (name, b) in self.stats() {
-            m.insert(name.into(), serde_json::to_value(b).expect("serialises"));
-        }
-        m.insert(
-            "sigma_drag_xy".into(),
-            serde_json::to_value(block_mean(&self.drag_xy)).expect("serialises"),
-        );
-        serde_json::Value::Object(m)
+        let [sigma_xy, sigma_xx, sigma_yy, pressure, energy] = self.stats().map(|s| s.1);
+        to_object(&Summary {
+            window: [self.from, self.to],
+            shear_rate: self.shear_rate,
+            sigma_xy,
+            sigma_xx,
+            sigma_yy,
+            pressure,
+            energy,
+            sigma_drag_xy: block_mean(&self.drag_xy),
+        })
     }
 
     fn units(&self) -> Units {

@@ -1,15 +1,20 @@
 //! Statistics the analyzers share: means with block-averaged errors, and
 //! histograms on logarithmic bins.
 
+use crate::framework::summary::nan_if_null;
+
 /// A mean with the standard error of correlated samples.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlockMean {
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub error: f64,
     /// Samples per block (a power of two), chosen from the data's correlation.
     pub block: usize,
     pub blocks: usize,
     /// Integrated autocorrelation time, in samples.
+    #[serde(deserialize_with = "nan_if_null")]
     pub tau: f64,
     pub samples: usize,
 }
@@ -250,11 +255,14 @@ impl LogBins {
 
 /// A power law `y = prefactor * x^exponent` fitted by least squares on
 /// `log y` against `log x` over `x_min <= x <= x_max` (positive y only).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PowerLaw {
+    #[serde(deserialize_with = "nan_if_null")]
     pub exponent: f64,
     /// The standard error of the slope from the scatter about the line.
+    #[serde(deserialize_with = "nan_if_null")]
     pub error: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub prefactor: f64,
     pub points: usize,
     pub x_min: f64,

@@ -4,7 +4,10 @@
 //! `dgamma = gdot dt`, and the strain `dgamma*` where it falls to 1/e
 //! (thesis Fig 4.5).
 
-use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, param_f64};
+use crate::framework::params::{self, STEADY_FROM};
+use crate::framework::summary::{nans_if_null, to_object};
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use serde::{Deserialize, Serialize};
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
 
@@ -21,12 +24,45 @@ pub struct Vacf {
     zero: (f64, u64),
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "max_window", "to"])?;
+/// vacf's parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Parameters {
+    /// Frames from this strain on are used.
+    pub from: f64,
+    /// Frames after this strain are not used.
+    pub to: f64,
+    /// The longest strain window measured.
+    pub max_window: f64,
+}
+
+impl Default for Parameters {
+    fn default() -> Self {
+        Self {
+            from: STEADY_FROM,
+            to: f64::INFINITY,
+            max_window: 0.5,
+        }
+    }
+}
+
+/// vacf.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub from: f64,
+    /// None where C'_vy does not fall to 1/e within max_window.
+    pub dgamma_star: Option<f64>,
+    pub windows: Vec<f64>,
+    #[serde(deserialize_with = "nans_if_null")]
+    pub c_vy: Vec<f64>,
+}
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let c: Parameters = params::parse(p)?;
     Ok(Box::new(Vacf {
-        from: param_f64(p, "from", 0.5)?,
-        to: param_f64(p, "to", f64::INFINITY)?,
-        max_window: param_f64(p, "max_window", 0.5)?,
+        from: c.from,
+        to: c.to,
+        max_window: c.max_window,
         frame_strain: 0.0,
         frame_time: 0.0,
         ladder: None,
@@ -128,11 +164,11 @@ impl Analyzer for Vacf {
 
     fn summary(&self) -> serde_json::Value {
         let c = self.curve();
-        serde_json::json!({
-            "from": self.from,
-            "dgamma_star": self.crossing(),
-            "windows": c.iter().map(|p| p.0).collect::<Vec<_>>(),
-            "c_vy": c.iter().map(|p| p.1).collect::<Vec<_>>(),
+        to_object(&Summary {
+            from: self.from,
+            dgamma_star: self.crossing(),
+            windows: c.iter().map(|p| p.0).collect(),
+            c_vy: c.iter().map(|p| p.1).collect(),
         })
     }
 

@@ -3,11 +3,24 @@
 //! `|dv_y| / gdot^(2/3)` that collapses the mean-drag rates (Fig 3.4b), and
 //! the mean square non-affine velocity, over the steady-state window.
 
-use crate::framework::{
-    Analyzer, Emitter, Params, Units, bins_per_decade, known_keys, steady_window,
-};
+use crate::framework::params::HistogramWindow;
+use crate::framework::summary::{nan_if_null, to_object};
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use serde::{Deserialize, Serialize};
 use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
+
+/// velocity.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub window: [f64; 2],
+    pub mean_square_velocity: BlockMean,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub mean_abs_dvy: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub mean_abs_dvy_scaled: f64,
+    pub samples: u64,
+}
 
 pub struct Velocity {
     from: f64,
@@ -20,10 +33,15 @@ pub struct Velocity {
     mean_square: Vec<f64>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    known_keys(p, &["from", "to", "bins_per_decade"])?;
-    let (from, to) = steady_window(p)?;
-    let per_decade = bins_per_decade(p)?;
+/// The parameters: the steady-state window and the bins per decade.
+pub type Parameters = HistogramWindow;
+
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let HistogramWindow {
+        from,
+        to,
+        bins_per_decade: per_decade,
+    } = HistogramWindow::parse(p)?;
     Ok(Box::new(Velocity {
         from,
         to,
@@ -81,12 +99,12 @@ impl Analyzer for Velocity {
     fn summary(&self) -> serde_json::Value {
         let h = self.abs_vy.histogram();
         let n = h.samples.max(1) as f64;
-        serde_json::json!({
-            "window": [self.from, self.to],
-            "mean_square_velocity": block_mean(&self.mean_square),
-            "mean_abs_dvy": self.sum_abs / n,
-            "mean_abs_dvy_scaled": self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
-            "samples": h.samples,
+        to_object(&Summary {
+            window: [self.from, self.to],
+            mean_square_velocity: block_mean(&self.mean_square),
+            mean_abs_dvy: self.sum_abs / n,
+            mean_abs_dvy_scaled: self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
+            samples: h.samples,
         })
     }
 

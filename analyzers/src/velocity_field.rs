@@ -8,11 +8,35 @@
 //! window.
 
 use crate::field_stats::{
-    FieldSet, GRID_KEYS, GridOptions, TAU_ANGLES, field_units, strain_family, summary_entry,
+    FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
-use crate::framework::{Analyzer, Emitter, Params, Units, known_keys, steady_window, stride};
+use crate::framework::summary::to_object;
+use crate::framework::{Analyzer, Emitter, ParamError, Params, Units, params};
+use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The parameters: the steady-state window, the stride and the grid.
+pub type Parameters = FieldParameters;
+
+/// velocity_field.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Summary {
+    pub window: [f64; 2],
+    pub frames: u64,
+    pub stride: u64,
+    pub shear_rate: f64,
+    pub grid: GridOptions,
+    /// xi of vy (None without a minimum of C_vy inside the box).
+    pub xi: Option<f64>,
+    pub transverse_exponent_vy_kx: Option<PowerLaw>,
+    pub transverse_exponent_vx_ky: Option<PowerLaw>,
+    pub tau_angles: Vec<f64>,
+    /// None if no frame of the window was analysed.
+    pub fields: Option<Fields>,
+    pub grid_failures: Vec<String>,
+}
 
 pub struct VelocityField {
     from: f64,
@@ -25,17 +49,14 @@ pub struct VelocityField {
     shear_rate: f64,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, String> {
-    let mut keys = vec!["from", "to", "stride"];
-    keys.extend(GRID_KEYS);
-    known_keys(p, &keys)?;
-    let (from, to) = steady_window(p)?;
-    let stride = stride(p)?;
+pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
+    let c: Parameters = params::parse(p)?;
+    let grid = c.check()?;
     Ok(Box::new(VelocityField {
-        from,
-        to,
-        stride,
-        grid: GridOptions::from_params(p)?,
+        from: c.from,
+        to: c.to,
+        stride: c.stride,
+        grid,
         seen: 0,
         failures: Vec::new(),
         fields: None,
@@ -92,19 +113,19 @@ impl Analyzer for VelocityField {
     fn summary(&self) -> Value {
         let mut out = Emitter::new("velocity_field");
         let fields = self.fields.as_ref().map(|f| f.emit("", &mut out, false));
-        let get = |field: &str, key: &str| summary_entry(&fields, field, key);
-        json!({
-            "window": [self.from, self.to],
-            "frames": self.fields.as_ref().map_or(0, |f| f.frames()),
-            "stride": self.stride,
-            "shear_rate": self.shear_rate,
-            "grid": { "spacing": self.grid.spacing, "margin": self.grid.margin, "fit_k": [self.grid.fit_k.0, self.grid.fit_k.1] },
-            "xi": get("vy", "xi"),
-            "transverse_exponent_vy_kx": get("vy", "exponent_kx"),
-            "transverse_exponent_vx_ky": get("vx", "exponent_ky"),
-            "tau_angles": TAU_ANGLES.iter().map(|t| t.1).collect::<Vec<_>>(),
-            "fields": fields,
-            "grid_failures": self.failures,
+        let field = |name: &str| fields.as_ref().and_then(|f| f.get(name));
+        to_object(&Summary {
+            window: [self.from, self.to],
+            frames: self.fields.as_ref().map_or(0, |f| f.frames()),
+            stride: self.stride,
+            shear_rate: self.shear_rate,
+            grid: self.grid.clone(),
+            xi: field("vy").and_then(|f| f.correlation.as_ref()?.xi),
+            transverse_exponent_vy_kx: field("vy").and_then(|f| f.exponent_kx),
+            transverse_exponent_vx_ky: field("vx").and_then(|f| f.exponent_ky),
+            tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
+            grid_failures: self.failures.clone(),
+            fields,
         })
     }
 

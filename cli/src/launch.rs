@@ -122,7 +122,7 @@ pub fn spawn_consumers(
     let bin = bin_dir();
     for a in analyzers {
         let cmd = match &a.kind {
-            AnalyzerKind::Builtin { .. } => {
+            AnalyzerKind::Builtin => {
                 let mut c = durian();
                 c.args(["analyze", &a.name, "--live", run, "--config"])
                     .arg(config)

@@ -96,8 +96,9 @@ pub struct AnalyzerEntry {
 
 #[derive(Clone, Debug)]
 pub enum AnalyzerKind {
-    /// A registered analyzer with its parameters.
-    Builtin { params: toml::Table },
+    /// A registered analyzer; its parameters (checked here) are read from
+    /// the launch file by the analyzer process itself (`--config`).
+    Builtin,
     /// Any executable. `{run_id}`, `{run_dir}`, `{log}` and `{bin_dir}` in
     /// its arguments are replaced; the same values are in its environment as
     /// DURIAN_RUN_ID, DURIAN_RUN_DIR, DURIAN_LOG, DURIAN_BIN_DIR.
@@ -188,16 +189,6 @@ impl<'t> Locator<'t> {
             None => anyhow!("{}: {e}", self.file),
         }
     }
-}
-
-/// Whether an analyzer's message names parameter `key` (`key = ...` or "key").
-fn mentions(message: &str, key: &str) -> bool {
-    message.contains(&format!("{key:?}"))
-        || message.match_indices(key).any(|(i, _)| {
-            let before = message[..i].chars().next_back();
-            let after = message[i + key.len()..].trim_start();
-            !before.is_some_and(|c| c.is_alphanumeric() || c == '_') && after.starts_with('=')
-        })
 }
 
 impl Launch {
@@ -328,13 +319,14 @@ impl Launch {
                 })?;
                 // Building it checks the parameters now, not mid-run.
                 if let Err(e) = (reg.build)(&table) {
-                    let key = table.keys().find(|k| mentions(&e, k));
-                    let place =
-                        key.map_or_else(|| loc.at(&[Key("analyzer"), Item(index)]), |k| at(k));
-                    let key = key.map(|k| format!(" (key {k})")).unwrap_or_default();
-                    bail!("{place}: analyzer {name:?}{key}: {e}");
+                    let place = e.key.as_deref().map_or_else(
+                        || loc.at(&[Key("analyzer"), Item(index)]),
+                        |k| at(k),
+                    );
+                    let key = e.key.map(|k| format!(" (key {k})")).unwrap_or_default();
+                    bail!("{place}: analyzer {name:?}{key}: {}", e.message);
                 }
-                AnalyzerKind::Builtin { params: table }
+                AnalyzerKind::Builtin
             };
             analyzers.push(AnalyzerEntry { name, kind });
         }
@@ -354,11 +346,11 @@ impl Launch {
             |f: fn(&AnalyzerKind) -> bool| self.analyzers.iter().filter(|a| f(&a.kind)).count();
         (
             count(|k| match k {
-                AnalyzerKind::Builtin { .. } => true,
+                AnalyzerKind::Builtin => true,
                 AnalyzerKind::External { frames, .. } => *frames,
             }),
             count(|k| match k {
-                AnalyzerKind::Builtin { .. } => true,
+                AnalyzerKind::Builtin => true,
                 AnalyzerKind::External { observables, .. } => *observables,
             }),
         )

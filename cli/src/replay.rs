@@ -57,9 +57,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
                 Some(a) => chosen.push(a.clone()),
                 None if durian_analyzers::find(name).is_some() => chosen.push(AnalyzerEntry {
                     name: name.clone(),
-                    kind: AnalyzerKind::Builtin {
-                        params: Default::default(),
-                    },
+                    kind: AnalyzerKind::Builtin,
                 }),
                 None => bail!(
                     "--analyzers: no analyzer {name:?} in {} or among the built-in ones",
@@ -73,9 +71,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
             .iter()
             .map(|r| AnalyzerEntry {
                 name: r.name.into(),
-                kind: AnalyzerKind::Builtin {
-                    params: Default::default(),
-                },
+                kind: AnalyzerKind::Builtin,
             })
             .collect();
     }

@@ -1,8 +1,10 @@
 //! The summaries of a sweep's run directories, grouped by drag law and size
 //! and averaged over seeds: what the report's fits and tables are made of.
 
+use durian_analyzers::framework::summary;
+use durian_analyzers::{diffusion, displacement_field, rheology, velocity_field};
 use durian_schema::mcap_log::LogReader;
-use serde_json::Value;
+use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -29,16 +31,21 @@ pub struct RunSummary {
 /// The displacement window whose xi the report uses (the thesis's 1%).
 pub const XI_U_WINDOW: f64 = 0.01;
 
-/// A JSON file, or None if it is missing or not JSON.
-pub(crate) fn json(path: &Path) -> Option<Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
-}
-
-fn num(v: &Value, path: &[&str]) -> f64 {
-    path.iter()
-        .try_fold(v, |v, k| v.get(k))
-        .and_then(Value::as_f64)
-        .unwrap_or(f64::NAN)
+/// The summary `<name>.json` of `dir` as analyzer type `T`'s: None where
+/// the analyzer did not run; one that does not read is said on stderr and
+/// counts as absent.
+pub(crate) fn summary_of<T: DeserializeOwned>(dir: &Path, name: &str) -> Option<T> {
+    let path = dir.join(format!("{name}.json"));
+    if !path.exists() {
+        return None;
+    }
+    match summary::read::<T>(&path) {
+        Ok(r) => Some(r.summary),
+        Err(e) => {
+            eprintln!("durian report: {e}: left out");
+            None
+        }
+    }
 }
 
 /// Whether a run directory holds a finished run: the sweep's `done` marker,
@@ -47,14 +54,20 @@ fn finished(d: &Path) -> bool {
     if d.join("done").exists() {
         return true;
     }
-    let summaries: Vec<Value> = std::fs::read_dir(d)
+    /// Of any summary (a plug-in's too) only whether it says complete.
+    #[derive(serde::Deserialize)]
+    struct Complete {
+        #[serde(default)]
+        complete: bool,
+    }
+    let summaries: Vec<Complete> = std::fs::read_dir(d)
         .into_iter()
         .flatten()
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .filter_map(|p| json(&p))
+        .filter_map(|p| serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok())
         .collect();
-    !summaries.is_empty() && summaries.iter().all(|v| v["complete"] == Value::Bool(true))
+    !summaries.is_empty() && summaries.iter().all(|s| s.complete)
 }
 
 /// The finished runs under `dir` (folders with frames.mcap), sorted, and
@@ -71,28 +84,25 @@ pub fn read(dir: &Path) -> Result<(Vec<RunSummary>, Vec<PathBuf>), String> {
     for d in dirs {
         let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
         let info = reader.run_info().map_err(|e| e.to_string())?.clone();
-        let rh = json(&d.join("rheology.json")).unwrap_or(Value::Null);
-        let df = json(&d.join("diffusion.json")).unwrap_or(Value::Null);
-        let vf = json(&d.join("velocity_field.json"));
-        let xi = vf.as_ref().map(|v| num(v, &["xi"]));
-        let xi_u = json(&d.join("displacement_field.json")).and_then(|v| {
-            v["windows"]
-                .as_array()?
+        let rh = summary_of::<rheology::Summary>(&d, "rheology");
+        let df = summary_of::<diffusion::Summary>(&d, "diffusion");
+        let vf = summary_of::<velocity_field::Summary>(&d, "velocity_field");
+        let xi = vf.map(|v| v.xi.unwrap_or(f64::NAN));
+        let xi_u = summary_of::<displacement_field::Summary>(&d, "displacement_field").and_then(|v| {
+            v.windows
                 .iter()
-                .find(|w| num(w, &["window"]) == XI_U_WINDOW)
-                .map(|w| num(w, &["xi"]))
+                .find(|w| w.window == XI_U_WINDOW)
+                .map(|w| w.xi.unwrap_or(f64::NAN))
         });
+        let nan = (f64::NAN, f64::NAN);
         out.push(RunSummary {
             drag: info.drag.clone(),
             n: info.n,
             l: info.lx,
             rate: info.shear_rate,
             seed: info.seed,
-            sigma: (
-                num(&rh, &["sigma_xy", "mean"]),
-                num(&rh, &["sigma_xy", "error"]),
-            ),
-            d_e: (num(&df, &["d_e"]), num(&df, &["d_e_error"])),
+            sigma: rh.map_or(nan, |r| (r.sigma_xy.mean, r.sigma_xy.error)),
+            d_e: df.map_or(nan, |d| (d.d_e, d.d_e_error)),
             xi,
             xi_u,
             dir: d,

@@ -50,7 +50,7 @@ fn plugins() -> String {
         r#"
 [[analyzer]]
 name = "contacts"
-command = ["{{bin_dir}}/examples/contacts", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--from", "0.05"]
+command = ["{{bin_dir}}/examples/contacts", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--param", "from=0.05"]
 
 [[analyzer]]
 name = "stress_stats"

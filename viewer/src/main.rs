@@ -9,6 +9,7 @@ use clap::Parser;
 use durian_schema::bus;
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
 use durian_schema::v1;
+use durian_schema::viewer_options::{ColorBy, ViewerMode};
 use durian_viewer::{layout, results, scene, set_strain};
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
@@ -27,9 +28,9 @@ struct Args {
     /// The run on the bus.
     #[arg(long)]
     live: String,
-    /// auto, connect, serve or save.
-    #[arg(long, default_value = "auto")]
-    mode: Mode,
+    /// Where the recording goes (off: refused, there is nothing to do).
+    #[arg(long, value_enum, default_value_t = ViewerMode::Auto)]
+    mode: ViewerMode,
     /// The viewer's gRPC address (connect, serve, auto).
     #[arg(long, default_value = "rerun+http://127.0.0.1:9876/proxy")]
     url: String,
@@ -39,9 +40,9 @@ struct Args {
     /// The web viewer's port (serve).
     #[arg(long, default_value_t = 9090)]
     web_port: u16,
-    /// vx, vy, speed or radius.
-    #[arg(long, default_value = "vy")]
-    color_by: String,
+    /// The particle quantity that sets the colour.
+    #[arg(long, value_enum, default_value_t = ColorBy::Vy)]
+    color_by: ColorBy,
     /// At most this many particle snapshots per second.
     #[arg(long, default_value_t = 10.0)]
     max_fps: f64,
@@ -58,28 +59,6 @@ struct Args {
     /// listening viewer for connect) and exit: 0 if so, else 1 with why.
     #[arg(long)]
     check: bool,
-}
-
-/// Where the recording goes: see the module's comment.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Mode {
-    Auto,
-    Connect,
-    Serve,
-    Save,
-}
-
-impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "auto" => Ok(Self::Auto),
-            "connect" => Ok(Self::Connect),
-            "serve" => Ok(Self::Serve),
-            "save" => Ok(Self::Save),
-            _ => Err(format!("{s:?}: expected auto, connect, serve or save")),
-        }
-    }
 }
 
 /// The `host:port` of a `rerun+http://host:port/proxy` address.
@@ -154,8 +133,8 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
 /// viewer, a web server) unless `--check`.
 fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static str> {
     Ok(match args.mode {
-        Mode::Auto if listening(addr) => "connect",
-        Mode::Auto
+        ViewerMode::Auto if listening(addr) => "connect",
+        ViewerMode::Auto
             if on_path("rerun")
                 && !args.check
                 && (std::env::var_os("DISPLAY").is_some()
@@ -168,9 +147,9 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
             rerun::spawn(&opts).map_err(|e| anyhow!("spawning the rerun viewer: {e}"))?;
             "connect"
         }
-        Mode::Auto | Mode::Save if args.check || args.rrd.is_some() => "save",
-        Mode::Auto | Mode::Save => bail!("--mode save needs --rrd FILE"),
-        Mode::Connect => {
+        ViewerMode::Auto | ViewerMode::Save if args.check || args.rrd.is_some() => "save",
+        ViewerMode::Auto | ViewerMode::Save => bail!("--mode save needs --rrd FILE"),
+        ViewerMode::Connect => {
             if !listening(addr) {
                 bail!(
                     "no Rerun viewer listens at {} (start one with `rerun`, or use --mode save)",
@@ -179,7 +158,8 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
             }
             "connect"
         }
-        Mode::Serve => {
+        ViewerMode::Off => bail!("--mode off: there is no recording to make"),
+        ViewerMode::Serve => {
             if !on_path("rerun") {
                 bail!(
                     "--mode serve needs the `rerun` binary on PATH (pip install rerun-sdk==0.36.3), or use --mode save"
@@ -255,10 +235,7 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
-    let color_by: scene::ColorBy = args
-        .color_by
-        .parse()
-        .map_err(|e: String| anyhow!("--color-by {e}"))?;
+    let color_by = args.color_by;
     if args.max_fps.is_nan() || args.max_fps <= 0.0 {
         bail!("--max-fps {}: must be positive", args.max_fps);
     }

@@ -5,27 +5,7 @@
 use durian_report::colormap::{Rgba, diverging, quantile, viridis};
 use durian_schema::v1::Frame;
 
-/// The particle quantity that sets the colour.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ColorBy {
-    Vx,
-    Vy,
-    Speed,
-    Radius,
-}
-
-impl std::str::FromStr for ColorBy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "vx" => Ok(Self::Vx),
-            "vy" => Ok(Self::Vy),
-            "speed" => Ok(Self::Speed),
-            "radius" => Ok(Self::Radius),
-            _ => Err(format!("{s:?}: expected vx, vy, speed or radius")),
-        }
-    }
-}
+pub use durian_schema::viewer_options::ColorBy;
 
 /// Colours for every particle and the legend text saying what they mean.
 pub fn colors(f: &Frame, by: ColorBy) -> (Vec<Rgba>, String) {

@@ -1,0 +1,163 @@
+//! The command line of every analyzer: `durian analyze NAME` for a built-in
+//! one and a plug-in's own binary (`fn main() -> ExitCode {
+//! framework::main("contacts", build) }`) read the same flags, so that a
+//! launch file starts either the same way.
+
+use super::drive::{RunOptions, run};
+use super::{Analyzer, ParamError, Params};
+use clap::{Args, CommandFactory, FromArgMatches, Parser};
+use durian_schema::source::{FrameSource, LiveSource, ReplaySource, Streams};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Where an analyzer reads the run, where its results go, and its parameters.
+#[derive(Args, Clone, Debug, Default)]
+pub struct AnalyzerArgs {
+    /// Read this log (results go next to it unless --out says otherwise).
+    #[arg(long, conflicts_with = "live")]
+    pub log: Option<PathBuf>,
+    /// Subscribe to this live run on the bus (its run id).
+    #[arg(long)]
+    pub live: Option<String>,
+    /// Output directory for NAME.mcap and NAME.json (needed with --live).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// An analyzer parameter, KEY=VALUE (a TOML value), repeatable.
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// A launch file: the [[analyzer]] entry with this analyzer's name gives
+    /// the parameters (--param overrides them).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Strain between periodic reports (results on the bus and in the log).
+    #[arg(long, default_value_t = 0.05, value_name = "STRAIN")]
+    pub report_strain: f64,
+    /// Do not publish the results on the bus.
+    #[arg(long)]
+    pub no_publish: bool,
+}
+
+/// An analyzer that could not run, or stopped early, said in one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CommandError(String);
+
+impl AnalyzerArgs {
+    /// The parameters: the launch file's entry for `name`, then `--param`s.
+    pub fn params(&self, name: &str) -> Result<Params, CommandError> {
+        let mut params = match &self.config {
+            Some(path) => params_in_launch_file(path, name)?,
+            None => Params::new(),
+        };
+        for kv in &self.params {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| CommandError(format!("--param {kv:?}: expected KEY=VALUE")))?;
+            // A value that is not TOML (a bare word) is taken as a string.
+            let value: toml::Value = format!("v = {v}")
+                .parse::<toml::Table>()
+                .ok()
+                .and_then(|t| t.get("v").cloned())
+                .unwrap_or_else(|| toml::Value::String(v.to_owned()));
+            params.insert(k.trim().to_owned(), value);
+        }
+        Ok(params)
+    }
+}
+
+/// The `[[analyzer]]` entry named `name` of a launch file, without its
+/// `name` (empty if there is none).
+fn params_in_launch_file(path: &Path, name: &str) -> Result<Params, CommandError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CommandError(format!("launch file {}: {e}", path.display())))?;
+    let doc: toml::Table = text
+        .parse()
+        .map_err(|e| CommandError(format!("{}: {e}", path.display())))?;
+    let entries = doc.get("analyzer").and_then(toml::Value::as_array);
+    let entry = entries
+        .into_iter()
+        .flatten()
+        .filter_map(toml::Value::as_table)
+        .find(|t| t.get("name").and_then(toml::Value::as_str) == Some(name));
+    let mut params = entry.cloned().unwrap_or_default();
+    params.remove("name");
+    Ok(params)
+}
+
+/// Builds analyzer `name` from `args`' parameters and runs it over the run
+/// `args` name; `Ok` once the run was read to its end.
+pub fn run_from_args(
+    name: &str,
+    build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
+    args: &AnalyzerArgs,
+) -> Result<(), CommandError> {
+    let params = args.params(name)?;
+    let mut analyzer = build(&params).map_err(|e| CommandError(format!("analyzer {name}: {e}")))?;
+    let fail = |e: &dyn std::fmt::Display| CommandError(e.to_string());
+    let (mut source, dir): (Box<dyn FrameSource>, PathBuf) = match (&args.log, &args.live) {
+        (Some(log), None) => {
+            let dir = args
+                .out
+                .clone()
+                .unwrap_or_else(|| log.parent().map(PathBuf::from).unwrap_or_default());
+            let source = ReplaySource::open(log, Streams::default()).map_err(|e| fail(&e))?;
+            (Box::new(source), dir)
+        }
+        (None, Some(run_id)) => {
+            let dir = args
+                .out
+                .clone()
+                .ok_or_else(|| CommandError("--live needs --out DIR".into()))?;
+            let live = LiveSource::connect(run_id, Streams::default(), Duration::from_secs(60))
+                .map_err(|e| fail(&e))?;
+            (Box::new(live), dir)
+        }
+        _ => return Err(CommandError("give --log FILE or --live RUN_ID".into())),
+    };
+    let options = RunOptions {
+        report_strain: args.report_strain,
+        publish: !args.no_publish,
+    };
+    let outcome =
+        run(analyzer.as_mut(), source.as_mut(), &dir, &options).map_err(|e| fail(&e))?;
+    eprintln!(
+        "durian: {name}: {} results in {}, summary {}",
+        outcome.results,
+        outcome.log.display(),
+        outcome.json.display()
+    );
+    match outcome.error {
+        None => Ok(()),
+        Some(e) => Err(CommandError(format!(
+            "{e} (what was computed up to then is in {})",
+            outcome.json.display()
+        ))),
+    }
+}
+
+#[derive(Parser)]
+struct PlugIn {
+    #[command(flatten)]
+    args: AnalyzerArgs,
+}
+
+/// The whole `main` of a plug-in analyzer: its command line is that of
+/// `durian analyze NAME`, without the name.
+pub fn main(name: &'static str, build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>) -> ExitCode {
+    let matches = PlugIn::command()
+        .name(name)
+        .about(format!("The {name} analyzer over a durian run, live or from its log"))
+        .get_matches();
+    let cli = match PlugIn::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    match run_from_args(name, build, &cli.args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

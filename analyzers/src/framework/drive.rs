@@ -1,0 +1,158 @@
+//! Driving one analyzer over a [`FrameSource`]: its results into
+//! `<dir>/<name>.mcap` (and the bus, for viewers), its summary into
+//! `<dir>/<name>.json`.
+
+use super::summary::units_of;
+use super::{Analyzer, Emitter};
+use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
+use durian_schema::source::{FrameSource, Item, SourceError};
+use durian_schema::v1::RunEnd;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalyzeError {
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    #[error(transparent)]
+    Log(#[from] durian_schema::mcap_log::LogError),
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+/// What a run of an analyzer produced.
+pub struct Outcome {
+    pub summary: serde_json::Value,
+    pub results: u64,
+    pub log: PathBuf,
+    pub json: PathBuf,
+    /// The stream ended early (e.g. the publisher vanished); what was
+    /// computed up to then is still written.
+    pub error: Option<AnalyzeError>,
+}
+
+/// How a run of an analyzer is set up.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Strain between periodic reports.
+    pub report_strain: f64,
+    /// Also publish the results on the bus (`durian/<run>/results/<name>`).
+    pub publish: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            report_strain: 0.05,
+            publish: true,
+        }
+    }
+}
+
+/// Drives `analyzer` over `source`, recording into `dir` (and publishing on
+/// the bus). Reports every `report_strain` of strain and at the end.
+pub fn run(
+    analyzer: &mut dyn Analyzer,
+    source: &mut dyn FrameSource,
+    dir: &Path,
+    options: &RunOptions,
+) -> Result<Outcome, AnalyzeError> {
+    let report_strain = options.report_strain;
+    let name = analyzer.name();
+    std::fs::create_dir_all(dir).map_err(|error| AnalyzeError::Io {
+        path: dir.into(),
+        error,
+    })?;
+    let log_path = dir.join(format!("{name}.mcap"));
+    let json_path = dir.join(format!("{name}.json"));
+    let mut log = LogWriter::create(&log_path, WriterOptions::default())?;
+    let info = source.run_info().clone();
+    log.send(LogMessage::Run(info.clone()))?;
+    analyzer.start(&info);
+    let mut bus = if options.publish {
+        Some(
+            durian_schema::bus::ResultsPublisher::new(&source.bus_run_id(), name)
+                .map_err(SourceError::from)?,
+        )
+    } else {
+        None
+    };
+    let mut out = Emitter::new(name);
+    let mut results = 0u64;
+    let mut next_report = info.initial_strain + report_strain;
+    let mut end: Option<RunEnd> = None;
+    let mut flush = |out: &mut Emitter, log: &mut LogWriter| -> Result<(), AnalyzeError> {
+        for r in out.results.drain(..) {
+            results += 1;
+            if let Some(bus) = bus.as_mut() {
+                // The bus is for viewers: a failure there must not stop the analysis.
+                let _ = bus.send(&r);
+            }
+            log.send(LogMessage::Result(r))?;
+        }
+        Ok(())
+    };
+    let error = loop {
+        let item = match source.next_item() {
+            Ok(Some(item)) => item,
+            Ok(None) => break None,
+            Err(e) => break Some(AnalyzeError::from(e)),
+        };
+        match item {
+            Item::Observables(o) => {
+                (out.step, out.time, out.strain) = (o.step, o.time, o.strain);
+                analyzer.observables(&o, &mut out);
+            }
+            Item::Frame(f) => {
+                (out.step, out.time, out.strain) = (f.step, f.time, f.strain);
+                analyzer.frame(&f, &mut out);
+                if f.strain >= next_report {
+                    out.reports += 1;
+                    analyzer.report(&mut out);
+                    next_report += report_strain;
+                }
+            }
+            Item::End(e) => end = Some(e),
+        }
+        flush(&mut out, &mut log)?;
+    };
+    out.last = true;
+    out.reports += 1;
+    analyzer.report(&mut out);
+    flush(&mut out, &mut log)?;
+    if let Some(e) = &end {
+        log.send(LogMessage::End(e.clone()))?;
+    }
+    log.finish()?;
+    if let Some(bus) = &bus {
+        // Samples live in the publisher's memory: stay a moment so that a
+        // viewer polling the service picks up the final results.
+        bus.linger(std::time::Duration::from_millis(500));
+    }
+    let mut summary = analyzer.summary();
+    if let serde_json::Value::Object(m) = &mut summary {
+        m.insert("analyzer".into(), name.into());
+        m.insert("run_id".into(), info.run_id.clone().into());
+        m.insert("complete".into(), (error.is_none() && end.is_some()).into());
+        if let Some(note) = source.note() {
+            m.insert("note".into(), note.into());
+        }
+        let units = units_of(m, analyzer.units());
+        m.insert("units".into(), units);
+    }
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    std::fs::write(&json_path, text + "\n").map_err(|error| AnalyzeError::Io {
+        path: json_path.clone(),
+        error,
+    })?;
+    Ok(Outcome {
+        summary,
+        results,
+        log: log_path,
+        json: json_path,
+        error,
+    })
+}
+

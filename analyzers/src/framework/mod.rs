@@ -1,0 +1,168 @@
+//! The analyzer framework: an [`Analyzer`] sees the run info, then the
+//! observables and frames of a [`FrameSource`] (live or replayed: it cannot
+//! tell), emits generic results through an [`Emitter`], and ends with a
+//! JSON summary. [`run`] drives one analyzer and records its results into
+//! `<dir>/<name>.mcap` and `<dir>/<name>.json`.
+
+mod command_line;
+mod drive;
+pub mod params;
+pub mod summary;
+
+pub use command_line::{AnalyzerArgs, CommandError, main, run_from_args};
+pub use drive::{AnalyzeError, Outcome, RunOptions, run};
+pub use params::{ParamError, Params};
+pub use summary::{SHARED_UNITS, Units};
+
+use durian_schema::v1::{self, Frame, Observables, RunInfo, result::Value};
+
+/// Collects the results an analyzer emits, stamped with where the stream is.
+pub struct Emitter {
+    analyzer: String,
+    pub(crate) step: u64,
+    pub(crate) time: f64,
+    pub(crate) strain: f64,
+    pub(crate) last: bool,
+    /// Reports asked of the analyzer so far, this one included.
+    pub(crate) reports: u64,
+    pub results: Vec<v1::Result>,
+}
+
+impl Emitter {
+    /// An emitter for `analyzer` (the framework makes one per run; a
+    /// summary may use its own to reuse the reporting code).
+    pub fn new(analyzer: &str) -> Self {
+        Self {
+            analyzer: analyzer.into(),
+            step: 0,
+            time: 0.0,
+            strain: 0.0,
+            last: false,
+            reports: 0,
+            results: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, path: &str, value: Value) {
+        self.results.push(v1::Result {
+            analyzer: self.analyzer.clone(),
+            path: format!("{}/{path}", self.analyzer),
+            step: self.step,
+            time: self.time,
+            strain: self.strain,
+            r#final: self.last,
+            value: Some(value),
+        });
+    }
+
+    /// True for the results emitted once the stream has ended.
+    pub fn is_final(&self) -> bool {
+        self.last
+    }
+
+    /// Whether this report is the first of every `n` (or the final one):
+    /// the cadence for bulky results such as 2D maps, which are most of the
+    /// bytes, while curves and scalars go out at every report.
+    pub fn every(&self, n: u64) -> bool {
+        self.is_final() || self.reports.saturating_sub(1).is_multiple_of(n.max(1))
+    }
+
+    pub fn scalar(&mut self, path: &str, value: f64, error: f64, label: &str) {
+        self.push(
+            path,
+            Value::Scalar(v1::Scalar {
+                value,
+                error,
+                label: label.into(),
+                unit: String::new(),
+            }),
+        );
+    }
+
+    pub fn point(&mut self, path: &str, x: f64, y: f64, labels: (&str, &str)) {
+        self.push(
+            path,
+            Value::Point(v1::SeriesPoint {
+                x,
+                y,
+                error: 0.0,
+                x_label: labels.0.into(),
+                y_label: labels.1.into(),
+            }),
+        );
+    }
+
+    pub fn curve(&mut self, path: &str, curve: v1::Curve) {
+        self.push(path, Value::Curve(curve));
+    }
+
+    pub fn field(&mut self, path: &str, field: v1::Field2D) {
+        self.push(path, Value::Field(field));
+    }
+
+    pub fn log_histogram(&mut self, path: &str, h: &crate::stats::LogHistogram, x_label: &str) {
+        self.push(
+            path,
+            Value::Histogram(v1::Histogram {
+                edges: h.edges.clone(),
+                counts: h.density.clone(),
+                log_bins: true,
+                density: true,
+                samples: h.samples,
+                x_label: x_label.into(),
+                // The density of the quantity, without its unit: P(Gamma).
+                y_label: format!("P({})", x_label.split(" [").next().unwrap_or(x_label)),
+            }),
+        );
+    }
+}
+
+pub trait Analyzer {
+    /// The registered name (also the results' entity-path root).
+    fn name(&self) -> &'static str;
+    fn start(&mut self, _run: &RunInfo) {}
+    fn observables(&mut self, _o: &Observables, _out: &mut Emitter) {}
+    fn frame(&mut self, _f: &Frame, _out: &mut Emitter) {}
+    /// Results summarising the stream so far: emitted periodically while
+    /// the run goes and once more at its end.
+    fn report(&mut self, out: &mut Emitter);
+    /// The machine-readable summary, written to `<name>.json`: the
+    /// analyzer's `Summary` struct through [`summary::to_object`].
+    fn summary(&self) -> serde_json::Value;
+    /// The unit or meaning of the summary's keys (a key inside an object by
+    /// its own name), written with it as `"units"`; [`SHARED_UNITS`] holds
+    /// the keys several summaries share.
+    fn units(&self) -> Units {
+        Vec::new()
+    }
+}
+
+/// One entry of the registry: a new analyzer is a file plus one of these.
+pub struct Registration {
+    pub name: &'static str,
+    pub about: &'static str,
+    pub build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Emitter;
+
+    #[test]
+    fn bulky_results_go_out_at_the_first_of_every_n_reports_and_the_last() {
+        let mut out = Emitter::new("test");
+        let due: Vec<bool> = (1..=9)
+            .map(|k| {
+                out.reports = k;
+                out.every(4)
+            })
+            .collect();
+        assert_eq!(
+            due,
+            [true, false, false, false, true, false, false, false, true]
+        );
+        out.reports = 3;
+        out.last = true;
+        assert!(out.every(4));
+    }
+}
