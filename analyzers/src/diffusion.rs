@@ -9,10 +9,10 @@
 use crate::framework::params::{self, STEADY_FROM};
 use crate::framework::summary::{nan_if_null, nans_if_null, to_object};
 use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
-use serde::{Deserialize, Serialize};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
+use serde::{Deserialize, Serialize};
 
 pub struct Diffusion {
     from: f64,

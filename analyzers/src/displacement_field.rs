@@ -144,7 +144,10 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
     if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
         return Err(ParamError::new(
             "windows",
-            format!("windows = {:?}: expected positive strain windows", c.windows),
+            format!(
+                "windows = {:?}: expected positive strain windows",
+                c.windows
+            ),
         ));
     }
     Ok(Box::new(DisplacementField {

@@ -6,9 +6,9 @@
 use crate::framework::params::HistogramWindow;
 use crate::framework::summary::{nan_if_null, to_object};
 use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
-use serde::{Deserialize, Serialize};
 use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
+use serde::{Deserialize, Serialize};
 
 /// dissipation.json.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -74,7 +74,12 @@ pub const GRID_DEFAULTS: (f64, f64, f64, f64) = (crate::oblique_grid::SPACING, 0
 
 impl GridOptions {
     /// Checked options; errors name the parameter.
-    pub fn new(spacing: f64, margin: f64, fit_kmin: f64, fit_kmax: f64) -> Result<Self, ParamError> {
+    pub fn new(
+        spacing: f64,
+        margin: f64,
+        fit_kmin: f64,
+        fit_kmax: f64,
+    ) -> Result<Self, ParamError> {
         if spacing.is_nan() || spacing <= 0.0 {
             return Err(ParamError::new(
                 "spacing",
@@ -90,7 +95,9 @@ impl GridOptions {
         if fit_kmax.partial_cmp(&fit_kmin) != Some(std::cmp::Ordering::Greater) || fit_kmin <= 0.0 {
             return Err(ParamError::new(
                 "fit_kmin",
-                format!("fit_kmin = {fit_kmin}, fit_kmax = {fit_kmax}: need 0 < fit_kmin < fit_kmax"),
+                format!(
+                    "fit_kmin = {fit_kmin}, fit_kmax = {fit_kmax}: need 0 < fit_kmin < fit_kmax"
+                ),
             ));
         }
         Ok(Self {
@@ -338,8 +345,11 @@ impl FieldSet {
                 }
                 cuts.push((fit, pairs(&points)));
             }
-            let [(exponent_kx, spectrum_kx), (exponent_diagonal, spectrum_diagonal), (exponent_ky, spectrum_ky)]: [_; 3] =
-                cuts.try_into().expect("one entry per cut");
+            let [
+                (exponent_kx, spectrum_kx),
+                (exponent_diagonal, spectrum_diagonal),
+                (exponent_ky, spectrum_ky),
+            ]: [_; 3] = cuts.try_into().expect("one entry per cut");
             summary.insert(
                 f.name.clone(),
                 FieldSummary {

@@ -12,6 +12,7 @@ pub mod field_stats;
 pub mod framework;
 pub mod gradients;
 pub mod oblique_grid;
+pub mod power_law;
 pub mod rectangular;
 pub mod rheology;
 pub mod spectra;

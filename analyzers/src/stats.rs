@@ -253,57 +253,7 @@ impl LogBins {
     }
 }
 
-/// A power law `y = prefactor * x^exponent` fitted by least squares on
-/// `log y` against `log x` over `x_min <= x <= x_max` (positive y only).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PowerLaw {
-    #[serde(deserialize_with = "nan_if_null")]
-    pub exponent: f64,
-    /// The standard error of the slope from the scatter about the line.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub error: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub prefactor: f64,
-    pub points: usize,
-    pub x_min: f64,
-    pub x_max: f64,
-}
-
-/// [`PowerLaw`] through the points of `(x, y)` in the range; `None` with
-/// fewer than 3 usable points.
-pub fn power_law_fit(points: &[(f64, f64)], x_min: f64, x_max: f64) -> Option<PowerLaw> {
-    let pts: Vec<(f64, f64)> = points
-        .iter()
-        .filter(|(x, y)| *x >= x_min && *x <= x_max && *x > 0.0 && *y > 0.0 && y.is_finite())
-        .map(|(x, y)| (x.ln(), y.ln()))
-        .collect();
-    let n = pts.len();
-    if n < 3 {
-        return None;
-    }
-    let nf = n as f64;
-    let mx = pts.iter().map(|p| p.0).sum::<f64>() / nf;
-    let my = pts.iter().map(|p| p.1).sum::<f64>() / nf;
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    if sxx <= 0.0 {
-        return None;
-    }
-    let slope = sxy / sxx;
-    let intercept = my - slope * mx;
-    let rss: f64 = pts
-        .iter()
-        .map(|p| (p.1 - intercept - slope * p.0).powi(2))
-        .sum();
-    Some(PowerLaw {
-        exponent: slope,
-        error: (rss / (nf - 2.0) / sxx).sqrt(),
-        prefactor: intercept.exp(),
-        points: n,
-        x_min,
-        x_max,
-    })
-}
+pub use crate::power_law::{PowerLaw, power_law_fit};
 
 /// The position of the first local minimum of `y(x)` (x increasing),
 /// refined by the parabola through it and its neighbours; `None` if `y`
@@ -427,28 +377,6 @@ mod tests {
         let h = bins.histogram();
         let integral = integrate(&h);
         assert!((integral - 1.0).abs() < 1e-12, "{integral}");
-    }
-
-    #[test]
-    fn power_law_fits_recover_the_exponent() {
-        let mut rng = durian_schema::rng::Rng::new(5);
-        let pts: Vec<(f64, f64)> = (1..60)
-            .map(|k| {
-                let x = 0.1 * k as f64;
-                (x, 3.0 * x.powf(-2.7) * (1.0 + 0.02 * rng.normal()))
-            })
-            .collect();
-        let fit = power_law_fit(&pts, 0.5, 4.0).unwrap();
-        assert!(
-            (fit.exponent + 2.7).abs() < 3.0 * fit.error.max(1e-3),
-            "{fit:?}"
-        );
-        assert!(
-            fit.error < 0.05 && (fit.prefactor / 3.0 - 1.0).abs() < 0.05,
-            "{fit:?}"
-        );
-        assert_eq!(fit.points, 36);
-        assert!(power_law_fit(&pts, 10.0, 20.0).is_none());
     }
 
     #[test]

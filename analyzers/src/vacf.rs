@@ -7,9 +7,9 @@
 use crate::framework::params::{self, STEADY_FROM};
 use crate::framework::summary::{nans_if_null, to_object};
 use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
-use serde::{Deserialize, Serialize};
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
+use serde::{Deserialize, Serialize};
 
 pub struct Vacf {
     from: f64,

@@ -6,9 +6,9 @@
 use crate::framework::params::HistogramWindow;
 use crate::framework::summary::{nan_if_null, to_object};
 use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
-use serde::{Deserialize, Serialize};
 use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
+use serde::{Deserialize, Serialize};
 
 /// velocity.json.
 #[derive(Clone, Debug, Serialize, Deserialize)]

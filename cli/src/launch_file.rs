@@ -319,10 +319,10 @@ impl Launch {
                 })?;
                 // Building it checks the parameters now, not mid-run.
                 if let Err(e) = (reg.build)(&table) {
-                    let place = e.key.as_deref().map_or_else(
-                        || loc.at(&[Key("analyzer"), Item(index)]),
-                        |k| at(k),
-                    );
+                    let place = e
+                        .key
+                        .as_deref()
+                        .map_or_else(|| loc.at(&[Key("analyzer"), Item(index)]), |k| at(k));
                     let key = e.key.map(|k| format!(" (key {k})")).unwrap_or_default();
                     bail!("{place}: analyzer {name:?}{key}: {}", e.message);
                 }

@@ -7,6 +7,8 @@
 pub mod colormap;
 pub mod herschel_bulkley;
 pub mod plots;
-pub mod power_law;
 pub mod report;
 pub mod runs;
+
+/// The power-law fit the analyzers use too.
+pub use durian_analyzers::power_law;

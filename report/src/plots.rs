@@ -20,26 +20,16 @@ pub struct Series {
     pub dashed: bool,
 }
 
-/// `k` of `n` along a blue-to-yellow ramp (viridis' ends and middle), so
-/// that curves ordered by a parameter read as ordered.
+/// `k` of `n` along viridis, so that curves ordered by a parameter read
+/// as ordered.
 pub fn ramp(k: usize, n: usize) -> (u8, u8, u8) {
-    const STOPS: [(f64, f64, f64); 5] = [
-        (68.0, 1.0, 84.0),
-        (59.0, 82.0, 139.0),
-        (33.0, 145.0, 140.0),
-        (94.0, 201.0, 98.0),
-        (253.0, 231.0, 37.0),
-    ];
     let t = if n > 1 {
         k as f64 / (n - 1) as f64
     } else {
         0.0
-    } * (STOPS.len() - 1) as f64;
-    let i = (t.floor() as usize).min(STOPS.len() - 2);
-    let f = t - i as f64;
-    let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
-    let (a, b) = (STOPS[i], STOPS[i + 1]);
-    (mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+    };
+    let [r, g, b, _] = crate::colormap::viridis(t, 0.0, 1.0);
+    (r, g, b)
 }
 
 pub struct Plot<'a> {

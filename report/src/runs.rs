@@ -88,12 +88,13 @@ pub fn read(dir: &Path) -> Result<(Vec<RunSummary>, Vec<PathBuf>), String> {
         let df = summary_of::<diffusion::Summary>(&d, "diffusion");
         let vf = summary_of::<velocity_field::Summary>(&d, "velocity_field");
         let xi = vf.map(|v| v.xi.unwrap_or(f64::NAN));
-        let xi_u = summary_of::<displacement_field::Summary>(&d, "displacement_field").and_then(|v| {
-            v.windows
-                .iter()
-                .find(|w| w.window == XI_U_WINDOW)
-                .map(|w| w.xi.unwrap_or(f64::NAN))
-        });
+        let xi_u =
+            summary_of::<displacement_field::Summary>(&d, "displacement_field").and_then(|v| {
+                v.windows
+                    .iter()
+                    .find(|w| w.window == XI_U_WINDOW)
+                    .map(|w| w.xi.unwrap_or(f64::NAN))
+            });
         let nan = (f64::NAN, f64::NAN);
         out.push(RunSummary {
             drag: info.drag.clone(),

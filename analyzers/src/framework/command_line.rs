@@ -119,8 +119,7 @@ pub fn run_from_args(
         report_strain: args.report_strain,
         publish: !args.no_publish,
     };
-    let outcome =
-        run(analyzer.as_mut(), source.as_mut(), &dir, &options).map_err(|e| fail(&e))?;
+    let outcome = run(analyzer.as_mut(), source.as_mut(), &dir, &options).map_err(|e| fail(&e))?;
     eprintln!(
         "durian: {name}: {} results in {}, summary {}",
         outcome.results,
@@ -144,10 +143,15 @@ struct PlugIn {
 
 /// The whole `main` of a plug-in analyzer: its command line is that of
 /// `durian analyze NAME`, without the name.
-pub fn main(name: &'static str, build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>) -> ExitCode {
+pub fn main(
+    name: &'static str,
+    build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
+) -> ExitCode {
     let matches = PlugIn::command()
         .name(name)
-        .about(format!("The {name} analyzer over a durian run, live or from its log"))
+        .about(format!(
+            "The {name} analyzer over a durian run, live or from its log"
+        ))
         .get_matches();
     let cli = match PlugIn::from_arg_matches(&matches) {
         Ok(cli) => cli,

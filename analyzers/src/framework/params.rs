@@ -155,6 +155,9 @@ mod tests {
         let err = parse::<Example>(&table("form = 1")).unwrap_err();
         assert_eq!(err.key.as_deref(), Some("form"), "{err}");
         assert!(err.message.contains("`form`"), "{err}");
-        assert_eq!(check_window(1.0, 0.5).unwrap_err().key.as_deref(), Some("from"));
+        assert_eq!(
+            check_window(1.0, 0.5).unwrap_err().key.as_deref(),
+            Some("from")
+        );
     }
 }

@@ -71,7 +71,9 @@ fn curves_of(dir: &Path) -> [Vec<(f64, f64)>; 4] {
         .as_ref()
         .and_then(|f| f.correlation.as_ref())
         .map_or_else(Vec::new, |c| measured(&c.correlation_x));
-    let spectrum = vy.as_ref().map_or_else(Vec::new, |f| measured(&f.spectrum_kx));
+    let spectrum = vy
+        .as_ref()
+        .map_or_else(Vec::new, |f| measured(&f.spectrum_kx));
     let msd = summary_of::<diffusion::Summary>(dir, "diffusion").map_or_else(Vec::new, |d| {
         d.windows
             .iter()

@@ -93,7 +93,13 @@ impl RateFigures {
     pub fn write(self, out: &Path) -> Result<(), String> {
         let collapse_x = "L gdot^(1/3) (MD), L gdot^(1/2) (PD)";
         let plots = [
-            ("flow_curve", "flow curve", "shear rate", "sigma_xy (k)", self.flow),
+            (
+                "flow_curve",
+                "flow curve",
+                "shear rate",
+                "sigma_xy (k)",
+                self.flow,
+            ),
             ("xi", "correlation length", "shear rate", "xi", self.xis),
             ("d_e", "effective diffusion", "shear rate", "D_e", self.des),
             (

@@ -63,7 +63,8 @@ pub(super) fn fit_family(
     let fitted: Vec<RatePoint> = points
         .iter()
         .filter(|p| {
-            fit_rates.is_none_or(|(lo, hi)| p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9))
+            fit_rates
+                .is_none_or(|(lo, hi)| p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9))
         })
         .cloned()
         .collect();
