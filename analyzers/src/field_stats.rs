@@ -4,126 +4,16 @@
 //! correlation length and power-law exponents, as generic results (so a
 //! viewer shows them as images and plots with no special code).
 
-use crate::framework::{Emitter, ParamError};
+pub use crate::field_options::{FieldParameters, GRID_DEFAULTS, GridOptions};
+pub use crate::field_summary::{Correlation, FieldSummary, Fields, Pairs, field_units};
+
+use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;
 use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
 use crate::spectra::Fft2;
 use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8};
-
-/// The grid and fit settings of a field analyzer (from its parameters),
-/// written into its summary as `grid`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct GridOptions {
-    /// Grid spacing (`Ng = L / spacing`).
-    pub spacing: f64,
-    /// Periodic-image margin, a fraction of the cell per side.
-    pub margin: f64,
-    /// The k range of the power-law fits.
-    pub fit_k: (f64, f64),
-}
-
-/// The parameters of a field analyzer over the steady-state window.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FieldParameters {
-    /// The steady-state window, in strain.
-    pub from: f64,
-    pub to: f64,
-    /// Use every stride-th frame of the window.
-    pub stride: u64,
-    /// Grid spacing, small diameters.
-    pub spacing: f64,
-    /// Periodic-image margin, a fraction of the cell per side.
-    pub margin: f64,
-    /// The k range of the power-law fits, 1/small diameter.
-    pub fit_kmin: f64,
-    pub fit_kmax: f64,
-}
-
-impl Default for FieldParameters {
-    fn default() -> Self {
-        let (spacing, margin, fit_kmin, fit_kmax) = GRID_DEFAULTS;
-        Self {
-            from: crate::framework::params::STEADY_FROM,
-            to: crate::framework::params::STEADY_TO,
-            stride: 1,
-            spacing,
-            margin,
-            fit_kmin,
-            fit_kmax,
-        }
-    }
-}
-
-impl FieldParameters {
-    /// The checked window, stride and grid.
-    pub fn check(&self) -> Result<GridOptions, ParamError> {
-        crate::framework::params::check_window(self.from, self.to)?;
-        crate::framework::params::check_stride(self.stride)?;
-        GridOptions::new(self.spacing, self.margin, self.fit_kmin, self.fit_kmax)
-    }
-}
-
-/// The defaults of the grid parameters: spacing (small diameters), margin
-/// (a fraction of the cell), the k range of the fits (1/small diameter).
-pub const GRID_DEFAULTS: (f64, f64, f64, f64) = (crate::oblique_grid::SPACING, 0.1, 0.5, 2.5);
-
-impl GridOptions {
-    /// Checked options; errors name the parameter.
-    pub fn new(
-        spacing: f64,
-        margin: f64,
-        fit_kmin: f64,
-        fit_kmax: f64,
-    ) -> Result<Self, ParamError> {
-        if spacing.is_nan() || spacing <= 0.0 {
-            return Err(ParamError::new(
-                "spacing",
-                format!("spacing = {spacing}: must be positive"),
-            ));
-        }
-        if !(0.0..=0.5).contains(&margin) {
-            return Err(ParamError::new(
-                "margin",
-                format!("margin = {margin}: must be between 0 and 0.5 of the cell"),
-            ));
-        }
-        if fit_kmax.partial_cmp(&fit_kmin) != Some(std::cmp::Ordering::Greater) || fit_kmin <= 0.0 {
-            return Err(ParamError::new(
-                "fit_kmin",
-                format!(
-                    "fit_kmin = {fit_kmin}, fit_kmax = {fit_kmax}: need 0 < fit_kmin < fit_kmax"
-                ),
-            ));
-        }
-        Ok(Self {
-            spacing,
-            margin,
-            fit_k: (fit_kmin, fit_kmax),
-        })
-    }
-
-    pub fn grid(
-        &self,
-        x: &[f64],
-        y: &[f64],
-        l: f64,
-        tilt: f64,
-    ) -> Result<ObliqueGrid, crate::oblique_grid::GridError> {
-        ObliqueGrid::new(
-            x,
-            y,
-            l,
-            tilt,
-            crate::oblique_grid::nodes_for(l, self.spacing),
-            self.margin,
-        )
-    }
-}
 
 /// The rotated-shear angles of the thesis (Figs 3.12-3.13, 4.15-4.16).
 pub const TAU_ANGLES: [(&str, f64); 3] = [
@@ -366,48 +256,6 @@ impl FieldSet {
         }
         summary
     }
-}
-
-/// A curve in a summary, `[[x, y], ...]`, y null where it is not finite.
-pub type Pairs = Vec<(f64, Option<f64>)>;
-
-/// Each field's entry of a field analyzer's summary, by field name.
-pub type Fields = BTreeMap<String, FieldSummary>;
-
-/// One field's summary: its correlation (for correlated fields), the
-/// power-law fits and the spectrum along each cut.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct FieldSummary {
-    #[serde(flatten)]
-    pub correlation: Option<Correlation>,
-    pub exponent_kx: Option<crate::stats::PowerLaw>,
-    pub exponent_diagonal: Option<crate::stats::PowerLaw>,
-    pub exponent_ky: Option<crate::stats::PowerLaw>,
-    pub spectrum_kx: Pairs,
-    pub spectrum_diagonal: Pairs,
-    pub spectrum_ky: Pairs,
-    pub frames: u64,
-}
-
-/// The correlation of a field along x: `xi` at its first minimum (None if
-/// it has none) and the normalised cut.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Correlation {
-    pub xi: Option<f64>,
-    pub correlation_x: Pairs,
-}
-
-/// What the entries of a [`FieldSet::emit`] summary are (the `"fields"` of
-/// a field analyzer's summary), `norm_at` being where `C(x)` is normalised.
-pub fn field_units(norm_at: f64) -> crate::framework::Units {
-    vec![
-        ("fields", "per field (a map on the grid: velocities or displacements and the strain fields eps, psi, omega, tau_*): xi, correlation_x, exponent_<cut>, spectrum_<cut>, frames".into()),
-        ("xi", "the correlation length: the first minimum of C(x), in small diameters (null if none)".into()),
-        ("correlation_x", format!("[[x, C(x)/C({norm_at})], ...], x in small diameters (normalised by C(0) where C({norm_at}) is not positive)")),
-        ("spectrum_kx", "[[k, S(k)], ...] along the cut kx (likewise diagonal, ky), k in 1/small diameter; null where no frame covered k".into()),
-        ("exponent_kx", "the power-law fit S(k) ~ k^exponent over fit_k along the cut kx (likewise diagonal, ky): exponent (dimensionless), error (its standard error), prefactor, points (k values fitted), x_min and x_max (the k range used, 1/small diameter); null with fewer than 3 points".into()),
-        ("frames", "the frames (or time origins) averaged".into()),
-    ]
 }
 
 /// `[[x, y], ...]`, with non-finite values as null.

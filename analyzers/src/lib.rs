@@ -8,7 +8,9 @@
 pub mod diffusion;
 pub mod displacement_field;
 pub mod dissipation;
+pub mod field_options;
 pub mod field_stats;
+pub mod field_summary;
 pub mod framework;
 pub mod gradients;
 pub mod oblique_grid;

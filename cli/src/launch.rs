@@ -16,9 +16,9 @@ pub struct LaunchArgs {
     /// The launch file.
     #[arg(default_value = "launch.toml")]
     pub file: PathBuf,
-    /// Override the viewer mode of the file (auto, connect, serve, save, off).
-    #[arg(long)]
-    pub viewer: Option<String>,
+    /// Override the viewer mode of the file (default: the file's [viewer] mode).
+    #[arg(long, value_enum)]
+    pub viewer: Option<ViewerMode>,
     /// Override the run directory (default: <output_dir>/<name>-<timestamp>).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
@@ -56,12 +56,6 @@ pub fn run_id(name: &str) -> String {
     format!("{name}-{}-{}", now.as_secs(), std::process::id())
 }
 
-pub fn viewer_mode(text: &str) -> anyhow::Result<ViewerMode> {
-    toml::Value::String(text.into()).try_into().map_err(|_| {
-        anyhow::anyhow!("--viewer {text:?}: expected auto, connect, serve, save or off")
-    })
-}
-
 /// The source's flags that make it wait for every consumer before the run.
 pub fn wait_args(launch: &Launch, viewer: bool) -> Vec<String> {
     let (frames, observables) = launch.subscribers();
@@ -81,10 +75,6 @@ fn viewer_exe(viewer: &ViewerTable) -> Option<PathBuf> {
     (viewer.mode != ViewerMode::Off && exe.exists()).then_some(exe)
 }
 
-fn mode_name(mode: ViewerMode) -> String {
-    format!("{mode:?}").to_lowercase()
-}
-
 /// Refuses, before anything starts, a viewer mode that cannot work here
 /// (serve without `rerun` on PATH, connect with no viewer listening): the
 /// viewer's own `--check` says why.
@@ -93,7 +83,7 @@ pub fn check_viewer(viewer: &ViewerTable) -> anyhow::Result<()> {
         return Ok(());
     };
     let out = Command::new(&exe)
-        .args(["--live", "-", "--check", "--mode", &mode_name(viewer.mode)])
+        .args(["--live", "-", "--check", "--mode", viewer.mode.as_str()])
         .args(["--url", &viewer.url])
         .output()
         .with_context(|| exe.display().to_string())?;
@@ -103,7 +93,7 @@ pub fn check_viewer(viewer: &ViewerTable) -> anyhow::Result<()> {
     let why = String::from_utf8_lossy(&out.stderr);
     anyhow::bail!(
         "viewer mode {}: {} (or choose another with --viewer save|off)",
-        mode_name(viewer.mode),
+        viewer.mode,
         why.trim().trim_start_matches("durian-viewer: ")
     )
 }
@@ -160,9 +150,9 @@ pub fn spawn_consumers(
         return Ok(false);
     };
     let mut c = Command::new(exe);
-    c.args(["--live", run, "--mode", &mode_name(viewer.mode)])
+    c.args(["--live", run, "--mode", viewer.mode.as_str()])
         .args(["--url", &viewer.url])
-        .args(["--color-by", &viewer.color_by])
+        .args(["--color-by", viewer.color_by.as_str()])
         .args(["--max-fps", &viewer.max_fps.to_string()])
         .arg("--rrd")
         .arg(run_dir.join("view.rrd"))
@@ -184,8 +174,8 @@ pub fn spawn_consumers(
 
 pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let mut launch = Launch::load(&args.file)?;
-    if let Some(m) = &args.viewer {
-        launch.viewer.mode = viewer_mode(m)?;
+    if let Some(m) = args.viewer {
+        launch.viewer.mode = m;
     }
     check_viewer(&launch.viewer)?;
     let run = run_id(&launch.run.name);
@@ -205,7 +195,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         rate(launch.sim.shear_rate),
         num(launch.sim.strain),
         launch.analyzers.len(),
-        mode_name(launch.viewer.mode),
+        launch.viewer.mode,
         run_dir.display()
     );
     let mut pipeline = Pipeline::new(&run_dir.join("logs"));

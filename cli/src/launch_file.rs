@@ -6,6 +6,8 @@
 //! line and key.
 
 use anyhow::{Context, anyhow, bail};
+use durian_schema::viewer_options::ColorBy;
+pub use durian_schema::viewer_options::ViewerMode;
 use durian_sim::params::SimParams;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -41,30 +43,14 @@ impl Default for RunTable {
     }
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum ViewerMode {
-    /// Connect to a running viewer, else spawn one if `rerun` and a display
-    /// exist, else only save the `.rrd`.
-    Auto,
-    /// Stream to a running viewer over gRPC (`url`).
-    Connect,
-    /// Start `rerun --serve-web` on loopback and stream to it.
-    Serve,
-    /// Only record `view.rrd` in the run directory.
-    Save,
-    /// No viewer process.
-    Off,
-}
-
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ViewerTable {
     pub mode: ViewerMode,
     /// The viewer's gRPC address for `connect`.
     pub url: String,
-    /// The particle quantity that sets the colour: vx, vy, speed, radius.
-    pub color_by: String,
+    /// The particle quantity that sets the colour.
+    pub color_by: ColorBy,
     /// At most this many particle snapshots per second of wall time.
     pub max_fps: f64,
     /// The simulator publishes every Nth frame on the preview feed.
@@ -79,7 +65,7 @@ impl Default for ViewerTable {
         Self {
             mode: ViewerMode::Auto,
             url: "rerun+http://127.0.0.1:9876/proxy".into(),
-            color_by: "vy".into(),
+            color_by: ColorBy::Vy,
             max_fps: 10.0,
             preview_every: 1,
             show: Vec::new(),
@@ -214,13 +200,6 @@ impl Launch {
         }
         let v = &raw.viewer;
         let viewer = |key: &str| loc.at(&[Key("viewer"), Key(key)]);
-        if !["vx", "vy", "speed", "radius"].contains(&v.color_by.as_str()) {
-            bail!(
-                "{}: viewer.color_by = {:?}: expected vx, vy, speed or radius",
-                viewer("color_by"),
-                v.color_by
-            );
-        }
         if v.max_fps.is_nan() || v.max_fps <= 0.0 {
             bail!(
                 "{}: viewer.max_fps = {}: must be positive",
@@ -448,6 +427,22 @@ mod tests {
             "[[analyzer]]\nname = \"dissipation\"\n\n[[analyzer]]\nname = \"velocity\"\nbins_per_decade = 0\n",
         );
         assert!(e.starts_with("t.toml:6: "), "{e}");
+    }
+
+    #[test]
+    fn viewer_choices_are_enums_with_their_names() {
+        let l = parse("[viewer]\nmode = \"save\"\ncolor_by = \"speed\"\n").unwrap();
+        assert_eq!(
+            (l.viewer.mode, l.viewer.color_by),
+            (ViewerMode::Save, ColorBy::Speed)
+        );
+        let e = parse("[viewer]\nmode = \"off\"\ncolor_by = \"pink\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 3") && e.contains("pink") && e.contains("speed"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! publishes the log on the bus and the analyzers subscribe to it, exactly
 //! as they subscribe to a simulator.
 
-use crate::launch::{run_id, spawn_consumers, viewer_mode};
+use crate::launch::{run_id, spawn_consumers};
 use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode};
 use crate::supervise::{Pipeline, Role, conclude};
 use anyhow::{Context, bail};
@@ -30,9 +30,9 @@ pub struct ReplayArgs {
     /// Start at this strain.
     #[arg(long)]
     pub from: Option<f64>,
-    /// Show it in the viewer too (auto, connect, serve, save; default off).
-    #[arg(long)]
-    pub viewer: Option<String>,
+    /// Show it in the viewer too (default: off).
+    #[arg(long, value_enum)]
+    pub viewer: Option<ViewerMode>,
 }
 
 pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
@@ -76,7 +76,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
             .collect();
     }
     launch.viewer.mode = match &args.viewer {
-        Some(m) => viewer_mode(m)?,
+        Some(m) => *m,
         None => ViewerMode::Off,
     };
     crate::launch::check_viewer(&launch.viewer)?;
