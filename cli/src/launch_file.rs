@@ -301,7 +301,7 @@ impl Launch {
                     let place = e
                         .key
                         .as_deref()
-                        .map_or_else(|| loc.at(&[Key("analyzer"), Item(index)]), |k| at(k));
+                        .map_or_else(|| loc.at(&[Key("analyzer"), Item(index)]), at);
                     let key = e.key.map(|k| format!(" (key {k})")).unwrap_or_default();
                     bail!("{place}: analyzer {name:?}{key}: {}", e.message);
                 }
