@@ -34,8 +34,14 @@
 //! (an underestimate shows as an error far above the tolerance, which
 //! refuses the step and has rho estimated again).
 
+mod coefficients;
+mod step_stats;
+
+pub use step_stats::{DT_BINS, StepStats, dt_bin_edge};
+
 use crate::forces::Totals;
 use crate::system::System;
+use coefficients::{Coefficients, longest_step, stages_for};
 
 /// Accepted steps between two estimates of the spectral radius.
 pub const RHO_EVERY: u64 = 50;
@@ -48,20 +54,6 @@ const SAFETY: f64 = 1.1;
 /// `0.65 * 200^2 = 26000` in units of `1/rho`, i.e. steps of over 2000
 /// time units here, beyond what any sampling interval asks for.
 pub const MAX_STAGES: usize = 200;
-
-/// Bins of the histogram of accepted step lengths: decades from 1e-3 to
-/// 1e4 time units, one bin per half decade, below and above included.
-pub const DT_BINS: usize = 16;
-
-/// The lower edge of histogram bin `k` (bin 0 also holds everything below).
-pub fn dt_bin_edge(k: usize) -> f64 {
-    10f64.powf(-3.0 + 0.5 * (k as f64 - 1.0))
-}
-
-fn dt_bin(dt: f64) -> usize {
-    let k = ((dt.log10() + 3.0) / 0.5).floor() as i64 + 1;
-    k.clamp(0, DT_BINS as i64 - 1) as usize
-}
 
 /// The largest `|a - b|^2` over particles of the 2-vectors `a` and `b`
 /// (`b` = 0 when none), in four lanes so that it vectorises. NaN never wins
@@ -94,114 +86,6 @@ fn largest_distance2((ax, ay): (&[f64], &[f64]), b: Option<(&[f64], &[f64])>) ->
         m = if d2 > m { d2 } else { m };
     }
     m
-}
-
-/// What the integrator did, counted from the start of the run.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StepStats {
-    /// Steps accepted.
-    pub taken: u64,
-    /// Steps refused by the error control (or the move limit) and retried.
-    pub rejected: u64,
-    /// Force evaluations, spectral-radius estimates included.
-    pub force_evaluations: u64,
-    /// Accepted steps by length ([`dt_bin_edge`]).
-    pub dt_histogram: [u64; DT_BINS],
-    /// Shortest and longest accepted step.
-    pub dt_min: f64,
-    pub dt_max: f64,
-    /// The last accepted step and its number of stages.
-    pub dt_last: f64,
-    pub stages_last: u32,
-}
-
-impl StepStats {
-    fn accept(&mut self, dt: f64, stages: usize) {
-        self.taken += 1;
-        self.dt_histogram[dt_bin(dt)] += 1;
-        self.dt_min = if self.taken == 1 {
-            dt
-        } else {
-            self.dt_min.min(dt)
-        };
-        self.dt_max = self.dt_max.max(dt);
-        self.dt_last = dt;
-        self.stages_last = stages as u32;
-    }
-}
-
-/// The coefficients of an s-stage RKC step (damping 2/13): stage j is
-/// `Y_j = mu_j Y_{j-1} + nu_j Y_{j-2} + mu~_j tau F(Y_{j-1}) + gamma~_j tau F(Y_0)`
-/// (displacements from `Y_0`), at time `c_j tau`.
-#[derive(Clone, Debug)]
-struct Coefficients {
-    mu: Vec<f64>,
-    nu: Vec<f64>,
-    mu_t: Vec<f64>,
-    gamma_t: Vec<f64>,
-    c: Vec<f64>,
-}
-
-impl Coefficients {
-    fn new(s: usize) -> Self {
-        assert!(s >= 2);
-        let eps = 2.0 / 13.0;
-        let w0 = 1.0 + eps / (s * s) as f64;
-        // Chebyshev T_j(w0) and its first two derivatives, j = 0..=s.
-        let (mut t, mut t1, mut t2) = (vec![0.0; s + 1], vec![0.0; s + 1], vec![0.0; s + 1]);
-        t[0] = 1.0;
-        t[1] = w0;
-        t1[1] = 1.0;
-        for j in 2..=s {
-            t[j] = 2.0 * w0 * t[j - 1] - t[j - 2];
-            t1[j] = 2.0 * t[j - 1] + 2.0 * w0 * t1[j - 1] - t1[j - 2];
-            t2[j] = 4.0 * t1[j - 1] + 2.0 * w0 * t2[j - 1] - t2[j - 2];
-        }
-        let w1 = t1[s] / t2[s];
-        let mut b = vec![0.0; s + 1];
-        for j in 2..=s {
-            b[j] = t2[j] / (t1[j] * t1[j]);
-        }
-        b[0] = b[2];
-        b[1] = b[2];
-        let (mut mu, mut nu, mut mu_t, mut gamma_t, mut c) = (
-            vec![0.0; s + 1],
-            vec![0.0; s + 1],
-            vec![0.0; s + 1],
-            vec![0.0; s + 1],
-            vec![0.0; s + 1],
-        );
-        mu_t[1] = b[1] * w1;
-        c[1] = mu_t[1];
-        for j in 2..=s {
-            mu[j] = 2.0 * w0 * b[j] / b[j - 1];
-            nu[j] = -b[j] / b[j - 2];
-            mu_t[j] = 2.0 * w1 * b[j] / b[j - 1];
-            gamma_t[j] = -(1.0 - b[j - 1] * t[j - 1]) * mu_t[j];
-            // The scheme applied to y' = 1, so the stage times are its own.
-            c[j] = mu[j] * c[j - 1] + nu[j] * c[j - 2] + mu_t[j] + gamma_t[j];
-        }
-        Coefficients {
-            mu,
-            nu,
-            mu_t,
-            gamma_t,
-            c,
-        }
-    }
-}
-
-/// The fewest stages (at least 2) whose stability interval,
-/// `(s^2 - 1) / 1.54` (within RKC's `0.653 (s^2 - 1)`), holds `tau rho`.
-fn stages_for(tau: f64, rho: f64) -> usize {
-    let s = (1.0 + 1.54 * tau * rho).sqrt().ceil();
-    (s as usize).clamp(2, MAX_STAGES)
-}
-
-/// The longest step that `s` stages keep stable at spectral radius `rho`.
-fn longest_step(s: usize, rho: f64) -> f64 {
-    let s = s as f64;
-    (s * s - 1.0) / (1.54 * rho)
 }
 
 /// A displacement of every particle from the start of the step: x (with
