@@ -172,7 +172,7 @@ fn echo(run_id: &str, wait: f64, every: u64) -> anyhow::Result<()> {
                 }
                 k += 1;
             }
-            Item::End(e) => println!("# end: {} at strain {}", e.reason, strain(e.strain)),
+            Item::End(e) => println!("# end: {} at strain {}", e.reason_text(), strain(e.strain)),
             Item::Frame(_) => {}
         }
     }
@@ -212,7 +212,7 @@ fn count(run_id: &str, wait: f64, preview: bool) -> anyhow::Result<()> {
         match item {
             Item::Observables(_) => observables += 1,
             Item::Frame(_) => frames += 1,
-            Item::End(e) => end = Some(e.reason),
+            Item::End(e) => end = Some(e.reason_text().to_owned()),
         }
     }
     println!(
@@ -268,7 +268,7 @@ fn play(
 ) -> anyhow::Result<()> {
     use durian_schema::bus::{BusPublisher, PublishOptions};
     use durian_schema::source::ReplaySource;
-    use durian_schema::v1::RunEnd;
+    use durian_schema::v1::{EndReason, RunEnd};
     if let Some(r) = rate
         && r.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
     {
@@ -339,20 +339,23 @@ fn play(
         step: last.0,
         time: last.1,
         strain: last.2,
-        reason: if stop() { "interrupted" } else { "failed" }.into(),
         message: if stop() {
             "replay interrupted".into()
         } else {
             format!("the log {} ends without an end record", log.display())
         },
-        ..Default::default()
+        ..RunEnd::with_reason(if stop() {
+            EndReason::Interrupted
+        } else {
+            EndReason::Failed
+        })
     });
     publisher.end(&end)?;
     eprintln!(
         "\rdurian: replayed {} to strain {} ({})",
         log.display(),
         strain(end.strain),
-        end.reason
+        end.reason_text()
     );
     if stop() {
         anyhow::bail!("interrupted");

@@ -55,7 +55,7 @@ pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {
     match &report.end {
         Some(end) => println!(
             "end       {} at strain {} (step {}){}",
-            end.reason,
+            end.reason_text(),
             strain(end.strain),
             end.step,
             if end.message.is_empty() {

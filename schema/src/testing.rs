@@ -149,9 +149,8 @@ impl SyntheticRun {
             step: f.step,
             time: f.time,
             strain: f.strain,
-            reason: "completed".into(),
             message: String::new(),
-            ..Default::default()
+            ..RunEnd::with_reason(crate::v1::EndReason::Completed)
         }));
         out
     }

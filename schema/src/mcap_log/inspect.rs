@@ -26,7 +26,7 @@ pub struct Inspection {
     pub run_id: Option<String>,
     #[serde(skip)]
     pub end: Option<RunEnd>,
-    /// `RunEnd.reason`, when the run recorded its end.
+    /// Why the run stopped ([`RunEnd::reason_text`]), when it recorded its end.
     pub end_reason: Option<String>,
     pub channels: Vec<ChannelSummary>,
     /// Strain covered by the frames (or by any message if there are none).
@@ -68,7 +68,7 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<Inspection, LogError> {
     out.complete = reader.is_complete();
     out.truncation = reader.truncation().map(str::to_owned);
     out.run_id = out.run.as_ref().map(|r| r.run_id.clone());
-    out.end_reason = out.end.as_ref().map(|e| e.reason.clone());
+    out.end_reason = out.end.as_ref().map(|e| e.reason_text().to_owned());
     let frames = out
         .channels
         .iter()
