@@ -197,13 +197,13 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let config = run_dir.join("launch.toml");
     std::fs::write(&config, &launch.text).with_context(|| config.display().to_string())?;
     let log = run_dir.join("frames.mcap");
-    let sim = launch.sim.resolve()?;
+    let sim = &launch.sim;
     eprintln!(
         "durian: launching {} (N={}, gdot={}, strain {}; {} analyzer(s), viewer {}) into {}",
         run,
         sim.n,
-        rate(launch.sim.shear_rate),
-        num(launch.sim.strain),
+        rate(sim.params.shear_rate),
+        num(sim.params.strain),
         launch.analyzers.len(),
         mode_name(launch.viewer.mode),
         run_dir.display()

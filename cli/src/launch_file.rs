@@ -6,7 +6,7 @@
 //! line and key.
 
 use anyhow::{Context, anyhow, bail};
-use durian_sim::params::SimParams;
+use durian_sim::params::{Resolved, SimParams};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -116,7 +116,8 @@ pub enum AnalyzerKind {
 pub struct Launch {
     pub text: String,
     pub run: RunTable,
-    pub sim: SimParams,
+    /// The `[sim]` table, resolved once when the file is read.
+    pub sim: Resolved,
     pub analyzers: Vec<AnalyzerEntry>,
     pub viewer: ViewerTable,
 }
@@ -211,7 +212,8 @@ impl Launch {
         use At::{Item, Key};
         let loc = Locator::new(path, &text);
         let raw: Raw = toml::from_str(&text).map_err(|e| loc.syntax(&e))?;
-        raw.sim
+        let sim = raw
+            .sim
             .resolve()
             .map_err(|e| anyhow!("{}: {e}", loc.at(&[Key("sim"), Key(e.key)])))?;
         if raw.run.name.is_empty() || raw.run.name.contains(['/', ' ']) {
@@ -342,7 +344,7 @@ impl Launch {
         Ok(Self {
             text,
             run: raw.run,
-            sim: raw.sim,
+            sim,
             analyzers,
             viewer: raw.viewer,
         })

@@ -4,12 +4,13 @@ use crate::launch_file::{At, Locator};
 use anyhow::{Context, bail};
 use clap::Args;
 use durian_schema::bus::{BusPublisher, PublishOptions};
+use durian_schema::v1::EndReason;
+use durian_sim::choices::{Drag, Integrator};
 use durian_sim::contacts::ContactLaw;
 use durian_sim::human::{num, rate, strain};
-use durian_sim::mean_drag::Integrator;
-use durian_sim::params::{Drag, Resolved};
+use durian_sim::params::Resolved;
 use durian_sim::run::{BusSink, Control};
-use durian_sim::{SimParams, run_dir};
+use durian_sim::{SimParams, Simulation, run_dir};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug, Default)]
@@ -38,18 +39,18 @@ pub struct SimArgs {
     /// Strain to apply (from the packing's strain) [default: 1.5]
     #[arg(long)]
     pub strain: Option<f64>,
-    /// Drag law: mean (against the affine flow) or pair (between touching disks) [default: mean]
-    #[arg(long, value_parser = parse_drag)]
+    /// Drag law [default: mean]
+    #[arg(long)]
     pub drag: Option<Drag>,
-    /// Contact law: harmonic (U = k delta^2) or hertz (U = k |delta|^(5/2)) [default: harmonic]
-    #[arg(long, value_parser = parse_contact)]
+    /// Contact law, with delta = r / (R_i + R_j) - 1 and U in units of k [default: harmonic]
+    #[arg(long)]
     pub contact: Option<ContactLaw>,
     /// Time step (tau_D); with --integrator rkc the interval between samples
     /// [default: 0.1 mean drag, 0.05 pair drag, smaller above gdot 1e-3; rkc: 1e-4/gdot]
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Mean drag: heun (fixed step), euler, or rkc (adaptive steps under --step-tolerance) [default: heun]
-    #[arg(long, value_parser = parse_integrator)]
+    /// Mean drag's integrator; pair drag has its own scheme [default: heun]
+    #[arg(long)]
     pub integrator: Option<Integrator>,
     /// rkc: largest local error of one step in any particle's non-affine displacement (diameters) [default: 1e-3]
     #[arg(long)]
@@ -112,31 +113,6 @@ pub struct SimArgs {
     pub quiet: bool,
 }
 
-fn parse_drag(s: &str) -> Result<Drag, String> {
-    match s {
-        "mean" => Ok(Drag::Mean),
-        "pair" => Ok(Drag::Pair),
-        _ => Err(format!("{s:?}: expected mean or pair")),
-    }
-}
-
-fn parse_contact(s: &str) -> Result<ContactLaw, String> {
-    match s {
-        "harmonic" => Ok(ContactLaw::Harmonic),
-        "hertz" => Ok(ContactLaw::Hertz),
-        _ => Err(format!("{s:?}: expected harmonic or hertz")),
-    }
-}
-
-fn parse_integrator(s: &str) -> Result<Integrator, String> {
-    match s {
-        "euler" => Ok(Integrator::Euler),
-        "heun" => Ok(Integrator::Heun),
-        "rkc" => Ok(Integrator::Rkc),
-        _ => Err(format!("{s:?}: expected euler, heun or rkc")),
-    }
-}
-
 /// The `[sim]` table of a launch file and the file's text; unknown keys
 /// and wrong types are errors naming the file, line and key.
 pub fn params_from_file(path: &Path) -> anyhow::Result<(SimParams, String)> {
@@ -156,7 +132,9 @@ pub fn params_from_file(path: &Path) -> anyhow::Result<(SimParams, String)> {
 impl SimArgs {
     /// The parameters (the `--config` file's, then the flags), checked: a
     /// value from the file that cannot be used is an error naming its line.
-    pub fn resolve(&self) -> anyhow::Result<(SimParams, Resolved)> {
+    /// The one place `durian sim` resolves them: the run is made from the
+    /// result.
+    pub fn resolve(&self) -> anyhow::Result<Resolved> {
         let (mut p, text) = match &self.config {
             Some(path) => {
                 let (p, text) = params_from_file(path)?;
@@ -193,7 +171,7 @@ impl SimArgs {
             flags.extend(["n", "l"]);
         }
         match (p.resolve(), &self.config, &text) {
-            (Ok(r), ..) => Ok((p, r)),
+            (Ok(r), ..) => Ok(r),
             (Err(e), Some(path), Some(text)) if !flags.contains(&e.key) => {
                 let loc = Locator::new(path, text);
                 bail!("{}: {e}", loc.at(&[At::Key("sim"), At::Key(e.key)]))
@@ -243,23 +221,22 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             Some(dir.clone()),
         )
     } else {
-        let (params, resolved) = args.resolve()?;
+        let resolved = args.resolve()?;
+        let params = &resolved.params;
         if !args.quiet {
             // With adaptive steps the loop's step is a sample, not a step.
-            let (step, steps) = match resolved.integrator {
-                durian_sim::mean_drag::Integrator::Rkc
-                    if params.drag == durian_sim::params::Drag::Mean =>
-                {
-                    (
-                        format!(
-                            "rkc: adaptive steps, tolerance {}, a sample every dt = {}",
-                            num(params.step_tolerance),
-                            num(resolved.dt)
-                        ),
-                        "samples",
-                    )
-                }
-                _ => (format!("dt={}", num(resolved.dt)), "steps"),
+            let (step, steps) = if resolved.adaptive() {
+                (
+                    format!(
+                        "{}: adaptive steps, tolerance {}, a sample every dt = {}",
+                        resolved.integrator,
+                        num(params.step_tolerance),
+                        num(resolved.dt)
+                    ),
+                    "samples",
+                )
+            } else {
+                (format!("dt={}", num(resolved.dt)), "steps")
             };
             eprintln!(
                 "durian: N={} L={} phi={} {:?} drag, gdot={}, {step}, {} {steps}, frames every {} {steps}; relaxing the packing...",
@@ -272,7 +249,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
                 resolved.frame_interval
             );
         }
-        let mut sim = durian_sim::Simulation::prepare(&params)?;
+        let mut sim = Simulation::prepare_resolved(resolved)?;
         let dir = args
             .out
             .clone()
@@ -311,7 +288,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     };
     eprintln!(
         "durian: {} at strain {} (step {}), {} steps in {:.1} s = {} particle-steps/s; {log}",
-        end.reason,
+        end.reason_text(),
         strain(end.strain),
         end.step,
         outcome.steps,
@@ -330,9 +307,9 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             num(st.force_evaluations as f64 / time),
         );
     }
-    match end.reason.as_str() {
-        "completed" => Ok(()),
-        "interrupted" => match &dir {
+    match end.end_reason() {
+        EndReason::Completed => Ok(()),
+        EndReason::Interrupted => match &dir {
             Some(dir) => bail!(
                 "interrupted; the log is complete up to step {} (resume with --resume {})",
                 end.step,

@@ -1,19 +1,28 @@
 //! Contact laws between overlapping disks: `delta = r / (R_i + R_j) - 1 < 0`.
 
 use serde::{Deserialize, Serialize};
+use std::fmt;
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+/// The pair law, a choice of the run spelt like the others ([`crate::choices`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
 pub enum ContactLaw {
-    /// `U = k delta^2` (the thesis).
+    /// U = k delta^2 (the thesis)
     #[default]
     Harmonic,
-    /// `U = k |delta|^(5/2)`.
+    /// U = k |delta|^(5/2)
     Hertz,
 }
 
+impl fmt::Display for ContactLaw {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 impl ContactLaw {
-    pub fn name(self) -> &'static str {
+    /// As in `RunInfo.contact`.
+    pub fn as_str(self) -> &'static str {
         match self {
             ContactLaw::Harmonic => "harmonic",
             ContactLaw::Hertz => "hertz",

@@ -1,6 +1,7 @@
 //! The drag-law interface: what a family of equations of motion provides
 //! to the run loop. Implementations: [`crate::mean_drag`], [`crate::pair_drag`].
 
+use crate::choices::{Drag, Integrator};
 use crate::forces::Totals;
 use crate::forces::{self, BLOCK};
 use crate::lees_edwards::Cell;
@@ -52,10 +53,10 @@ pub enum Instability {
 }
 
 pub trait DragLaw: Send {
-    /// "mean" or "pair", as in `RunInfo.drag`.
-    fn name(&self) -> &'static str;
+    /// As in `RunInfo.drag`.
+    fn drag(&self) -> Drag;
     /// As in `RunInfo.integrator`.
-    fn integrator(&self) -> &'static str;
+    fn integrator(&self) -> Integrator;
     /// Forces and non-affine velocities (`sys.vx`, `sys.vy`) at the current
     /// positions and strain.
     fn evaluate(

@@ -7,7 +7,9 @@
 //! [`drag`] (the drag-law interface) with [`mean_drag`] (adaptive steps in
 //! [`rkc`]) and [`pair_drag`]
 //! (its velocity system in [`contact_laplacian`]),
-//! [`packing`] (set-up), [`run`] (the loop and its sinks), [`checkpoint`];
+//! [`packing`] (set-up), [`params`] (checked once into what a run is made
+//! of) with [`choices`] (the named choices, spelt once), [`run`] (the loop,
+//! its set-up and its sinks), [`checkpoint`];
 //! [`team`] runs the step's block loops on several threads; [`human`]
 //! formats numbers for terminal lines.
 
@@ -16,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;
+pub mod choices;
 pub mod contact_laplacian;
 pub mod contacts;
 pub mod dissection;

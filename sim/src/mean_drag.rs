@@ -4,6 +4,7 @@
 //! first-order predictor-corrector, second-order accurate) at a fixed step,
 //! or by [`crate::rkc`] with a step under error control.
 
+use crate::choices::Drag;
 use crate::drag::{
     DragLaw, Evaluation, Instability, Particles, euler_step, move_block, move_outcome,
     particle_chunks,
@@ -11,16 +12,9 @@ use crate::drag::{
 use crate::forces::{self, BLOCK};
 use crate::rkc::{Rkc, StepStats};
 use crate::system::{System, team_for};
-use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Integrator {
-    Euler,
-    Heun,
-    /// Runge-Kutta-Chebyshev with adaptive steps ([`crate::rkc`]).
-    Rkc,
-}
+// Mean drag's integrators were defined here before pair drag's joined them.
+pub use crate::choices::Integrator;
 
 pub struct MeanDrag {
     pub integrator: Integrator,
@@ -38,7 +32,14 @@ pub struct MeanDrag {
 impl MeanDrag {
     /// A fixed-step integrator (Euler or Heun); `Integrator::Rkc` gets
     /// [`MeanDrag::adaptive`]'s default tolerance.
+    ///
+    /// # Panics
+    /// For `Integrator::SemiImplicit`, pair drag's scheme.
     pub fn new(integrator: Integrator) -> Self {
+        assert!(
+            integrator != Integrator::SemiImplicit,
+            "semi-implicit is pair drag's scheme, not mean drag's"
+        );
         Self {
             rkc: (integrator == Integrator::Rkc)
                 .then(|| Rkc::new(crate::params::DEFAULT_STEP_TOLERANCE)),
@@ -67,16 +68,12 @@ impl MeanDrag {
 }
 
 impl DragLaw for MeanDrag {
-    fn name(&self) -> &'static str {
-        "mean"
+    fn drag(&self) -> Drag {
+        Drag::Mean
     }
 
-    fn integrator(&self) -> &'static str {
-        match self.integrator {
-            Integrator::Euler => "euler",
-            Integrator::Heun => "heun",
-            Integrator::Rkc => "rkc",
-        }
+    fn integrator(&self) -> Integrator {
+        self.integrator
     }
 
     fn evaluate(
@@ -105,6 +102,7 @@ impl DragLaw for MeanDrag {
                 let rkc = self.rkc.as_mut().expect("an RKC integrator");
                 rkc.advance(sys, gdot, dt, strain_next)
             }
+            Integrator::SemiImplicit => unreachable!("refused by MeanDrag::new"),
         }
     }
 
@@ -123,6 +121,7 @@ impl DragLaw for MeanDrag {
                 let e = self.evaluate(sys, gdot, step)?;
                 Ok((e, self.advance(sys, gdot, dt, strain_next)))
             }
+            Integrator::SemiImplicit => unreachable!("refused by MeanDrag::new"),
         }
     }
 

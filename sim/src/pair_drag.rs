@@ -22,6 +22,7 @@
 //!   is explicit. The affine-acceleration term `-m gdot w_y x^` is kept.
 //!   Positions then advance with the new velocity (semi-implicit Euler).
 
+use crate::choices::{Drag, Integrator};
 use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
 use crate::system::System;
@@ -181,15 +182,15 @@ impl PairDrag {
 }
 
 impl DragLaw for PairDrag {
-    fn name(&self) -> &'static str {
-        "pair"
+    fn drag(&self) -> Drag {
+        Drag::Pair
     }
 
-    fn integrator(&self) -> &'static str {
+    fn integrator(&self) -> Integrator {
         if self.mass > 0.0 {
-            "semi-implicit"
+            Integrator::SemiImplicit
         } else {
-            "euler"
+            Integrator::Euler
         }
     }
 

@@ -1,18 +1,14 @@
 //! The parameters of a run: the `[sim]` table of a launch file or the flags
 //! of `durian sim`, checked and resolved into what the run loop needs.
 
+use crate::choices::Integrator;
 use crate::contacts::ContactLaw;
-use crate::mean_drag::Integrator;
+use durian_schema::mcap_log::Compression;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Drag {
-    #[default]
-    Mean,
-    Pair,
-}
+// The drag law was defined here before the run's other choices joined it.
+pub use crate::choices::Drag;
 
 /// Everything a user can set. Units as in PHYSICS.md (lengths in small
 /// diameters, times in tau_D = b/k).
@@ -136,19 +132,31 @@ fn bad(key: &'static str, value: impl ToString, why: impl Into<String>) -> Param
     }
 }
 
-/// Parameters checked and completed.
+/// Parameters checked and completed: what a run is made from, so that
+/// nothing downstream checks or defaults a parameter again.
 #[derive(Clone, Debug)]
 pub struct Resolved {
     pub params: SimParams,
     pub n: usize,
     pub l: f64,
     pub dt: f64,
+    /// The integrator the run uses: mean drag's as asked for (default
+    /// Heun), pair drag's own scheme.
     pub integrator: Integrator,
+    pub compression: Compression,
     pub threads: usize,
     /// Steps from the start to the target.
     pub steps: u64,
     pub frame_interval: u64,
     pub checkpoint_interval: u64,
+}
+
+impl Resolved {
+    /// The integrator takes steps of its own: `dt` is the interval between
+    /// samples, not a step.
+    pub fn adaptive(&self) -> bool {
+        self.integrator.is_adaptive()
+    }
 }
 
 impl SimParams {
@@ -218,14 +226,31 @@ impl SimParams {
                 "massless pair drag needs a positive regularisation: rattlers have no defined velocity otherwise",
             ));
         }
-        if let (Some(integrator), Drag::Pair) = (p.integrator, p.drag) {
-            return Err(bad(
-                "integrator",
-                format!("{integrator:?}").to_lowercase(),
-                "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
-            ));
+        match (p.integrator, p.drag) {
+            (Some(integrator), Drag::Pair) => {
+                return Err(bad(
+                    "integrator",
+                    integrator,
+                    "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
+                ));
+            }
+            // Not in a launch file nor on the command line (neither can
+            // spell it), but a library user can set it.
+            (Some(Integrator::SemiImplicit), Drag::Mean) => {
+                return Err(bad(
+                    "integrator",
+                    Integrator::SemiImplicit,
+                    "is pair drag's scheme with mass; mean drag takes euler, heun or rkc",
+                ));
+            }
+            _ => {}
         }
-        let adaptive = p.integrator == Some(Integrator::Rkc);
+        let integrator = match p.drag {
+            Drag::Mean => p.integrator.unwrap_or(Integrator::Heun),
+            Drag::Pair if p.mass > 0.0 => Integrator::SemiImplicit,
+            Drag::Pair => Integrator::Euler,
+        };
+        let adaptive = integrator.is_adaptive();
         if adaptive {
             positive("step_tolerance", p.step_tolerance)?;
             if p.step_tolerance > 0.1 * p.skin {
@@ -373,15 +398,17 @@ impl SimParams {
                 cores.min((n / 2500).max(1))
             }
         };
-        p.compression
-            .parse::<durian_schema::mcap_log::Compression>()
+        let compression = p
+            .compression
+            .parse::<Compression>()
             .map_err(|why| bad("compression", &p.compression, why))?;
         Ok(Resolved {
             params: p.clone(),
             n,
             l,
             dt,
-            integrator: p.integrator.unwrap_or(Integrator::Heun),
+            integrator,
+            compression,
             threads,
             steps,
             frame_interval,

@@ -10,8 +10,7 @@ use std::path::{Path, PathBuf};
 pub const LOG: &str = "frames.mcap";
 pub const CHECKPOINT: &str = "checkpoint.bin";
 
-fn writer(path: &Path, compression: &str) -> Result<LogWriter, RunError> {
-    let compression: Compression = compression.parse().map_err(RunError::Setup)?;
+fn writer(path: &Path, compression: Compression) -> Result<LogWriter, RunError> {
     Ok(LogWriter::create(
         path,
         WriterOptions {
@@ -34,7 +33,7 @@ pub fn start(
 ) -> Result<Outcome, RunError> {
     create_dir(dir)?;
     let log = LogSink {
-        writer: writer(&dir.join(LOG), &sim.res.params.compression)?,
+        writer: writer(&dir.join(LOG), sim.res.compression)?,
     };
     control.checkpoint = Some(dir.join(CHECKPOINT));
     run_into(sim, log, control, extra)
@@ -87,9 +86,10 @@ pub fn resume(
     let step = ck.header.step;
     let params: SimParams = serde_json::from_value(ck.header.params.clone())
         .map_err(|e| RunError::Setup(format!("{}: parameters: {e}", ck_path.display())))?;
+    let res = params.resolve()?;
     let new_path: PathBuf = dir.join(format!("{LOG}.resuming"));
     let mut log = LogSink {
-        writer: writer(&new_path, &params.compression)?,
+        writer: writer(&new_path, res.compression)?,
     };
     while let Some(entry) = old.next_entry() {
         let message = entry?.message;
@@ -107,7 +107,7 @@ pub fn resume(
     if let Some(why) = old.truncation() {
         eprintln!("durian: {why}");
     }
-    let mut sim = Simulation::from_checkpoint(ck, info)?;
+    let mut sim = Simulation::from_resolved_checkpoint(res, ck, info)?;
     control.checkpoint = Some(ck_path);
     let outcome = run_into(&mut sim, log, control, extra)?;
     std::fs::rename(&new_path, &old_path)
