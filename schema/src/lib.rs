@@ -7,6 +7,7 @@
 //! - [`viewer_options`]: how a run is shown (viewer mode, colouring).
 
 pub mod bus;
+mod end_reason;
 pub mod mcap_log;
 pub mod rng;
 pub mod shm;
