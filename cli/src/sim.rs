@@ -4,6 +4,7 @@ use crate::launch_file::{At, Locator};
 use anyhow::{Context, bail};
 use clap::Args;
 use durian_schema::bus::{BusPublisher, PublishOptions};
+use durian_schema::mcap_log::Compression;
 use durian_schema::v1::EndReason;
 use durian_sim::choices::{Drag, Integrator};
 use durian_sim::contacts::ContactLaw;
@@ -76,9 +77,9 @@ pub struct SimArgs {
     /// Number of steps instead of a target strain (required without shear)
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Log compression: zstd, lz4 or none [default: zstd]
-    #[arg(long)]
-    pub compression: Option<String>,
+    /// Log compression [default: zstd]
+    #[arg(long, value_enum)]
+    pub compression: Option<Compression>,
     /// Run id, also the stem of its bus services [default: <drag>-n<N>-g<gdot>-s<seed>-<start ms>]
     #[arg(long)]
     pub run_id: Option<String>,

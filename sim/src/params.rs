@@ -69,8 +69,8 @@ pub struct SimParams {
     /// Start from this packing instead of a random one: a durian log (its
     /// last frame) or a checkpoint file.
     pub packing: Option<PathBuf>,
-    /// Log compression: zstd, lz4 or none.
-    pub compression: String,
+    /// Log compression.
+    pub compression: Compression,
     /// Run id (default: derived from the parameters and the start time).
     pub run_id: Option<String>,
 }
@@ -106,7 +106,7 @@ impl Default for SimParams {
             radius_large: 0.7,
             fraction_large: 0.5,
             packing: None,
-            compression: "zstd".into(),
+            compression: Compression::Zstd,
             run_id: None,
         }
     }
@@ -398,10 +398,7 @@ impl SimParams {
                 cores.min((n / 2500).max(1))
             }
         };
-        let compression = p
-            .compression
-            .parse::<Compression>()
-            .map_err(|why| bad("compression", &p.compression, why))?;
+        let compression = p.compression;
         Ok(Resolved {
             params: p.clone(),
             n,
