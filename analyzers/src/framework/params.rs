@@ -31,19 +31,19 @@ impl ParamError {
 /// error naming the key.
 pub fn parse<T: DeserializeOwned>(p: &Params) -> Result<T, ParamError> {
     serde_path_to_error::deserialize(toml::Value::Table(p.clone())).map_err(|e| {
-        let key = e.path().to_string();
+        let path = e.path().to_string();
+        // toml appends the key on a line of its own; the key goes in front.
         let inner = e.into_inner().to_string();
+        let first = inner.lines().next().unwrap_or_default();
         // serde names an unknown key in its message but not in the path.
-        let key = if key == "." {
-            p.keys()
-                .find(|k| inner.contains(&format!("`{k}`")))
-                .cloned()
+        let key = if path == "." {
+            p.keys().find(|k| first.contains(&format!("`{k}`"))).cloned()
         } else {
-            Some(key)
+            Some(path)
         };
-        let message = match &key {
-            Some(k) if !inner.contains(&format!("`{k}`")) => format!("{k}: {inner}"),
-            _ => inner,
+        let message = match key.as_deref().and_then(|k| Some((k, p.get(k)?))) {
+            Some((k, value)) => format!("{k} = {value}: {first}"),
+            None => first.to_owned(),
         };
         ParamError { key, message }
     })
@@ -151,7 +151,7 @@ mod tests {
         assert_eq!((e.from, e.stride), (1.0, 3));
         let err = parse::<Example>(&table("from = \"late\"")).unwrap_err();
         assert_eq!(err.key.as_deref(), Some("from"), "{err}");
-        assert!(err.message.starts_with("from: "), "{err}");
+        assert!(err.message.starts_with("from = \"late\": "), "{err}");
         let err = parse::<Example>(&table("form = 1")).unwrap_err();
         assert_eq!(err.key.as_deref(), Some("form"), "{err}");
         assert!(err.message.contains("`form`"), "{err}");
