@@ -540,9 +540,7 @@ fn slurm(sweep: &Sweep, submit: bool) -> anyhow::Result<()> {
     );
     let path = sweep.dir.join("sweep.slurm");
     std::fs::write(&path, script).with_context(|| path.display().to_string())?;
-    let on_path = std::env::var_os("PATH")
-        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("sbatch").is_file()));
-    if submit && on_path {
+    if submit && durian_schema::executables::on_path("sbatch") {
         let out = Command::new("sbatch")
             .arg(&path)
             .output()

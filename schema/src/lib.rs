@@ -6,6 +6,7 @@
 //! - [`mcap_log`]: the MCAP log, its writer and its reader.
 
 pub mod bus;
+pub mod executables;
 pub mod mcap_log;
 pub mod rng;
 pub mod shm;

@@ -7,6 +7,7 @@
 use anyhow::{Context, anyhow, bail};
 use clap::Parser;
 use durian_schema::bus;
+use durian_schema::executables::on_path;
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
 use durian_schema::v1;
 use durian_viewer::{layout, results, scene, set_strain};
@@ -96,11 +97,6 @@ fn socket_of(url: &str) -> anyhow::Result<std::net::SocketAddr> {
 
 fn listening(addr: std::net::SocketAddr) -> bool {
     std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(300)).is_ok()
-}
-
-fn on_path(program: &str) -> bool {
-    std::env::var_os("PATH")
-        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(program).is_file()))
 }
 
 /// The recording stream for the chosen mode, and the mode it came to.
