@@ -18,10 +18,12 @@
 //! seeking to a strain relies on.
 
 mod inspect;
+mod progress;
 mod reader;
 mod writer;
 
 pub use inspect::{ChannelSummary, Inspection, inspect};
+pub use progress::{LogProgress, Progress};
 pub use reader::{Entry, LogReader};
 pub use writer::{LogWriter, WriterOptions, WriterStats};
 
