@@ -1,5 +1,6 @@
 //! `durian bus`: what is live on the bus, and simple consumers of it.
 
+use crate::status_line::{self, StatusLine};
 use anyhow::Context;
 use clap::Subcommand;
 use durian_schema::bus;
@@ -292,7 +293,8 @@ fn play(
     let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let started = std::time::Instant::now();
     let mut first_time: Option<f64> = None;
-    let (mut last, mut last_print) = ((0u64, 0.0, 0.0), std::time::Instant::now());
+    let mut last = (0u64, 0.0, 0.0);
+    let mut status = StatusLine::for_supervisor();
     let target = info.target_strain;
     let mut end: Option<RunEnd> = None;
     while let Some(item) = source.next_item()? {
@@ -322,18 +324,18 @@ fn play(
             }
             Item::End(e) => end = Some(e),
         }
-        if last_print.elapsed() >= Duration::from_secs(1) {
-            last_print = std::time::Instant::now();
+        status.update(|| {
             let done = replayed_fraction(&info, last.2);
-            let eta = started.elapsed().as_secs_f64() * (1.0 - done).max(0.0) / done.max(1e-9);
-            eprint!(
-                "\rstrain {} / {}  replaying {}  ETA {:.0} s   ",
-                strain(last.2),
-                strain(target),
+            format!(
+                "{}  replaying {}  {}",
+                status_line::strain_of(last.2, target),
                 log.display(),
-                eta
-            );
-        }
+                status_line::eta(status_line::remaining(
+                    started.elapsed().as_secs_f64(),
+                    done
+                ))
+            )
+        });
     }
     let end = end.unwrap_or_else(|| RunEnd {
         step: last.0,

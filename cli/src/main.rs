@@ -9,6 +9,8 @@ mod launch_file;
 mod replay;
 mod run_summary;
 mod sim;
+mod sim_status;
+mod status_line;
 mod supervise;
 mod sweep;
 

@@ -1,6 +1,7 @@
 //! `durian sim`: one simulation into a run directory.
 
 use crate::launch_file::{At, Locator};
+use crate::sim_status::SimStatus;
 use anyhow::{Context, bail};
 use clap::Args;
 use durian_schema::bus::{BusPublisher, PublishOptions};
@@ -207,7 +208,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let mut control = Control {
         stop: &stop,
-        progress: !args.quiet,
+        // The progress line is drawn from the observables: `SimStatus`.
+        progress: false,
         checkpoint: None,
     };
     let bus = |run_id: &str, n: usize| -> anyhow::Result<Option<BusSink>> {
@@ -234,9 +236,11 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             .run_info()?
             .clone();
         let mut sink = bus(&info.run_id, info.n as usize)?;
-        let mut extra: Vec<&mut dyn durian_sim::Sink> = sink
+        let mut status = (!args.quiet).then(|| SimStatus::new(&info, None));
+        let mut extra: Vec<&mut dyn durian_sim::Sink> = status
             .iter_mut()
             .map(|s| s as &mut dyn durian_sim::Sink)
+            .chain(sink.iter_mut().map(|s| s as &mut dyn durian_sim::Sink))
             .collect();
         (
             run_dir::resume(dir, &mut control, &mut extra)?,
@@ -289,9 +293,11 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         if sink.is_some() && !args.quiet {
             eprintln!("durian: publishing run {} on the bus", sim.info.run_id);
         }
-        let mut extra: Vec<&mut dyn durian_sim::Sink> = sink
+        let mut status = (!args.quiet).then(|| SimStatus::new(&sim.info, Some(resolved.steps)));
+        let mut extra: Vec<&mut dyn durian_sim::Sink> = status
             .iter_mut()
             .map(|s| s as &mut dyn durian_sim::Sink)
+            .chain(sink.iter_mut().map(|s| s as &mut dyn durian_sim::Sink))
             .collect();
         let outcome = if args.no_log {
             let mut tee = durian_sim::run::Tee {

@@ -6,9 +6,10 @@
 //! line feeds the status line. Lines a child means for the user (the web
 //! viewer's address) are passed on to the terminal as they come.
 
+use crate::status_line::{self, StatusLine};
 use anyhow::{Context, anyhow};
 use std::collections::VecDeque;
-use std::io::{IsTerminal, Read, Write};
+use std::io::{Read, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -66,7 +67,6 @@ impl Process {
         let tail = Arc::new(Mutex::new(Tail::default()));
         let mut stderr = child.stderr.take().expect("piped");
         let t = tail.clone();
-        let tty = std::io::stderr().is_terminal();
         let reader = std::thread::spawn(move || {
             let mut log = log;
             let mut buf = [0u8; 4096];
@@ -88,7 +88,7 @@ impl Process {
                             t.status = text;
                         } else {
                             if notices.iter().any(|n| text.starts_with(n)) {
-                                eprintln!("{}{text}", if tty { "\r\x1b[2K" } else { "" });
+                                status_line::note(&text);
                                 t.notices.push(text.clone());
                             }
                             t.lines.push_back(text);
@@ -226,10 +226,7 @@ impl Pipeline {
     /// Supervises until the source and every analyzer have exited: reports
     /// processes that die, stops everything in order on Ctrl-C.
     pub fn supervise(&mut self) -> Vec<Report> {
-        let tty = std::io::stderr().is_terminal();
-        let mut last_status = Instant::now() - Duration::from_secs(60);
-        // Off a terminal, a line is printed only when it says something new.
-        let mut last_line = String::new();
+        let mut line = StatusLine::for_people();
         let mut interrupted = false;
         let mut source_ended_at: Option<Instant> = None;
         loop {
@@ -239,13 +236,12 @@ impl Pipeline {
                     && !before
                     && !status.success()
                 {
-                    eprint!("{}", if tty { "\r\x1b[2K" } else { "" });
-                    eprintln!(
+                    status_line::note(&format!(
                         "durian: {} ({:?}) stopped: {}",
                         p.name,
                         p.role,
                         describe(&status)
-                    );
+                    ));
                     for l in p.last_lines().iter().rev().take(5).rev() {
                         eprintln!("    {}: {l}", p.name);
                     }
@@ -296,21 +292,10 @@ impl Pipeline {
                 );
                 self.stop_in_order();
             }
-            if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
-                last_status = Instant::now();
-                let line = self.status_line();
-                if tty {
-                    eprint!("\r\x1b[2K{line}");
-                } else if line != last_line {
-                    eprintln!("{line}");
-                }
-                last_line = line;
-            }
+            line.update(|| self.status_line());
             std::thread::sleep(Duration::from_millis(100));
         }
-        if tty {
-            eprintln!();
-        }
+        line.finish();
         self.processes
             .iter()
             .map(|p| Report {
