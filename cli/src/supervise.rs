@@ -4,7 +4,8 @@
 //! order), its stdout and stderr go whole into `logs/<name>.log`, its last
 //! stderr lines are kept for the report when it dies, and its last progress
 //! line feeds the status line. Lines a child means for the user (the web
-//! viewer's address) are passed on to the terminal as they come.
+//! viewer's address) are passed on to the terminal as they come. A sweep's
+//! pool runs each of its runs as such a [`Process`] too.
 
 use crate::status_line::{self, StatusLine};
 use anyhow::{Context, anyhow};
@@ -117,12 +118,30 @@ impl Process {
         if self.exit.is_none()
             && let Ok(Some(status)) = self.child.try_wait()
         {
-            self.exit = Some(status);
-            if let Some(r) = self.reader.take() {
-                let _ = r.join();
-            }
+            self.exited(status);
         }
         self.exit
+    }
+
+    /// Waits for it to exit, however long that takes.
+    pub fn wait(&mut self) -> anyhow::Result<ExitStatus> {
+        if let Some(status) = self.exit {
+            return Ok(status);
+        }
+        let status = self
+            .child
+            .wait()
+            .with_context(|| format!("waiting for {}", self.name))?;
+        self.exited(status);
+        Ok(status)
+    }
+
+    /// Its whole output is in the log once the reader has seen the pipe close.
+    fn exited(&mut self, status: ExitStatus) {
+        self.exit = Some(status);
+        if let Some(r) = self.reader.take() {
+            let _ = r.join();
+        }
     }
 
     pub fn signal(&self, signal: i32) {
@@ -162,6 +181,19 @@ impl Process {
             std::thread::sleep(Duration::from_millis(20));
         }
         None
+    }
+}
+
+/// Stops processes that each stop their own children in order (a sweep's
+/// runs, each a `durian launch`): SIGINT to all at once, then waits for
+/// every one, however long its own ordered stop takes (a launch killed
+/// halfway would leave its children running).
+pub fn interrupt_all(processes: &mut [&mut Process]) {
+    for p in processes.iter() {
+        p.signal(libc::SIGINT);
+    }
+    for p in processes.iter_mut() {
+        let _ = p.wait();
     }
 }
 

@@ -1,0 +1,255 @@
+//! The local pool: a sweep's unfinished runs, `jobs` at a time, each a
+//! `durian launch` supervised as a [`Process`] (its own process group, its
+//! output in `<sweep dir>/<run>.log`), with one status line for them all.
+//! A run's progress is read from its log as the simulator writes it.
+
+use super::plan::{Run, Sweep};
+use crate::status_line::{self, StatusLine};
+use crate::supervise::{Process, Role, interrupt_all};
+use anyhow::{Context, bail};
+use durian_schema::mcap_log::{LogProgress, Progress};
+use std::process::ExitStatus;
+use std::time::{Duration, Instant};
+
+/// A run of the pool that is going.
+struct Going<'a> {
+    run: &'a Run,
+    process: Process,
+    started: Instant,
+    log: LogProgress,
+}
+
+/// Starts run `run` as a `durian launch` in its own process group.
+pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
+    let rd = sweep.run_dir(run);
+    if rd.exists() {
+        // An unfinished run (killed) is started again from scratch.
+        std::fs::remove_dir_all(&rd).with_context(|| rd.display().to_string())?;
+    }
+    std::fs::create_dir_all(&sweep.dir).with_context(|| sweep.dir.display().to_string())?;
+    let launch = sweep.run_file(run, "toml");
+    std::fs::write(&launch, &run.launch).with_context(|| launch.display().to_string())?;
+    let mut command = crate::launch::durian();
+    command.arg("launch").arg(&launch).arg("--run-dir").arg(&rd);
+    // Its output goes to `<sweep dir>/<run>.log`, beside its directory.
+    Process::spawn(&run.name, Role::Source, command, &sweep.dir, &[])
+}
+
+/// Marks a run finished if its pipeline succeeded.
+pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<()> {
+    if !status.success() {
+        bail!(
+            "run {} failed ({status}); its output: {}",
+            run.name,
+            sweep.run_file(run, "log").display()
+        );
+    }
+    std::fs::write(sweep.run_dir(run).join("done"), "").with_context(|| run.name.clone())?;
+    Ok(())
+}
+
+/// The follower of a run's log, for its progress.
+fn follow(sweep: &Sweep, run: &Run) -> LogProgress {
+    LogProgress::new(sweep.run_log(run))
+}
+
+/// A run in the status line: `NAME [strain 0.0412 / 0.2000]`, or the bare
+/// name while its progress is unknown (no log yet).
+fn describe(run: &Run, progress: Option<Progress>) -> String {
+    match progress {
+        Some(p) => format!(
+            "{} [{}]",
+            run.name,
+            status_line::strain_of(p.strain, p.target_strain)
+        ),
+        None => run.name.clone(),
+    }
+}
+
+/// Seconds left: the runs to come take the mean duration of the finished
+/// ones (before any has finished, the running ones extrapolated); a running
+/// run `(elapsed, strain fraction)` its own pace, since runs at slow rates
+/// take far longer than the fast ones that finish first.
+fn eta(finished: &[f64], running: &[(f64, Option<f64>)], queued: usize, jobs: usize) -> f64 {
+    let guesses: Vec<f64> = running
+        .iter()
+        .filter_map(|&(t, f)| f.filter(|&f| f > 0.02).map(|f| t / f))
+        .collect();
+    let known = if finished.is_empty() {
+        &guesses
+    } else {
+        finished
+    };
+    let mean = if known.is_empty() {
+        f64::NAN
+    } else {
+        known.iter().sum::<f64>() / known.len() as f64
+    };
+    let remaining: f64 = running
+        .iter()
+        .map(|&(t, f)| match f {
+            Some(f) if f > 0.05 => t / f * (1.0 - f),
+            Some(f) => mean * (1.0 - f),
+            None => mean,
+        })
+        .sum();
+    (mean * queued as f64 + remaining) / jobs.max(1) as f64
+}
+
+/// Runs the unfinished runs of `sweep`, `jobs` at a time.
+pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
+    let pending: Vec<&Run> = sweep.runs.iter().filter(|r| !sweep.finished(r)).collect();
+    let skipped = sweep.runs.len() - pending.len();
+    eprintln!(
+        "durian: sweep {}: {} runs ({skipped} finished before, skipped), {jobs} at a time, in {}",
+        sweep.table.name,
+        sweep.runs.len(),
+        sweep.dir.display()
+    );
+    // Installs the handler now: a Ctrl-C from here on is a request.
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    let mut status = StatusLine::for_people();
+    let started = Instant::now();
+    let mut queue = pending.into_iter();
+    let mut running: Vec<Going> = Vec::new();
+    let (mut done, mut failed, mut durations) = (skipped, Vec::new(), Vec::new());
+    loop {
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            eprintln!("\ndurian: stopping the sweep; unfinished runs start again next time");
+            let mut processes: Vec<&mut Process> =
+                running.iter_mut().map(|g| &mut g.process).collect();
+            interrupt_all(&mut processes);
+            bail!("interrupted: {done} of {} runs finished", sweep.runs.len());
+        }
+        while running.len() < jobs {
+            let Some(run) = queue.next() else { break };
+            match start(sweep, run) {
+                Ok(process) => running.push(Going {
+                    run,
+                    process,
+                    started: Instant::now(),
+                    log: follow(sweep, run),
+                }),
+                Err(e) => {
+                    status_line::note(&format!("durian: {e:#}"));
+                    failed.push(run.name.clone());
+                }
+            }
+        }
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(exit) = running[k].process.poll() {
+                let going = running.remove(k);
+                durations.push(going.started.elapsed().as_secs_f64());
+                match finish(sweep, going.run, exit) {
+                    Ok(()) => done += 1,
+                    Err(e) => {
+                        status_line::note(&format!("durian: {e}"));
+                        failed.push(going.run.name.clone());
+                    }
+                }
+            } else {
+                k += 1;
+            }
+        }
+        if running.is_empty() && queue.len() == 0 {
+            break;
+        }
+        status.update(|| {
+            let mut paces = Vec::new();
+            let mut now = Vec::new();
+            for g in &mut running {
+                let progress = g.log.poll();
+                paces.push((
+                    g.started.elapsed().as_secs_f64(),
+                    progress.and_then(|p| p.fraction()),
+                ));
+                now.push(describe(g.run, progress));
+            }
+            format!(
+                "sweep: {done}/{} done, {} failed, {:.0} s, {} | {}",
+                sweep.runs.len(),
+                failed.len(),
+                started.elapsed().as_secs_f64(),
+                status_line::eta(eta(&durations, &paces, queue.len(), jobs)),
+                now.join(" | ")
+            )
+        });
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    status.finish();
+    eprintln!(
+        "durian: sweep {}: {done}/{} runs finished in {:.0} s; results in {}",
+        sweep.table.name,
+        sweep.runs.len(),
+        started.elapsed().as_secs_f64(),
+        sweep.dir.display()
+    );
+    if !failed.is_empty() {
+        bail!(
+            "{} run(s) failed: {} (see their .log files in {})",
+            failed.len(),
+            failed.join(", "),
+            sweep.dir.display()
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::mcap_log::{LogWriter, WriterOptions};
+    use durian_schema::testing::SyntheticRun;
+
+    /// A sweep file of one rate under `dir`, for the tests.
+    fn test_sweep(dir: &std::path::Path) -> Sweep {
+        std::fs::create_dir_all(dir).unwrap();
+        let file = dir.join("progress.toml");
+        std::fs::write(
+            &file,
+            format!(
+                "[sweep]\nname = \"progress\"\noutput_dir = \"{}\"\nrates = [1e-2]\nsizes = [50]\n",
+                dir.join("runs").display()
+            ),
+        )
+        .unwrap();
+        Sweep::load(&file).unwrap()
+    }
+
+    #[test]
+    fn the_eta_counts_each_running_run_at_its_own_pace() {
+        // Two 10 s runs done, one at half way after 50 s, one queued.
+        assert_eq!(eta(&[10.0, 10.0], &[(50.0, Some(0.5))], 1, 1), 60.0);
+        // Nothing finished yet: the running run's extrapolation (40 s).
+        assert_eq!(eta(&[], &[(10.0, Some(0.25))], 1, 2), 35.0);
+        assert!(eta(&[], &[(1.0, None)], 3, 1).is_nan());
+    }
+
+    #[test]
+    fn a_running_runs_strain_comes_from_its_log_as_it_is_written() {
+        let dir =
+            std::env::temp_dir().join(format!("durian-sweep-progress-{}", std::process::id()));
+        let sweep = test_sweep(&dir);
+        let run = &sweep.runs[0];
+        let mut log = follow(&sweep, run);
+        assert_eq!(describe(run, log.poll()), run.name, "no log yet: no strain");
+        std::fs::create_dir_all(sweep.run_dir(run)).unwrap();
+        // A simulator part way: strain 0 to 0.029 of 1 written, no end yet.
+        let messages = SyntheticRun::new(&run.name, 50, 1e-2, 1).messages(30);
+        let mut writer = LogWriter::create(sweep.run_log(run), WriterOptions::default()).unwrap();
+        for m in &messages[..messages.len() - 1] {
+            writer.send(m.clone()).unwrap();
+        }
+        writer.sync().unwrap();
+        let progress = log.poll();
+        assert_eq!(
+            describe(run, progress),
+            format!("{} [strain 0.0290 / 1.0000]", run.name)
+        );
+        let fraction = progress.and_then(|p| p.fraction()).unwrap();
+        assert!((fraction - 0.029).abs() < 1e-9, "{fraction}");
+        drop(writer);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
