@@ -4,11 +4,13 @@
 //! order), its stdout and stderr go whole into `logs/<name>.log`, its last
 //! stderr lines are kept for the report when it dies, and its last progress
 //! line feeds the status line. Lines a child means for the user (the web
-//! viewer's address) are passed on to the terminal as they come.
+//! viewer's address) are passed on to the terminal as they come. A sweep's
+//! pool runs each of its runs as such a [`Process`] too.
 
+use crate::status_line::{self, StatusLine};
 use anyhow::{Context, anyhow};
 use std::collections::VecDeque;
-use std::io::{IsTerminal, Read, Write};
+use std::io::{Read, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -66,7 +68,6 @@ impl Process {
         let tail = Arc::new(Mutex::new(Tail::default()));
         let mut stderr = child.stderr.take().expect("piped");
         let t = tail.clone();
-        let tty = std::io::stderr().is_terminal();
         let reader = std::thread::spawn(move || {
             let mut log = log;
             let mut buf = [0u8; 4096];
@@ -88,7 +89,7 @@ impl Process {
                             t.status = text;
                         } else {
                             if notices.iter().any(|n| text.starts_with(n)) {
-                                eprintln!("{}{text}", if tty { "\r\x1b[2K" } else { "" });
+                                status_line::note(&text);
                                 t.notices.push(text.clone());
                             }
                             t.lines.push_back(text);
@@ -117,12 +118,30 @@ impl Process {
         if self.exit.is_none()
             && let Ok(Some(status)) = self.child.try_wait()
         {
-            self.exit = Some(status);
-            if let Some(r) = self.reader.take() {
-                let _ = r.join();
-            }
+            self.exited(status);
         }
         self.exit
+    }
+
+    /// Waits for it to exit, however long that takes.
+    pub fn wait(&mut self) -> anyhow::Result<ExitStatus> {
+        if let Some(status) = self.exit {
+            return Ok(status);
+        }
+        let status = self
+            .child
+            .wait()
+            .with_context(|| format!("waiting for {}", self.name))?;
+        self.exited(status);
+        Ok(status)
+    }
+
+    /// Its whole output is in the log once the reader has seen the pipe close.
+    fn exited(&mut self, status: ExitStatus) {
+        self.exit = Some(status);
+        if let Some(r) = self.reader.take() {
+            let _ = r.join();
+        }
     }
 
     pub fn signal(&self, signal: i32) {
@@ -162,6 +181,19 @@ impl Process {
             std::thread::sleep(Duration::from_millis(20));
         }
         None
+    }
+}
+
+/// Stops processes that each stop their own children in order (a sweep's
+/// runs, each a `durian launch`): SIGINT to all at once, then waits for
+/// every one, however long its own ordered stop takes (a launch killed
+/// halfway would leave its children running).
+pub fn interrupt_all(processes: &mut [&mut Process]) {
+    for p in processes.iter() {
+        p.signal(libc::SIGINT);
+    }
+    for p in processes.iter_mut() {
+        let _ = p.wait();
     }
 }
 
@@ -226,10 +258,7 @@ impl Pipeline {
     /// Supervises until the source and every analyzer have exited: reports
     /// processes that die, stops everything in order on Ctrl-C.
     pub fn supervise(&mut self) -> Vec<Report> {
-        let tty = std::io::stderr().is_terminal();
-        let mut last_status = Instant::now() - Duration::from_secs(60);
-        // Off a terminal, a line is printed only when it says something new.
-        let mut last_line = String::new();
+        let mut line = StatusLine::for_people();
         let mut interrupted = false;
         let mut source_ended_at: Option<Instant> = None;
         loop {
@@ -239,13 +268,12 @@ impl Pipeline {
                     && !before
                     && !status.success()
                 {
-                    eprint!("{}", if tty { "\r\x1b[2K" } else { "" });
-                    eprintln!(
+                    status_line::note(&format!(
                         "durian: {} ({:?}) stopped: {}",
                         p.name,
                         p.role,
                         describe(&status)
-                    );
+                    ));
                     for l in p.last_lines().iter().rev().take(5).rev() {
                         eprintln!("    {}: {l}", p.name);
                     }
@@ -296,21 +324,10 @@ impl Pipeline {
                 );
                 self.stop_in_order();
             }
-            if last_status.elapsed() >= Duration::from_secs(if tty { 1 } else { 10 }) {
-                last_status = Instant::now();
-                let line = self.status_line();
-                if tty {
-                    eprint!("\r\x1b[2K{line}");
-                } else if line != last_line {
-                    eprintln!("{line}");
-                }
-                last_line = line;
-            }
+            line.update(|| self.status_line());
             std::thread::sleep(Duration::from_millis(100));
         }
-        if tty {
-            eprintln!();
-        }
+        line.finish();
         self.processes
             .iter()
             .map(|p| Report {

@@ -8,6 +8,7 @@
 
 pub mod bus;
 mod end_reason;
+pub mod executables;
 pub mod mcap_log;
 pub mod rng;
 pub mod shm;

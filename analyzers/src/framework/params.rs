@@ -37,7 +37,9 @@ pub fn parse<T: DeserializeOwned>(p: &Params) -> Result<T, ParamError> {
         let first = inner.lines().next().unwrap_or_default();
         // serde names an unknown key in its message but not in the path.
         let key = if path == "." {
-            p.keys().find(|k| first.contains(&format!("`{k}`"))).cloned()
+            p.keys()
+                .find(|k| first.contains(&format!("`{k}`")))
+                .cloned()
         } else {
             Some(path)
         };

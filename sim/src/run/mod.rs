@@ -14,7 +14,6 @@ pub use sinks::{BusSink, Discard, LogSink, Sink, SinkError, Tee, copy_frame};
 
 use crate::checkpoint;
 use crate::drag::{DragLaw, Evaluation, Instability};
-use crate::human;
 use crate::params::Resolved;
 use crate::rkc::StepStats;
 use crate::system::System;
@@ -40,8 +39,6 @@ pub enum RunError {
 pub struct Control<'a> {
     /// Polled every few steps; true asks the run to stop cleanly.
     pub stop: &'a (dyn Fn() -> bool + Sync),
-    /// Print a progress line to stderr about once a second.
-    pub progress: bool,
     /// Where checkpoints go (none: no checkpoints).
     pub checkpoint: Option<PathBuf>,
 }
@@ -50,7 +47,6 @@ impl Default for Control<'_> {
     fn default() -> Self {
         Control {
             stop: &|| false,
-            progress: false,
             checkpoint: None,
         }
     }
@@ -108,7 +104,6 @@ impl Simulation {
         self.sys.cell.set_strain(self.strain_at(self.step));
         let start = Instant::now();
         let first_step = self.step;
-        let mut last_report = Instant::now();
         let builds0 = self.sys.neighbors.builds;
         let (mut solver_iterations, mut factorizations, mut factor_updates) = (0u64, 0u64, 0u64);
         let end = loop {
@@ -180,14 +175,7 @@ impl Simulation {
                 };
                 break self.end_record(EndReason::Failed, e.to_string());
             }
-            if control.progress && last_report.elapsed() >= Duration::from_secs(1) {
-                last_report = Instant::now();
-                eprint!("\r{}   ", self.progress_line(start, first_step));
-            }
         };
-        if control.progress {
-            eprintln!();
-        }
         sink.end(&end).map_err(sink_err)?;
         let wall = start.elapsed();
         let steps = self.step - first_step;
@@ -202,42 +190,6 @@ impl Simulation {
             factor_updates,
             step_stats: self.law.step_stats().cloned(),
         })
-    }
-
-    /// The progress line of a run that started at `start` from `first_step`.
-    fn progress_line(&self, start: Instant, first_step: u64) -> String {
-        let (total, n) = (self.res.steps, self.sys.n() as f64);
-        let done = (self.step - first_step) as f64;
-        let rate = done * n / start.elapsed().as_secs_f64();
-        let eta = (total - self.step) as f64 * n / rate;
-        let steps = match self.law.step_stats() {
-            // The samples are the loop's steps; the integrator's own
-            // steps are what costs.
-            Some(st) => format!(
-                "sample {} / {}  steps {} ({} refused, dt {}..{}, last {} in {} stages)  {} force evaluations/s",
-                self.step,
-                total,
-                st.taken,
-                st.rejected,
-                human::num(st.dt_min),
-                human::num(st.dt_max),
-                human::num(st.dt_last),
-                st.stages_last,
-                human::num(st.force_evaluations as f64 / start.elapsed().as_secs_f64()),
-            ),
-            None => format!(
-                "step {} / {}  {} particle-steps/s",
-                self.step,
-                total,
-                human::num(rate)
-            ),
-        };
-        format!(
-            "strain {} / {}  {steps}  ETA {:.0} s",
-            human::strain(self.strain_at(self.step)),
-            human::strain(self.strain_at(total)),
-            eta
-        )
     }
 
     /// Writes the state at the current step, before its evaluation (so the
