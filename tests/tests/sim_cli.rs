@@ -301,6 +301,71 @@ fn a_run_continues_from_the_last_frame_of_another() {
 }
 
 #[test]
+fn a_continued_runs_replay_counts_towards_its_own_target_strain() {
+    // A run from strain 0.05 to 0.10: its log says initial 0.05, target 0.10.
+    let first = scratch("replay-target-first");
+    let second = scratch("replay-target-second");
+    for (dir, packing) in [(&first, None), (&second, Some(first.join("frames.mcap")))] {
+        let mut c = Command::new(durian_bin());
+        c.args(["sim", "--quiet", "--n", "300", "--strain", "0.05", "--out"])
+            .arg(dir);
+        if let Some(p) = packing {
+            c.arg("--packing").arg(p);
+        }
+        assert_success(&c.output().unwrap());
+    }
+    let log = second.join("frames.mcap");
+    let info = messages(&log)
+        .into_iter()
+        .find_map(|m| match m {
+            LogMessage::Run(r) => Some(r),
+            _ => None,
+        })
+        .unwrap();
+    assert!(
+        (info.initial_strain - 0.05).abs() < 1e-12 && (info.target_strain - 0.10).abs() < 1e-12
+    );
+    // Paced to about 3 s, so that the progress is printed along the way.
+    let rate = (info.target_strain - info.initial_strain) / info.shear_rate / 3.0;
+    let out = Command::new(durian_bin())
+        .args(["bus", "play"])
+        .arg(&log)
+        .args(["--run-id", &format!("replay-target-{}", std::process::id())])
+        .args(["--rate", &rate.to_string()])
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err
+        .split(['\r', '\n'])
+        .filter(|l| l.contains("replaying"))
+        .collect();
+    assert!(!lines.is_empty(), "no progress printed: {err}");
+    for l in &lines {
+        assert!(
+            l.contains(" / 0.1000 "),
+            "not the run's own target 0.1: {l}"
+        );
+        let reached: f64 = l
+            .trim_start()
+            .strip_prefix("strain ")
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{l}"));
+        assert!((0.05..=0.1 + 1e-9).contains(&reached), "{l}");
+        // The whole replay takes 3 s: a fraction of the wrong span would
+        // promise more.
+        let eta: f64 = l
+            .split("ETA ")
+            .nth(1)
+            .and_then(|e| e.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0);
+        assert!(eta <= 4.0, "{l}");
+    }
+}
+
+#[test]
 fn a_run_without_a_log_writes_nothing_and_says_so() {
     let dir = scratch("sim-no-log");
     let out_dir = dir.join("run");
