@@ -18,7 +18,8 @@ fn viewer(args: &[&str]) -> (bool, String) {
 fn bad_arguments_are_refused_with_the_reason() {
     let (ok, err) = viewer(&["--live", "x", "--mode", "fancy"]);
     assert!(
-        !ok && err.contains("fancy") && err.contains("auto, connect, serve or save"),
+        // The mode is schema's ViewerMode: clap lists its values.
+        !ok && err.contains("fancy") && err.contains("auto, connect, serve, save"),
         "{err}"
     );
     let (ok, err) = viewer(&["--live", "x", "--mode", "save"]);

@@ -3,7 +3,7 @@
 //! <dy^2>/(2 dgamma) and S_vy(kx); a rate has one colour (a ramp over the
 //! rates), pair drag is dashed.
 
-use crate::plots::{Plot, Series, write};
+use crate::plots::Series;
 use crate::runs::{RunSummary, summary_of};
 use durian_analyzers::field_stats::Pairs;
 use durian_analyzers::{diffusion, velocity_field};
@@ -155,20 +155,7 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
         ),
         ("spectra", "S_vy along kx", "kx", "S_vy", true, spec),
     ];
-    for (stem, title, x_label, y_label, log, series) in plots {
-        write(
-            &out.join(stem),
-            &Plot {
-                title,
-                x_label,
-                y_label,
-                log_x: log,
-                log_y: log,
-                series,
-            },
-        )?;
-    }
-    Ok(())
+    super::write_figures(out, plots.into())
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 //! collapses of xi and D_e.
 
 use super::fits::FamilyFits;
-use crate::plots::{Plot, Series, write};
+use crate::plots::Series;
 use crate::runs::RatePoint;
 use std::path::Path;
 
@@ -124,19 +124,12 @@ impl RateFigures {
                 self.collapse_de,
             ),
         ];
-        for (stem, title, x_label, y_label, series) in plots {
-            write(
-                &out.join(stem),
-                &Plot {
-                    title,
-                    x_label,
-                    y_label,
-                    log_x: true,
-                    log_y: true,
-                    series,
-                },
-            )?;
-        }
-        Ok(())
+        super::write_figures(
+            out,
+            plots
+                .into_iter()
+                .map(|(stem, title, x, y, series)| (stem, title, x, y, true, series))
+                .collect(),
+        )
     }
 }

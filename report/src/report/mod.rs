@@ -35,6 +35,35 @@ pub const PLOTS: [&str; 10] = [
     "spectra",
 ];
 
+/// A plot of the report: its file stem, title, axis labels, whether both
+/// axes are logarithmic, and its curves.
+type Figure<'a> = (
+    &'a str,
+    &'a str,
+    &'a str,
+    &'a str,
+    bool,
+    Vec<crate::plots::Series>,
+);
+
+/// Writes each figure as `out/<stem>.svg` and `.png`.
+fn write_figures(out: &Path, figures: Vec<Figure>) -> Result<(), String> {
+    for (stem, title, x_label, y_label, log, series) in figures {
+        crate::plots::write(
+            &out.join(stem),
+            &crate::plots::Plot {
+                title,
+                x_label,
+                y_label,
+                log_x: log,
+                log_y: log,
+                series,
+            },
+        )?;
+    }
+    Ok(())
+}
+
 fn label(drag: &str, n: u64) -> String {
     format!("{drag} drag, N = {n}")
 }
