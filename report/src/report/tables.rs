@@ -14,33 +14,26 @@ pub(super) fn header(
     runs: usize,
     families: usize,
     unfinished: &[PathBuf],
-    degraded: &[PathBuf],
     fit_rates: Option<(f64, f64)>,
 ) {
-    let left_out = |why: &str, dirs: &[PathBuf]| {
-        if dirs.is_empty() {
+    let _ = writeln!(
+        md,
+        "# durian report: {}\n\n{} runs in {} families.{}\n",
+        dir.display(),
+        runs,
+        families,
+        if unfinished.is_empty() {
             String::new()
         } else {
             format!(
-                " Left out, {why}: {}.",
-                dirs.iter()
+                " Left out, unfinished: {}.",
+                unfinished
+                    .iter()
                     .map(|p| p.file_name().unwrap_or_default().to_string_lossy())
                     .collect::<Vec<_>>()
                     .join(", ")
             )
         }
-    };
-    let _ = writeln!(
-        md,
-        "# durian report: {}\n\n{} runs in {} families.{}{}\n",
-        dir.display(),
-        runs,
-        families,
-        left_out("unfinished", unfinished),
-        left_out(
-            "degraded (an analyzer missed items of the live stream: see its summary's `missed`)",
-            degraded
-        ),
     );
     if let Some((lo, hi)) = fit_rates {
         let _ = writeln!(
