@@ -8,7 +8,7 @@
 
 use crate::framework::params::{self, STEADY_FROM};
 use crate::framework::summary::{nan_if_null, nans_if_null, to_object};
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
@@ -23,6 +23,8 @@ pub struct Diffusion {
     /// Windows whose displacement distribution is kept (strain).
     show: Vec<f64>,
     frame_strain: f64,
+    /// Frames of the window used.
+    frames: u64,
     ladder: Option<MultiTau>,
     /// Per lag (frames): sum dy^2, sum dy^4, samples.
     acc: std::collections::BTreeMap<u64, (f64, f64, u64)>,
@@ -84,6 +86,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         max_window: c.max_window,
         show: c.windows,
         frame_strain: 0.0,
+        frames: 0,
         ladder: None,
         acc: Default::default(),
         hist: Vec::new(),
@@ -168,6 +171,7 @@ impl Analyzer for Diffusion {
         if f.strain < self.from || f.strain > self.to {
             return;
         }
+        self.frames += 1;
         let (acc, hist) = (&mut self.acc, &mut self.hist);
         self.ladder
             .as_mut()
@@ -236,6 +240,15 @@ impl Analyzer for Diffusion {
             msd_over_2dgamma: points.iter().map(|p| p.msd_over_2g).collect(),
             alpha: points.iter().map(|p| p.alpha).collect(),
             samples: points.iter().map(|p| p.samples).collect(),
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.frames as usize,
+            sample: "frames",
         })
     }
 

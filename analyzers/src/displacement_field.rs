@@ -19,7 +19,7 @@ use crate::field_stats::{
     FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
 use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units, params};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
 use crate::oblique_grid::ObliqueGrid;
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
@@ -371,6 +371,16 @@ impl Analyzer for DisplacementField {
             tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
             windows,
             notes: self.notes.clone(),
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            // The shortest window has the most.
+            samples: self.windows.iter().map(|w| w.origins).max().unwrap_or(0) as usize,
+            sample: "time origins",
         })
     }
 

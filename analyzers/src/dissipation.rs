@@ -5,7 +5,7 @@
 
 use crate::framework::params::HistogramWindow;
 use crate::framework::summary::{nan_if_null, to_object};
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
 use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -104,6 +104,15 @@ impl Analyzer for Dissipation {
             virial: block_mean(&self.virial),
             sum_rule_relative_difference: rel,
             sum_rule_error: err,
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.gamma.len(),
+            sample: "observables records",
         })
     }
 

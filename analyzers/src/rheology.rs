@@ -6,7 +6,7 @@
 
 use crate::framework::params::{self, STEADY_FROM, STEADY_TO, check_window};
 use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
 use crate::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -145,6 +145,15 @@ impl Analyzer for Rheology {
             pressure,
             energy,
             sigma_drag_xy: block_mean(&self.drag_xy),
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.sxy.len(),
+            sample: "observables records",
         })
     }
 

@@ -6,7 +6,7 @@
 
 use crate::framework::params::{self, STEADY_FROM};
 use crate::framework::summary::{nans_if_null, to_object};
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -17,6 +17,8 @@ pub struct Vacf {
     to: f64,
     max_window: f64,
     frame_strain: f64,
+    /// Frames of the window used.
+    frames: u64,
     frame_time: f64,
     ladder: Option<MultiTau>,
     /// Per lag (frames): sum of products and samples.
@@ -64,6 +66,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         to: c.to,
         max_window: c.max_window,
         frame_strain: 0.0,
+        frames: 0,
         frame_time: 0.0,
         ladder: None,
         acc: Default::default(),
@@ -116,6 +119,7 @@ impl Analyzer for Vacf {
         if f.strain < self.from || f.strain > self.to || f.vy.is_empty() {
             return;
         }
+        self.frames += 1;
         self.zero.0 += f.vy.iter().map(|v| v * v).sum::<f64>();
         self.zero.1 += f.vy.len() as u64;
         let acc = &mut self.acc;
@@ -169,6 +173,15 @@ impl Analyzer for Vacf {
             dgamma_star: self.crossing(),
             windows: c.iter().map(|p| p.0).collect(),
             c_vy: c.iter().map(|p| p.1).collect(),
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.frames as usize,
+            sample: "frames",
         })
     }
 

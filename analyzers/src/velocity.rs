@@ -5,7 +5,7 @@
 
 use crate::framework::params::HistogramWindow;
 use crate::framework::summary::{nan_if_null, to_object};
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
 use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -105,6 +105,15 @@ impl Analyzer for Velocity {
             mean_abs_dvy: self.sum_abs / n,
             mean_abs_dvy_scaled: self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
             samples: h.samples,
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.mean_square.len(),
+            sample: "frames",
         })
     }
 

@@ -11,7 +11,7 @@ use crate::field_stats::{
     FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
 use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Emitter, ParamError, Params, Units, params};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -126,6 +126,15 @@ impl Analyzer for VelocityField {
             tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
             grid_failures: self.failures.clone(),
             fields,
+        })
+    }
+
+    fn coverage(&self) -> Option<Coverage> {
+        Some(Coverage {
+            from: self.from,
+            to: self.to,
+            samples: self.seen as usize,
+            sample: "frames",
         })
     }
 

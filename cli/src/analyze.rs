@@ -38,5 +38,6 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         // The whole file is checked, so a mistake anywhere names its line.
         crate::launch_file::Launch::load(path)?;
     }
-    framework::run_from_args(reg.name, reg.build, &args.analyzer).map_err(|e| anyhow!(e))
+    // The error keeps its type: `main` takes the exit status from it.
+    framework::run_from_args(reg.name, reg.build, &args.analyzer).map_err(anyhow::Error::from)
 }

@@ -174,6 +174,13 @@ fn echo(run_id: &str, wait: f64, every: u64) -> anyhow::Result<()> {
                 k += 1;
             }
             Item::End(e) => println!("# end: {} at strain {}", e.reason_text(), strain(e.strain)),
+            Item::Gap(g) => println!(
+                "# missed {} {:?} between strain {} and {}",
+                g.count,
+                g.stream,
+                strain(g.after),
+                strain(g.before)
+            ),
             Item::Frame(_) => {}
         }
     }
@@ -185,19 +192,38 @@ fn record(run_id: &str, out: &PathBuf, wait: f64) -> anyhow::Result<()> {
         LiveSource::connect(run_id, Streams::default(), Duration::from_secs_f64(wait))?;
     let mut writer = LogWriter::create(out, WriterOptions::default())?;
     writer.send(LogMessage::Run(source.run_info().clone()))?;
+    let mut missed = 0u64;
     let result = (|| -> anyhow::Result<()> {
         while let Some(item) = source.next_item()? {
             writer.send(match item {
                 Item::Observables(o) => LogMessage::Observables(o),
                 Item::Frame(f) => LogMessage::Frame(f),
                 Item::End(e) => LogMessage::End(e),
+                Item::Gap(g) => {
+                    eprintln!(
+                        "durian: warning: the recording misses {} {:?} between strain {} and {}",
+                        g.count,
+                        g.stream,
+                        strain(g.after),
+                        strain(g.before)
+                    );
+                    missed += g.count;
+                    continue;
+                }
             })?;
         }
         Ok(())
     })();
     // Whatever happened, what was received is kept.
     writer.finish().with_context(|| out.display().to_string())?;
-    result
+    result?;
+    if missed > 0 {
+        anyhow::bail!(
+            "{}: {missed} items of the run were missed (the recorder fell behind past the simulator's wait limit)",
+            out.display()
+        );
+    }
+    Ok(())
 }
 
 fn count(run_id: &str, wait: f64, preview: bool) -> anyhow::Result<()> {
@@ -207,17 +233,18 @@ fn count(run_id: &str, wait: f64, preview: bool) -> anyhow::Result<()> {
         preview,
     };
     let mut source = LiveSource::connect(run_id, streams, Duration::from_secs_f64(wait))?;
-    let (mut frames, mut observables) = (0u64, 0u64);
+    let (mut frames, mut observables, mut missed) = (0u64, 0u64, 0u64);
     let mut end = None;
     while let Some(item) = source.next_item()? {
         match item {
             Item::Observables(_) => observables += 1,
             Item::Frame(_) => frames += 1,
+            Item::Gap(g) => missed += g.count,
             Item::End(e) => end = Some(e.reason_text().to_owned()),
         }
     }
     println!(
-        "{run_id}: {frames} frames ({} dropped), {observables} observables, end: {}",
+        "{run_id}: {frames} frames ({} dropped), {observables} observables, {missed} missed, end: {}",
         source.dropped,
         end.unwrap_or_else(|| "none".into())
     );
@@ -305,6 +332,7 @@ fn play(
             Item::Observables(o) => o.time,
             Item::Frame(f) => f.time,
             Item::End(e) => e.time,
+            Item::Gap(_) => continue,
         };
         if let Some(rate) = rate {
             let t0 = *first_time.get_or_insert(time);
@@ -323,6 +351,8 @@ fn play(
                 publisher.frame(&f)?;
             }
             Item::End(e) => end = Some(e),
+            // A log has every item (skipped above).
+            Item::Gap(_) => {}
         }
         status.update(|| {
             let done = replayed_fraction(&info, last.2);

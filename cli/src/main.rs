@@ -117,7 +117,19 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("durian: {e:#}");
-            ExitCode::FAILURE
+            exit_code(&e)
         }
+    }
+}
+
+/// 3 for a run or an analyzer that finished degraded (items of the live
+/// stream missed), 1 for any other failure.
+fn exit_code(e: &anyhow::Error) -> ExitCode {
+    if let Some(e) = e.downcast_ref::<durian_analyzers::framework::CommandError>() {
+        e.exit_code()
+    } else if e.downcast_ref::<supervise::Degraded>().is_some() {
+        ExitCode::from(durian_analyzers::framework::EXIT_DEGRADED)
+    } else {
+        ExitCode::FAILURE
     }
 }

@@ -4,7 +4,6 @@
 
 use crate::supervise::{Report, describe};
 use durian_sim::human::num;
-use serde_json::Value;
 use std::path::Path;
 
 /// `value ± error`, each as people read it.
@@ -16,71 +15,69 @@ fn with_error(value: f64, error: f64) -> String {
     }
 }
 
-fn read(run_dir: &Path, analyzer: &str) -> Option<Value> {
-    let text = std::fs::read_to_string(run_dir.join(format!("{analyzer}.json"))).ok()?;
-    serde_json::from_str(&text).ok()
-}
-
-fn number(v: &Value, path: &[&str]) -> Option<f64> {
-    path.iter().try_fold(v, |v, k| v.get(k))?.as_f64()
-}
-
-/// A block mean's `(mean, error)` under `key`.
-fn mean_error(v: &Value, key: &str) -> Option<(f64, f64)> {
-    Some((number(v, &[key, "mean"])?, number(v, &[key, "error"])?))
+/// Analyzer `name`'s summary in `run_dir`, if it ran (and its file reads).
+fn read<T: serde::de::DeserializeOwned>(run_dir: &Path, name: &str) -> Option<T> {
+    let path = run_dir.join(format!("{name}.json"));
+    durian_analyzers::framework::summary::read::<T>(&path)
+        .ok()
+        .map(|r| r.summary)
 }
 
 /// The headline numbers of the summaries present in `run_dir`, one line
 /// each (none for an analyzer that did not run).
 pub fn headlines(run_dir: &Path) -> Vec<String> {
+    use durian_analyzers::{diffusion, dissipation, rheology, velocity_field};
     let mut out = Vec::new();
-    let window = |s: &Value| {
-        s["window"]
-            .as_array()
-            .map(|w| format!("steady window, strain {} .. {}", w[0], w[1]))
-            .unwrap_or_default()
-    };
+    let window = |w: [f64; 2]| format!("steady window, strain {} .. {}", w[0], w[1]);
     // A run that ended before the steady window has nothing to average.
-    let empty = |s: &Value, key: &str| number(s, &[key, "samples"]) == Some(0.0);
-    if let Some(r) = read(run_dir, "rheology")
-        && let Some((m, e)) = mean_error(&r, "sigma_xy")
-    {
-        out.push(if empty(&r, "sigma_xy") {
-            format!("sigma_xy: no samples in the {}", window(&r))
+    if let Some(r) = read::<rheology::Summary>(run_dir, "rheology") {
+        let s = r.sigma_xy;
+        out.push(if s.samples == 0 {
+            format!("sigma_xy: no samples in the {}", window(r.window))
         } else {
-            format!("sigma_xy = {} k/D_S^2 ({})", with_error(m, e), window(&r))
+            format!(
+                "sigma_xy = {} k/D_S^2 ({})",
+                with_error(s.mean, s.error),
+                window(r.window)
+            )
         });
     }
-    if let Some(d) = read(run_dir, "dissipation")
-        && let Some((m, e)) = mean_error(&d, "gamma")
-        && !empty(&d, "gamma")
+    if let Some(d) = read::<dissipation::Summary>(run_dir, "dissipation")
+        && d.gamma.samples > 0
     {
-        let rule = match (
-            number(&d, &["sum_rule_relative_difference"]),
-            number(&d, &["sum_rule_error"]),
-        ) {
-            (Some(r), Some(e)) => format!(
+        let rule = if d.sum_rule_relative_difference.is_finite() {
+            format!(
                 "; sum rule <Gamma>/(L^2 <sigma_xy>) - 1 = {}",
-                with_error(r, e)
-            ),
-            _ => String::new(),
+                with_error(d.sum_rule_relative_difference, d.sum_rule_error)
+            )
+        } else {
+            String::new()
         };
-        out.push(format!("<Gamma> = {} k{rule}", with_error(m, e)));
+        out.push(format!(
+            "<Gamma> = {} k{rule}",
+            with_error(d.gamma.mean, d.gamma.error)
+        ));
     }
-    if let Some(v) = read(run_dir, "velocity_field")
-        && let Some(xi) = number(&v, &["xi"])
+    if let Some(xi) = read::<velocity_field::Summary>(run_dir, "velocity_field").and_then(|v| v.xi)
     {
         out.push(format!(
             "xi = {} D_S (first minimum of C_vy along x)",
             num(xi)
         ));
     }
-    if let Some(d) = read(run_dir, "diffusion")
-        && let Some(de) = number(&d, &["d_e"])
+    if let Some(d) = read::<diffusion::Summary>(run_dir, "diffusion")
+        && d.d_e.is_finite()
     {
         out.push(format!(
             "D_e = {} D_S^2 per unit strain (plateau of <dy^2>/(2 dgamma))",
-            with_error(de, number(&d, &["d_e_error"]).unwrap_or(0.0))
+            with_error(
+                d.d_e,
+                if d.d_e_error.is_finite() {
+                    d.d_e_error
+                } else {
+                    0.0
+                }
+            )
         ));
     }
     out
@@ -96,6 +93,9 @@ pub fn print(reports: &[Report], run_dir: &Path) {
         .chain(reports.iter().take(reports.len().saturating_sub(1)))
         .map(|r| match r.status {
             Some(s) if s.success() => format!("{} ok", r.name),
+            Some(_) if r.degraded() => {
+                format!("{} DEGRADED (missed items of the live run)", r.name)
+            }
             Some(s) => format!("{} FAILED ({})", r.name, describe(&s)),
             None => format!("{} did not exit", r.name),
         })

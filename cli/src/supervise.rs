@@ -210,11 +210,36 @@ impl Report {
     pub fn ok(&self) -> bool {
         self.status.is_some_and(|s| s.success())
     }
+
+    /// It finished but missed items of the live stream (an analyzer's
+    /// [`durian_analyzers::framework::EXIT_DEGRADED`]).
+    pub fn degraded(&self) -> bool {
+        self.status
+            .and_then(|s| s.code())
+            .is_some_and(|c| c == i32::from(durian_analyzers::framework::EXIT_DEGRADED))
+    }
+}
+
+/// A run whose processes all finished, some of them on partial data.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "degraded: {names} missed items of the live run (their summaries list them, with complete: false); the results are partial (output in {logs})"
+)]
+pub struct Degraded {
+    pub names: String,
+    pub logs: String,
 }
 
 pub fn describe(status: &ExitStatus) -> String {
+    use durian_analyzers::framework::{EXIT_DEGRADED, EXIT_NO_DATA};
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
+        (Some(c), _) if c == i32::from(EXIT_DEGRADED) => {
+            format!("exit code {c}: it missed items of the live run")
+        }
+        (Some(c), _) if c == i32::from(EXIT_NO_DATA) => {
+            format!("exit code {c}: its strain window held no data")
+        }
         (Some(c), _) => format!("exit code {c}"),
         (None, Some(s)) => format!("killed by signal {s}"),
         _ => "unknown status".into(),
@@ -374,6 +399,11 @@ impl Pipeline {
             let state = match p.exit {
                 None => "up".to_string(),
                 Some(s) if s.success() => "done".to_string(),
+                Some(s)
+                    if s.code() == Some(i32::from(durian_analyzers::framework::EXIT_DEGRADED)) =>
+                {
+                    "DEGRADED (missed items)".to_string()
+                }
                 Some(s) => format!("DIED ({})", describe(&s)),
             };
             match p.role {
@@ -410,12 +440,23 @@ impl Pipeline {
 /// The end-of-run summary; an error if any process failed.
 pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
     crate::run_summary::print(reports, run_dir);
-    let failed: Vec<&str> = reports
-        .iter()
-        .filter(|r| !r.ok())
-        .map(|r| r.name.as_str())
-        .collect();
+    let names = |keep: fn(&Report) -> bool| -> Vec<&str> {
+        reports
+            .iter()
+            .filter(|r| keep(r))
+            .map(|r| r.name.as_str())
+            .collect()
+    };
+    let failed = names(|r| !r.ok() && !r.degraded());
+    let degraded = names(Report::degraded);
     eprintln!("durian: run directory {}", run_dir.display());
+    if failed.is_empty() && !degraded.is_empty() {
+        return Err(Degraded {
+            names: degraded.join(", "),
+            logs: run_dir.join("logs").display().to_string(),
+        }
+        .into());
+    }
     if failed.is_empty() {
         return Ok(());
     }

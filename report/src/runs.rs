@@ -48,17 +48,26 @@ pub(crate) fn summary_of<T: DeserializeOwned>(dir: &Path, name: &str) -> Option<
     }
 }
 
-/// Whether a run directory holds a finished run: the sweep's `done` marker,
-/// or (for a run made by `durian launch`) summaries that all say complete.
-fn finished(d: &Path) -> bool {
-    if d.join("done").exists() {
-        return true;
-    }
-    /// Of any summary (a plug-in's too) only whether it says complete.
+/// What a run directory holds, for the report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum State {
+    Finished,
+    Unfinished,
+    /// Finished, but an analyzer missed items of the live stream (its
+    /// summary lists them; the sweep marks the run `degraded`).
+    Degraded,
+}
+
+/// A finished run has the sweep's `done` marker, or (for a run made by
+/// `durian launch`) summaries that all say complete.
+fn state(d: &Path) -> State {
+    /// Of any summary (a plug-in's too) only whether it is complete.
     #[derive(serde::Deserialize)]
     struct Complete {
         #[serde(default)]
         complete: bool,
+        #[serde(default)]
+        missed: Option<serde::de::IgnoredAny>,
     }
     let summaries: Vec<Complete> = std::fs::read_dir(d)
         .into_iter()
@@ -67,20 +76,43 @@ fn finished(d: &Path) -> bool {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .filter_map(|p| serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok())
         .collect();
-    !summaries.is_empty() && summaries.iter().all(|s| s.complete)
+    if d.join("degraded").exists() || summaries.iter().any(|s| s.missed.is_some()) {
+        State::Degraded
+    } else if d.join("done").exists()
+        || (!summaries.is_empty() && summaries.iter().all(|s| s.complete))
+    {
+        State::Finished
+    } else {
+        State::Unfinished
+    }
 }
 
-/// The finished runs under `dir` (folders with frames.mcap), sorted, and
-/// the unfinished ones, which the report leaves out.
-pub fn read(dir: &Path) -> Result<(Vec<RunSummary>, Vec<PathBuf>), String> {
+/// The run directories of a sweep: those the report uses and those it
+/// leaves out (and says so).
+pub struct Runs {
+    pub finished: Vec<RunSummary>,
+    pub unfinished: Vec<PathBuf>,
+    pub degraded: Vec<PathBuf>,
+}
+
+/// The run directories under `dir` (folders with frames.mcap), sorted: the
+/// finished ones read, the unfinished and degraded ones named.
+pub fn read(dir: &Path) -> Result<Runs, String> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let (mut dirs, mut unfinished): (Vec<PathBuf>, Vec<PathBuf>) = entries
+    let mut all: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.join("frames.mcap").exists())
-        .partition(|p| finished(p));
-    dirs.sort();
-    unfinished.sort();
+        .collect();
+    all.sort();
+    let (mut dirs, mut unfinished, mut degraded) = (Vec::new(), Vec::new(), Vec::new());
+    for d in all {
+        match state(&d) {
+            State::Finished => dirs.push(d),
+            State::Unfinished => unfinished.push(d),
+            State::Degraded => degraded.push(d),
+        }
+    }
     for d in dirs {
         let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
         let info = reader.run_info().map_err(|e| e.to_string())?.clone();
@@ -110,17 +142,23 @@ pub fn read(dir: &Path) -> Result<(Vec<RunSummary>, Vec<PathBuf>), String> {
         });
     }
     if out.is_empty() {
+        let mut left = String::new();
+        if !unfinished.is_empty() {
+            left += &format!("; {} unfinished", unfinished.len());
+        }
+        if !degraded.is_empty() {
+            left += &format!("; {} degraded", degraded.len());
+        }
         return Err(format!(
-            "{}: no finished run directories (folders with frames.mcap{})",
+            "{}: no finished run directories (folders with frames.mcap{left})",
             dir.display(),
-            if unfinished.is_empty() {
-                String::new()
-            } else {
-                format!("; {} unfinished", unfinished.len())
-            }
         ));
     }
-    Ok((out, unfinished))
+    Ok(Runs {
+        finished: out,
+        unfinished,
+        degraded,
+    })
 }
 
 /// Seed-averaged values at one rate of one (drag, N) family.

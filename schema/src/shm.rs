@@ -254,6 +254,10 @@ pub struct ObservablesRecord {
     pub step_dt: f64,
     pub solver_iterations: u64,
     pub solver_residual: f64,
+    /// The record's number on the bus, from 0 for each publisher (left 0
+    /// for the publisher to set): a reader that sees it jump has missed
+    /// records. Not part of `Observables` (a log has every record).
+    pub sequence: u64,
 }
 
 /// The two conversions between `Observables` and `ObservablesRecord`, from
@@ -262,7 +266,7 @@ macro_rules! observables_record_fields {
     ($($field:ident),* $(,)?) => {
         impl From<&crate::v1::Observables> for ObservablesRecord {
             fn from(o: &crate::v1::Observables) -> Self {
-                Self { $($field: o.$field),* }
+                Self { $($field: o.$field,)* sequence: 0 }
             }
         }
 

@@ -21,7 +21,53 @@ use std::time::{Duration, Instant};
 pub enum Item {
     Observables(Observables),
     Frame(Frame),
+    /// Items of a lossless stream that this reader did not get (it fell
+    /// behind past the simulator's wait limit); delivered before the item
+    /// that revealed the gap, or before the end record.
+    Gap(Gap),
     End(RunEnd),
+}
+
+/// A lossless stream of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stream {
+    Observables,
+    Frames,
+}
+
+/// `count` consecutive items of `stream` missed between the strain of the
+/// last item received before them (`after`) and of the first after them
+/// (`before`, or the end record's).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Gap {
+    pub stream: Stream,
+    pub count: u64,
+    pub after: f64,
+    pub before: f64,
+}
+
+/// The next sequence number a lossless stream should bring, and the strain
+/// of the last item it did.
+#[derive(Clone, Copy, Debug, Default)]
+struct Expect {
+    next: u64,
+    strain: f64,
+}
+
+impl Expect {
+    /// Takes item `sequence` at `strain`; the gap before it, if any.
+    fn take(&mut self, stream: Stream, sequence: u64, strain: f64) -> Option<Gap> {
+        let gap = (sequence > self.next).then(|| Gap {
+            stream,
+            count: sequence - self.next,
+            after: self.strain,
+            before: strain,
+        });
+        self.next = self.next.max(sequence + 1);
+        self.strain = strain;
+        gap
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -146,6 +192,12 @@ pub struct LiveSource {
     listener: Listener<Ipc>,
     queue_obs: VecDeque<Observables>,
     queue_frames: VecDeque<Frame>,
+    gaps: VecDeque<Gap>,
+    /// Of the lossless streams (not of the lossy preview).
+    expect_obs: Expect,
+    expect_frames: Option<Expect>,
+    /// Whether the end record's counts have been checked.
+    tail_counted: bool,
     end: Option<RunEnd>,
     finished: bool,
     received: u64,
@@ -250,6 +302,10 @@ impl LiveSource {
         if let Some(s) = obs_service {
             keep.push(Box::new(s));
         }
+        let start = Expect {
+            next: 0,
+            strain: info.initial_strain,
+        };
         Ok(Self {
             run_id: run_id.into(),
             node,
@@ -261,6 +317,10 @@ impl LiveSource {
             listener,
             queue_obs: VecDeque::new(),
             queue_frames: VecDeque::new(),
+            gaps: VecDeque::new(),
+            expect_obs: start,
+            expect_frames: streams.frames.then_some(start),
+            tail_counted: false,
             end: None,
             finished: false,
             received: 0,
@@ -276,7 +336,13 @@ impl LiveSource {
         let mut got = false;
         if let Some(sub) = &self.observables {
             while let Some(s) = sub.receive().map_err(bus::ice("receive observables"))? {
-                self.queue_obs.push_back(Observables::from(s.payload()));
+                let record = s.payload();
+                let o = Observables::from(record);
+                let gap = self
+                    .expect_obs
+                    .take(Stream::Observables, record.sequence, o.strain);
+                self.gaps.extend(gap);
+                self.queue_obs.push_back(o);
                 got = true;
             }
         }
@@ -292,6 +358,10 @@ impl LiveSource {
                     self.dropped += header.sequence - self.next_sequence;
                 }
                 self.next_sequence = header.sequence + 1;
+                if let Some(expect) = &mut self.expect_frames {
+                    self.gaps
+                        .extend(expect.take(Stream::Frames, header.sequence, frame.strain));
+                }
                 self.received += 1;
                 self.queue_frames.push_back(frame);
                 got = true;
@@ -312,6 +382,9 @@ impl LiveSource {
     }
 
     fn pop(&mut self) -> Option<Item> {
+        if let Some(gap) = self.gaps.pop_front() {
+            return Some(Item::Gap(gap));
+        }
         let take_obs = match (self.queue_obs.front(), self.queue_frames.front()) {
             (Some(o), Some(f)) => o.step <= f.step,
             (Some(_), None) => true,
@@ -361,6 +434,31 @@ impl FrameSource for LiveSource {
                     self.end = Some(end);
                     return Ok(Some(item));
                 }
+                // What the publisher sent beyond what came: missed at the end.
+                let mut end = end;
+                if !self.tail_counted {
+                    self.tail_counted = true;
+                    if self.observables.is_some() {
+                        let published = end.observables_published;
+                        let gap = self
+                            .expect_obs
+                            .take(Stream::Observables, published, end.strain);
+                        self.gaps.extend(gap);
+                    }
+                    if let Some(expect) = &mut self.expect_frames {
+                        self.gaps.extend(expect.take(
+                            Stream::Frames,
+                            end.frames_published,
+                            end.strain,
+                        ));
+                    }
+                    // Transport counts: the end record then reads as the log's.
+                    (end.frames_published, end.observables_published) = (0, 0);
+                    if let Some(gap) = self.gaps.pop_front() {
+                        self.end = Some(end);
+                        return Ok(Some(Item::Gap(gap)));
+                    }
+                }
                 self.finished = true;
                 return Ok(Some(Item::End(end)));
             }
@@ -383,5 +481,40 @@ impl FrameSource for LiveSource {
             }
             let _ = self.listener.timed_wait(|_| {}, Duration::from_millis(50));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Expect, Gap, Stream};
+
+    #[test]
+    fn a_jump_in_the_sequence_is_a_gap_of_the_items_between() {
+        let mut e = Expect {
+            next: 0,
+            strain: 0.5,
+        };
+        assert_eq!(e.take(Stream::Frames, 0, 0.501), None);
+        assert_eq!(e.take(Stream::Frames, 1, 0.502), None);
+        // Items 2..=6 never came.
+        assert_eq!(
+            e.take(Stream::Frames, 7, 0.508),
+            Some(Gap {
+                stream: Stream::Frames,
+                count: 5,
+                after: 0.502,
+                before: 0.508
+            })
+        );
+        assert_eq!(e.take(Stream::Frames, 8, 0.509), None);
+        // The end record says 12 were sent: 9, 10, 11 are missing at the end.
+        let tail = e.take(Stream::Frames, 12, 0.6).unwrap();
+        assert_eq!((tail.count, tail.after, tail.before), (3, 0.509, 0.6));
+        // A reader that joined late missed the start.
+        let mut late = Expect {
+            next: 0,
+            strain: 0.0,
+        };
+        assert_eq!(late.take(Stream::Observables, 40, 0.04).unwrap().count, 40);
     }
 }

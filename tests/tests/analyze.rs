@@ -273,3 +273,49 @@ fn displacements_rebuilt_from_positions_match_the_cumulative_ones() {
         }
     }
 }
+
+#[test]
+fn a_window_beyond_the_run_is_refused_naming_it_and_the_runs_strain() {
+    // As a new user would: the default window 0.5..1.5 on a run to 0.3.
+    let dir = scratch("analyze-empty-window");
+    ok(Command::new(durian_bin())
+        .args([
+            "sim", "--quiet", "--n", "300", "--drag", "pair", "--strain", "0.3",
+        ])
+        .args(["--shear-rate", "1e-2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap());
+    let out = Command::new(durian_bin())
+        .args(["analyze", "dissipation", "--no-publish", "--log"])
+        .arg(dir.join("frames.mcap"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("0.5..1.5")
+            && err.contains("0 observables records")
+            && err.contains("0.0000..0.3000"),
+        "{err}"
+    );
+    let summary = json(&dir.join("dissipation.json"));
+    assert!(
+        summary["no_data"].as_str().unwrap().contains("0.5..1.5"),
+        "{summary}"
+    );
+    // A window inside the run is fine.
+    ok(Command::new(durian_bin())
+        .args([
+            "analyze",
+            "dissipation",
+            "--no-publish",
+            "--param",
+            "from=0.1",
+            "--log",
+        ])
+        .arg(dir.join("frames.mcap"))
+        .output()
+        .unwrap());
+    assert!(json(&dir.join("dissipation.json")).get("no_data").is_none());
+}

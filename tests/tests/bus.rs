@@ -351,3 +351,102 @@ fn ls_and_echo_show_a_live_run_and_sigint_stops_a_subscriber_cleanly() {
     let rows = text.lines().filter(|l| !l.starts_with('#')).count();
     assert!(rows > 10, "{rows} rows");
 }
+
+/// `kill -SIG pid`.
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill {sig}");
+}
+
+#[test]
+fn an_analyzer_left_behind_reports_exactly_the_items_it_missed() {
+    let dir = scratch("bus-gap");
+    let run = run_id("gap");
+    let s = sim(
+        &run,
+        &dir.join("sim"),
+        &[
+            "--n",
+            "1240",
+            "--shear-rate",
+            "1e-4",
+            "--strain",
+            "0.3",
+            "--wait-subscribers",
+            "1",
+            "--wait-observables",
+            "1",
+            "--wait-limit",
+            "0.2",
+        ],
+    );
+    let analyzer = Command::new(durian_bin())
+        .args(["analyze", "rheology", "--no-publish", "--live", &run])
+        .args(["--param", "from=0", "--out"])
+        .arg(dir.join("rheology"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Stopped once the shear is under way, past the wait limit, then resumed.
+    let log = dir.join("sim/frames.mcap");
+    let t = Instant::now();
+    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 300_000 {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run never got going"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    signal(&analyzer, "-STOP");
+    std::thread::sleep(Duration::from_secs(1));
+    signal(&analyzer, "-CONT");
+    let (s, a) = (finish(s), finish(analyzer));
+    let sim_err = String::from_utf8_lossy(&s.stderr);
+    assert!(s.status.success(), "{sim_err}");
+    // The simulator counts what it gave up; the analyzer must say the same.
+    let given_up: u64 = sim_err
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("durian: ")?
+                .split(" deliveries")
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("the simulator gave nothing up: {sim_err}"));
+    let err = String::from_utf8_lossy(&a.stderr);
+    assert_eq!(
+        a.status.code(),
+        Some(3),
+        "degraded, not ok nor failed: {err}"
+    );
+    assert!(err.contains("missed") && err.contains("partial"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("rheology/rheology.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["complete"], false);
+    let missed = &summary["missed"];
+    let (obs, frames) = (
+        missed["observables"].as_u64().unwrap(),
+        missed["frames"].as_u64().unwrap(),
+    );
+    assert_eq!(obs + frames, given_up, "{missed}");
+    // What it used plus what it missed is every observables record of the run.
+    let recorded = messages(&log)
+        .iter()
+        .filter(|m| matches!(m, LogMessage::Observables(_)))
+        .count() as u64;
+    let used = summary["sigma_xy"]["samples"].as_u64().unwrap();
+    assert_eq!(used + obs, recorded, "{missed}");
+    for g in missed["gaps"].as_array().unwrap() {
+        let (after, before) = (g["after"].as_f64().unwrap(), g["before"].as_f64().unwrap());
+        assert!(
+            0.0 <= after && after < before && before <= 0.3 + 1e-9,
+            "{g}"
+        );
+    }
+}

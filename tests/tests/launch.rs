@@ -443,3 +443,64 @@ fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
     assert!(stderr.contains("no Rerun viewer listens"), "{stderr}");
     assert!(!dir.join("runs").exists(), "a run directory was made");
 }
+
+#[test]
+fn an_analyzer_left_behind_makes_the_run_degraded_not_failed() {
+    let dir = scratch("launch-degraded");
+    let file = launch_file(&dir, 0.6, BUILTIN, "mode = \"off\"");
+    let launcher = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let victim = loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        let found = Command::new("pgrep")
+            .args(["-f", "analyze rheology --live tiny-"])
+            .output()
+            .unwrap();
+        let pid = String::from_utf8_lossy(&found.stdout)
+            .lines()
+            .next()
+            .map(str::to_owned);
+        if let (Some(pid), true) = (pid, log_bigger_than(&dir, 200_000)) {
+            break pid;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Past the launch's wait limit (10 s), then resumed: it reads on to the end.
+    Command::new("kill")
+        .args(["-STOP", &victim])
+        .status()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(11));
+    Command::new("kill")
+        .args(["-CONT", &victim])
+        .status()
+        .unwrap();
+    let out = launcher.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("rheology DEGRADED") && stderr.contains("degraded: rheology"),
+        "{stderr}"
+    );
+    let run = run_dir(&dir);
+    complete_log(&run.join("frames.mcap"));
+    let summary = json(&run.join("rheology.json"));
+    assert_eq!(summary["complete"], false);
+    let missed = &summary["missed"];
+    let count = missed["observables"].as_u64().unwrap() + missed["frames"].as_u64().unwrap();
+    assert!(count > 0, "{summary}");
+    // The others read everything.
+    for name in ["dissipation", "velocity_field"] {
+        let s = json(&run.join(format!("{name}.json")));
+        assert_eq!(s["complete"], true, "{name}");
+        assert!(s.get("missed").is_none(), "{name}");
+    }
+}

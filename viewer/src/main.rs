@@ -322,7 +322,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                     drawn += 1;
                 }
             }
-            Item::Observables(_) => {}
+            Item::Observables(_) | Item::Gap(_) => {}
             Item::End(e) => eprintln!(
                 "durian-viewer: run ended ({}) at strain {:.4} ({:.2} s)",
                 e.reason,

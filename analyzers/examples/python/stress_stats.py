@@ -74,7 +74,7 @@ class ObservablesRecord(ctypes.Structure):
 
     iceoryx2 matches the payload by type name, size and alignment, so the
     name must be the one of Rust's #[type_name(...)] and the layout #[repr(C)]'s
-    (2 u64, 13 f64, 3 u64, 1 f64, 1 u64, 1 f64: 168 bytes, 8-aligned, no padding).
+    (2 u64, 13 f64, 3 u64, 1 f64, 1 u64, 1 f64, 1 u64: 176 bytes, 8-aligned, no padding).
     """
 
     _fields_ = (
@@ -92,6 +92,8 @@ class ObservablesRecord(ctypes.Structure):
         ]
         + [("step_dt", ctypes.c_double)]
         + [("solver_iterations", ctypes.c_uint64), ("solver_residual", ctypes.c_double)]
+        # The record's number from the publisher: a jump means missed records.
+        + [("sequence", ctypes.c_uint64)]
     )
 
     @staticmethod
@@ -100,7 +102,7 @@ class ObservablesRecord(ctypes.Structure):
         return "durian.v1.shm.ObservablesRecord"
 
 
-assert ctypes.sizeof(ObservablesRecord) == 168 and ctypes.alignment(ObservablesRecord) == 8
+assert ctypes.sizeof(ObservablesRecord) == 176 and ctypes.alignment(ObservablesRecord) == 8
 
 # [u8] on the Rust side: iceoryx2.get_type_name(c_uint8) is "u8", a Dynamic
 # (slice) payload of size 1, alignment 1, exactly what Rust registers.

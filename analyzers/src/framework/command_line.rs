@@ -38,10 +38,38 @@ pub struct AnalyzerArgs {
     pub no_publish: bool,
 }
 
-/// An analyzer that could not run, or stopped early, said in one line.
+/// The exit status of an analyzer that read the run to its end but missed
+/// items of it (its results are partial): launch files and sweeps report
+/// such a run as degraded.
+pub const EXIT_DEGRADED: u8 = 3;
+
+/// The exit status of an analyzer whose strain window held too little to
+/// average (e.g. a window beyond the end of the run).
+pub const EXIT_NO_DATA: u8 = 4;
+
+/// An analyzer that could not run, stopped early, or missed items, said in
+/// one line.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct CommandError(String);
+#[error("{message}")]
+pub struct CommandError {
+    message: String,
+    /// The exit status: 1, [`EXIT_DEGRADED`] or [`EXIT_NO_DATA`].
+    pub code: u8,
+}
+
+impl CommandError {
+    fn failed(message: impl Into<String>) -> Self {
+        Self {
+            message: message.into(),
+            code: 1,
+        }
+    }
+
+    /// The exit status this error calls for.
+    pub fn exit_code(&self) -> ExitCode {
+        ExitCode::from(self.code)
+    }
+}
 
 impl AnalyzerArgs {
     /// The parameters: the launch file's entry for `name`, then `--param`s.
@@ -51,9 +79,9 @@ impl AnalyzerArgs {
             None => Params::new(),
         };
         for kv in &self.params {
-            let (k, v) = kv
-                .split_once('=')
-                .ok_or_else(|| CommandError(format!("--param {kv:?}: expected KEY=VALUE")))?;
+            let (k, v) = kv.split_once('=').ok_or_else(|| {
+                CommandError::failed(format!("--param {kv:?}: expected KEY=VALUE"))
+            })?;
             // A value that is not TOML (a bare word) is taken as a string.
             let value: toml::Value = format!("v = {v}")
                 .parse::<toml::Table>()
@@ -70,10 +98,10 @@ impl AnalyzerArgs {
 /// `name` (empty if there is none).
 fn params_in_launch_file(path: &Path, name: &str) -> Result<Params, CommandError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| CommandError(format!("launch file {}: {e}", path.display())))?;
+        .map_err(|e| CommandError::failed(format!("launch file {}: {e}", path.display())))?;
     let doc: toml::Table = text
         .parse()
-        .map_err(|e| CommandError(format!("{}: {e}", path.display())))?;
+        .map_err(|e| CommandError::failed(format!("{}: {e}", path.display())))?;
     let entries = doc.get("analyzer").and_then(toml::Value::as_array);
     let entry = entries
         .into_iter()
@@ -93,8 +121,9 @@ pub fn run_from_args(
     args: &AnalyzerArgs,
 ) -> Result<(), CommandError> {
     let params = args.params(name)?;
-    let mut analyzer = build(&params).map_err(|e| CommandError(format!("analyzer {name}: {e}")))?;
-    let fail = |e: &dyn std::fmt::Display| CommandError(e.to_string());
+    let mut analyzer =
+        build(&params).map_err(|e| CommandError::failed(format!("analyzer {name}: {e}")))?;
+    let fail = |e: &dyn std::fmt::Display| CommandError::failed(e.to_string());
     let (mut source, dir): (Box<dyn FrameSource>, PathBuf) = match (&args.log, &args.live) {
         (Some(log), None) => {
             let dir = args
@@ -108,12 +137,12 @@ pub fn run_from_args(
             let dir = args
                 .out
                 .clone()
-                .ok_or_else(|| CommandError("--live needs --out DIR".into()))?;
+                .ok_or_else(|| CommandError::failed("--live needs --out DIR"))?;
             let live = LiveSource::connect(run_id, Streams::default(), Duration::from_secs(60))
                 .map_err(|e| fail(&e))?;
             (Box::new(live), dir)
         }
-        _ => return Err(CommandError("give --log FILE or --live RUN_ID".into())),
+        _ => return Err(CommandError::failed("give --log FILE or --live RUN_ID")),
     };
     let options = RunOptions {
         report_strain: args.report_strain,
@@ -126,9 +155,26 @@ pub fn run_from_args(
         outcome.log.display(),
         outcome.json.display()
     );
+    if let Some(note) = &outcome.note {
+        eprintln!("durian: {name}: warning: {note}");
+    }
     match outcome.error {
-        None => Ok(()),
-        Some(e) => Err(CommandError(format!(
+        None if !outcome.missed.is_empty() => Err(CommandError {
+            message: format!(
+                "missed {} of the live run (it fell behind past the simulator's wait limit): the results are partial and {} says complete: false",
+                outcome.missed.describe(),
+                outcome.json.display()
+            ),
+            code: EXIT_DEGRADED,
+        }),
+        None => match outcome.no_data {
+            None => Ok(()),
+            Some(why) => Err(CommandError {
+                message: format!("no data: {why} (summary {})", outcome.json.display()),
+                code: EXIT_NO_DATA,
+            }),
+        },
+        Some(e) => Err(CommandError::failed(format!(
             "{e} (what was computed up to then is in {})",
             outcome.json.display()
         ))),
@@ -161,7 +207,7 @@ pub fn main(
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{name}: {e}");
-            ExitCode::FAILURE
+            e.exit_code()
         }
     }
 }

@@ -5,9 +5,50 @@
 use super::summary::units_of;
 use super::{Analyzer, Emitter};
 use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
-use durian_schema::source::{FrameSource, Item, SourceError};
+use durian_schema::source::{FrameSource, Gap, Item, SourceError, Stream};
 use durian_schema::v1::RunEnd;
 use std::path::{Path, PathBuf};
+
+/// What an analyzer did not get of its lossless streams: written into its
+/// summary as `missed` (and `complete: false`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Missed {
+    pub observables: u64,
+    pub frames: u64,
+    /// Each gap: the stream, how many items, and the strains it lies between.
+    pub gaps: Vec<Gap>,
+}
+
+impl Missed {
+    fn add(&mut self, gap: Gap) {
+        match gap.stream {
+            Stream::Observables => self.observables += gap.count,
+            Stream::Frames => self.frames += gap.count,
+        }
+        self.gaps.push(gap);
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.gaps.is_empty()
+    }
+
+    /// E.g. `5447 observables and 42 frames, at strain 0.1203..0.5000`.
+    pub fn describe(&self) -> String {
+        let mut what = Vec::new();
+        if self.observables > 0 {
+            what.push(format!("{} observables", self.observables));
+        }
+        if self.frames > 0 {
+            what.push(format!("{} frames", self.frames));
+        }
+        let ranges: Vec<String> = self
+            .gaps
+            .iter()
+            .map(|g| format!("{:.4}..{:.4}", g.after, g.before))
+            .collect();
+        format!("{}, at strain {}", what.join(" and "), ranges.join(", "))
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum AnalyzeError {
@@ -31,6 +72,35 @@ pub struct Outcome {
     /// The stream ended early (e.g. the publisher vanished); what was
     /// computed up to then is still written.
     pub error: Option<AnalyzeError>,
+    /// Items of the stream that never came (a live reader left behind).
+    pub missed: Missed,
+    /// What the source said about the stream (e.g. a truncated log).
+    pub note: Option<String>,
+    /// Why the analyzer's window holds too little to average (said in the
+    /// summary as `no_data`).
+    pub no_data: Option<String>,
+}
+
+/// Why `coverage` is too thin to average, naming the window and the strain
+/// the run covered.
+fn no_data(coverage: Option<super::Coverage>, covered: Option<(f64, f64)>) -> Option<String> {
+    let c = coverage.filter(|c| c.samples < super::MIN_SAMPLES)?;
+    let to = if c.to.is_finite() {
+        format!("{}", c.to)
+    } else {
+        "the end".into()
+    };
+    let run = match covered {
+        Some((a, b)) => format!("the run covers strain {a:.4}..{b:.4}"),
+        None => "the run brought nothing".into(),
+    };
+    Some(format!(
+        "the strain window {}..{to} holds {} {} (at least {} make a block-averaged error): {run}; choose from/to inside it",
+        c.from,
+        c.samples,
+        c.sample,
+        super::MIN_SAMPLES
+    ))
 }
 
 /// How a run of an analyzer is set up.
@@ -94,6 +164,9 @@ pub fn run(
         }
         Ok(())
     };
+    let mut missed = Missed::default();
+    // The strain of the first and the last item read.
+    let mut covered: Option<(f64, f64)> = None;
     let error = loop {
         let item = match source.next_item() {
             Ok(Some(item)) => item,
@@ -102,10 +175,12 @@ pub fn run(
         };
         match item {
             Item::Observables(o) => {
+                covered = Some(covered.map_or((o.strain, o.strain), |(a, _)| (a, o.strain)));
                 (out.step, out.time, out.strain) = (o.step, o.time, o.strain);
                 analyzer.observables(&o, &mut out);
             }
             Item::Frame(f) => {
+                covered = Some(covered.map_or((f.strain, f.strain), |(a, _)| (a, f.strain)));
                 (out.step, out.time, out.strain) = (f.step, f.time, f.strain);
                 analyzer.frame(&f, &mut out);
                 if f.strain >= next_report {
@@ -113,6 +188,11 @@ pub fn run(
                     analyzer.report(&mut out);
                     next_report += report_strain;
                 }
+            }
+            Item::Gap(g) => {
+                // Every result from here on is computed on partial data.
+                out.partial = true;
+                missed.add(g);
             }
             Item::End(e) => end = Some(e),
         }
@@ -131,11 +211,19 @@ pub fn run(
         // viewer polling the service picks up the final results.
         bus.linger(std::time::Duration::from_millis(500));
     }
+    let no_data = no_data(analyzer.coverage(), covered);
     let mut summary = analyzer.summary();
     if let serde_json::Value::Object(m) = &mut summary {
         m.insert("analyzer".into(), name.into());
         m.insert("run_id".into(), info.run_id.clone().into());
-        m.insert("complete".into(), (error.is_none() && end.is_some()).into());
+        let complete = error.is_none() && end.is_some() && missed.is_empty();
+        m.insert("complete".into(), complete.into());
+        if !missed.is_empty() {
+            m.insert("missed".into(), super::summary::to_object(&missed));
+        }
+        if let Some(why) = &no_data {
+            m.insert("no_data".into(), why.clone().into());
+        }
         if let Some(note) = source.note() {
             m.insert("note".into(), note.into());
         }
@@ -153,5 +241,8 @@ pub fn run(
         log: log_path,
         json: json_path,
         error,
+        missed,
+        note: source.note(),
+        no_data,
     })
 }

@@ -9,8 +9,10 @@ mod drive;
 pub mod params;
 pub mod summary;
 
-pub use command_line::{AnalyzerArgs, CommandError, main, run_from_args};
-pub use drive::{AnalyzeError, Outcome, RunOptions, run};
+pub use command_line::{
+    AnalyzerArgs, CommandError, EXIT_DEGRADED, EXIT_NO_DATA, main, run_from_args,
+};
+pub use drive::{AnalyzeError, Missed, Outcome, RunOptions, run};
 pub use params::{ParamError, Params};
 pub use summary::{SHARED_UNITS, Units};
 
@@ -23,6 +25,8 @@ pub struct Emitter {
     pub(crate) time: f64,
     pub(crate) strain: f64,
     pub(crate) last: bool,
+    /// Set once items of the stream were missed: results are marked partial.
+    pub(crate) partial: bool,
     /// Reports asked of the analyzer so far, this one included.
     pub(crate) reports: u64,
     pub results: Vec<v1::Result>,
@@ -38,6 +42,7 @@ impl Emitter {
             time: 0.0,
             strain: 0.0,
             last: false,
+            partial: false,
             reports: 0,
             results: Vec::new(),
         }
@@ -51,6 +56,7 @@ impl Emitter {
             time: self.time,
             strain: self.strain,
             r#final: self.last,
+            partial: self.partial,
             value: Some(value),
         });
     }
@@ -135,7 +141,25 @@ pub trait Analyzer {
     fn units(&self) -> Units {
         Vec::new()
     }
+    /// What the analyzer averaged over its strain window: a window with
+    /// fewer than [`MIN_SAMPLES`] samples is reported as holding no data.
+    fn coverage(&self) -> Option<Coverage> {
+        None
+    }
 }
+
+/// The samples an analyzer's strain window `from..to` held.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Coverage {
+    pub from: f64,
+    pub to: f64,
+    pub samples: usize,
+    /// What one sample is ("observables records", "frames").
+    pub sample: &'static str,
+}
+
+/// Fewer samples than this make no block-averaged error.
+pub const MIN_SAMPLES: usize = 16;
 
 /// One entry of the registry: a new analyzer is a file plus one of these.
 pub struct Registration {

@@ -24,6 +24,12 @@ pub struct Recorded<T> {
     /// What the source said about the stream (e.g. a truncated log).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// Items of a live stream that never came (then `complete` is false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missed: Option<super::Missed>,
+    /// Why the strain window held too little to average.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub no_data: Option<String>,
     #[serde(default)]
     pub units: BTreeMap<String, String>,
     #[serde(flatten)]
@@ -79,11 +85,19 @@ pub const SHARED_UNITS: &[(&str, &str)] = &[
     ),
     (
         "complete",
-        "true if the analyzer read the run to its end record without an error",
+        "true if the analyzer read the run to its end record without an error and missed none of it",
     ),
     (
         "note",
         "what the source said about the stream (e.g. a truncated log)",
+    ),
+    (
+        "no_data",
+        "why the strain window held too few samples to average (the numbers beside it are then not measurements): the window and the strain the run covered",
+    ),
+    (
+        "missed",
+        "items of the live stream this analyzer never got (it fell behind past the simulator's wait limit): counts of observables and frames, and each gap with the strains it lies between; the results are then partial and complete is false",
     ),
 ];
 

@@ -92,11 +92,18 @@ fn only(sweep: &Sweep, k: usize) -> anyhow::Result<()> {
     );
     let t = Instant::now();
     let status = pool::start(sweep, run)?.wait()?;
-    pool::finish(sweep, run, status)?;
+    let finished = pool::finish(sweep, run, status)?;
     eprintln!(
         "durian: {} finished in {:.0} s",
         run.name,
         t.elapsed().as_secs_f64()
     );
+    if finished == pool::Finished::Degraded {
+        return Err(crate::supervise::Degraded {
+            names: format!("run {}", run.name),
+            logs: sweep.run_file(run, "log").display().to_string(),
+        }
+        .into());
+    }
     Ok(())
 }

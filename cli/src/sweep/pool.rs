@@ -35,17 +35,40 @@ pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     Process::spawn(&run.name, Role::Source, command, &sweep.dir, &[])
 }
 
-/// Marks a run finished if its pipeline succeeded.
-pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<()> {
-    if !status.success() {
+/// How a run's pipeline ended, for the sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Finished {
+    Complete,
+    /// Finished, but an analyzer missed items of the live run: kept (marked
+    /// `degraded`, not run again), and left out of the report.
+    Degraded,
+}
+
+/// Marks a run finished if its pipeline succeeded, and degraded too if an
+/// analyzer of it missed items.
+pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Finished> {
+    let degraded = status.code() == Some(i32::from(durian_analyzers::framework::EXIT_DEGRADED));
+    if !status.success() && !degraded {
         bail!(
             "run {} failed ({status}); its output: {}",
             run.name,
             sweep.run_file(run, "log").display()
         );
     }
-    std::fs::write(sweep.run_dir(run).join("done"), "").with_context(|| run.name.clone())?;
-    Ok(())
+    let dir = sweep.run_dir(run);
+    if degraded {
+        std::fs::write(
+            dir.join("degraded"),
+            "an analyzer missed items of the live run (its summary lists them under `missed`); the report leaves this run out; remove this directory to run it again\n",
+        )
+        .with_context(|| run.name.clone())?;
+    }
+    std::fs::write(dir.join("done"), "").with_context(|| run.name.clone())?;
+    Ok(if degraded {
+        Finished::Degraded
+    } else {
+        Finished::Complete
+    })
 }
 
 /// The follower of a run's log, for its progress.
@@ -113,6 +136,7 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
     let mut queue = pending.into_iter();
     let mut running: Vec<Going> = Vec::new();
     let (mut done, mut failed, mut durations) = (skipped, Vec::new(), Vec::new());
+    let mut degraded: Vec<String> = Vec::new();
     loop {
         if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
             eprintln!("\ndurian: stopping the sweep; unfinished runs start again next time");
@@ -142,7 +166,16 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
                 let going = running.remove(k);
                 durations.push(going.started.elapsed().as_secs_f64());
                 match finish(sweep, going.run, exit) {
-                    Ok(()) => done += 1,
+                    Ok(Finished::Complete) => done += 1,
+                    Ok(Finished::Degraded) => {
+                        done += 1;
+                        status_line::note(&format!(
+                            "durian: run {} is degraded: an analyzer missed items of it (see {})",
+                            going.run.name,
+                            sweep.run_file(going.run, "log").display()
+                        ));
+                        degraded.push(going.run.name.clone());
+                    }
                     Err(e) => {
                         status_line::note(&format!("durian: {e}"));
                         failed.push(going.run.name.clone());
@@ -166,8 +199,13 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
                 ));
                 now.push(describe(g.run, progress));
             }
+            let degraded = if degraded.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} degraded)", degraded.len())
+            };
             format!(
-                "sweep: {done}/{} done, {} failed, {:.0} s, {} | {}",
+                "sweep: {done}/{} done{degraded}, {} failed, {:.0} s, {} | {}",
                 sweep.runs.len(),
                 failed.len(),
                 started.elapsed().as_secs_f64(),
@@ -192,6 +230,13 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
             failed.join(", "),
             sweep.dir.display()
         );
+    }
+    if !degraded.is_empty() {
+        return Err(crate::supervise::Degraded {
+            names: format!("{} run(s) ({})", degraded.len(), degraded.join(", ")),
+            logs: sweep.dir.display().to_string(),
+        }
+        .into());
     }
     Ok(())
 }

@@ -89,7 +89,11 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         return Err(format!("fit rates {lo:e}..{hi:e}: need 0 < low <= high"));
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let (runs, unfinished) = read(dir)?;
+    let crate::runs::Runs {
+        finished: runs,
+        unfinished,
+        degraded,
+    } = read(dir)?;
     let fams = families(&runs);
     let mut md = String::new();
     tables::header(
@@ -98,6 +102,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         runs.len(),
         fams.len(),
         &unfinished,
+        &degraded,
         options.fit_rates,
     );
     let mut summary = Vec::new();

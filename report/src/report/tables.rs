@@ -14,26 +14,33 @@ pub(super) fn header(
     runs: usize,
     families: usize,
     unfinished: &[PathBuf],
+    degraded: &[PathBuf],
     fit_rates: Option<(f64, f64)>,
 ) {
-    let _ = writeln!(
-        md,
-        "# durian report: {}\n\n{} runs in {} families.{}\n",
-        dir.display(),
-        runs,
-        families,
-        if unfinished.is_empty() {
+    let left_out = |why: &str, dirs: &[PathBuf]| {
+        if dirs.is_empty() {
             String::new()
         } else {
             format!(
-                " Left out, unfinished: {}.",
-                unfinished
-                    .iter()
+                " Left out, {why}: {}.",
+                dirs.iter()
                     .map(|p| p.file_name().unwrap_or_default().to_string_lossy())
                     .collect::<Vec<_>>()
                     .join(", ")
             )
         }
+    };
+    let _ = writeln!(
+        md,
+        "# durian report: {}\n\n{} runs in {} families.{}{}\n",
+        dir.display(),
+        runs,
+        families,
+        left_out("unfinished", unfinished),
+        left_out(
+            "degraded (an analyzer missed items of the live stream: see its summary's `missed`)",
+            degraded
+        ),
     );
     if let Some((lo, hi)) = fit_rates {
         let _ = writeln!(

@@ -68,6 +68,7 @@ impl Default for PublishOptions {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PublishStats {
     pub frames: u64,
+    pub observables: u64,
     pub previews: u64,
     /// Deliveries given up after `wait_limit` (a stuck or dead subscriber).
     pub gave_up: u64,
@@ -243,9 +244,14 @@ impl BusPublisher {
     }
 
     pub fn observables(&mut self, o: &Observables) -> Result<(), BusError> {
+        let record = ObservablesRecord {
+            sequence: self.stats.observables,
+            ..ObservablesRecord::from(o)
+        };
         self.observables
-            .send_copy(ObservablesRecord::from(o))
+            .send_copy(record)
             .map_err(ice("send observables"))?;
+        self.stats.observables += 1;
         Ok(())
     }
 
@@ -289,7 +295,13 @@ impl BusPublisher {
     /// The explicit end of stream; lingers briefly so that subscribers that
     /// are just connecting still get it from history.
     pub fn end(&mut self, end: &RunEnd) -> Result<(), BusError> {
-        self.send_bytes("end", end)?;
+        // What was sent, so that a subscriber can count what it missed.
+        let end = RunEnd {
+            frames_published: self.stats.frames,
+            observables_published: self.stats.observables,
+            ..end.clone()
+        };
+        self.send_bytes("end", &end)?;
         let _ = self.wake.notify();
         let until = Instant::now() + Duration::from_millis(200);
         while Instant::now() < until {
