@@ -447,7 +447,8 @@ fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
 #[test]
 fn an_analyzer_left_behind_makes_the_run_degraded_not_failed() {
     let dir = scratch("launch-degraded");
-    let file = launch_file(&dir, 0.6, BUILTIN, "mode = \"off\"");
+    // Long enough that the stopped analyzer's buffer fills before the end.
+    let file = launch_file(&dir, 3.0, BUILTIN, "mode = \"off\"");
     let launcher = Command::new(durian_bin())
         .arg("launch")
         .arg(&file)
