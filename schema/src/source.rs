@@ -134,6 +134,10 @@ impl FrameSource for ReplaySource {
     }
 }
 
+/// Observables a [`LiveSource`] holds beyond those up to its queued frame
+/// (the subscriber's own buffer, [`bus::OBSERVABLE_BUFFER`], holds more).
+pub const OBSERVABLES_QUEUED: usize = 64;
+
 /// A running simulation on the bus.
 pub struct LiveSource {
     run_id: String,
@@ -272,16 +276,26 @@ impl LiveSource {
         })
     }
 
-    fn drain(&mut self) -> Result<bool, BusError> {
+    /// Moves what the subscribers hold into this reader's queues, but only
+    /// as much as the next items need: one frame at a time, the rest left
+    /// in the subscriber's shared-memory buffer, so that a reader that
+    /// falls behind fills that buffer and the simulator waits for it (the
+    /// lossless frames) or overwrites its oldest (the lossy preview), and
+    /// this process's memory stays bounded however long the run. Receiving
+    /// everything at once would free the buffer at every call: the
+    /// simulator would never wait, and the queues would hold the whole
+    /// lead it takes over a slow reader (a GB at N = 19840, see
+    /// bench/memory). The observables of the queued frame's step and before
+    /// were published before it, so they are all received after it; beyond
+    /// those, at most [`OBSERVABLES_QUEUED`] wait here. `everything`
+    /// (a vanished publisher) takes all that is left at once.
+    fn drain(&mut self, everything: bool) -> Result<bool, BusError> {
         let mut got = false;
-        if let Some(sub) = &self.observables {
-            while let Some(s) = sub.receive().map_err(bus::ice("receive observables"))? {
-                self.queue_obs.push_back(Observables::from(s.payload()));
-                got = true;
-            }
-        }
         if let Some(sub) = &self.frames {
-            while let Some(s) = sub.receive().map_err(bus::ice("receive frame"))? {
+            while self.queue_frames.is_empty() || everything {
+                let Some(s) = sub.receive().map_err(bus::ice("receive frame"))? else {
+                    break;
+                };
                 let header = *s.user_header();
                 let mut frame = Frame::default();
                 read_shm(&header, s.payload(), &mut frame).map_err(|e| BusError::Malformed {
@@ -294,6 +308,21 @@ impl LiveSource {
                 self.next_sequence = header.sequence + 1;
                 self.received += 1;
                 self.queue_frames.push_back(frame);
+                got = true;
+            }
+        }
+        if let Some(sub) = &self.observables {
+            let newest_frame = self.queue_frames.back().map(|f| f.step);
+            loop {
+                let caught_up = newest_frame
+                    .is_none_or(|step| self.queue_obs.back().is_some_and(|o| o.step >= step));
+                if caught_up && self.queue_obs.len() >= OBSERVABLES_QUEUED && !everything {
+                    break;
+                }
+                let Some(s) = sub.receive().map_err(bus::ice("receive observables"))? else {
+                    break;
+                };
+                self.queue_obs.push_back(Observables::from(s.payload()));
                 got = true;
             }
         }
@@ -348,7 +377,7 @@ impl FrameSource for LiveSource {
             return Ok(None);
         }
         loop {
-            if self.drain()? {
+            if self.drain(false)? {
                 self.last_data = Instant::now();
             }
             if let Some(item) = self.pop() {
@@ -356,7 +385,7 @@ impl FrameSource for LiveSource {
             }
             if let Some(end) = self.end.take() {
                 // Anything published before the end is visible by now.
-                self.drain()?;
+                self.drain(false)?;
                 if let Some(item) = self.pop() {
                     self.end = Some(end);
                     return Ok(Some(item));
@@ -369,7 +398,7 @@ impl FrameSource for LiveSource {
             }
             if self.last_data.elapsed() >= self.silence {
                 if !self.publisher_alive() {
-                    self.drain()?;
+                    self.drain(true)?;
                     if let Some(item) = self.pop() {
                         return Ok(Some(item));
                     }

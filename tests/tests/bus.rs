@@ -108,6 +108,53 @@ fn two_subscribers_receive_every_frame_once_in_order() {
 }
 
 #[test]
+fn a_slow_reader_holds_the_simulator_back_rather_than_queueing_its_lead() {
+    // The reader keeps at most one frame of its own; the rest waits in the
+    // subscriber's shared-memory buffer, so the simulator cannot get more
+    // than that buffer ahead (a reader that queued everything it could
+    // receive would let the simulator run to the end at once and hold its
+    // whole lead in memory).
+    let dir = scratch("bus-slow-reader");
+    let run = run_id("slow-reader");
+    let mut s = sim(
+        &run,
+        &dir.join("sim"),
+        &["--n", "500", "--strain", "0.1", "--wait-subscribers", "1"],
+    );
+    let mut live = LiveSource::connect(&run, Streams::default(), Duration::from_secs(60)).unwrap();
+    let (mut frames, mut at_exit) = (0u64, None);
+    let mut items = Vec::new();
+    while let Some(item) = live.next_item().unwrap() {
+        if matches!(item, Item::Frame(_)) {
+            frames += 1;
+            std::thread::sleep(Duration::from_millis(20));
+            if at_exit.is_none() && s.try_wait().unwrap().is_some() {
+                at_exit = Some(frames);
+            }
+        }
+        items.push(item);
+    }
+    let out = finish(s);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut replay = ReplaySource::open(dir.join("sim/frames.mcap"), Streams::default()).unwrap();
+    let mut replay_items = Vec::new();
+    while let Some(item) = replay.next_item().unwrap() {
+        replay_items.push(item);
+    }
+    assert_same(&items, &replay_items, "slow reader vs replay");
+    let ahead = frames - at_exit.unwrap_or(frames);
+    let bound = durian_schema::bus::FRAME_BUFFER as u64 + 1;
+    assert!(
+        ahead <= bound,
+        "the simulator ended {ahead} frames ahead of its reader (at most {bound} may wait for it)"
+    );
+}
+
+#[test]
 fn live_and_replay_sources_yield_the_same_items() {
     let dir = scratch("bus-live-replay");
     let run = run_id("live-replay");
