@@ -123,6 +123,21 @@ pub struct Locator<'t> {
     file: String,
     text: &'t str,
     doc: toml::de::DeTable<'t>,
+    /// The file this text was made from, if it was (a sweep's runs are
+    /// made from the sweep file): errors point there instead.
+    origin: Option<&'t Origin<'t>>,
+}
+
+/// The file a launch text was made from, and where in it each key of the
+/// made text came from.
+pub struct Origin<'t> {
+    pub loc: Locator<'t>,
+    /// The places in the origin a value at `path` of the made text may have
+    /// come from, tried in order before the same path (keys the origin
+    /// sets under other names).
+    pub sources: fn(&[At]) -> &'static [&'static [At<'static>]],
+    /// Where an error that none of those find points: the table that made the text.
+    pub fallback: &'static [At<'static>],
 }
 
 impl<'t> Locator<'t> {
@@ -133,7 +148,14 @@ impl<'t> Locator<'t> {
             // A file that does not parse has its error from toml itself.
             doc: toml::de::DeTable::parse(text)
                 .map_or_else(|_| Default::default(), |d| d.into_inner()),
+            origin: None,
         }
+    }
+
+    /// Errors about this text point into `origin` instead.
+    pub fn made_from(mut self, origin: &'t Origin<'t>) -> Self {
+        self.origin = Some(origin);
+        self
     }
 
     /// The 1-based line of byte offset `at`.
@@ -141,9 +163,10 @@ impl<'t> Locator<'t> {
         self.text[..at.min(self.text.len())].matches('\n').count() + 1
     }
 
-    /// The line of the value at `path`; where that key is absent (a
-    /// default), the line of the deepest enclosing table in the file.
-    pub fn line(&self, path: &[At]) -> Option<usize> {
+    /// The line of the value at `path` and whether all of `path` was found;
+    /// where it is absent (a default), the line of the deepest enclosing
+    /// table in the file.
+    fn find(&self, path: &[At]) -> (Option<usize>, bool) {
         let mut here: Option<&toml::Spanned<toml::de::DeValue>> = None;
         let mut line = None;
         for step in path {
@@ -153,15 +176,42 @@ impl<'t> Locator<'t> {
                 (At::Item(i), Some(v)) => v.get_ref().get(*i),
                 (At::Item(_), None) => None,
             };
-            let Some(v) = next else { break };
+            let Some(v) = next else {
+                return (line, false);
+            };
             line = Some(self.line_of(v.span().start));
             here = Some(v);
         }
-        line
+        (line, true)
     }
 
-    /// `file:line` of the value at `path` (just `file` if nothing of it is in the file).
+    /// The line of the value at `path`; where that key is absent (a
+    /// default), the line of the deepest enclosing table in the file.
+    pub fn line(&self, path: &[At]) -> Option<usize> {
+        self.find(path).0
+    }
+
+    /// `file:line` of the value at `path` (just `file` if nothing of it is
+    /// in the file); in the origin, if there is one.
     pub fn at(&self, path: &[At]) -> String {
+        let Some(o) = self.origin else {
+            return self.own_at(path);
+        };
+        let exact = (o.sources)(path)
+            .iter()
+            .copied()
+            .chain([path])
+            .find_map(|p| match o.loc.find(p) {
+                (Some(line), true) => Some(line),
+                _ => None,
+            });
+        match exact.or_else(|| o.loc.line(o.fallback)) {
+            Some(line) => format!("{}:{line}", o.loc.file),
+            None => o.loc.file.clone(),
+        }
+    }
+
+    fn own_at(&self, path: &[At]) -> String {
         match self.line(path) {
             Some(line) => format!("{}:{line}", self.file),
             None => self.file.clone(),
@@ -169,13 +219,39 @@ impl<'t> Locator<'t> {
     }
 
     /// A parse error of toml's (its message shows the line and the text
-    /// around it) after `file:line:`.
+    /// around it) after `file:line:`. In a text made from another file, the
+    /// error points at the table that made it, with toml's bare message.
     pub fn syntax(&self, e: &toml::de::Error) -> anyhow::Error {
+        if let Some(o) = self.origin {
+            return anyhow!("{}: {}", self.at(o.fallback), e.message().trim_end());
+        }
         match e.span() {
             Some(span) => anyhow!("{}:{}: {e}", self.file, self.line_of(span.start)),
             None => anyhow!("{}: {e}", self.file),
         }
     }
+}
+
+/// A sweep file's own `[sim]` and `[[analyzer]]` tables read as a launch
+/// file reads them, so that a wrong key or type is reported at its line in
+/// the sweep file (each run's launch file is made from them; its `[run]`
+/// and `[viewer]` are the sweep's own).
+pub fn check_sweep_tables(path: &Path, text: &str) -> anyhow::Result<()> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct RawSweep {
+        sweep: toml::Value,
+        #[serde(default)]
+        sim: SimParams,
+        #[serde(default)]
+        analyzer: Vec<toml::Table>,
+        run: Option<toml::Value>,
+        viewer: Option<toml::Value>,
+    }
+    toml::from_str::<RawSweep>(text)
+        .map(|_| ())
+        .map_err(|e| Locator::new(path, text).syntax(&e))
 }
 
 impl Launch {
@@ -186,8 +262,22 @@ impl Launch {
     }
 
     pub fn parse(path: &Path, text: String) -> anyhow::Result<Self> {
+        Self::parse_in(path, text, None)
+    }
+
+    /// A launch text made from another file (a sweep's run from the sweep
+    /// file): its errors point into `origin`.
+    pub fn parse_made_from(path: &Path, text: String, origin: &Origin) -> anyhow::Result<Self> {
+        Self::parse_in(path, text, Some(origin))
+    }
+
+    fn parse_in(path: &Path, text: String, origin: Option<&Origin>) -> anyhow::Result<Self> {
         use At::{Item, Key};
         let loc = Locator::new(path, &text);
+        let loc = match origin {
+            Some(o) => loc.made_from(o),
+            None => loc,
+        };
         let raw: Raw = toml::from_str(&text).map_err(|e| loc.syntax(&e))?;
         let sim = raw
             .sim

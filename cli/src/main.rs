@@ -3,6 +3,8 @@
 
 mod analyze;
 mod bus;
+#[cfg(test)]
+mod fuzz_tests;
 mod inspect;
 mod launch;
 mod launch_file;

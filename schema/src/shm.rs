@@ -38,6 +38,18 @@ impl Name {
         // A header written by another process is only trusted as far as UTF-8 goes.
         std::str::from_utf8(&self.bytes[..len]).unwrap_or("<invalid utf-8>")
     }
+
+    /// The name, if it is one: a length within the bytes, and UTF-8.
+    pub fn checked(&self) -> Result<&str, ShmError> {
+        let len = self.len as usize;
+        if len > MAX_NAME {
+            return Err(ShmError::Garbage(format!(
+                "a name of {len} bytes (at most {MAX_NAME} fit)"
+            )));
+        }
+        std::str::from_utf8(&self.bytes[..len])
+            .map_err(|e| ShmError::Garbage(format!("a name that is not UTF-8 ({e})")))
+    }
 }
 
 impl Default for Name {
@@ -106,6 +118,24 @@ pub enum ShmError {
     },
     #[error("the shared-memory slice holds {slice} particles but the header says {header}")]
     SliceLength { slice: usize, header: u64 },
+    /// A value no simulator writes: the record is refused, not trusted.
+    #[error("the shared-memory record holds {0}")]
+    Garbage(String),
+}
+
+/// `Ok` if every value is finite (and `positive` ones above zero, the
+/// `non_negative` ones not below): the simulator stops before it would
+/// emit anything else, so a record that breaks this was not written by one.
+fn check_values(values: &[(&str, f64)], positive: &[&str], non_negative: &[&str]) -> Result<(), ShmError> {
+    for &(name, v) in values {
+        let ok = v.is_finite()
+            && !(positive.contains(&name) && v <= 0.0)
+            && !(non_negative.contains(&name) && v < 0.0);
+        if !ok {
+            return Err(ShmError::Garbage(format!("{name} = {v}")));
+        }
+    }
+    Ok(())
 }
 
 /// The header of `frame`, after checking that every column has one entry
@@ -202,10 +232,42 @@ pub fn read_shm(
             header: header.n,
         });
     }
+    let h = header;
+    check_values(
+        &[
+            ("time", h.time),
+            ("strain", h.strain),
+            ("tilt", h.tilt),
+            ("lx", h.lx),
+            ("ly", h.ly),
+            ("shear_rate", h.shear_rate),
+            ("sigma_xx", h.sigma_xx),
+            ("sigma_xy", h.sigma_xy),
+            ("sigma_yy", h.sigma_yy),
+            ("energy", h.energy),
+            ("dissipation", h.dissipation),
+        ],
+        &["lx", "ly"],
+        &["shear_rate"],
+    )?;
+    let (run_id, drag) = (h.run_id.checked()?, h.drag.checked()?);
+    for (i, p) in particles.iter().enumerate() {
+        let values = [
+            ("x", p.x),
+            ("y", p.y),
+            ("vx", p.vx),
+            ("vy", p.vy),
+            ("ux", p.ux),
+            ("uy", p.uy),
+            ("radius", p.radius),
+        ];
+        check_values(&values, &["radius"], &[])
+            .map_err(|e| ShmError::Garbage(format!("particle {i}: {e}")))?;
+    }
     frame.run_id.clear();
-    frame.run_id.push_str(header.run_id.as_str());
+    frame.run_id.push_str(run_id);
     frame.drag.clear();
-    frame.drag.push_str(header.drag.as_str());
+    frame.drag.push_str(drag);
     frame.step = header.step;
     frame.time = header.time;
     frame.strain = header.strain;
@@ -297,6 +359,38 @@ observables_record_fields!(
     solver_iterations,
     solver_residual,
 );
+
+impl ObservablesRecord {
+    /// The observables, if the record is one a simulator wrote (every
+    /// value finite): what a reader of the bus takes, never the record
+    /// unchecked.
+    pub fn checked(&self) -> Result<crate::v1::Observables, ShmError> {
+        let o = self;
+        check_values(
+            &[
+                ("time", o.time),
+                ("strain", o.strain),
+                ("tilt", o.tilt),
+                ("sigma_xx", o.sigma_xx),
+                ("sigma_xy", o.sigma_xy),
+                ("sigma_yy", o.sigma_yy),
+                ("energy", o.energy),
+                ("dissipation", o.dissipation),
+                ("gamma", o.gamma),
+                ("max_overlap", o.max_overlap),
+                ("sigma_drag_xx", o.sigma_drag_xx),
+                ("sigma_drag_xy", o.sigma_drag_xy),
+                ("sigma_drag_yy", o.sigma_drag_yy),
+                ("step_dt", o.step_dt),
+                ("solver_residual", o.solver_residual),
+            ],
+            &[],
+            &[],
+        )
+        .map_err(|e| ShmError::Garbage(format!("observables with {e}")))?;
+        Ok(o.into())
+    }
+}
 
 /// A frame as an owned header and particle vector (tests, and small copies).
 pub fn to_shm(frame: &Frame) -> Result<(FrameHeader, Vec<Particle>), ShmError> {

@@ -276,7 +276,11 @@ impl LiveSource {
         let mut got = false;
         if let Some(sub) = &self.observables {
             while let Some(s) = sub.receive().map_err(bus::ice("receive observables"))? {
-                self.queue_obs.push_back(Observables::from(s.payload()));
+                let o = s.payload().checked().map_err(|e| BusError::Malformed {
+                    what: "observables",
+                    error: e.to_string(),
+                })?;
+                self.queue_obs.push_back(o);
                 got = true;
             }
         }

@@ -3,6 +3,8 @@
 //! small non-affine velocities, random-walk displacements), made without the
 //! simulator so that the schema can be tested on its own.
 
+pub mod fuzz;
+
 use crate::mcap_log::LogMessage;
 use crate::rng::Rng;
 use crate::v1::{Frame, Observables, RunEnd, RunInfo};

@@ -3,7 +3,7 @@
 //! sweep is loaded, and where each run's directory, launch file and output
 //! go.
 
-use crate::launch_file::Launch;
+use crate::launch_file::{At, Launch, Locator, Origin};
 use anyhow::{Context, anyhow, bail};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -82,36 +82,89 @@ fn rate_key(rate: f64) -> String {
     format!("{rate:e}")
 }
 
+/// Where a run's `[sim]` values come from in the sweep file: the keys the
+/// sweep sets per run are its own lists (see [`Origin`]).
+fn sources(path: &[At]) -> &'static [&'static [At<'static>]] {
+    use At::Key;
+    match path {
+        [Key("sim"), Key(k)] => match *k {
+            "n" => &[&[Key("sweep"), Key("sizes")]],
+            "shear_rate" => &[&[Key("sweep"), Key("rates_by_drag")], &[Key("sweep"), Key("rates")]],
+            "drag" => &[&[Key("sweep"), Key("drags")]],
+            "seed" => &[&[Key("sweep"), Key("seeds")]],
+            "strain" => &[&[Key("sweep"), Key("strain")]],
+            "frame_strain" => &[&[Key("sweep"), Key("frame_strain")]],
+            _ => &[],
+        },
+        _ => &[],
+    }
+}
+
+/// The file's `[sweep]` table (read with the file's spans, so its errors
+/// name their line).
+#[derive(Deserialize)]
+struct SweepFile {
+    sweep: Option<SweepTable>,
+}
+
 impl Sweep {
     pub fn load(file: &Path) -> anyhow::Result<Self> {
+        use At::Key;
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("sweep file {}", file.display()))?;
-        let mut doc: toml::Table =
-            toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", file.display()))?;
-        let table: SweepTable = doc
-            .remove("sweep")
-            .ok_or_else(|| anyhow!("{}: no [sweep] table", file.display()))?
-            .try_into()
-            .map_err(|e| anyhow!("{}: [sweep]: {e}", file.display()))?;
-        if table.rates.is_empty()
-            || table
-                .rates
-                .iter()
-                .any(|r| r.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
-        {
+        let loc = Locator::new(file, &text);
+        let mut doc: toml::Table = toml::from_str(&text).map_err(|e| loc.syntax(&e))?;
+        doc.remove("sweep");
+        let table: SweepTable = toml::from_str::<SweepFile>(&text)
+            .map_err(|e| loc.syntax(&e))?
+            .sweep
+            .ok_or_else(|| anyhow!("{}: no [sweep] table", file.display()))?;
+        crate::launch_file::check_sweep_tables(file, &text)?;
+        let at = |key: &str| loc.at(&[Key("sweep"), Key(key)]);
+        let positive = |rates: &[f64]| {
+            !rates.is_empty()
+                && rates
+                    .iter()
+                    .all(|r| r.partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater))
+        };
+        if !positive(&table.rates) {
             bail!(
                 "{}: sweep.rates = {:?}: need positive shear rates",
-                file.display(),
+                at("rates"),
                 table.rates
             );
+        }
+        for (drag, rates) in &table.rates_by_drag {
+            if !positive(rates) {
+                bail!(
+                    "{}: sweep.rates_by_drag.{drag} = {rates:?}: need positive shear rates",
+                    loc.at(&[Key("sweep"), Key("rates_by_drag"), Key(drag)])
+                );
+            }
         }
         if table.name.is_empty() || table.name.contains(['/', ' ']) {
             bail!(
                 "{}: sweep.name = {:?}: a name without '/' or spaces",
-                file.display(),
+                at("name"),
                 table.name
             );
         }
+        for drag in &table.drags {
+            if toml::Value::from(drag.as_str())
+                .try_into::<durian_sim::choices::Drag>()
+                .is_err()
+            {
+                bail!(
+                    "{}: sweep.drags: {drag:?} is no drag law (mean or pair)",
+                    at("drags")
+                );
+            }
+        }
+        let origin = Origin {
+            loc: Locator::new(file, &text),
+            sources,
+            fallback: &[Key("sweep")],
+        };
         let sim = doc
             .get("sim")
             .and_then(|s| s.as_table())
@@ -158,9 +211,14 @@ impl Sweep {
                         viewer.insert("mode".into(), "off".into());
                         d.insert("viewer".into(), viewer.into());
                         let launch = toml::to_string(&d).expect("a TOML table serialises");
-                        // Every run checked now, not when its turn comes.
-                        Launch::parse(&dir.join(format!("{name}.toml")), launch.clone())
-                            .with_context(|| format!("{}: run {name}", file.display()))?;
+                        // Every run checked now, not when its turn comes;
+                        // its errors point into the sweep file.
+                        Launch::parse_made_from(
+                            &dir.join(format!("{name}.toml")),
+                            launch.clone(),
+                            &origin,
+                        )
+                        .map_err(|e| anyhow!("{e:#} (run {name})"))?;
                         runs.push(Run { name, launch });
                     }
                 }
@@ -194,5 +252,70 @@ impl Sweep {
 
     pub fn finished(&self, run: &Run) -> bool {
         self.run_dir(run).join("done").exists()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::fuzz_tests::{self, fuzz_toml};
+    use std::path::Path;
+
+    /// What a sweep file's errors may leave without a line: the things it lacks.
+    const ABSENT: &[&str] = &["no [sweep] table"];
+
+    /// The error of a sweep file of `text` (written as `t.toml` in a scratch dir).
+    fn error(text: &str) -> String {
+        let dir = std::env::temp_dir().join(format!("durian-plan-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("t.toml");
+        std::fs::write(&file, text).unwrap();
+        let e = format!("{:#}", super::Sweep::load(&file).err().expect("an error"));
+        e.replace(&file.display().to_string(), "t.toml")
+    }
+
+    #[test]
+    fn errors_name_the_line_of_the_sweep_file() {
+        let head = "[sweep]\nname = \"s\"\nrates = [1e-2]\n";
+        let e = error(&format!("{head}\n[sim]\nn = 300\nphi = 1.5\n"));
+        eprintln!("{e}");
+        assert!(e.starts_with("t.toml:7: sim.phi = 1.5: ") && e.ends_with("(run mean-n300-g1e-2-s1)"), "{e}");
+        let e = error(&format!("{head}sizes = [1]\n"));
+        assert!(e.starts_with("t.toml:4: sim.n = 1: "), "{e}");
+        let e = error(&format!("{head}drags = [\"fast\"]\n"));
+        assert!(e.starts_with("t.toml:4: sweep.drags: \"fast\""), "{e}");
+        let e = error(&format!("{head}\n[sim]\nstrian = 1\n"));
+        assert!(e.starts_with("t.toml:6: ") && e.contains("strian"), "{e}");
+        let e = error(&format!("{head}\n[[analyzer]]\nname = \"rheology\"\nfrom = 2.0\nto = 1.0\n"));
+        assert!(e.starts_with("t.toml:7: analyzer \"rheology\" (key from)"), "{e}");
+        let e = error("[sweep]\nname = \"s\"\nrates = [-1e-2]\n");
+        assert!(e.starts_with("t.toml:3: sweep.rates = [-0.01]"), "{e}");
+        let e = error("# a sweep\n[sweep]\nname = \"s\"\n");
+        assert!(e.starts_with("t.toml:2: ") && e.contains("rates"), "{e}");
+        let e = error("[sweep]\nname = \"s\"\nrates = [1e-2]\nsizes = \"big\"\n");
+        assert!(e.starts_with("t.toml:4: ") && e.contains("sizes"), "{e}");
+        let e = error("[sweep\n");
+        assert!(e.starts_with("t.toml:1: "), "{e}");
+    }
+
+    #[test]
+    fn fuzz_sweep_files() {
+        let study = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/thesis-l40.toml");
+        let mut seeds = vec![(
+            "thesis-l40".to_string(),
+            std::fs::read_to_string(study).unwrap(),
+        )];
+        seeds.push((
+            "small".into(),
+            "[sweep]\nname = \"s\"\noutput_dir = \"runs\"\nrates = [1e-2, 5e-3]\nsizes = [300]\ndrags = [\"mean\"]\nseeds = [1, 2]\nstrain = { \"1e-2\" = 0.2 }\nframe_strain = { \"5e-3\" = 2e-3 }\nslurm_time = \"00:10:00\"\n\n[sim]\nphi = 0.9\n\n[[analyzer]]\nname = \"rheology\"\nfrom = 0.05\n".into(),
+        ));
+        // The launch files' seeds with a [sweep] table on top.
+        for (name, text) in fuzz_tests::launch_seeds() {
+            let body = text.replace("[run]", "[sweep]").replace("name = \"x\"", "name = \"x\"\nrates = [1e-2]");
+            seeds.push((format!("{name} as a sweep"), format!("[sweep]\nname = \"l\"\nrates = [1e-2]\n\n{body}")));
+        }
+        fuzz_toml("sweep-files", 400, seeds, ABSENT, |path, text| {
+            std::fs::write(path, text)?;
+            super::Sweep::load(path).map(|_| ())
+        });
     }
 }

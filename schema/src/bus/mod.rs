@@ -32,7 +32,9 @@ pub use discovery::{port_counts, result_services, runs};
 pub use error::BusError;
 pub(crate) use error::ice;
 pub use publisher::{Awaited, BusPublisher, PublishOptions, PublishStats};
-pub use results::{RESULTS_HISTORY, ResultsPublisher, ResultsSubscriber, results_service};
+pub use results::{
+    RESULTS_HISTORY, ResultsPublisher, ResultsSubscriber, check as check_result, results_service,
+};
 pub(crate) use services::{
     BytesService, EventService, FrameService, ObsService, bytes_service, frame_service,
     observables_service, wake_service,

@@ -115,13 +115,59 @@ impl ResultsSubscriber {
     pub fn drain(&self) -> Result<Vec<crate::v1::Result>, BusError> {
         let mut out = Vec::new();
         while let Some(s) = self.subscriber.receive().map_err(ice("receive result"))? {
-            out.push(
-                crate::v1::Result::decode(s.payload()).map_err(|e| BusError::Malformed {
-                    what: "Result",
-                    error: e.to_string(),
-                })?,
-            );
+            let malformed = |error: String| BusError::Malformed {
+                what: "Result",
+                error,
+            };
+            let result =
+                crate::v1::Result::decode(s.payload()).map_err(|e| malformed(e.to_string()))?;
+            check(&result).map_err(malformed)?;
+            out.push(result);
         }
         Ok(out)
     }
+}
+
+/// `Ok` if the counts a reader sizes its work by agree with the data: a
+/// field's `nx * ny` values, a table's `rows` entries in every column (a
+/// viewer loops over them). A result off the bus is checked before it is
+/// drawn, so garbage is refused rather than trusted.
+pub fn check(result: &crate::v1::Result) -> Result<(), String> {
+    use crate::v1::result::Value;
+    match &result.value {
+        Some(Value::Field(f)) => {
+            let cells = u64::from(f.nx) * u64::from(f.ny);
+            if cells != f.values.len() as u64 {
+                return Err(format!(
+                    "{}: a {} x {} field with {} values",
+                    result.path,
+                    f.nx,
+                    f.ny,
+                    f.values.len()
+                ));
+            }
+        }
+        Some(Value::Table(t)) => {
+            if t.columns.is_empty() && t.rows > 0 {
+                return Err(format!(
+                    "{}: a table of {} rows without columns",
+                    result.path, t.rows
+                ));
+            }
+            for c in &t.columns {
+                let rows = u64::from(t.rows);
+                if c.values.len() as u64 != rows && c.text.len() as u64 != rows {
+                    return Err(format!(
+                        "{}: column {:?} of a table of {rows} rows has {} values and {} texts",
+                        result.path,
+                        c.name,
+                        c.values.len(),
+                        c.text.len()
+                    ));
+                }
+            }
+        }
+        _ => {}
+    }
+    Ok(())
 }

@@ -10,7 +10,9 @@
 //! | `/durian/results/<analyzer>`| `durian.v1.Result`     | as analyzers emit them    |
 //! | `/durian/end`               | `durian.v1.RunEnd`     | once, when the run stops  |
 //!
-//! The `RunInfo` is also stored as MCAP metadata named `durian.run`.
+//! The `RunInfo` is also stored as MCAP metadata named `durian.run`, and its
+//! message is alone in the first chunk, so a log cut anywhere after that
+//! chunk still names its run.
 //!
 //! Log time is the simulation time: `log_time = round(time / tau_D * 1e9)`,
 //! so one tau_D shows as one second in generic viewers, and log time grows
@@ -20,6 +22,7 @@
 mod inspect;
 mod progress;
 mod reader;
+mod records;
 mod writer;
 
 pub use inspect::{ChannelSummary, Inspection, inspect};
@@ -165,23 +168,36 @@ pub enum LogError {
     #[error("{path}: not an MCAP file (it does not start with the MCAP magic bytes)")]
     NotMcap { path: PathBuf },
     #[error(
-        "{path}: not a durian log: channel {topic:?} has schema {schema:?} (encoding {encoding:?}); durian logs hold only durian.v1.* protobuf messages"
+        "{path}: not a durian log: channel {topic:?} (in the record at byte {offset}) has schema {schema:?} (encoding {encoding:?}); durian logs hold only durian.v1.* protobuf messages"
     )]
     Foreign {
         path: PathBuf,
+        /// Where the record that declares (or uses) the channel starts.
+        offset: u64,
         topic: String,
         schema: String,
         encoding: String,
     },
-    #[error("{path}: message on {topic:?} does not decode as {schema}: {error}")]
+    #[error(
+        "{path}: a message on {topic:?} (in the record at byte {offset}) does not decode as {schema}: {error}"
+    )]
     Decode {
         path: PathBuf,
+        /// Where the message's record (or the chunk that holds it) starts.
+        offset: u64,
         topic: String,
         schema: &'static str,
         error: prost::DecodeError,
     },
-    #[error("{path}: the log holds no RunInfo (no /durian/run message)")]
-    NoRunInfo { path: PathBuf },
+    #[error(
+        "{path}: the log holds no RunInfo (no /durian/run message in its first {read} bytes{why})"
+    )]
+    NoRunInfo {
+        path: PathBuf,
+        /// Bytes read whole.
+        read: u64,
+        why: &'static str,
+    },
     #[error("{path}: cannot seek to strain {strain}: {why}")]
     Seek {
         path: PathBuf,

@@ -12,7 +12,7 @@
 //! chunk is whole; until a header is consistent the poll stops before it.
 
 use super::METADATA_RUN;
-use mcap::records::{Record, op};
+use super::records::{self, op};
 use std::fs::File;
 use std::os::unix::fs::{FileExt, MetadataExt};
 use std::path::{Path, PathBuf};
@@ -132,7 +132,7 @@ impl LogProgress {
                 op::METADATA if self.span.is_none() && body_len <= METADATA_LIMIT => {
                     let mut data = vec![0u8; body_len as usize];
                     file.read_exact_at(&mut data, body)?;
-                    if let Ok(Record::Metadata(m)) = mcap::parse_record(op::METADATA, &data)
+                    if let Ok(m) = records::metadata(&data)
                         && m.name == METADATA_RUN
                     {
                         let get = |k: &str| m.metadata.get(k).and_then(|v| v.parse::<f64>().ok());

@@ -2,15 +2,13 @@
 //! one whole chunk at a time, so a file cut off mid-write yields exactly the
 //! messages of its complete chunks and then says that it was truncated.
 
+use super::records::{self, op};
 use super::{
     LogError, LogMessage, SCHEMA_END, SCHEMA_FRAME, SCHEMA_OBSERVABLES, SCHEMA_RESULT, SCHEMA_RUN,
     log_time,
 };
 use crate::v1::{Frame, Observables, Result as AnalysisResult, RunEnd, RunInfo};
-use mcap::{
-    records::Record,
-    sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions},
-};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use prost::Message;
 use std::{
     collections::{HashMap, VecDeque},
@@ -143,6 +141,12 @@ impl LogReader {
     pub fn run_info(&self) -> Result<&RunInfo, LogError> {
         self.run_info.as_ref().ok_or_else(|| LogError::NoRunInfo {
             path: self.path.clone(),
+            read: self.good_bytes,
+            why: self
+                .truncation
+                .as_ref()
+                .map(|_| " (the rest is cut off or damaged)")
+                .unwrap_or_default(),
         })
     }
 
@@ -253,15 +257,8 @@ impl LogReader {
                 LinearReadEvent::Record { data, opcode } => {
                     // Opcode, length, body.
                     let record_len = 1 + 8 + data.len() as u64;
-                    let record = match mcap::parse_record(opcode, data) {
-                        Ok(r) => r.into_owned(),
-                        Err(e) => {
-                            self.finished = true;
-                            self.truncated(&format!("unreadable record: {e}"));
-                            break;
-                        }
-                    };
-                    self.record(record)?;
+                    let body = data.to_vec();
+                    self.record(opcode, &body)?;
                     if !self.finished {
                         self.good_bytes += record_len;
                     }
@@ -282,38 +279,61 @@ impl LogReader {
         }
     }
 
-    fn record(&mut self, record: Record<'static>) -> Result<(), LogError> {
-        match record {
-            Record::Schema { header, .. } => {
-                self.schemas
-                    .insert(header.id, (header.name, header.encoding));
-            }
-            Record::Channel(channel) => self.channel(channel)?,
-            Record::Message { header, data } if self.wanted(header.channel_id) => {
-                let entry = self.decode(header.channel_id, header.log_time, &data)?;
-                if !skipped_by(self.seek, &entry) {
-                    self.pending.push_back(entry);
+    /// Stops at a record that does not parse: the file is damaged from
+    /// there (the record at `good_bytes`) on.
+    fn damaged(&mut self, what: &str, why: &str) {
+        self.finished = true;
+        let at = self.good_bytes;
+        self.truncated(&format!("{what} at byte {at}: {why}"));
+    }
+
+    /// One of the file's own records (see [`records`] for which are read).
+    fn record(&mut self, opcode: u8, body: &[u8]) -> Result<(), LogError> {
+        let at = self.good_bytes;
+        match opcode {
+            op::SCHEMA => match records::schema(body) {
+                Ok(s) => self.schema(s),
+                Err(why) => self.damaged("unreadable schema record", &why),
+            },
+            op::CHANNEL => match records::channel(body) {
+                Ok(c) => self.channel(c, at)?,
+                Err(why) => self.damaged("unreadable channel record", &why),
+            },
+            op::MESSAGE => match records::message(body) {
+                Ok(m) if self.wanted(m.channel_id) => {
+                    let entry = self.decode(m.channel_id, m.log_time, m.data, at)?;
+                    if !skipped_by(self.seek, &entry) {
+                        self.pending.push_back(entry);
+                    }
                 }
-            }
-            Record::Chunk { header, data } => {
-                // A chunk wholly before the seek point is still read for the
-                // schemas and channels it declares, but its messages are not
-                // decoded. The first chunk (time 0) holds the run info.
-                let skip = self.seek.is_some_and(|(_, ns)| {
-                    header.message_end_time < ns && header.message_start_time > 0
-                });
-                self.chunk(header, &data, skip)?;
-            }
-            Record::Metadata(m) if m.name == super::METADATA_RUN => {
-                self.metadata_run = Some(m.metadata);
-            }
-            Record::Footer(_) => self.footer_seen = true,
+                Ok(_) => {}
+                Err(why) => self.damaged("unreadable message record", &why),
+            },
+            op::CHUNK => match records::chunk(body) {
+                Ok(chunk) => self.chunk(chunk, at)?,
+                Err(why) => self.damaged("unreadable chunk", &why),
+            },
+            op::METADATA => match records::metadata(body) {
+                Ok(m) if m.name == super::METADATA_RUN => self.metadata_run = Some(m.metadata),
+                Ok(_) => {}
+                Err(why) => self.damaged("unreadable metadata record", &why),
+            },
+            op::FOOTER => self.footer_seen = true,
             _ => {}
         }
         Ok(())
     }
 
-    fn channel(&mut self, channel: mcap::records::Channel) -> Result<(), LogError> {
+    fn schema(&mut self, schema: records::Schema) {
+        self.schemas.insert(
+            schema.id,
+            (schema.name.to_owned(), schema.encoding.to_owned()),
+        );
+    }
+
+    /// A channel of a durian message (else the log is foreign); `at` is
+    /// where its record (or the chunk that holds it) starts.
+    fn channel(&mut self, channel: records::Channel, at: u64) -> Result<(), LogError> {
         let (schema, encoding) = self
             .schemas
             .get(&channel.schema_id)
@@ -325,7 +345,8 @@ impl LogReader {
         let Some((kind, schema_name)) = known else {
             return Err(LogError::Foreign {
                 path: self.path.clone(),
-                topic: channel.topic,
+                offset: at,
+                topic: channel.topic.to_owned(),
                 schema,
                 encoding,
             });
@@ -333,7 +354,7 @@ impl LogReader {
         self.channels.insert(
             channel.id,
             ChannelInfo {
-                topic: channel.topic,
+                topic: channel.topic.to_owned(),
                 kind,
                 schema: schema_name,
             },
@@ -342,43 +363,37 @@ impl LogReader {
     }
 
     /// Decodes a whole chunk before yielding any of it: a chunk that fails
-    /// (bad CRC, corrupt compression) counts as the point of truncation.
-    fn chunk(
-        &mut self,
-        header: mcap::records::ChunkHeader,
-        data: &[u8],
-        skip_messages: bool,
-    ) -> Result<(), LogError> {
-        let mut entries = Vec::new();
-        let records = match mcap::read::ChunkReader::new(header, data) {
-            Ok(r) => r,
-            Err(e) => {
-                self.finished = true;
-                self.truncated(&format!("unreadable chunk: {e}"));
+    /// (bad CRC, corrupt compression, a record that does not fit) counts as
+    /// the point of truncation. A chunk wholly before the seek point is
+    /// still read for the schemas and channels it declares, but its
+    /// messages are not decoded. The first chunk (time 0) holds the run info.
+    fn chunk(&mut self, chunk: records::Chunk, at: u64) -> Result<(), LogError> {
+        let skip_messages = self.seek.is_some_and(|(_, ns)| {
+            chunk.message_end_time < ns && chunk.message_start_time > 0
+        });
+        let content = match records::decompress(&chunk) {
+            Ok(c) => c,
+            Err(why) => {
+                self.damaged("unreadable chunk", &why);
                 return Ok(());
             }
         };
-        for record in records {
-            match record {
-                Ok(Record::Schema { header, .. }) => {
-                    self.schemas
-                        .insert(header.id, (header.name, header.encoding));
+        let mut entries = Vec::new();
+        for record in records::Records::new(&content) {
+            match record.and_then(|(opcode, body)| records::Inner::parse(opcode, body)) {
+                Err(why) => {
+                    self.damaged("damaged chunk", &why);
+                    return Ok(());
                 }
-                Ok(Record::Channel(channel)) => self.channel(channel)?,
-                Ok(Record::Message { header, data })
-                    if !skip_messages && self.wanted(header.channel_id) =>
-                {
-                    let entry = self.decode(header.channel_id, header.log_time, &data)?;
+                Ok(records::Inner::Schema(schema)) => self.schema(schema),
+                Ok(records::Inner::Channel(channel)) => self.channel(channel, at)?,
+                Ok(records::Inner::Message(m)) if !skip_messages && self.wanted(m.channel_id) => {
+                    let entry = self.decode(m.channel_id, m.log_time, m.data, at)?;
                     if !skipped_by(self.seek, &entry) {
                         entries.push(entry);
                     }
                 }
                 Ok(_) => {}
-                Err(e) => {
-                    self.finished = true;
-                    self.truncated(&format!("damaged chunk: {e}"));
-                    return Ok(());
-                }
             }
         }
         for entry in &entries {
@@ -395,10 +410,18 @@ impl LogReader {
         Ok(())
     }
 
-    fn decode(&self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<Entry, LogError> {
+    /// A message of `channel_id`, from the record (or chunk) at `at`.
+    fn decode(
+        &self,
+        channel_id: u16,
+        log_time: u64,
+        data: &[u8],
+        at: u64,
+    ) -> Result<Entry, LogError> {
         let Some(channel) = self.channels.get(&channel_id) else {
             return Err(LogError::Foreign {
                 path: self.path.clone(),
+                offset: at,
                 topic: format!("<channel {channel_id}>"),
                 schema: "<undeclared>".into(),
                 encoding: String::new(),
@@ -406,6 +429,7 @@ impl LogReader {
         };
         let err = |error| LogError::Decode {
             path: self.path.clone(),
+            offset: at,
             topic: channel.topic.clone(),
             schema: channel.schema,
             error,

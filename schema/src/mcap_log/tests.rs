@@ -380,3 +380,57 @@ fn topic_filter_delivers_only_those_topics() {
     assert_eq!(read, expected);
     assert_eq!(reader.run_info().unwrap(), &run_info());
 }
+
+/// Ends of the file's own records (the MCAP magic first, then opcode,
+/// length, body).
+fn record_ends(bytes: &[u8]) -> Vec<usize> {
+    let mut ends = Vec::new();
+    let mut at = mcap::MAGIC.len();
+    while at + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        at += 9 + len;
+        if at > bytes.len() {
+            break;
+        }
+        ends.push(at);
+    }
+    ends
+}
+
+#[test]
+fn a_log_cut_anywhere_past_its_run_info_chunk_names_its_run() {
+    // Frames of a real size: the chunk after the run info fills to the 4 MB
+    // target, so a 1 MB prefix holds no whole chunk of data.
+    let written = crate::testing::SyntheticRun::new("cut-run", 1240, 1e-3, 3).messages(80);
+    let path = tmp("first-chunk.mcap");
+    write_log(&path, &written, WriterOptions::default());
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(bytes.len() > 3 << 20, "{} bytes", bytes.len());
+    let cut = tmp("first-chunk-cut.mcap");
+    let reads = |at: usize| {
+        std::fs::write(&cut, &bytes[..at]).unwrap();
+        read_all(&cut)
+    };
+    // The first record boundary where the run is known: the end of the
+    // run info's own chunk, within the first few kilobytes.
+    let run_chunk_end = record_ends(&bytes)
+        .into_iter()
+        .find(|&end| reads(end).1.run_info().is_ok())
+        .unwrap();
+    assert!(run_chunk_end < 32 << 10, "the run is known from byte {run_chunk_end}");
+    for at in [run_chunk_end, run_chunk_end + 1, 1 << 20] {
+        let (read, reader) = reads(at);
+        assert_eq!(read, written[..1], "cut at {at}: the run info alone");
+        assert_eq!(reader.run_info().unwrap().run_id, "cut-run");
+        let why = reader.truncation().expect("a cut log says so");
+        assert!(why.contains("first-chunk-cut.mcap"), "{why}");
+        let seen = inspect(&cut).unwrap();
+        assert_eq!(seen.run_id.as_deref(), Some("cut-run"), "cut at {at}");
+        assert!(!seen.complete && seen.truncation.is_some());
+    }
+    // Before it, the run is unknown, and the error says how far it read.
+    let (read, reader) = reads(run_chunk_end - 1);
+    assert!(read.is_empty());
+    let e = reader.run_info().unwrap_err().to_string();
+    assert!(e.contains("first-chunk-cut.mcap") && e.contains("bytes"), "{e}");
+}

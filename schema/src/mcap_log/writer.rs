@@ -326,12 +326,16 @@ fn write_loop(
                 .map_err(mcap_err)?;
             stats.messages += 1;
             stats.encoded_bytes += buf.len() as u64;
+            // The run info closes a chunk of its own: any prefix of the log
+            // past it (a run killed in its first second, a file cut at 1 MB)
+            // still says which run it is.
+            let run_info = matches!(message, LogMessage::Run(_));
             if let LogMessage::Frame(frame) = message {
                 // Hand the buffers back; if the producer has enough spares, drop them.
                 let _ = spare_tx.try_send(frame);
             }
             dirty = true;
-            if last_flush.elapsed() >= options.flush_interval {
+            if run_info || last_flush.elapsed() >= options.flush_interval {
                 writer.flush().map_err(mcap_err)?;
                 dirty = false;
                 last_flush = Instant::now();
