@@ -368,7 +368,7 @@ pub const LAUNCH_ABSENT: &[&str] = &[];
 fn fuzz_launch_files() {
     fuzz_toml(
         "launch-files",
-        3000,
+        150_000,
         launch_seeds(),
         LAUNCH_ABSENT,
         |path, text| crate::launch_file::Launch::parse(path, text).map(|_| ()),

@@ -126,7 +126,11 @@ pub enum ShmError {
 /// `Ok` if every value is finite (and `positive` ones above zero, the
 /// `non_negative` ones not below): the simulator stops before it would
 /// emit anything else, so a record that breaks this was not written by one.
-fn check_values(values: &[(&str, f64)], positive: &[&str], non_negative: &[&str]) -> Result<(), ShmError> {
+fn check_values(
+    values: &[(&str, f64)],
+    positive: &[&str],
+    non_negative: &[&str],
+) -> Result<(), ShmError> {
     for &(name, v) in values {
         let ok = v.is_finite()
             && !(positive.contains(&name) && v <= 0.0)

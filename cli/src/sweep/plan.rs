@@ -89,7 +89,10 @@ fn sources(path: &[At]) -> &'static [&'static [At<'static>]] {
     match path {
         [Key("sim"), Key(k)] => match *k {
             "n" => &[&[Key("sweep"), Key("sizes")]],
-            "shear_rate" => &[&[Key("sweep"), Key("rates_by_drag")], &[Key("sweep"), Key("rates")]],
+            "shear_rate" => &[
+                &[Key("sweep"), Key("rates_by_drag")],
+                &[Key("sweep"), Key("rates")],
+            ],
             "drag" => &[&[Key("sweep"), Key("drags")]],
             "seed" => &[&[Key("sweep"), Key("seeds")]],
             "strain" => &[&[Key("sweep"), Key("strain")]],
@@ -277,16 +280,23 @@ mod tests {
     fn errors_name_the_line_of_the_sweep_file() {
         let head = "[sweep]\nname = \"s\"\nrates = [1e-2]\n";
         let e = error(&format!("{head}\n[sim]\nn = 300\nphi = 1.5\n"));
-        eprintln!("{e}");
-        assert!(e.starts_with("t.toml:7: sim.phi = 1.5: ") && e.ends_with("(run mean-n300-g1e-2-s1)"), "{e}");
+        assert!(
+            e.starts_with("t.toml:7: sim.phi = 1.5: ") && e.ends_with("(run mean-n300-g1e-2-s1)"),
+            "{e}"
+        );
         let e = error(&format!("{head}sizes = [1]\n"));
         assert!(e.starts_with("t.toml:4: sim.n = 1: "), "{e}");
         let e = error(&format!("{head}drags = [\"fast\"]\n"));
         assert!(e.starts_with("t.toml:4: sweep.drags: \"fast\""), "{e}");
         let e = error(&format!("{head}\n[sim]\nstrian = 1\n"));
         assert!(e.starts_with("t.toml:6: ") && e.contains("strian"), "{e}");
-        let e = error(&format!("{head}\n[[analyzer]]\nname = \"rheology\"\nfrom = 2.0\nto = 1.0\n"));
-        assert!(e.starts_with("t.toml:7: analyzer \"rheology\" (key from)"), "{e}");
+        let e = error(&format!(
+            "{head}\n[[analyzer]]\nname = \"rheology\"\nfrom = 2.0\nto = 1.0\n"
+        ));
+        assert!(
+            e.starts_with("t.toml:7: analyzer \"rheology\" (key from)"),
+            "{e}"
+        );
         let e = error("[sweep]\nname = \"s\"\nrates = [-1e-2]\n");
         assert!(e.starts_with("t.toml:3: sweep.rates = [-0.01]"), "{e}");
         let e = error("# a sweep\n[sweep]\nname = \"s\"\n");
@@ -310,10 +320,15 @@ mod tests {
         ));
         // The launch files' seeds with a [sweep] table on top.
         for (name, text) in fuzz_tests::launch_seeds() {
-            let body = text.replace("[run]", "[sweep]").replace("name = \"x\"", "name = \"x\"\nrates = [1e-2]");
-            seeds.push((format!("{name} as a sweep"), format!("[sweep]\nname = \"l\"\nrates = [1e-2]\n\n{body}")));
+            let body = text
+                .replace("[run]", "[sweep]")
+                .replace("name = \"x\"", "name = \"x\"\nrates = [1e-2]");
+            seeds.push((
+                format!("{name} as a sweep"),
+                format!("[sweep]\nname = \"l\"\nrates = [1e-2]\n\n{body}"),
+            ));
         }
-        fuzz_toml("sweep-files", 400, seeds, ABSENT, |path, text| {
+        fuzz_toml("sweep-files", 30_000, seeds, ABSENT, |path, text| {
             std::fs::write(path, text)?;
             super::Sweep::load(path).map(|_| ())
         });

@@ -368,9 +368,9 @@ impl LogReader {
     /// still read for the schemas and channels it declares, but its
     /// messages are not decoded. The first chunk (time 0) holds the run info.
     fn chunk(&mut self, chunk: records::Chunk, at: u64) -> Result<(), LogError> {
-        let skip_messages = self.seek.is_some_and(|(_, ns)| {
-            chunk.message_end_time < ns && chunk.message_start_time > 0
-        });
+        let skip_messages = self
+            .seek
+            .is_some_and(|(_, ns)| chunk.message_end_time < ns && chunk.message_start_time > 0);
         let content = match records::decompress(&chunk) {
             Ok(c) => c,
             Err(why) => {

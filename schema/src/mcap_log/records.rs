@@ -56,15 +56,21 @@ impl<'a> Body<'a> {
     }
 
     fn u16(&mut self, what: &str) -> Result<u16, String> {
-        Ok(u16::from_le_bytes(self.take(2, what)?.try_into().expect("2 bytes")))
+        Ok(u16::from_le_bytes(
+            self.take(2, what)?.try_into().expect("2 bytes"),
+        ))
     }
 
     fn u32(&mut self, what: &str) -> Result<u32, String> {
-        Ok(u32::from_le_bytes(self.take(4, what)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4, what)?.try_into().expect("4 bytes"),
+        ))
     }
 
     fn u64(&mut self, what: &str) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8, what)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8, what)?.try_into().expect("8 bytes"),
+        ))
     }
 
     /// A u32 length and that many bytes of UTF-8.
@@ -236,7 +242,12 @@ pub(super) fn decompress<'a>(chunk: &Chunk<'a>) -> Result<Cow<'a, [u8]>, String>
 }
 
 /// Exactly `size` bytes from `decoder`, or an error.
-fn read_bounded(decoder: impl Read, size: u64, compressed: u64, name: &str) -> Result<Vec<u8>, String> {
+fn read_bounded(
+    decoder: impl Read,
+    size: u64,
+    compressed: u64,
+    name: &str,
+) -> Result<Vec<u8>, String> {
     let start = size.min(compressed.saturating_mul(4).saturating_add(4096));
     let mut out = Vec::with_capacity(usize::try_from(start).unwrap_or(0));
     let got = decoder

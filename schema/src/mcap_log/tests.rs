@@ -417,7 +417,10 @@ fn a_log_cut_anywhere_past_its_run_info_chunk_names_its_run() {
         .into_iter()
         .find(|&end| reads(end).1.run_info().is_ok())
         .unwrap();
-    assert!(run_chunk_end < 32 << 10, "the run is known from byte {run_chunk_end}");
+    assert!(
+        run_chunk_end < 32 << 10,
+        "the run is known from byte {run_chunk_end}"
+    );
     for at in [run_chunk_end, run_chunk_end + 1, 1 << 20] {
         let (read, reader) = reads(at);
         assert_eq!(read, written[..1], "cut at {at}: the run info alone");
@@ -432,5 +435,8 @@ fn a_log_cut_anywhere_past_its_run_info_chunk_names_its_run() {
     let (read, reader) = reads(run_chunk_end - 1);
     assert!(read.is_empty());
     let e = reader.run_info().unwrap_err().to_string();
-    assert!(e.contains("first-chunk-cut.mcap") && e.contains("bytes"), "{e}");
+    assert!(
+        e.contains("first-chunk-cut.mcap") && e.contains("bytes"),
+        "{e}"
+    );
 }

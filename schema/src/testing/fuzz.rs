@@ -9,8 +9,9 @@
 //! - `DURIAN_FUZZ_SEED=S`: another family of cases (default 0).
 //! - `DURIAN_FUZZ_CASE=TARGET:I`: only case I of TARGET (to replay a failure).
 //! - `DURIAN_FUZZ_SKIP=TARGET:I,...`: leave those cases out.
-//! - `DURIAN_FUZZ_VERBOSE=1`: name each case before it runs (a case that
-//!   aborts the process, as a refused allocation does, is the last named).
+//! - `DURIAN_FUZZ_VERBOSE=1` (with `--nocapture`): name each case before
+//!   it runs (a case that aborts the process, as a refused allocation
+//!   does, is the last one named).
 
 use crate::rng::Rng;
 use std::path::{Path, PathBuf};
@@ -179,9 +180,9 @@ pub fn run_case<F>(
         Ok(outcome) => {
             let _ = handle.join();
             match outcome.memory {
-                Some((peak, bound)) if peak > bound => Some(format!(
-                    "allocated {peak} bytes, over its bound of {bound}"
-                )),
+                Some((peak, bound)) if peak > bound => {
+                    Some(format!("allocated {peak} bytes, over its bound of {bound}"))
+                }
                 Some((peak, bound)) => {
                     let ratio = peak as f64 / bound.max(1) as f64;
                     if ratio > tally.worst.0 {

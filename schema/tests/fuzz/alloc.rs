@@ -36,9 +36,9 @@ fn refuse(size: usize) {
     let (target, index) = CASE.try_with(Cell::get).unwrap_or(("", 0));
     let mut buf = [0u8; 256];
     let mut w = &mut buf[..];
-    let _ = write!(
+    let _ = writeln!(
         w,
-        "fuzz: refused an allocation of {size} bytes in case {target}:{index}\n"
+        "fuzz: refused an allocation of {size} bytes in case {target}:{index}"
     );
     let left = w.len();
     let _ = std::io::stderr().write_all(&buf[..buf.len() - left]);

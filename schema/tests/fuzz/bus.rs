@@ -75,13 +75,21 @@ pub fn fuzz_payloads(target: &'static str, ci: u64) {
         let bytes = payload(&mut rng, &mut what);
         let bound = bound(bytes.len() as u64);
         let input = bytes.clone();
-        harness::run_case(&mut tally, target, index, &what, (&input, "bin"), bound, move || {
-            let _ = v1::RunInfo::decode(&bytes[..]);
-            let _ = v1::RunEnd::decode(&bytes[..]);
-            v1::Result::decode(&bytes[..])
-                .ok()
-                .and_then(|r| result_fault(&r))
-        });
+        harness::run_case(
+            &mut tally,
+            target,
+            index,
+            &what,
+            (&input, "bin"),
+            bound,
+            move || {
+                let _ = v1::RunInfo::decode(&bytes[..]);
+                let _ = v1::RunEnd::decode(&bytes[..]);
+                v1::Result::decode(&bytes[..])
+                    .ok()
+                    .and_then(|r| result_fault(&r))
+            },
+        );
     }
     tally.finish(target);
 }
@@ -135,9 +143,15 @@ pub fn fuzz_result_counts(target: &'static str, ci: u64) {
             _ => unreachable!("a field and a table"),
         };
         let input = r.encode_to_vec();
-        harness::run_case(&mut tally, target, index, &what, (&input, "bin"), 1 << 20, move || {
-            result_fault(&r)
-        });
+        harness::run_case(
+            &mut tally,
+            target,
+            index,
+            &what,
+            (&input, "bin"),
+            1 << 20,
+            move || result_fault(&r),
+        );
     }
     tally.finish(target);
 }
@@ -216,8 +230,15 @@ pub fn fuzz_frame_records(target: &'static str, ci: u64) {
                     let v = value(&mut rng);
                     let p = &mut particles[i];
                     let field = below(&mut rng, 7);
-                    *[&mut p.x, &mut p.y, &mut p.vx, &mut p.vy, &mut p.ux, &mut p.uy, &mut p.radius]
-                        [field] = v;
+                    *[
+                        &mut p.x,
+                        &mut p.y,
+                        &mut p.vx,
+                        &mut p.vy,
+                        &mut p.ux,
+                        &mut p.uy,
+                        &mut p.radius,
+                    ][field] = v;
                     what.push_str(&format!("particle {i} field {field} = {v}; "));
                 }
                 _ => {
@@ -228,19 +249,26 @@ pub fn fuzz_frame_records(target: &'static str, ci: u64) {
             }
         }
         let input = header_bytes(&header);
-        harness::run_case(&mut tally, target, index, &what, (&input, "bin"), 1 << 20, move || {
-            let mut back = v1::Frame::default();
-            let read = shm::read_shm(&header, &particles, &mut back);
-            let fault = match (read, genuine(&header, &particles)) {
-                (Ok(()), true) if back.x.len() != particles.len() => {
-                    Some("a frame of the wrong size".into())
+        harness::run_case(
+            &mut tally,
+            target,
+            index,
+            &what,
+            (&input, "bin"),
+            1 << 20,
+            move || {
+                let mut back = v1::Frame::default();
+                let read = shm::read_shm(&header, &particles, &mut back);
+                match (read, genuine(&header, &particles)) {
+                    (Ok(()), true) if back.x.len() != particles.len() => {
+                        Some("a frame of the wrong size".into())
+                    }
+                    (Ok(()), false) => Some(format!("garbage was taken: {header:?}")),
+                    (Err(e), true) => Some(format!("a genuine record was refused: {e}")),
+                    _ => None,
                 }
-                (Ok(()), false) => Some(format!("garbage was taken: {header:?}")),
-                (Err(e), true) => Some(format!("a genuine record was refused: {e}")),
-                _ => None,
-            };
-            fault
-        });
+            },
+        );
     }
     tally.finish(target);
 }
@@ -328,36 +356,43 @@ pub fn fuzz_observables_records(target: &'static str, ci: u64) {
             what.push_str(&format!("field {field} = {v}; "));
         }
         let input = format!("{r:?}").into_bytes();
-        harness::run_case(&mut tally, target, index, &what, (&input, "txt"), 1 << 20, move || {
-            let finite = [
-                r.time,
-                r.strain,
-                r.tilt,
-                r.sigma_xx,
-                r.sigma_xy,
-                r.sigma_yy,
-                r.energy,
-                r.dissipation,
-                r.gamma,
-                r.max_overlap,
-                r.sigma_drag_xx,
-                r.sigma_drag_xy,
-                r.sigma_drag_yy,
-                r.step_dt,
-                r.solver_residual,
-            ]
-            .iter()
-            .all(|v| v.is_finite());
-            let fault = match (r.checked(), finite) {
-                (Ok(o), true) if ObservablesRecord::from(&o) != r => {
-                    Some("the observables differ from the record".into())
+        harness::run_case(
+            &mut tally,
+            target,
+            index,
+            &what,
+            (&input, "txt"),
+            1 << 20,
+            move || {
+                let finite = [
+                    r.time,
+                    r.strain,
+                    r.tilt,
+                    r.sigma_xx,
+                    r.sigma_xy,
+                    r.sigma_yy,
+                    r.energy,
+                    r.dissipation,
+                    r.gamma,
+                    r.max_overlap,
+                    r.sigma_drag_xx,
+                    r.sigma_drag_xy,
+                    r.sigma_drag_yy,
+                    r.step_dt,
+                    r.solver_residual,
+                ]
+                .iter()
+                .all(|v| v.is_finite());
+                match (r.checked(), finite) {
+                    (Ok(o), true) if ObservablesRecord::from(&o) != r => {
+                        Some("the observables differ from the record".into())
+                    }
+                    (Ok(_), false) => Some(format!("garbage was taken: {r:?}")),
+                    (Err(e), true) => Some(format!("a genuine record was refused: {e}")),
+                    _ => None,
                 }
-                (Ok(_), false) => Some(format!("garbage was taken: {r:?}")),
-                (Err(e), true) => Some(format!("a genuine record was refused: {e}")),
-                _ => None,
-            };
-            fault
-        });
+            },
+        );
     }
     tally.finish(target);
 }

@@ -43,7 +43,11 @@ fn write_log(path: &Path, messages: &[LogMessage], options: WriterOptions) -> Ve
 fn run_messages(run_id: &str, n: usize, frames: usize) -> Vec<LogMessage> {
     let mut m = SyntheticRun::new(run_id, n, 1e-2, 3).messages(frames);
     let end = m.pop().unwrap();
-    m.extend(results_of_every_kind(run_id).into_iter().map(LogMessage::Result));
+    m.extend(
+        results_of_every_kind(run_id)
+            .into_iter()
+            .map(LogMessage::Result),
+    );
     m.push(end);
     m
 }
@@ -126,7 +130,11 @@ fn hand_written(path: &Path, chunked: bool, foreign: bool) -> Vec<u8> {
     let mut msgs = vec![("/durian/run", "durian.v1.RunInfo", run.info.encode_to_vec())];
     for _ in 0..4 {
         let f = run.next_frame().clone();
-        msgs.push(("/durian/observables", "durian.v1.Observables", run.observables().encode_to_vec()));
+        msgs.push((
+            "/durian/observables",
+            "durian.v1.Observables",
+            run.observables().encode_to_vec(),
+        ));
         msgs.push(("/durian/frames", "durian.v1.Frame", f.encode_to_vec()));
     }
     let mut ids = std::collections::HashMap::new();
@@ -138,7 +146,8 @@ fn hand_written(path: &Path, chunked: bool, foreign: bool) -> Vec<u8> {
                 ("protobuf", fds)
             };
             let s = w.add_schema(schema, encoding, schema_data).unwrap();
-            w.add_channel(s, topic, "protobuf", &Default::default()).unwrap()
+            w.add_channel(s, topic, "protobuf", &Default::default())
+                .unwrap()
         });
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -169,19 +178,35 @@ pub fn seeds() -> &'static [Seed] {
         vec![
             Seed {
                 name: "zstd-chunks",
-                bytes: write_log(&p("zstd"), &run_messages("z", 32, 16), small(Compression::Zstd)),
+                bytes: write_log(
+                    &p("zstd"),
+                    &run_messages("z", 32, 16),
+                    small(Compression::Zstd),
+                ),
             },
             Seed {
                 name: "lz4-chunks",
-                bytes: write_log(&p("lz4"), &run_messages("l", 16, 10), small(Compression::Lz4)),
+                bytes: write_log(
+                    &p("lz4"),
+                    &run_messages("l", 16, 10),
+                    small(Compression::Lz4),
+                ),
             },
             Seed {
                 name: "uncompressed-chunks",
-                bytes: write_log(&p("none"), &run_messages("n", 8, 6), small(Compression::None)),
+                bytes: write_log(
+                    &p("none"),
+                    &run_messages("n", 8, 6),
+                    small(Compression::None),
+                ),
             },
             Seed {
                 name: "zstd-default",
-                bytes: write_log(&p("default"), &run_messages("d", 48, 8), WriterOptions::default()),
+                bytes: write_log(
+                    &p("default"),
+                    &run_messages("d", 48, 8),
+                    WriterOptions::default(),
+                ),
             },
             Seed {
                 name: "unchunked",
@@ -217,7 +242,13 @@ fn huge(rng: &mut Rng, file_len: usize) -> u64 {
 }
 
 fn huge32(rng: &mut Rng) -> u32 {
-    [u32::MAX, u32::MAX - 3, 1 << 31, 1 << 24, rng.next_u64() as u32][below(rng, 5)]
+    [
+        u32::MAX,
+        u32::MAX - 3,
+        1 << 31,
+        1 << 24,
+        rng.next_u64() as u32,
+    ][below(rng, 5)]
 }
 
 /// A record list mutated in one of the ways records go wrong (the file's
@@ -309,7 +340,10 @@ fn mutate_records(rng: &mut Rng, records: &mut Vec<Rec>, file_len: usize, what: 
                 if let Some(s) = r.body.get_mut(at..at + 4) {
                     s.copy_from_slice(&h.to_le_bytes());
                 }
-                what.push(format!("record {i} (op {:#x}) string length at {at} = {h}", r.op));
+                what.push(format!(
+                    "record {i} (op {:#x}) string length at {at} = {h}",
+                    r.op
+                ));
             }
         }
         6 => {
@@ -361,7 +395,10 @@ fn mutate(rng: &mut Rng, bytes: &mut Vec<u8>, what: &mut Vec<String>) {
         }
         4 if len >= 2 => {
             let n = 1 + below(rng, 1 + len / 8);
-            let (a, b) = (below(rng, len.saturating_sub(n) + 1), below(rng, len.saturating_sub(n) + 1));
+            let (a, b) = (
+                below(rng, len.saturating_sub(n) + 1),
+                below(rng, len.saturating_sub(n) + 1),
+            );
             if a + n <= b || b + n <= a {
                 let x = bytes[a..a + n].to_vec();
                 let y = bytes[b..b + n].to_vec();
@@ -472,7 +509,9 @@ pub fn read_everything(path: &Path, variant: u64) -> Result<(), String> {
             while let Some(entry) = r.next_entry() {
                 n += 1;
                 if n > limit {
-                    return Err(format!("LogReader: more than {limit} messages: it does not end"));
+                    return Err(format!(
+                        "LogReader: more than {limit} messages: it does not end"
+                    ));
                 }
                 if let Err(e) = entry {
                     named("LogReader::next_entry", &e.to_string(), file)?;
@@ -534,9 +573,15 @@ pub fn log_case(
     std::fs::write(&path, &bytes).unwrap();
     let bound = bound(bytes.len() as u64);
     let p = path.clone();
-    harness::run_case(tally, target, index, what, (&bytes, "mcap"), bound, move || {
-        read_everything(&p, index).err()
-    });
+    harness::run_case(
+        tally,
+        target,
+        index,
+        what,
+        (&bytes, "mcap"),
+        bound,
+        move || read_everything(&p, index).err(),
+    );
 }
 
 /// Mutated seeds: `ci` cases (times the scale), each one to three mutations.
@@ -568,7 +613,14 @@ pub fn cut_at_every_boundary(target: &'static str) {
             for at in [end - 1, end, end + 1] {
                 if at <= seed.bytes.len() {
                     let what = format!("{} cut at {at}", seed.name);
-                    log_case(&mut tally, target, index, &what, &dir, seed.bytes[..at].to_vec());
+                    log_case(
+                        &mut tally,
+                        target,
+                        index,
+                        &what,
+                        &dir,
+                        seed.bytes[..at].to_vec(),
+                    );
                     index += 1;
                 }
             }
@@ -621,12 +673,18 @@ pub fn regressions() -> Vec<(String, Vec<u8>)> {
     ));
     out.push((
         "a schema whose name claims 4 GB, in a chunk".into(),
-        edit::file(vec![edit::chunk("zstd", &[huge_name, channel(), message(None)])]),
+        edit::file(vec![edit::chunk(
+            "zstd",
+            &[huge_name, channel(), message(None)],
+        )]),
     ));
     // The same logs whole read as a run (so the cases above test the lengths).
     out.push((
         "the tiny log itself".into(),
-        edit::file(vec![edit::chunk("zstd", &[schema(), channel(), message(None)])]),
+        edit::file(vec![edit::chunk(
+            "zstd",
+            &[schema(), channel(), message(None)],
+        )]),
     ));
     out
 }

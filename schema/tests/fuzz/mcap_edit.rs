@@ -24,7 +24,11 @@ pub struct Rec {
 
 impl Rec {
     pub fn new(op: u8, body: Vec<u8>) -> Self {
-        Self { op, len: None, body }
+        Self {
+            op,
+            len: None,
+            body,
+        }
     }
 }
 
@@ -111,9 +115,13 @@ pub fn u32_at(b: &[u8], at: usize) -> Option<u32> {
 impl Chunk {
     pub fn parse(body: &[u8]) -> Option<Self> {
         let clen = u32_at(body, 28)? as usize;
-        let compression = std::str::from_utf8(body.get(32..32 + clen)?).ok()?.to_owned();
+        let compression = std::str::from_utf8(body.get(32..32 + clen)?)
+            .ok()?
+            .to_owned();
         let size = u64_at(body, 32 + clen)? as usize;
-        let data = body.get(40 + clen..(40 + clen).checked_add(size)?)?.to_vec();
+        let data = body
+            .get(40 + clen..(40 + clen).checked_add(size)?)?
+            .to_vec();
         Some(Self {
             start: u64_at(body, 0)?,
             end: u64_at(body, 8)?,
