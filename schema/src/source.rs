@@ -387,7 +387,10 @@ impl LiveSource {
                     break;
                 };
                 let record = s.payload();
-                let o = Observables::from(record);
+                let o = record.checked().map_err(|e| BusError::Malformed {
+                    what: "observables",
+                    error: e.to_string(),
+                })?;
                 let gap = self
                     .expect_obs
                     .take(Stream::Observables, record.sequence, o.strain);
