@@ -46,11 +46,21 @@ fn software_version() {
         _ => version,
     };
     println!("cargo:rustc-env=DURIAN_VERSION={full}");
-    // A new commit or checkout moves HEAD or the branch it names.
-    if let Some(dir) = git(&["rev-parse", "--absolute-git-dir"]) {
-        println!("cargo:rerun-if-changed={dir}/HEAD");
-        if let Some(head) = git(&["symbolic-ref", "-q", "HEAD"]) {
-            println!("cargo:rerun-if-changed={dir}/{head}");
+    // A new commit or checkout moves HEAD or the branch it names. Each path
+    // is git's own (`--git-path`): in a worktree HEAD is the worktree's but
+    // the branch lives in the repository's common folder. A path that does
+    // not exist would rebuild everything at every build, so a branch that
+    // is only in packed-refs (or has no commit yet) is watched there.
+    let path = |p: &str| git(&["rev-parse", "--path-format=absolute", "--git-path", p]);
+    if let Some(head) = path("HEAD") {
+        println!("cargo:rerun-if-changed={head}");
+    }
+    if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        let watched = path(&branch)
+            .filter(|p| std::path::Path::new(p).exists())
+            .or_else(|| path("packed-refs").filter(|p| std::path::Path::new(p).exists()));
+        if let Some(p) = watched {
+            println!("cargo:rerun-if-changed={p}");
         }
     }
 }

@@ -22,6 +22,10 @@ pub struct LaunchArgs {
     /// Override the run directory (default: <output_dir>/<name>-<timestamp>).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
+    /// The run's id on the bus (default: <name>-<time>-<pid>), e.g. to start
+    /// a run again under the id of one that was killed.
+    #[arg(long)]
+    pub run_id: Option<String>,
 }
 
 /// This executable's folder: `durian-viewer` and the examples live beside it.
@@ -178,7 +182,10 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         launch.viewer.mode = m;
     }
     check_viewer(&launch.viewer)?;
-    let run = run_id(&launch.run.name);
+    let run = args
+        .run_id
+        .clone()
+        .unwrap_or_else(|| run_id(&launch.run.name));
     let run_dir = args
         .run_dir
         .clone()

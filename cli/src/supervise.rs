@@ -1,20 +1,24 @@
 //! Supervision of a pipeline's processes (for `durian launch` and `durian
 //! replay`): each child runs in its own process group (a Ctrl-C at the
 //! terminal reaches only the supervisor, which stops the children in
-//! order), its stdout and stderr go whole into `logs/<name>.log`, its last
-//! stderr lines are kept for the report when it dies, and its last progress
-//! line feeds the status line. Lines a child means for the user (the web
-//! viewer's address) are passed on to the terminal as they come. A sweep's
-//! pool runs each of its runs as such a [`Process`] too.
+//! order), it writes its stdout and stderr whole into `logs/<name>.log`,
+//! which the supervisor follows ([`output`]): its last lines are kept for
+//! the report when it dies, and its last progress line feeds the status
+//! line. Lines a child means for the user (the web viewer's address) are
+//! passed on to the terminal as they come. A supervisor killed with -9
+//! leaves no child running: the source hears of it and stops, the rest end
+//! with it ([`parent_death`]). A sweep's pool runs each of its runs as such
+//! a [`Process`] too.
+
+mod output;
+mod parent_death;
 
 use crate::status_line::{self, StatusLine};
 use anyhow::{Context, anyhow};
-use std::collections::VecDeque;
-use std::io::{Read, Write};
+use output::Follower;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,27 +29,17 @@ pub enum Role {
     Viewer,
 }
 
-#[derive(Default)]
-struct Tail {
-    lines: VecDeque<String>,
-    /// The latest progress segment (`\r`-terminated lines included).
-    status: String,
-    /// The lines passed on to the terminal (repeated in the final summary).
-    notices: Vec<String>,
-}
-
 pub struct Process {
     pub name: String,
     pub role: Role,
     child: Child,
-    tail: Arc<Mutex<Tail>>,
+    output: Follower,
     pub exit: Option<ExitStatus>,
-    reader: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Process {
-    /// `notices`: the beginnings of the child's stderr lines that are also
-    /// printed on this terminal.
+    /// `notices`: the beginnings of the child's lines that are also printed
+    /// on this terminal.
     pub fn spawn(
         name: &str,
         role: Role,
@@ -57,59 +51,25 @@ impl Process {
         let log_path = logs.join(format!("{name}.log"));
         let log =
             std::fs::File::create(&log_path).with_context(|| log_path.display().to_string())?;
+        let follow =
+            std::fs::File::open(&log_path).with_context(|| log_path.display().to_string())?;
         let program = command.get_program().to_string_lossy().into_owned();
-        let mut child = command
+        if role == Role::Source {
+            parent_death::signal_on_parent_death(&mut command, libc::SIGTERM);
+        }
+        let child = command
             .stdin(Stdio::null())
             .stdout(log.try_clone()?)
-            .stderr(Stdio::piped())
+            .stderr(log)
             .process_group(0)
             .spawn()
             .with_context(|| format!("starting {name} ({program})"))?;
-        let tail = Arc::new(Mutex::new(Tail::default()));
-        let mut stderr = child.stderr.take().expect("piped");
-        let t = tail.clone();
-        let reader = std::thread::spawn(move || {
-            let mut log = log;
-            let mut buf = [0u8; 4096];
-            let mut line = Vec::new();
-            while let Ok(n) = stderr.read(&mut buf) {
-                if n == 0 {
-                    break;
-                }
-                let _ = log.write_all(&buf[..n]);
-                for &b in &buf[..n] {
-                    if b == b'\n' || b == b'\r' {
-                        let text = String::from_utf8_lossy(&line).trim().to_owned();
-                        line.clear();
-                        if text.is_empty() {
-                            continue;
-                        }
-                        let mut t = t.lock().expect("tail");
-                        if b == b'\r' {
-                            t.status = text;
-                        } else {
-                            if notices.iter().any(|n| text.starts_with(n)) {
-                                status_line::note(&text);
-                                t.notices.push(text.clone());
-                            }
-                            t.lines.push_back(text);
-                            if t.lines.len() > 12 {
-                                t.lines.pop_front();
-                            }
-                        }
-                    } else {
-                        line.push(b);
-                    }
-                }
-            }
-        });
         Ok(Self {
             name: name.into(),
             role,
             child,
-            tail,
+            output: Follower::start(follow, notices),
             exit: None,
-            reader: Some(reader),
         })
     }
 
@@ -136,12 +96,10 @@ impl Process {
         Ok(status)
     }
 
-    /// Its whole output is in the log once the reader has seen the pipe close.
+    /// Its whole output has been read once it has exited.
     fn exited(&mut self, status: ExitStatus) {
         self.exit = Some(status);
-        if let Some(r) = self.reader.take() {
-            let _ = r.join();
-        }
+        self.output.finish();
     }
 
     pub fn signal(&self, signal: i32) {
@@ -154,21 +112,15 @@ impl Process {
     }
 
     pub fn last_lines(&self) -> Vec<String> {
-        self.tail
-            .lock()
-            .expect("tail")
-            .lines
-            .iter()
-            .cloned()
-            .collect()
+        self.output.last_lines()
     }
 
     pub fn notices(&self) -> Vec<String> {
-        self.tail.lock().expect("tail").notices.clone()
+        self.output.notices()
     }
 
     pub fn status(&self) -> String {
-        self.tail.lock().expect("tail").status.clone()
+        self.output.status()
     }
 
     /// Waits up to `limit` for it to exit.

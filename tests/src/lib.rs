@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+pub mod leftovers;
+
 /// A fresh scratch directory under the build's temporary folder, removed
 /// when the test that made it passes and kept (for a look) when it fails:
 /// the e2e runs' logs add up to gigabytes.
