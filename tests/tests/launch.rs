@@ -85,6 +85,15 @@ fn log_bigger_than(dir: &Path, bytes: u64) -> bool {
         .is_some_and(|p| p.metadata().is_ok_and(|m| m.len() > bytes))
 }
 
+/// The `pgrep -f` pattern of analyzer `name` of the run under `dir` (the
+/// tests run at once, and each has such an analyzer).
+fn analyzer_of(dir: &Path, name: &str) -> String {
+    format!(
+        "analyze {name} --live tiny-[0-9-]+ --config {}/",
+        dir.display()
+    )
+}
+
 /// Reads the whole log: complete (footer read) with an end record.
 fn complete_log(path: &Path) {
     let mut r = LogReader::open(path).unwrap();
@@ -287,7 +296,7 @@ fn a_killed_analyzer_is_reported_and_the_run_completes() {
             "the run never started"
         );
         let found = Command::new("pgrep")
-            .args(["-f", "analyze dissipation --live tiny-"])
+            .args(["-f", &analyzer_of(&dir, "dissipation")])
             .output()
             .unwrap();
         let pid = String::from_utf8_lossy(&found.stdout)
@@ -461,7 +470,7 @@ fn an_analyzer_left_behind_makes_the_run_degraded_not_failed() {
             "the run never started"
         );
         let found = Command::new("pgrep")
-            .args(["-f", "analyze rheology --live tiny-"])
+            .args(["-f", &analyzer_of(&dir, "rheology")])
             .output()
             .unwrap();
         let pid = String::from_utf8_lossy(&found.stdout)

@@ -330,31 +330,51 @@ fn trial(k: usize, plan: &Plan, reference: &LogItems, root: &Path) -> Outcome {
     let stderr = stderr.join().unwrap();
     let mut note = String::new();
 
-    // (b) The launcher names the dead process, and fails.
+    // (b) The launcher names the dead process, and fails; the analyzers
+    // that lost their simulator say so.
     if plan.victim != Victim::Launcher && killed {
         if launcher_status.is_some_and(|s| s.success()) {
             problems.push("the launcher succeeded".into());
         }
         if !stderr.contains(&plan.victim.reported()) {
             problems.push(format!(
-                "the launcher did not say {:?}:\n{stderr}",
+                "the launcher did not say {:?}",
                 plan.victim.reported()
             ));
         }
+        if plan.victim == Victim::Sim && !stderr.contains("vanished (killed?)") {
+            problems.push("no analyzer said that the simulator vanished".into());
+        }
     }
     // Without a launcher to report them, the survivors' last words are in
-    // their logs.
+    // their logs: the simulator stopped (as on Ctrl-C) or completed, the
+    // analyzers and the viewer finished.
     if plan.victim == Victim::Launcher && killed {
-        for name in ["sim", "viewer"].iter().chain(&ANALYZERS) {
+        let last_line = |name: &str| {
             let text =
                 std::fs::read_to_string(run.join(format!("logs/{name}.log"))).unwrap_or_default();
-            let last = text
-                .split(['\n', '\r'])
+            text.split(['\n', '\r'])
                 .map(str::trim)
                 .rfind(|l| !l.is_empty())
-                .unwrap_or("");
-            note.push_str(&format!("\n    {name}: {last}"));
+                .unwrap_or("")
+                .to_owned()
+        };
+        let sim = last_line("sim");
+        if !(sim.starts_with("durian: interrupted") || sim.starts_with("durian: completed")) {
+            problems.push(format!("the simulator's last words: {sim:?}"));
         }
+        for name in ANALYZERS {
+            let last = last_line(name);
+            if !last.starts_with(&format!("durian: {name}: ")) {
+                problems.push(format!("{name}'s last words: {last:?}"));
+            }
+        }
+        let viewer = last_line("viewer");
+        if !viewer.starts_with("durian-viewer: ") {
+            problems.push(format!("the viewer's last words: {viewer:?}"));
+        }
+        note = format!("sim: {}", sim.trim_start_matches("durian: "));
+        note.truncate(note.find(" (resume").unwrap_or(note.len()));
     }
     // (a) The log is a prefix of the uninterrupted run's, whole unless
     // the simulator (or the launcher) went.
