@@ -102,6 +102,11 @@ pub fn check_viewer(viewer: &ViewerTable) -> anyhow::Result<()> {
     )
 }
 
+/// How long (seconds) a launched consumer waits for its run to appear: the
+/// simulator makes and relaxes its packing first (minutes at N = 19840),
+/// and the launcher, not this wait, stops the consumers if it dies.
+const WAIT_FOR_RUN: &str = "3600";
+
 /// The processes that consume a run: analyzers and the viewer. Returns
 /// whether a viewer was started (the source then waits for it too).
 pub fn spawn_consumers(
@@ -121,7 +126,8 @@ pub fn spawn_consumers(
                 c.args(["analyze", &a.name, "--live", run, "--config"])
                     .arg(config)
                     .arg("--out")
-                    .arg(run_dir);
+                    .arg(run_dir)
+                    .args(["--wait", WAIT_FOR_RUN]);
                 c
             }
             AnalyzerKind::External { command, env, .. } => {
@@ -154,7 +160,8 @@ pub fn spawn_consumers(
         return Ok(false);
     };
     let mut c = Command::new(exe);
-    c.args(["--live", run, "--mode", viewer.mode.as_str()])
+    c.args(["--live", run, "--wait", WAIT_FOR_RUN])
+        .args(["--mode", viewer.mode.as_str()])
         .args(["--url", &viewer.url])
         .args(["--color-by", viewer.color_by.as_str()])
         .args(["--max-fps", &viewer.max_fps.to_string()])

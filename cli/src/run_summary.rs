@@ -144,12 +144,61 @@ mod tests {
     fn headlines_come_from_the_summaries_present() {
         let dir = std::env::temp_dir().join(format!("durian-summary-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(
-            dir.join("rheology.json"),
-            r#"{"window": [0.5, 1.5], "sigma_xy": {"mean": 0.004123, "error": 0.00005}}"#,
-        )
-        .unwrap();
-        std::fs::write(dir.join("velocity_field.json"), r#"{"xi": 5.25}"#).unwrap();
+        // Summaries as the analyzers write them: the typed struct inside
+        // the framework's envelope.
+        let write = |name: &str, summary: serde_json::Value| {
+            let mut v = serde_json::json!({
+                "analyzer": name, "run_id": "r", "complete": true, "units": {}
+            });
+            v.as_object_mut()
+                .unwrap()
+                .extend(summary.as_object().unwrap().clone());
+            std::fs::write(dir.join(format!("{name}.json")), v.to_string()).unwrap();
+        };
+        let mean = |mean: f64, error: f64| durian_analyzers::stats::BlockMean {
+            mean,
+            error,
+            block: 4,
+            blocks: 16,
+            tau: 1.0,
+            samples: 64,
+        };
+        let nothing = mean(f64::NAN, f64::NAN);
+        write(
+            "rheology",
+            serde_json::to_value(durian_analyzers::rheology::Summary {
+                window: [0.5, 1.5],
+                shear_rate: 1e-3,
+                sigma_xy: mean(0.004123, 0.00005),
+                sigma_xx: nothing,
+                sigma_yy: nothing,
+                pressure: nothing,
+                energy: nothing,
+                sigma_drag_xy: nothing,
+            })
+            .unwrap(),
+        );
+        write(
+            "velocity_field",
+            serde_json::to_value(durian_analyzers::velocity_field::Summary {
+                window: [0.5, 1.5],
+                frames: 10,
+                stride: 1,
+                shear_rate: 1e-3,
+                grid: durian_analyzers::field_options::GridOptions {
+                    spacing: 1.0,
+                    margin: 0.1,
+                    fit_k: (0.1, 1.0),
+                },
+                xi: Some(5.25),
+                transverse_exponent_vy_kx: None,
+                transverse_exponent_vx_ky: None,
+                tau_angles: Vec::new(),
+                fields: None,
+                grid_failures: Vec::new(),
+            })
+            .unwrap(),
+        );
         let h = headlines(&dir);
         std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(

@@ -23,6 +23,10 @@ pub struct AnalyzerArgs {
     /// Output directory for NAME.mcap and NAME.json (needed with --live).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// With --live: how long to wait for the run to appear on the bus
+    /// (seconds; a large packing is relaxed before it is published).
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    pub wait: f64,
     /// An analyzer parameter, KEY=VALUE (a TOML value), repeatable.
     #[arg(long = "param", value_name = "KEY=VALUE")]
     pub params: Vec<String>,
@@ -69,6 +73,15 @@ impl CommandError {
     pub fn exit_code(&self) -> ExitCode {
         ExitCode::from(self.code)
     }
+}
+
+/// `--wait` as a duration, refused when it is not a time.
+fn wait_for(seconds: f64) -> Result<Duration, CommandError> {
+    Duration::try_from_secs_f64(seconds).map_err(|_| {
+        CommandError::failed(format!(
+            "--wait {seconds}: need a time in seconds, zero or more"
+        ))
+    })
 }
 
 impl AnalyzerArgs {
@@ -138,7 +151,7 @@ pub fn run_from_args(
                 .out
                 .clone()
                 .ok_or_else(|| CommandError::failed("--live needs --out DIR"))?;
-            let live = LiveSource::connect(run_id, Streams::default(), Duration::from_secs(60))
+            let live = LiveSource::connect(run_id, Streams::default(), wait_for(args.wait)?)
                 .map_err(|e| fail(&e))?;
             (Box::new(live), dir)
         }

@@ -110,15 +110,22 @@ impl BusPublisher {
         let end_service = bytes_service(&node, run_id, "end")?;
         let wake_service = wake_service(&node, run_id)?;
         let bounded = |limit: Duration, counter: Arc<AtomicU64>| {
-            // A receiver that once made us wait the whole limit is stuck or
-            // dead (killed with -9, it holds its full buffer until the next
-            // dead-node cleanup): later sends to it are given up at once
-            // instead of waiting the limit again, step after step.
-            let stuck = std::sync::Mutex::new(std::collections::HashSet::<u128>::new());
+            // A receiver that made us wait the whole limit is stuck or dead
+            // (killed with -9, it holds its full buffer until the next
+            // dead-node cleanup): for as long again, sends to it are given
+            // up at once instead of waiting the limit step after step. The
+            // mark expires: a live reader that was only slow (a stopped
+            // process resumed, a loaded machine) is waited for again once
+            // it has had time to catch up, and loses nothing more.
+            let stuck = std::sync::Mutex::new(std::collections::HashMap::<u128, Instant>::new());
             move |info: &iceoryx2::port::BackpressureInfo| {
                 let mut stuck = stuck.lock().expect("not poisoned");
-                if stuck.contains(&info.receiver_port_id) || info.elapsed_time >= limit {
-                    stuck.insert(info.receiver_port_id);
+                let id = info.receiver_port_id;
+                let marked = stuck.get(&id).is_some_and(|at| at.elapsed() < limit);
+                if !marked && info.elapsed_time >= limit {
+                    stuck.insert(id, Instant::now());
+                }
+                if marked || info.elapsed_time >= limit {
                     counter.fetch_add(1, Ordering::Relaxed);
                     BackpressureAction::DiscardData
                 } else {
