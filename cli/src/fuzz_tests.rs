@@ -374,3 +374,25 @@ fn fuzz_launch_files() {
         |path, text| crate::launch_file::Launch::parse(path, text).map(|_| ()),
     );
 }
+
+/// Found by `DURIAN_FUZZ_SCALE=10 DURIAN_FUZZ_SEED=1`: an analyzer's
+/// histogram was allocated whole from the file's number (24 decades x
+/// 2^32 bins per decade, 824 GB) before anything checked it.
+#[test]
+fn a_huge_bin_count_is_refused_not_allocated() {
+    let dir = std::env::temp_dir().join(format!("durian-bins-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("launch.toml");
+    for name in ["velocity", "dissipation"] {
+        let text = format!("[[analyzer]]\nname = \"{name}\"\nbins_per_decade = 4294967296\n");
+        let e = crate::launch_file::Launch::parse(&path, text)
+            .err()
+            .unwrap_or_else(|| panic!("{name}: accepted"))
+            .to_string();
+        assert!(
+            e.contains("launch.toml:3") && e.contains("bins_per_decade = 4294967296"),
+            "{e}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

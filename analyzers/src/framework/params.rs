@@ -80,10 +80,12 @@ pub fn check_stride(stride: u64) -> Result<(), ParamError> {
 
 /// Histogram bins per decade, at least 1.
 pub fn check_bins_per_decade(bins: usize) -> Result<(), ParamError> {
-    if bins < 1 {
+    // The histograms span 24 decades: beyond this a typo asks for gigabytes.
+    const MAX: usize = 10_000;
+    if !(1..=MAX).contains(&bins) {
         return Err(ParamError::new(
             "bins_per_decade",
-            format!("bins_per_decade = {bins}: need at least 1"),
+            format!("bins_per_decade = {bins}: need 1 to {MAX}"),
         ));
     }
     Ok(())
