@@ -26,6 +26,12 @@ pub struct LaunchArgs {
     /// a run again under the id of one that was killed.
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Continue the interrupted run in --run-dir instead of starting one:
+    /// the simulator resumes from its last checkpoint (bit for bit), then
+    /// the launch file's analyzers replay the whole log (their results
+    /// equal the live ones), since they missed the run's start.
+    #[arg(long, requires = "run_dir")]
+    pub resume: bool,
 }
 
 /// This executable's folder: `durian-viewer` and the examples live beside it.
@@ -184,6 +190,9 @@ pub fn spawn_consumers(
 }
 
 pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
+    if args.resume {
+        return resume(args);
+    }
     let mut launch = Launch::load(&args.file)?;
     if let Some(m) = args.viewer {
         launch.viewer.mode = m;
@@ -235,4 +244,45 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     pipeline.spawn("sim", Role::Source, sim)?;
     let reports = pipeline.supervise();
     conclude(&reports, &run_dir)
+}
+
+/// `--resume`: the run in `--run-dir` finished from its checkpoint, then
+/// analysed by replay of its log (the analyzers that watched it live are
+/// gone, and would have missed what came before the checkpoint).
+fn resume(args: &LaunchArgs) -> anyhow::Result<()> {
+    let run_dir = args.run_dir.as_ref().context("--resume needs --run-dir")?;
+    let log = run_dir.join("frames.mcap");
+    let seen = durian_schema::mcap_log::inspect(&log)?;
+    if seen.complete && seen.end_reason.as_deref() == Some("completed") {
+        eprintln!(
+            "durian: {} is complete: only its analyses are run again",
+            log.display()
+        );
+    } else {
+        let checkpoint = run_dir.join("checkpoint.bin");
+        anyhow::ensure!(
+            checkpoint.exists(),
+            "{}: no checkpoint to resume from (the run stopped before its first): start it again without --resume",
+            checkpoint.display()
+        );
+        let status = durian()
+            .args(["sim", "--resume"])
+            .arg(run_dir)
+            .status()
+            .context("durian sim --resume")?;
+        anyhow::ensure!(
+            status.success(),
+            "durian sim --resume {}: {status}",
+            run_dir.display()
+        );
+    }
+    crate::replay::run(&crate::replay::ReplayArgs {
+        log,
+        analyzers: Vec::new(),
+        out: Some(run_dir.clone()),
+        rate: None,
+        fast: true,
+        from: None,
+        viewer: Some(ViewerMode::Off),
+    })
 }

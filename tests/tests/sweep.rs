@@ -344,3 +344,146 @@ fn a_sweep_runs_as_a_slurm_job_array_and_resubmits_only_the_rest() {
         "{md}"
     );
 }
+
+/// A sweep file of one run long enough to be killed part way, with
+/// checkpoints every 0.05 of strain, under `dir`.
+fn one_run_sweep(dir: &Path) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join("kill.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[sweep]\nname = \"kill\"\noutput_dir = \"{}\"\nrates = [5e-4]\nsizes = [300]\njobs = 1\n\n\
+             [sim]\nstrain = 0.4\nframe_strain = 2e-3\ncheckpoint_strain = 0.05\n\n\
+             [[analyzer]]\nname = \"rheology\"\nfrom = 0.05\n\n\
+             [[analyzer]]\nname = \"dissipation\"\nfrom = 0.05\n\n\
+             [[analyzer]]\nname = \"velocity_field\"\nfrom = 0.05\n",
+            dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// Every message of a run's log, encoded, without what names the run or
+/// the moment it started (a sweep's run id is new at every launch).
+fn log_messages(log: &Path) -> Vec<(u64, Vec<u8>)> {
+    use durian_schema::mcap_log::{LogMessage, LogReader};
+    use prost::Message;
+    let mut reader = LogReader::open(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let out = reader
+        .by_ref()
+        .map(|e| {
+            let e = e.unwrap();
+            let bytes = match e.message {
+                LogMessage::Run(mut r) => {
+                    r.run_id.clear();
+                    r.start_time_unix_ns = 0;
+                    // The resolved parameters name the run too.
+                    r.config = r
+                        .config
+                        .lines()
+                        .filter(|l| !l.starts_with("run_id = "))
+                        .collect::<Vec<_>>()
+                        .join("\n");
+                    format!("{r:?}").into_bytes()
+                }
+                LogMessage::Observables(o) => o.encode_to_vec(),
+                LogMessage::Frame(mut f) => {
+                    f.run_id.clear();
+                    f.encode_to_vec()
+                }
+                LogMessage::Result(r) => r.encode_to_vec(),
+                LogMessage::End(x) => format!("{x:?}").into_bytes(),
+            };
+            (e.log_time, bytes)
+        })
+        .collect();
+    assert!(reader.is_complete(), "{} is not complete", log.display());
+    out
+}
+
+/// An analyzer's summary without its run id.
+fn summary(run: &Path, analyzer: &str) -> serde_json::Value {
+    let path = run.join(format!("{analyzer}.json"));
+    let mut v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap();
+    v.as_object_mut().unwrap().remove("run_id");
+    v
+}
+
+#[test]
+fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries() {
+    let dir = scratch("sweep-kill");
+    let run = "mean-n300-g5e-4-s1";
+    let whole = dir.join("whole");
+    let out = durian(&dir, &[&"sweep", &one_run_sweep(&whole)]);
+    assert_success(&out);
+    let whole_run = whole.join("runs/kill").join(run);
+    let whole_log = whole_run.join("frames.mcap");
+    let whole_bytes = std::fs::metadata(&whole_log).unwrap().len();
+
+    // The same sweep, every process of it killed with -9 in the middle of
+    // the shear, after a checkpoint.
+    let killed = dir.join("killed");
+    let file = one_run_sweep(&killed);
+    let mut sweep = Command::new(durian_bin())
+        .arg("sweep")
+        .arg(&file)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let killed_run = killed.join("runs/kill").join(run);
+    let log = killed_run.join("frames.mcap");
+    let t = Instant::now();
+    while !(killed_run.join("checkpoint.bin").exists()
+        && std::fs::metadata(&log).is_ok_and(|m| m.len() > whole_bytes / 2))
+    {
+        assert!(
+            sweep.try_wait().unwrap().is_none(),
+            "the sweep ended before the kill"
+        );
+        assert!(t.elapsed() < Duration::from_secs(120), "no shear");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The sweep, its launch, the simulator and the analyzers at once.
+    Command::new("pkill")
+        .args(["-9", "-f"])
+        .arg(killed.display().to_string())
+        .status()
+        .unwrap();
+    let _ = sweep.wait();
+    assert!(!killed_run.join("done").exists(), "killed after the end");
+    assert!(
+        !durian_schema::mcap_log::inspect(&log).unwrap().complete,
+        "the kill came after the log was closed"
+    );
+
+    let out = durian(&dir, &[&"sweep", &file]);
+    assert_success(&out);
+    let said =
+        std::fs::read_to_string(killed.join("runs/kill").join(format!("{run}.log"))).unwrap();
+    assert!(said.contains("resuming"), "{said}");
+    assert!(killed_run.join("done").exists());
+    let (resumed, uninterrupted) = (log_messages(&log), log_messages(&whole_log));
+    if resumed != uninterrupted {
+        let i = resumed.iter().zip(&uninterrupted).position(|(a, b)| a != b);
+        panic!(
+            "the resumed run's log differs from the uninterrupted one's: {} vs {} messages, first difference at {i:?}: {:?} vs {:?}",
+            resumed.len(),
+            uninterrupted.len(),
+            i.map(|i| String::from_utf8_lossy(&resumed[i].1)),
+            i.map(|i| String::from_utf8_lossy(&uninterrupted[i].1)),
+        );
+    }
+    for analyzer in ["rheology", "dissipation", "velocity_field"] {
+        let (a, b) = (
+            summary(&killed_run, analyzer),
+            summary(&whole_run, analyzer),
+        );
+        assert_eq!(a["complete"], true, "{analyzer}: {a}");
+        assert!(a == b, "{analyzer}: resumed {a}\nuninterrupted {b}");
+    }
+}

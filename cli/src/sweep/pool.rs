@@ -1,7 +1,8 @@
 //! The local pool: a sweep's unfinished runs, `jobs` at a time, each a
 //! `durian launch` supervised as a [`Process`] (its own process group, its
 //! output in `<sweep dir>/<run>.log`), with one status line for them all.
-//! A run's progress is read from its log as the simulator writes it.
+//! A run's progress is read from its log as the simulator writes it. An
+//! unfinished run continues from its last checkpoint (`launch --resume`).
 
 use super::plan::{Run, Sweep};
 use crate::status_line::{self, StatusLine};
@@ -22,15 +23,29 @@ struct Going<'a> {
 /// Starts run `run` as a `durian launch` in its own process group.
 pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     let rd = sweep.run_dir(run);
-    if rd.exists() {
-        // An unfinished run (killed) is started again from scratch.
+    let launch = sweep.run_file(run, "toml");
+    // An unfinished run (the sweep was stopped or killed) continues from its
+    // last checkpoint, or only has its analyses run again if its shear was
+    // done, when its launch file is unchanged; otherwise it starts again
+    // from scratch.
+    let log = rd.join("frames.mcap");
+    let shear_done = || {
+        durian_schema::mcap_log::inspect(&log)
+            .is_ok_and(|i| i.complete && i.end_reason.as_deref() == Some("completed"))
+    };
+    let resumable = std::fs::read_to_string(&launch).is_ok_and(|text| text == run.launch)
+        && log.exists()
+        && (rd.join("checkpoint.bin").exists() || shear_done());
+    if rd.exists() && !resumable {
         std::fs::remove_dir_all(&rd).with_context(|| rd.display().to_string())?;
     }
     std::fs::create_dir_all(&sweep.dir).with_context(|| sweep.dir.display().to_string())?;
-    let launch = sweep.run_file(run, "toml");
     std::fs::write(&launch, &run.launch).with_context(|| launch.display().to_string())?;
     let mut command = crate::launch::durian();
     command.arg("launch").arg(&launch).arg("--run-dir").arg(&rd);
+    if resumable {
+        command.arg("--resume");
+    }
     // Its output goes to `<sweep dir>/<run>.log`, beside its directory.
     Process::spawn(&run.name, Role::Source, command, &sweep.dir, &[])
 }
