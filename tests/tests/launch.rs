@@ -94,6 +94,30 @@ fn analyzer_of(dir: &Path, name: &str) -> String {
     )
 }
 
+/// The pid of analyzer `name` of the launch in `dir`, once the shear is
+/// under way (its log past `log_bytes`).
+fn running_analyzer(dir: &Path, name: &str, log_bytes: u64) -> String {
+    let t = Instant::now();
+    loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        let found = Command::new("pgrep")
+            .args(["-f", &analyzer_of(dir, name)])
+            .output()
+            .unwrap();
+        let pid = String::from_utf8_lossy(&found.stdout)
+            .lines()
+            .next()
+            .map(str::to_owned);
+        if let (Some(pid), true) = (pid, log_bigger_than(dir, log_bytes)) {
+            return pid;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// Reads the whole log: complete (footer read) with an end record.
 fn complete_log(path: &Path) {
     let mut r = LogReader::open(path).unwrap();
@@ -290,24 +314,7 @@ fn a_killed_analyzer_is_reported_and_the_run_completes() {
         .unwrap();
     // Wait until the shear is under way (the log grows), then kill one analyzer.
     let t = Instant::now();
-    let victim = loop {
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "the run never started"
-        );
-        let found = Command::new("pgrep")
-            .args(["-f", &analyzer_of(&dir, "dissipation")])
-            .output()
-            .unwrap();
-        let pid = String::from_utf8_lossy(&found.stdout)
-            .lines()
-            .next()
-            .map(str::to_owned);
-        if let (Some(pid), true) = (pid, log_bigger_than(&dir, 1_000_000)) {
-            break pid;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let victim = running_analyzer(&dir, "dissipation", 1_000_000);
     Command::new("kill").args(["-9", &victim]).status().unwrap();
     let out = launcher.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -464,25 +471,7 @@ fn an_analyzer_left_behind_makes_the_run_degraded_not_failed() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let t = Instant::now();
-    let victim = loop {
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "the run never started"
-        );
-        let found = Command::new("pgrep")
-            .args(["-f", &analyzer_of(&dir, "rheology")])
-            .output()
-            .unwrap();
-        let pid = String::from_utf8_lossy(&found.stdout)
-            .lines()
-            .next()
-            .map(str::to_owned);
-        if let (Some(pid), true) = (pid, log_bigger_than(&dir, 200_000)) {
-            break pid;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let victim = running_analyzer(&dir, "rheology", 200_000);
     // Past the launch's wait limit (10 s), then resumed: it reads on to the end.
     Command::new("kill")
         .args(["-STOP", &victim])
