@@ -368,13 +368,26 @@ fn one_run_sweep(dir: &Path) -> PathBuf {
 /// Every message of a run's log, encoded, without what names the run or
 /// the moment it started (a sweep's run id is new at every launch).
 fn log_messages(log: &Path) -> Vec<(u64, Vec<u8>)> {
+    log_items(log, true).0
+}
+
+/// The messages of [`log_messages`], without the frames unless `frames`,
+/// and the number of frames in the log.
+fn log_items(log: &Path, frames: bool) -> (Vec<(u64, Vec<u8>)>, usize) {
     use durian_schema::mcap_log::{LogMessage, LogReader};
     use prost::Message;
     let mut reader = LogReader::open(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let mut frame_count = 0;
     let out = reader
         .by_ref()
-        .map(|e| {
+        .filter_map(|e| {
             let e = e.unwrap();
+            if matches!(e.message, LogMessage::Frame(_)) {
+                frame_count += 1;
+                if !frames {
+                    return None;
+                }
+            }
             let bytes = match e.message {
                 LogMessage::Run(mut r) => {
                     r.run_id.clear();
@@ -396,11 +409,11 @@ fn log_messages(log: &Path) -> Vec<(u64, Vec<u8>)> {
                 LogMessage::Result(r) => r.encode_to_vec(),
                 LogMessage::End(x) => format!("{x:?}").into_bytes(),
             };
-            (e.log_time, bytes)
+            Some((e.log_time, bytes))
         })
         .collect();
     assert!(reader.is_complete(), "{} is not complete", log.display());
-    out
+    (out, frame_count)
 }
 
 /// An analyzer's summary without its run id.
@@ -486,4 +499,51 @@ fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries
         assert_eq!(a["complete"], true, "{analyzer}: {a}");
         assert!(a == b, "{analyzer}: resumed {a}\nuninterrupted {b}");
     }
+}
+
+#[test]
+fn a_sweep_without_frames_keeps_the_rest_of_each_log_and_still_reports() {
+    let dir = scratch("sweep-thin");
+    let sweep = |name: &str, keep: bool| {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &file,
+            format!(
+                "[sweep]\nname = \"{name}\"\noutput_dir = \"{}\"\nrates = [1e-2]\nsizes = [300]\njobs = 1\nkeep_frames = {keep}\n\n\
+                 [sim]\nstrain = 0.2\n\n[[analyzer]]\nname = \"rheology\"\nfrom = 0.05\n\n[[analyzer]]\nname = \"dissipation\"\nfrom = 0.05\n",
+                dir.join("runs").display()
+            ),
+        )
+        .unwrap();
+        let out = durian(&dir, &[&"sweep", &file]);
+        assert_success(&out);
+        (
+            dir.join("runs").join(name).join("mean-n300-g1e-2-s1"),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (thin, said) = sweep("thin", false);
+    assert!(said.contains("dropped its 201 frames"), "{said}");
+    let (whole, said) = sweep("whole", true);
+    assert!(!said.contains("dropped"), "{said}");
+    // The thinned log is the whole one less its frames.
+    let (kept, none) = log_items(&thin.join("frames.mcap"), true);
+    let (rest, frames) = log_items(&whole.join("frames.mcap"), false);
+    assert_eq!((none, frames), (0, 201));
+    assert!(
+        kept.len() > 100 && kept == rest,
+        "{} vs {} messages",
+        kept.len(),
+        rest.len()
+    );
+    for analyzer in ["rheology", "dissipation"] {
+        assert!(
+            summary(&thin, analyzer) == summary(&whole, analyzer),
+            "{analyzer}"
+        );
+    }
+    let out = durian(&dir, &[&"report", &dir.join("runs/thin")]);
+    assert_success(&out);
+    let md = std::fs::read_to_string(dir.join("runs/thin/report.md")).unwrap();
+    assert!(md.contains("| 1e-2 | 1 |"), "{md}");
 }

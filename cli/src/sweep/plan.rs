@@ -39,6 +39,12 @@ pub struct SweepTable {
     #[serde(default = "default_mem")]
     pub slurm_mem: String,
     pub slurm_partition: Option<String>,
+    /// Keep each finished run's frames. With false, a run's log is
+    /// rewritten without them once its analyses are done (the run info,
+    /// observables and end record stay; the results are in the analyzers'
+    /// own logs), for studies whose frames would fill the disk.
+    #[serde(default = "default_keep_frames")]
+    pub keep_frames: bool,
 }
 
 fn default_output() -> PathBuf {
@@ -59,6 +65,9 @@ fn default_cpus() -> u32 {
 }
 fn default_mem() -> String {
     "4G".into()
+}
+fn default_keep_frames() -> bool {
+    true
 }
 
 /// One run of the sweep.

@@ -79,6 +79,20 @@ pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Fi
         .with_context(|| run.name.clone())?;
     }
     std::fs::write(dir.join("done"), "").with_context(|| run.name.clone())?;
+    // After `done`: a crash in between leaves the frames, never a finished
+    // run that lacks them for its analyses. A degraded run keeps its frames
+    // for a replay.
+    if !sweep.table.keep_frames && !degraded {
+        match durian_schema::mcap_log::drop_frames(&sweep.run_log(run)) {
+            Ok(n) => status_line::note(&format!(
+                "durian: {}: dropped its {n} frames (keep_frames = false)",
+                run.name
+            )),
+            Err(e) => {
+                status_line::note(&format!("durian: WARNING: {}: frames kept: {e}", run.name))
+            }
+        }
+    }
     Ok(if degraded {
         Finished::Degraded
     } else {

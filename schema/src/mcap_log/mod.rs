@@ -23,11 +23,13 @@ mod inspect;
 mod progress;
 mod reader;
 mod records;
+mod thin;
 mod writer;
 
 pub use inspect::{ChannelSummary, Inspection, inspect};
 pub use progress::{LogProgress, Progress};
 pub use reader::{Entry, LogReader};
+pub use thin::drop_frames;
 pub use writer::{LogWriter, WriterOptions, WriterStats};
 
 use crate::v1::{Frame, Observables, Result as AnalysisResult, RunEnd, RunInfo};
@@ -211,6 +213,9 @@ pub enum LogError {
     },
     #[error("{path}: the log writer stopped: {why}")]
     WriterStopped { path: PathBuf, why: String },
+    /// An operation that needs the whole log met one cut off or damaged.
+    #[error("{path}: not complete ({why})")]
+    Incomplete { path: PathBuf, why: String },
 }
 
 /// The `RunInfo`'s scalar fields as MCAP metadata (string to string), for tools
