@@ -253,7 +253,7 @@ fn resume(args: &LaunchArgs) -> anyhow::Result<()> {
     let run_dir = args.run_dir.as_ref().context("--resume needs --run-dir")?;
     let log = run_dir.join("frames.mcap");
     let seen = durian_schema::mcap_log::inspect(&log)?;
-    if seen.complete && seen.end_reason.as_deref() == Some("completed") {
+    if seen.shear_completed() {
         eprintln!(
             "durian: {} is complete: only its analyses are run again",
             log.display()

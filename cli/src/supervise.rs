@@ -163,13 +163,16 @@ impl Report {
         self.status.is_some_and(|s| s.success())
     }
 
-    /// It finished but missed items of the live stream (an analyzer's
-    /// [`durian_analyzers::framework::EXIT_DEGRADED`]).
+    /// It finished but missed items of the live stream.
     pub fn degraded(&self) -> bool {
-        self.status
-            .and_then(|s| s.code())
-            .is_some_and(|c| c == i32::from(durian_analyzers::framework::EXIT_DEGRADED))
+        self.status.as_ref().is_some_and(degraded)
     }
+}
+
+/// A process (an analyzer, or a pipeline of them) that finished but missed
+/// items of the live stream: [`durian_analyzers::framework::EXIT_DEGRADED`].
+pub fn degraded(status: &ExitStatus) -> bool {
+    status.code() == Some(i32::from(durian_analyzers::framework::EXIT_DEGRADED))
 }
 
 /// A run whose processes all finished, some of them on partial data.
@@ -351,11 +354,7 @@ impl Pipeline {
             let state = match p.exit {
                 None => "up".to_string(),
                 Some(s) if s.success() => "done".to_string(),
-                Some(s)
-                    if s.code() == Some(i32::from(durian_analyzers::framework::EXIT_DEGRADED)) =>
-                {
-                    "DEGRADED (missed items)".to_string()
-                }
+                Some(s) if degraded(&s) => "DEGRADED (missed items)".to_string(),
                 Some(s) => format!("DIED ({})", describe(&s)),
             };
             match p.role {

@@ -29,10 +29,7 @@ pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     // done, when its launch file is unchanged; otherwise it starts again
     // from scratch.
     let log = rd.join("frames.mcap");
-    let shear_done = || {
-        durian_schema::mcap_log::inspect(&log)
-            .is_ok_and(|i| i.complete && i.end_reason.as_deref() == Some("completed"))
-    };
+    let shear_done = || durian_schema::mcap_log::inspect(&log).is_ok_and(|i| i.shear_completed());
     let resumable = std::fs::read_to_string(&launch).is_ok_and(|text| text == run.launch)
         && log.exists()
         && (rd.join("checkpoint.bin").exists() || shear_done());
@@ -62,7 +59,7 @@ pub enum Finished {
 /// Marks a run finished if its pipeline succeeded, and degraded too if an
 /// analyzer of it missed items.
 pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Finished> {
-    let degraded = status.code() == Some(i32::from(durian_analyzers::framework::EXIT_DEGRADED));
+    let degraded = crate::supervise::degraded(&status);
     if !status.success() && !degraded {
         bail!(
             "run {} failed ({status}); its output: {}",

@@ -33,6 +33,14 @@ pub struct Inspection {
     pub strain_range: Option<(f64, f64)>,
 }
 
+impl Inspection {
+    /// The file is whole and its run sheared to its target strain.
+    pub fn shear_completed(&self) -> bool {
+        self.complete
+            && self.end_reason.as_deref() == Some(crate::v1::EndReason::Completed.as_str())
+    }
+}
+
 pub fn inspect(path: impl AsRef<Path>) -> Result<Inspection, LogError> {
     let path = path.as_ref();
     let mut reader = LogReader::open(path)?;
