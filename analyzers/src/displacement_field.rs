@@ -56,6 +56,7 @@ pub struct DisplacementField {
     from: f64,
     to: f64,
     stride: u64,
+    map_every: u64,
     grid: GridOptions,
     windows: Vec<Window>,
     ring: VecDeque<Stored>,
@@ -78,6 +79,7 @@ pub struct Parameters {
     pub margin: f64,
     pub fit_kmin: f64,
     pub fit_kmax: f64,
+    pub map_every: u64,
     /// The strain windows dgamma.
     pub windows: Vec<f64>,
 }
@@ -93,6 +95,7 @@ impl Default for Parameters {
             margin: f.margin,
             fit_kmin: f.fit_kmin,
             fit_kmax: f.fit_kmax,
+            map_every: f.map_every,
             windows: WINDOWS.to_vec(),
         }
     }
@@ -139,6 +142,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         margin: c.margin,
         fit_kmin: c.fit_kmin,
         fit_kmax: c.fit_kmax,
+        map_every: c.map_every,
     }
     .check()?;
     if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
@@ -154,6 +158,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         from: c.from,
         to: c.to,
         stride: c.stride,
+        map_every: c.map_every,
         grid,
         windows: c
             .windows
@@ -351,8 +356,8 @@ impl Analyzer for DisplacementField {
     }
 
     fn report(&mut self, out: &mut Emitter) {
-        // Maps at every fourth report and at the end; curves always.
-        self.emit(out, out.every(4));
+        // Maps at every map_every-th report and at the end; curves always.
+        self.emit(out, out.every(self.map_every));
     }
 
     fn summary(&self) -> Value {

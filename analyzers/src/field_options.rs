@@ -34,7 +34,13 @@ pub struct FieldParameters {
     /// The k range of the power-law fits, 1/small diameter.
     pub fit_kmin: f64,
     pub fit_kmax: f64,
+    /// Maps (the bulk of a results log: a few MB per report at N = 19840)
+    /// at every `map_every`-th report and at the end; 0: at the end only.
+    pub map_every: u64,
 }
+
+/// The default of `map_every`.
+pub const MAP_EVERY: u64 = 4;
 
 impl Default for FieldParameters {
     fn default() -> Self {
@@ -47,6 +53,7 @@ impl Default for FieldParameters {
             margin,
             fit_kmin,
             fit_kmax,
+            map_every: MAP_EVERY,
         }
     }
 }

@@ -89,6 +89,9 @@ pub struct Fit {
     /// Of the residuals in units of the points' errors.
     pub chi2: f64,
     pub points: usize,
+    /// The x range of the points fitted.
+    pub x_min: f64,
+    pub x_max: f64,
 }
 
 /// [`Fit`] through `(x, y, y_error)` with x, y > 0 and errors > 0 (at least
@@ -116,6 +119,8 @@ pub fn fit(points: &[(f64, f64, f64)]) -> Result<Fit, String> {
         prefactor: l.intercept.exp(),
         chi2: l.rss,
         points: points.len(),
+        x_min: points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+        x_max: points.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max),
     })
 }
 
@@ -157,6 +162,7 @@ mod tests {
             "{f:?}"
         );
         assert!(f.chi2 < 1e-20 && f.exponent_error > 0.0);
+        assert_eq!((f.x_min, f.x_max), (1e-5, 1e-2));
     }
 
     #[test]

@@ -42,6 +42,7 @@ pub struct VelocityField {
     from: f64,
     to: f64,
     stride: u64,
+    map_every: u64,
     grid: GridOptions,
     seen: u64,
     failures: Vec<String>,
@@ -56,6 +57,7 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         from: c.from,
         to: c.to,
         stride: c.stride,
+        map_every: c.map_every,
         grid,
         seen: 0,
         failures: Vec::new(),
@@ -106,7 +108,7 @@ impl Analyzer for VelocityField {
     fn report(&mut self, out: &mut Emitter) {
         if let Some(fields) = &self.fields {
             // Maps at every fourth report and at the end; curves always.
-            fields.emit("", out, out.every(4));
+            fields.emit("", out, out.every(self.map_every));
         }
     }
 

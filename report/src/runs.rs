@@ -1,31 +1,155 @@
 //! The summaries of a sweep's run directories, grouped by drag law and size
 //! and averaged over seeds: what the report's fits and tables are made of.
+//!
+//! What the report uses of one finished run is its [`RunSummary`], read
+//! from the run's logs and summaries once and then kept beside them as
+//! `digest.json`: a study whose logs are gone (a new machine, or disk
+//! freed) still reports from its runs' digests.
 
 use durian_analyzers::framework::summary;
-use durian_analyzers::{diffusion, displacement_field, rheology, velocity_field};
+use durian_analyzers::power_law::PowerLaw;
+use durian_analyzers::{diffusion, displacement_field, rheology, vacf, velocity_field};
 use durian_schema::mcap_log::LogReader;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// A run's curves that the report plots, each `(x, y)` with both finite.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Curves {
+    /// The final P(Gamma) (dissipation), at the bins' geometric centres.
+    pub p_gamma: Vec<(f64, f64)>,
+    /// C_vy(x) normalised (velocity_field).
+    pub c_vy: Vec<(f64, f64)>,
+    /// S_vy along kx (velocity_field).
+    pub s_vy_kx: Vec<(f64, f64)>,
+    /// <dy^2> / (2 dgamma) against dgamma (diffusion).
+    pub msd: Vec<(f64, f64)>,
+    /// P(|dv_y|) and P(|dv_y| / gdot^(2/3)) (velocity).
+    pub p_dvy: Vec<(f64, f64)>,
+    pub p_dvy_scaled: Vec<(f64, f64)>,
+    /// C'_vy(dgamma) (vacf).
+    pub c_prime_vy: Vec<(f64, f64)>,
+}
+
+/// The spectral exponents of one displacement window.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct WindowExponents {
+    pub window: f64,
+    /// S_uy along kx (transverse) and S_eps along kx (theta = 0).
+    pub uy_kx: Option<PowerLaw>,
+    pub eps_kx: Option<PowerLaw>,
+}
+
+/// A run's power-law fits of spectra (each over the analyzer's k range).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Exponents {
+    /// S_vy along kx (velocity_field).
+    pub vy_kx: Option<PowerLaw>,
+    /// Per displacement window (displacement_field).
+    pub windows: Vec<WindowExponents>,
+}
+
 /// One finished run: its parameters (from the log's RunInfo) and the
 /// numbers of its analyzers' summaries (NaN where an analyzer was absent).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunSummary {
+    /// Where it was read from (not kept in the digest).
+    #[serde(skip)]
     pub dir: PathBuf,
     pub drag: String,
     pub n: u64,
     pub l: f64,
     pub rate: f64,
     pub seed: u64,
+    #[serde(with = "lenient::pair")]
     pub sigma: (f64, f64),
+    #[serde(with = "lenient::pair")]
     pub d_e: (f64, f64),
     /// From the velocity correlation C_vy(x) (velocity_field); None without
     /// that analyzer, NaN where C(x) has no minimum inside L/2.
+    #[serde(with = "lenient::option")]
     pub xi: Option<f64>,
     /// From the 1% displacement correlation C_uy(x) (displacement_field),
     /// the thesis's xi for pair drag (Fig 5.3); None and NaN as for xi.
+    #[serde(with = "lenient::option")]
     pub xi_u: Option<f64>,
+    /// Where C'_vy falls to 1/e (vacf); None without that analyzer, NaN
+    /// where it does not within the analyzer's longest window.
+    #[serde(default, with = "lenient::option")]
+    pub dgamma_star: Option<f64>,
+    #[serde(default)]
+    pub exponents: Exponents,
+    #[serde(default)]
+    pub curves: Curves,
+}
+
+/// Numbers that may be NaN (unmeasured) in JSON, which has no NaN: finite
+/// ones as numbers, the others as strings ("NaN"), so that NaN and an
+/// absent value (None, null) stay apart.
+mod lenient {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Num {
+        Finite(f64),
+        Other(String),
+    }
+
+    fn to(v: f64) -> Num {
+        if v.is_finite() {
+            Num::Finite(v)
+        } else {
+            Num::Other(v.to_string())
+        }
+    }
+
+    fn from<E: serde::de::Error>(n: Num) -> Result<f64, E> {
+        match n {
+            Num::Finite(v) => Ok(v),
+            Num::Other(s) => s.parse().map_err(E::custom),
+        }
+    }
+
+    pub mod pair {
+        pub fn serialize<S: super::Serializer>(v: &(f64, f64), s: S) -> Result<S::Ok, S::Error> {
+            super::Serialize::serialize(&(super::to(v.0), super::to(v.1)), s)
+        }
+        pub fn deserialize<'de, D: super::Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Error> {
+            let (a, b): (super::Num, super::Num) = super::Deserialize::deserialize(d)?;
+            Ok((super::from(a)?, super::from(b)?))
+        }
+    }
+
+    pub mod option {
+        pub fn serialize<S: super::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+            super::Serialize::serialize(&v.map(super::to), s)
+        }
+        pub fn deserialize<'de, D: super::Deserializer<'de>>(
+            d: D,
+        ) -> Result<Option<f64>, D::Error> {
+            let n: Option<super::Num> = super::Deserialize::deserialize(d)?;
+            n.map(super::from).transpose()
+        }
+    }
+}
+
+/// The file a finished run's [`RunSummary`] is kept in, in its directory.
+pub const DIGEST: &str = "digest.json";
+
+/// Bumped when the digest gains what older ones lack: those are read again
+/// from the run's files where they still exist.
+pub const DIGEST_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct DigestFile {
+    version: u32,
+    #[serde(flatten)]
+    run: RunSummary,
 }
 
 /// The displacement window whose xi the report uses (the thesis's 1%).
@@ -59,7 +183,8 @@ enum State {
 }
 
 /// A finished run has the sweep's `done` marker, or (for a run made by
-/// `durian launch`) summaries that all say complete.
+/// `durian launch`) summaries that all say complete and a log whose shear
+/// reached its target.
 fn state(d: &Path) -> State {
     /// Of any summary (a plug-in's too) only whether it is complete.
     #[derive(serde::Deserialize)]
@@ -79,7 +204,12 @@ fn state(d: &Path) -> State {
     if d.join("degraded").exists() || summaries.iter().any(|s| s.missed.is_some()) {
         State::Degraded
     } else if d.join("done").exists()
-        || (!summaries.is_empty() && summaries.iter().all(|s| s.complete))
+        || (!summaries.is_empty()
+            && summaries.iter().all(|s| s.complete)
+            // An interrupted run ends too, and its analyzers read it to
+            // that end: complete summaries of a shear that stopped short.
+            && durian_schema::mcap_log::inspect(d.join("frames.mcap"))
+                .is_ok_and(|i| i.shear_completed()))
     {
         State::Finished
     } else {
@@ -95,14 +225,14 @@ pub struct Runs {
     pub degraded: Vec<PathBuf>,
 }
 
-/// The run directories under `dir` (folders with frames.mcap), sorted: the
-/// finished ones read, the unfinished and degraded ones named.
+/// The run directories under `dir` (folders with frames.mcap or a digest),
+/// sorted: the finished ones read, the unfinished and degraded ones named.
 pub fn read(dir: &Path) -> Result<Runs, String> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut all: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("frames.mcap").exists())
+        .filter(|p| p.join("frames.mcap").exists() || p.join(DIGEST).exists())
         .collect();
     all.sort();
     let (mut dirs, mut unfinished, mut degraded) = (Vec::new(), Vec::new(), Vec::new());
@@ -114,32 +244,7 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
         }
     }
     for d in dirs {
-        let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
-        let info = reader.run_info().map_err(|e| e.to_string())?.clone();
-        let rh = summary_of::<rheology::Summary>(&d, "rheology");
-        let df = summary_of::<diffusion::Summary>(&d, "diffusion");
-        let vf = summary_of::<velocity_field::Summary>(&d, "velocity_field");
-        let xi = vf.map(|v| v.xi.unwrap_or(f64::NAN));
-        let xi_u =
-            summary_of::<displacement_field::Summary>(&d, "displacement_field").and_then(|v| {
-                v.windows
-                    .iter()
-                    .find(|w| w.window == XI_U_WINDOW)
-                    .map(|w| w.xi.unwrap_or(f64::NAN))
-            });
-        let nan = (f64::NAN, f64::NAN);
-        out.push(RunSummary {
-            drag: info.drag.clone(),
-            n: info.n,
-            l: info.lx,
-            rate: info.shear_rate,
-            seed: info.seed,
-            sigma: rh.map_or(nan, |r| (r.sigma_xy.mean, r.sigma_xy.error)),
-            d_e: df.map_or(nan, |d| (d.d_e, d.d_e_error)),
-            xi,
-            xi_u,
-            dir: d,
-        });
+        out.push(digest_or_read(&d)?);
     }
     if out.is_empty() {
         let mut left = String::new();
@@ -150,7 +255,7 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
             left += &format!("; {} degraded", degraded.len());
         }
         return Err(format!(
-            "{}: no finished run directories (folders with frames.mcap{left})",
+            "{}: no finished run directories (folders with frames.mcap or {DIGEST}{left})",
             dir.display(),
         ));
     }
@@ -158,6 +263,164 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
         finished: out,
         unfinished,
         degraded,
+    })
+}
+
+/// A finished run's summary: its digest where that is current (or the
+/// run's files are gone), else read from its files and the digest written.
+fn digest_or_read(d: &Path) -> Result<RunSummary, String> {
+    let path = d.join(DIGEST);
+    let kept = std::fs::read_to_string(&path).ok().map(|t| {
+        serde_json::from_str::<DigestFile>(&t).map_err(|e| format!("{}: {e}", path.display()))
+    });
+    let has_files = d.join("frames.mcap").exists();
+    match kept {
+        Some(Ok(f)) if f.version == DIGEST_VERSION || !has_files => {
+            if f.version != DIGEST_VERSION {
+                eprintln!(
+                    "durian report: {}: a digest of version {} (current {DIGEST_VERSION}) and no log to read again: what it lacks is left out",
+                    path.display(),
+                    f.version
+                );
+            }
+            Ok(RunSummary {
+                dir: d.into(),
+                ..f.run
+            })
+        }
+        Some(Err(e)) if !has_files => Err(e),
+        _ => digest(d),
+    }
+}
+
+/// Reads what the report uses of the finished run in `d` from its log and
+/// its analyzers' summaries and results, and keeps it as `d/digest.json`.
+pub fn digest(d: &Path) -> Result<RunSummary, String> {
+    let run = read_files(d)?;
+    let path = d.join(DIGEST);
+    let text = serde_json::to_string_pretty(&DigestFile {
+        version: DIGEST_VERSION,
+        run: run.clone(),
+    })
+    .expect("a digest serialises");
+    // Written whole or not at all: a digest is what outlives the logs.
+    let part = d.join(format!("{DIGEST}.part"));
+    std::fs::write(&part, text + "\n")
+        .and_then(|()| std::fs::rename(&part, &path))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(run)
+}
+
+/// The last histogram `path` in results log `d/<analyzer>.mcap`, as
+/// (geometric bin centre, value); empty without that log.
+fn last_histogram(d: &Path, analyzer: &str, path: &str) -> Vec<(f64, f64)> {
+    use durian_schema::mcap_log::LogMessage;
+    use durian_schema::v1::result::Value as R;
+    let Ok(reader) = LogReader::open(d.join(format!("{analyzer}.mcap"))) else {
+        return Vec::new();
+    };
+    let mut last = Vec::new();
+    for e in reader.flatten() {
+        if let LogMessage::Result(r) = e.message
+            && r.path == path
+            && let Some(R::Histogram(h)) = r.value
+        {
+            last = h
+                .edges
+                .windows(2)
+                .zip(&h.counts)
+                .map(|(e, &c)| ((e[0] * e[1]).sqrt(), c))
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .collect();
+        }
+    }
+    last
+}
+
+/// A summary's curve without its missing points.
+fn measured(points: &durian_analyzers::field_stats::Pairs) -> Vec<(f64, f64)> {
+    points
+        .iter()
+        .filter_map(|&(x, y)| Some((x, y?)))
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect()
+}
+
+/// What the report uses of the run in `d`, from its files.
+fn read_files(d: &Path) -> Result<RunSummary, String> {
+    let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
+    let info = reader.run_info().map_err(|e| e.to_string())?.clone();
+    let rh = summary_of::<rheology::Summary>(d, "rheology");
+    let df = summary_of::<diffusion::Summary>(d, "diffusion");
+    let vf = summary_of::<velocity_field::Summary>(d, "velocity_field");
+    let uf = summary_of::<displacement_field::Summary>(d, "displacement_field");
+    let va = summary_of::<vacf::Summary>(d, "vacf");
+    let xi = vf.as_ref().map(|v| v.xi.unwrap_or(f64::NAN));
+    let xi_u = uf.as_ref().and_then(|v| {
+        v.windows
+            .iter()
+            .find(|w| w.window == XI_U_WINDOW)
+            .map(|w| w.xi.unwrap_or(f64::NAN))
+    });
+    let vy = vf
+        .as_ref()
+        .and_then(|v| v.fields.as_ref()?.get("vy").cloned());
+    let curves = Curves {
+        p_gamma: last_histogram(d, "dissipation", "dissipation/p_gamma"),
+        c_vy: vy
+            .as_ref()
+            .and_then(|f| f.correlation.as_ref())
+            .map_or_else(Vec::new, |c| measured(&c.correlation_x)),
+        s_vy_kx: vy
+            .as_ref()
+            .map_or_else(Vec::new, |f| measured(&f.spectrum_kx)),
+        msd: df.as_ref().map_or_else(Vec::new, |d| {
+            d.windows
+                .iter()
+                .zip(&d.msd_over_2dgamma)
+                .filter(|(_, m)| m.is_finite())
+                .map(|(&w, &m)| (w, m))
+                .collect()
+        }),
+        p_dvy: last_histogram(d, "velocity", "velocity/p_dvy"),
+        p_dvy_scaled: last_histogram(d, "velocity", "velocity/p_dvy_scaled"),
+        c_prime_vy: va.as_ref().map_or_else(Vec::new, |v| {
+            v.windows
+                .iter()
+                .zip(&v.c_vy)
+                .filter(|(_, c)| c.is_finite())
+                .map(|(&w, &c)| (w, c))
+                .collect()
+        }),
+    };
+    let exponents = Exponents {
+        vy_kx: vf.as_ref().and_then(|v| v.transverse_exponent_vy_kx),
+        windows: uf.as_ref().map_or_else(Vec::new, |u| {
+            u.windows
+                .iter()
+                .map(|w| WindowExponents {
+                    window: w.window,
+                    uy_kx: w.transverse_exponent_uy_kx,
+                    eps_kx: w.eps_exponent_kx,
+                })
+                .collect()
+        }),
+    };
+    let nan = (f64::NAN, f64::NAN);
+    Ok(RunSummary {
+        drag: info.drag.clone(),
+        n: info.n,
+        l: info.lx,
+        rate: info.shear_rate,
+        seed: info.seed,
+        sigma: rh.map_or(nan, |r| (r.sigma_xy.mean, r.sigma_xy.error)),
+        d_e: df.map_or(nan, |d| (d.d_e, d.d_e_error)),
+        xi,
+        xi_u,
+        dgamma_star: va.map(|v| v.dgamma_star.unwrap_or(f64::NAN)),
+        exponents,
+        curves,
+        dir: d.into(),
     })
 }
 
@@ -173,6 +436,41 @@ pub struct RatePoint {
     /// (value, error) of the correlation lengths; None and NaN as in RunSummary.
     pub xi: Option<(f64, f64)>,
     pub xi_u: Option<(f64, f64)>,
+    /// (value, error) of dgamma* (vacf); None and NaN as for xi.
+    pub dgamma_star: Option<(f64, f64)>,
+    /// (exponent, error) of the spectra: S_vy along kx; S_uy along kx at
+    /// 1%; S_eps along kx at 0.1% and at 1% (None where no seed has it).
+    pub vy_kx: Option<(f64, f64)>,
+    pub uy_kx: Option<(f64, f64)>,
+    pub eps_kx_small: Option<(f64, f64)>,
+    pub eps_kx: Option<(f64, f64)>,
+}
+
+/// The displacement window of the thesis's smallest S_eps (Fig 4.14a).
+pub const EPS_SMALL_WINDOW: f64 = 0.001;
+
+/// An exponent over seeds: the seeds' fits combined as values with errors;
+/// None where no seed has the fit.
+fn combine_exponents(fits: &[Option<PowerLaw>]) -> Option<(f64, f64)> {
+    let v: Vec<(f64, f64)> = fits
+        .iter()
+        .flatten()
+        .map(|f| (f.exponent, f.error))
+        .collect();
+    (!v.is_empty()).then(|| combine(&v))
+}
+
+/// A displacement window's fit of a run, by the window asked for.
+fn window_fit(
+    r: &RunSummary,
+    window: f64,
+    pick: fn(&WindowExponents) -> Option<PowerLaw>,
+) -> Option<PowerLaw> {
+    r.exponents
+        .windows
+        .iter()
+        .find(|w| w.window == window)
+        .and_then(pick)
 }
 
 /// The mean over seeds and its error: the spread of the seeds over sqrt(k)
@@ -229,7 +527,17 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
                     let (d_e, d_e_error) = combine(&rs.iter().map(|r| r.d_e).collect::<Vec<_>>());
                     let xi = combine_lengths(&rs.iter().map(|r| r.xi).collect::<Vec<_>>());
                     let xi_u = combine_lengths(&rs.iter().map(|r| r.xi_u).collect::<Vec<_>>());
+                    let dgamma_star =
+                        combine_lengths(&rs.iter().map(|r| r.dgamma_star).collect::<Vec<_>>());
+                    let exponent = |f: &dyn Fn(&RunSummary) -> Option<PowerLaw>| {
+                        combine_exponents(&rs.iter().map(|r| f(r)).collect::<Vec<_>>())
+                    };
                     RatePoint {
+                        dgamma_star,
+                        vy_kx: exponent(&|r| r.exponents.vy_kx),
+                        uy_kx: exponent(&|r| window_fit(r, XI_U_WINDOW, |w| w.uy_kx)),
+                        eps_kx_small: exponent(&|r| window_fit(r, EPS_SMALL_WINDOW, |w| w.eps_kx)),
+                        eps_kx: exponent(&|r| window_fit(r, XI_U_WINDOW, |w| w.eps_kx)),
                         rate: rs[0].rate,
                         seeds: rs.len(),
                         sigma,
@@ -257,6 +565,49 @@ mod tests {
         let (_, e) = super::combine(&[(1.0, 1.0), (1.0, 1.0)]);
         assert!((e - 2f64.sqrt() / 2.0).abs() < 1e-12);
         assert_eq!(super::combine(&[(5.0, 0.5)]), (5.0, 0.5));
+    }
+
+    #[test]
+    fn a_digest_keeps_nan_apart_from_absent_and_reads_back_what_was_written() {
+        let run = super::RunSummary {
+            dir: "x".into(),
+            drag: "mean".into(),
+            n: 300,
+            l: 20.0,
+            rate: 1e-3,
+            seed: 2,
+            sigma: (1.5e-3, 1e-5),
+            d_e: (f64::NAN, f64::NAN),
+            xi: Some(f64::NAN),
+            xi_u: None,
+            dgamma_star: Some(0.0123),
+            exponents: Default::default(),
+            curves: super::Curves {
+                p_gamma: vec![(1e-6, 3.0), (2e-6, 0.0)],
+                ..Default::default()
+            },
+        };
+        let text = serde_json::to_string(&super::DigestFile {
+            version: super::DIGEST_VERSION,
+            run: run.clone(),
+        })
+        .unwrap();
+        assert!(
+            text.contains(r#""xi":"NaN""#) && text.contains(r#""xi_u":null"#),
+            "{text}"
+        );
+        let back: super::DigestFile = serde_json::from_str(&text).unwrap();
+        let r = back.run;
+        assert_eq!(r.sigma, run.sigma);
+        assert!(r.d_e.0.is_nan() && r.d_e.1.is_nan());
+        assert!(r.xi.unwrap().is_nan() && r.xi_u.is_none());
+        assert_eq!(r.dgamma_star, Some(0.0123));
+        assert_eq!(r.curves.p_gamma, run.curves.p_gamma);
+        assert_eq!(
+            r.dir,
+            std::path::PathBuf::new(),
+            "the directory is where it is read from"
+        );
     }
 
     #[test]

@@ -58,6 +58,11 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    // Until the next run has begun its log, so that one is cut short.
+    let next = dir.join("runs/mini").join(runs[1]).join("frames.mcap");
+    while !next.exists() && t.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     Command::new("kill")
         .args(["-INT", &sweep.id().to_string()])
         .status()
@@ -73,6 +78,46 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         .unwrap();
     let finished_before = runs.iter().filter(|r| done(&dir, r).exists()).count();
     assert!(finished_before < 3, "the sweep was not interrupted");
+    // The run cut short ended with its analyzers' summaries complete (they
+    // read it to its end record), yet the report counts it unfinished.
+    let cut: Vec<&str> = runs
+        .iter()
+        .copied()
+        .filter(|r| {
+            !done(&dir, r).exists() && dir.join("runs/mini").join(r).join("frames.mcap").exists()
+        })
+        .collect();
+    let out = durian(
+        &dir,
+        &[
+            &"report",
+            &dir.join("runs/mini"),
+            &"--out",
+            &dir.join("cut"),
+        ],
+    );
+    let said = String::from_utf8_lossy(&out.stderr).into_owned()
+        + &std::fs::read_to_string(dir.join("cut/report.md")).unwrap_or_default();
+    if cut.is_empty() {
+        // The signal came between two runs: nothing was cut short.
+    } else if finished_before == 0 {
+        assert!(
+            !out.status.success() && said.contains(&format!("{} unfinished", cut.len())),
+            "{said}"
+        );
+    } else {
+        assert!(
+            said.contains(&format!("{finished_before} runs in")),
+            "{said}"
+        );
+        let left_out = said
+            .split("Left out, unfinished: ")
+            .nth(1)
+            .unwrap_or_default();
+        for r in &cut {
+            assert!(left_out.contains(r), "{r}: {said}");
+        }
+    }
 
     let out = durian(&dir, &[&"sweep", &file]);
     assert_success(&out);
@@ -121,6 +166,9 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         "c_vy",
         "msd",
         "spectra",
+        "p_dvy",
+        "p_dvy_scaled",
+        "c_prime_vy",
     ] {
         for ext in ["png", "svg"] {
             let f = dir.join("runs/mini").join(format!("{stem}.{ext}"));
@@ -546,4 +594,68 @@ fn a_sweep_without_frames_keeps_the_rest_of_each_log_and_still_reports() {
     assert_success(&out);
     let md = std::fs::read_to_string(dir.join("runs/thin/report.md")).unwrap();
     assert!(md.contains("| 1e-2 | 1 |"), "{md}");
+}
+
+#[test]
+fn a_study_reduced_to_its_digests_reports_the_same_and_is_not_run_again() {
+    let dir = scratch("sweep-digest");
+    let file = dir.join("digest.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[sweep]\nname = \"d\"\noutput_dir = \"{}\"\nrates = [1e-2, 5e-3, 2e-3]\nsizes = [300]\njobs = 1\nkeep_frames = false\n\n\
+             [sim]\nstrain = 0.2\n\n[[analyzer]]\nname = \"rheology\"\nfrom = 0.05\n\n[[analyzer]]\nname = \"dissipation\"\nfrom = 0.05\n\n\
+             [[analyzer]]\nname = \"velocity\"\nfrom = 0.05\n\n[[analyzer]]\nname = \"vacf\"\nfrom = 0.05\n",
+            dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    assert_success(&durian(&dir, &[&"sweep", &file]));
+    let runs = dir.join("runs/d");
+    let report = |out: &str| {
+        let out = dir.join(out);
+        assert_success(&durian(&dir, &[&"report", &runs, &"--out", &out]));
+        (
+            std::fs::read_to_string(out.join("report.md")).unwrap(),
+            std::fs::read_to_string(out.join("report.json")).unwrap(),
+            std::fs::read(out.join("p_dvy_scaled.svg")).unwrap(),
+        )
+    };
+    let whole = report("whole");
+    assert!(whole.0.contains("| 5e-3 | 1 |"), "{}", whole.0);
+    // What a sitting commits: each run's digest and done marker, nothing else.
+    let mut kept = 0;
+    for entry in std::fs::read_dir(&runs).unwrap() {
+        let path = entry.unwrap().path();
+        if !path.is_dir() {
+            std::fs::remove_file(&path).unwrap();
+            continue;
+        }
+        for f in std::fs::read_dir(&path).unwrap() {
+            let f = f.unwrap().path();
+            let name = f.file_name().unwrap().to_string_lossy().into_owned();
+            if name == "digest.json" || name == "done" {
+                kept += 1;
+            } else if f.is_dir() {
+                std::fs::remove_dir_all(&f).unwrap();
+            } else {
+                std::fs::remove_file(&f).unwrap();
+            }
+        }
+    }
+    assert_eq!(kept, 6);
+    let digests = report("digests");
+    assert!(
+        whole.0 == digests.0,
+        "{}\n--- from digests:\n{}",
+        whole.0,
+        digests.0
+    );
+    assert!(whole.1 == digests.1, "report.json differs");
+    assert!(whole.2 == digests.2, "the P(|dv_y|) collapse plot differs");
+    // A sweep started again on such a checkout runs nothing.
+    let out = durian(&dir, &[&"sweep", &file]);
+    assert_success(&out);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("3 finished before, skipped"), "{said}");
 }

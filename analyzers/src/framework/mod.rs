@@ -66,11 +66,12 @@ impl Emitter {
         self.last
     }
 
-    /// Whether this report is the first of every `n` (or the final one):
-    /// the cadence for bulky results such as 2D maps, which are most of the
-    /// bytes, while curves and scalars go out at every report.
+    /// Whether this report is the first of every `n` (or the final one;
+    /// with `n = 0` only the final one): the cadence for bulky results such
+    /// as 2D maps, which are most of the bytes, while curves and scalars go
+    /// out at every report.
     pub fn every(&self, n: u64) -> bool {
-        self.is_final() || self.reports.saturating_sub(1).is_multiple_of(n.max(1))
+        self.is_final() || (n > 0 && self.reports.saturating_sub(1).is_multiple_of(n))
     }
 
     pub fn scalar(&mut self, path: &str, value: f64, error: f64, label: &str) {
@@ -188,5 +189,16 @@ mod tests {
         out.reports = 3;
         out.last = true;
         assert!(out.every(4));
+    }
+
+    #[test]
+    fn with_n_zero_bulky_results_go_out_at_the_last_report_only() {
+        let mut out = Emitter::new("test");
+        for k in 1..=9 {
+            out.reports = k;
+            assert!(!out.every(0), "report {k}");
+        }
+        out.last = true;
+        assert!(out.every(0));
     }
 }

@@ -31,6 +31,10 @@ pub struct SweepTable {
     /// Frame interval per rate (slow rates need fewer frames per strain).
     #[serde(default)]
     frame_strain: std::collections::BTreeMap<String, f64>,
+    /// `[sim]` keys for one drag law's runs only (e.g. mean drag's
+    /// adaptive integrator, which pair drag does not have).
+    #[serde(default)]
+    sim_by_drag: std::collections::BTreeMap<String, toml::Table>,
     /// Slurm, per task (one run): time limit, cores, memory and partition.
     #[serde(default = "default_time")]
     pub slurm_time: String,
@@ -106,6 +110,9 @@ fn sources(path: &[At]) -> &'static [&'static [At<'static>]] {
             "seed" => &[&[Key("sweep"), Key("seeds")]],
             "strain" => &[&[Key("sweep"), Key("strain")]],
             "frame_strain" => &[&[Key("sweep"), Key("frame_strain")]],
+            "integrator" | "step_tolerance" | "dt" | "mass" | "tolerance" | "regularization" => {
+                &[&[Key("sweep"), Key("sim_by_drag")]]
+            }
             _ => &[],
         },
         _ => &[],
@@ -161,14 +168,24 @@ impl Sweep {
                 table.name
             );
         }
-        for drag in &table.drags {
-            if toml::Value::from(drag.as_str())
+        let is_drag = |drag: &str| {
+            toml::Value::from(drag)
                 .try_into::<durian_sim::choices::Drag>()
-                .is_err()
-            {
+                .is_ok()
+        };
+        for drag in &table.drags {
+            if !is_drag(drag) {
                 bail!(
                     "{}: sweep.drags: {drag:?} is no drag law (mean or pair)",
                     at("drags")
+                );
+            }
+        }
+        for drag in table.sim_by_drag.keys() {
+            if !is_drag(drag) {
+                bail!(
+                    "{}: sweep.sim_by_drag.{drag}: {drag:?} is no drag law (mean or pair)",
+                    loc.at(&[Key("sweep"), Key("sim_by_drag"), Key(drag)])
                 );
             }
         }
@@ -189,8 +206,10 @@ impl Sweep {
         };
         let dir = table.output_dir.join(&table.name);
         let mut runs = Vec::new();
-        for drag in &table.drags {
-            for &n in &sizes {
+        // Small sizes first, then fast rates: the results come soonest, and a
+        // study interrupted after a sitting has whole sizes done.
+        for &n in &sizes {
+            for drag in &table.drags {
                 // Fast rates first: their results come soonest.
                 let mut rates = table
                     .rates_by_drag
@@ -204,6 +223,9 @@ impl Sweep {
                         let mut d = doc.clone();
                         let mut s = sim.clone();
                         s.remove("l");
+                        if let Some(own) = table.sim_by_drag.get(drag) {
+                            s.extend(own.clone());
+                        }
                         s.insert("n".into(), (n as i64).into());
                         s.insert("shear_rate".into(), rate.into());
                         s.insert("drag".into(), drag.clone().into());
@@ -314,6 +336,44 @@ mod tests {
         assert!(e.starts_with("t.toml:4: ") && e.contains("sizes"), "{e}");
         let e = error("[sweep\n");
         assert!(e.starts_with("t.toml:1: "), "{e}");
+    }
+
+    #[test]
+    fn sim_by_drag_sets_keys_for_one_drag_law_only() {
+        let dir = std::env::temp_dir().join(format!("durian-plan-bd-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("t.toml");
+        std::fs::write(
+            &file,
+            "[sweep]\nname = \"s\"\nrates = [1e-5]\ndrags = [\"mean\", \"pair\"]\n\
+             [sweep.sim_by_drag.mean]\nintegrator = \"rkc\"\n\n[sim]\nn = 300\n",
+        )
+        .unwrap();
+        let sweep = super::Sweep::load(&file).unwrap();
+        let sim = |name: &str| {
+            let run = sweep
+                .runs
+                .iter()
+                .find(|r| r.name.starts_with(name))
+                .unwrap();
+            let doc: toml::Table = toml::from_str(&run.launch).unwrap();
+            doc["sim"].as_table().unwrap().clone()
+        };
+        assert_eq!(sim("mean")["integrator"].as_str(), Some("rkc"));
+        // Pair drag has no adaptive integrator: the key must not reach it.
+        assert!(!sim("pair").contains_key("integrator"));
+        // Beside [sim], a per-drag key that does not fit its law is refused
+        // with the sweep file's line.
+        let e = error(
+            "[sweep]\nname = \"s\"\nrates = [1e-5]\ndrags = [\"pair\"]\n\
+             [sweep.sim_by_drag.pair]\nintegrator = \"rkc\"\n",
+        );
+        assert!(
+            e.starts_with("t.toml:5: ") && e.contains("integrator"),
+            "{e}"
+        );
+        let e = error("[sweep]\nname = \"s\"\nrates = [1e-5]\n[sweep.sim_by_drag.slow]\ndt = 1\n");
+        assert!(e.starts_with("t.toml:4: sweep.sim_by_drag.slow"), "{e}");
     }
 
     #[test]

@@ -90,6 +90,14 @@ pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Fi
             }
         }
     }
+    // What the report uses of the run, kept beside it: it outlives the logs
+    // (a study committed over several sittings keeps only the digests).
+    if !degraded && let Err(e) = durian_report::runs::digest(&dir) {
+        status_line::note(&format!(
+            "durian: WARNING: {}: no digest for the report ({e}); `durian report` reads the run's files instead",
+            run.name
+        ));
+    }
     Ok(if degraded {
         Finished::Degraded
     } else {

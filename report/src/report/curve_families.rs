@@ -1,38 +1,13 @@
 //! The families of curves: one curve per rate (the mean over its seeds) of
 //! each drag law at its largest size, fast to slow, of P(Gamma), C_vy(x),
-//! <dy^2>/(2 dgamma) and S_vy(kx); a rate has one colour (a ramp over the
-//! rates), pair drag is dashed.
+//! <dy^2>/(2 dgamma), S_vy(kx), P(|dv_y|) and its gdot^(2/3) collapse, and
+//! C'_vy; a rate has one colour (a ramp over the rates), pair drag is
+//! dashed.
 
 use crate::plots::Series;
-use crate::runs::{RunSummary, summary_of};
-use durian_analyzers::field_stats::Pairs;
-use durian_analyzers::{diffusion, velocity_field};
+use crate::runs::{Curves, RunSummary};
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// The final P(Gamma) of a run, from its dissipation results.
-fn p_gamma(dir: &Path) -> Vec<(f64, f64)> {
-    use durian_schema::mcap_log::{LogMessage, LogReader};
-    use durian_schema::v1::result::Value as R;
-    let Ok(reader) = LogReader::open(dir.join("dissipation.mcap")) else {
-        return Vec::new();
-    };
-    let mut last = Vec::new();
-    for e in reader.flatten() {
-        if let LogMessage::Result(r) = e.message
-            && r.path == "dissipation/p_gamma"
-            && let Some(R::Histogram(h)) = r.value
-        {
-            last = h
-                .edges
-                .windows(2)
-                .zip(&h.counts)
-                .map(|(e, &c)| ((e[0] * e[1]).sqrt(), c))
-                .collect();
-        }
-    }
-    last
-}
 
 /// The pointwise mean of the seeds' curves where they share one x grid
 /// (same size and analyzer settings), else the first seed's curve.
@@ -58,36 +33,52 @@ fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// A summary's curve without its missing points.
-fn measured(points: &Pairs) -> Vec<(f64, f64)> {
-    points.iter().filter_map(|&(x, y)| Some((x, y?))).collect()
-}
+/// Picks one curve of a run's.
+type Pick = fn(&Curves) -> &Vec<(f64, f64)>;
 
-/// A run's four curves: P(Gamma), C_vy(x), S_vy(kx), <dy^2>/(2 dgamma).
-fn curves_of(dir: &Path) -> [Vec<(f64, f64)>; 4] {
-    let vy = summary_of::<velocity_field::Summary>(dir, "velocity_field")
-        .and_then(|v| v.fields?.remove("vy"));
-    let correlation = vy
-        .as_ref()
-        .and_then(|f| f.correlation.as_ref())
-        .map_or_else(Vec::new, |c| measured(&c.correlation_x));
-    let spectrum = vy
-        .as_ref()
-        .map_or_else(Vec::new, |f| measured(&f.spectrum_kx));
-    let msd = summary_of::<diffusion::Summary>(dir, "diffusion").map_or_else(Vec::new, |d| {
-        d.windows
-            .iter()
-            .zip(&d.msd_over_2dgamma)
-            .filter(|(_, m)| m.is_finite())
-            .map(|(&w, &m)| (w, m))
-            .collect()
-    });
-    [p_gamma(dir), correlation, spectrum, msd]
-}
+/// The curves of the families, in the order of [`PLOTS`].
+const CURVES: [Pick; 7] = [
+    |c| &c.p_gamma,
+    |c| &c.c_vy,
+    |c| &c.msd,
+    |c| &c.s_vy_kx,
+    |c| &c.p_dvy,
+    |c| &c.p_dvy_scaled,
+    |c| &c.c_prime_vy,
+];
 
-/// Writes the four family plots of `runs` into `out`.
+/// (stem, title, x label, y label, log axes) of each family plot.
+pub(super) const PLOTS: [(&str, &str, &str, &str, bool); 7] = [
+    ("p_gamma", "P(Gamma)", "Gamma", "P(Gamma)", true),
+    ("c_vy", "C_vy(x) / C_vy(1)", "x", "C_vy(x) / C_vy(1)", false),
+    (
+        "msd",
+        "<dy^2> / (2 dgamma)",
+        "dgamma",
+        "<dy^2> / (2 dgamma)",
+        true,
+    ),
+    ("spectra", "S_vy along kx", "kx", "S_vy", true),
+    ("p_dvy", "P(|dv_y|)", "|dv_y|", "P(|dv_y|)", true),
+    (
+        "p_dvy_scaled",
+        "P(|dv_y| / gdot^(2/3)) (thesis Fig 3.4: one curve for gdot >= 1e-6)",
+        "|dv_y| / gdot^(2/3)",
+        "P",
+        true,
+    ),
+    (
+        "c_prime_vy",
+        "C'_vy(dgamma), 1/e at dgamma*",
+        "dgamma",
+        "C'_vy",
+        false,
+    ),
+];
+
+/// Writes the family plots of `runs` into `out`.
 pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), String> {
-    let (mut pg, mut cvy, mut msd, mut spec) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut families: [Vec<Series>; 7] = Default::default();
     let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
     let mut groups: BTreeMap<(String, u64), Vec<&RunSummary>> = BTreeMap::new();
     for r in runs.iter().filter(|r| Some(r.n) == largest(&r.drag)) {
@@ -122,40 +113,25 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
             dashed: r.drag == "pair",
             ..Default::default()
         };
-        // Each seed's four curves, its files read once.
-        let curves: Vec<[Vec<(f64, f64)>; 4]> = seeds.iter().map(|r| curves_of(&r.dir)).collect();
-        for (k, family) in [&mut pg, &mut cvy, &mut spec, &mut msd]
-            .into_iter()
-            .enumerate()
-        {
+        for (family, curve) in families.iter_mut().zip(CURVES) {
             family.push(Series {
-                points: mean_curve(&curves.iter().map(|c| c[k].clone()).collect::<Vec<_>>()),
+                points: mean_curve(
+                    &seeds
+                        .iter()
+                        .map(|r| curve(&r.curves).clone())
+                        .collect::<Vec<_>>(),
+                ),
                 label: style.label.clone(),
                 ..style
             });
         }
     }
-    let plots = [
-        ("p_gamma", "P(Gamma)", "Gamma", "P(Gamma)", true, pg),
-        (
-            "c_vy",
-            "C_vy(x) / C_vy(1)",
-            "x",
-            "C_vy(x) / C_vy(1)",
-            false,
-            cvy,
-        ),
-        (
-            "msd",
-            "<dy^2> / (2 dgamma)",
-            "dgamma",
-            "<dy^2> / (2 dgamma)",
-            true,
-            msd,
-        ),
-        ("spectra", "S_vy along kx", "kx", "S_vy", true, spec),
-    ];
-    super::write_figures(out, plots.into())
+    let plots = PLOTS
+        .into_iter()
+        .zip(families)
+        .map(|((stem, title, x, y, log), series)| (stem, title, x, y, log, series))
+        .collect();
+    super::write_figures(out, plots)
 }
 
 #[cfg(test)]

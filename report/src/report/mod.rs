@@ -1,13 +1,18 @@
 //! `durian report DIR`: the run directories of a sweep reduced to the
 //! thesis's across-run results: the flow curve with its weighted
-//! Herschel-Bulkley fit, power laws of xi and D_e against the shear rate,
-//! T_eff = D_e (sigma - sigma_y), the finite-size collapses, the families
-//! of P(Gamma), C_vy, <dy^2>/2dgamma and S_vy(kx), as PNG + SVG plots and a
-//! Markdown report with the fits beside the thesis's values.
+//! Herschel-Bulkley fit, power laws of xi and D_e against the shear rate
+//! (each with its rate range and chi2), T_eff = D_e (sigma - sigma_y), the
+//! finite-size collapses, per rate dgamma* and the spectral exponents
+//! beside the thesis's values, the fits of every size side by side, and
+//! the families of P(Gamma), C_vy, <dy^2>/2dgamma, S_vy(kx), P(|dv_y|) and
+//! its gdot^(2/3) collapse, and C'_vy, as PNG + SVG plots and a Markdown
+//! report.
 //!
-//! `fits` fits each (drag, N) family, `tables` writes its text, `figures`
-//! its series against the rate, `curve_families` the curves of the largest
-//! size.
+//! `fits` fits each (drag, N) family, `tables` writes its text and the
+//! table across sizes, `figures` its series against the rate,
+//! `curve_families` the curves of the largest size. Each run is read
+//! through its digest (`runs`), so a study whose logs are gone reports the
+//! same.
 
 mod curve_families;
 mod figures;
@@ -21,19 +26,23 @@ use serde_json::{Value, json};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Every file the report writes (stems; each plot as .png and .svg).
-pub const PLOTS: [&str; 10] = [
+/// The plots of series against the rate (stems; each as .png and .svg).
+const RATE_PLOTS: [&str; 6] = [
     "flow_curve",
     "xi",
     "d_e",
     "t_eff",
     "collapse_xi",
     "collapse_d_e",
-    "p_gamma",
-    "c_vy",
-    "msd",
-    "spectra",
 ];
+
+/// Every plot the report writes (stems; each as .png and .svg).
+pub fn plots() -> Vec<&'static str> {
+    RATE_PLOTS
+        .into_iter()
+        .chain(curve_families::PLOTS.iter().map(|p| p.0))
+        .collect()
+}
 
 /// A plot of the report: its file stem, title, axis labels, whether both
 /// axes are logarithmic, and its curves.
@@ -107,6 +116,8 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
     );
     let mut summary = Vec::new();
     let mut figures = figures::RateFigures::default();
+    let mut by_drag: std::collections::BTreeMap<&str, Vec<(u64, f64, fits::FamilyFits)>> =
+        Default::default();
     for ((drag, n), points) in &fams {
         let name = label(drag, *n);
         let l = runs
@@ -117,11 +128,17 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         figures.add(&name, drag, l, points, &fits);
         tables::family(&mut md, &name, drag, l, points, &fits);
         summary.push(fits.json(drag, *n, l, points));
+        by_drag.entry(drag).or_default().push((*n, l, fits));
+    }
+    for (drag, rows) in &by_drag {
+        let rows: Vec<(u64, f64, &fits::FamilyFits)> =
+            rows.iter().map(|(n, l, f)| (*n, *l, f)).collect();
+        tables::sizes(&mut md, drag, &rows);
     }
     figures.write(out)?;
     curve_families::write_families(&runs, out)?;
     let _ = writeln!(md, "## Plots\n");
-    for p in PLOTS {
+    for p in plots() {
         let _ = writeln!(md, "![{p}]({p}.png)");
     }
     let md_path: PathBuf = out.join("report.md");

@@ -50,6 +50,125 @@ pub(super) fn header(
     }
 }
 
+/// A power law's exponent with the rates it rests on and its chi2, or why
+/// there is none.
+pub(super) fn fitted(f: &Result<power_law::Fit, String>) -> String {
+    f.as_ref().map_or_else(
+        |e| format!("n/a ({e})"),
+        |f| {
+            format!(
+                "{:.3} +- {:.3} ({} rates, gdot {:e} .. {:e}, chi2 {:.2} / {})",
+                f.exponent,
+                f.exponent_error,
+                f.points,
+                f.x_min,
+                f.x_max,
+                f.chi2,
+                f.points.saturating_sub(2)
+            )
+        },
+    )
+}
+
+/// T_eff's spread over the rates: "lo .. hi (max/min r)".
+pub(super) fn t_eff_spread(t_eff: &[(f64, f64)]) -> String {
+    let t: Vec<f64> = t_eff
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .collect();
+    if t.is_empty() {
+        return "n/a (needs the HB fit)".into();
+    }
+    let (lo, hi) = t
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    format!("{lo:.3e} .. {hi:.3e} (max/min {:.2})", hi / lo)
+}
+
+/// The per-rate spectral exponents and dgamma* of a family, each column
+/// headed by the thesis's value.
+fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
+    let cell = |v: Option<(f64, f64)>| match v {
+        None => "-".to_string(),
+        Some((v, _)) if v.is_nan() => "n/a".to_string(),
+        Some((v, e)) => format!("{v:.2} +- {e:.2}"),
+    };
+    let star = |v: Option<(f64, f64)>| match v {
+        None => "-".to_string(),
+        Some((v, _)) if v.is_nan() => "beyond the longest window".to_string(),
+        Some((v, e)) => format!("{v:.2e} +- {e:.1e}"),
+    };
+    let thesis = if drag == "pair" {
+        ["", "", "-2.7 (below xi)", "", ""]
+    } else {
+        ["1e-2 (gdot <= 1e-4)", "-2", "-2.7", "0", "-0.7"]
+    };
+    let _ = writeln!(
+        md,
+        "| gdot | dgamma* (C'_vy = 1/e) | S_vy(kx) | S_uy(kx), 1% | S_eps(kx), 0.1% | S_eps(kx), 1% |\n\
+         | --- | --- | --- | --- | --- | --- |\n\
+         | thesis | {} | {} | {} | {} | {} |",
+        thesis[0], thesis[1], thesis[2], thesis[3], thesis[4]
+    );
+    for p in points {
+        let _ = writeln!(
+            md,
+            "| {:e} | {} | {} | {} | {} | {} |",
+            p.rate,
+            star(p.dgamma_star),
+            cell(p.vy_kx),
+            cell(p.uy_kx),
+            cell(p.eps_kx_small),
+            cell(p.eps_kx),
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nExponents are fits of each run's spectrum over the analyzers' k range (fit_kmin .. fit_kmax), combined over seeds.\n"
+    );
+}
+
+/// The fits of every size of one drag law side by side, with the thesis's
+/// values (at L = 160) in the last row.
+pub(super) fn sizes(md: &mut String, drag: &str, rows: &[(u64, f64, &FamilyFits)]) {
+    let _ = writeln!(
+        md,
+        "## {drag} drag across sizes\n\n\
+         | N (L) | sigma_y | A | beta | xi (C_vy) ~ gdot^a | xi (C_uy, 1%) ~ gdot^a | D_e ~ gdot^a | T_eff |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for (n, l, fits) in rows {
+        let (sy, a, beta) = match &fits.hb {
+            Ok(f) => (
+                format!("{:.3e} +- {:.1e}", f.sigma_y, f.sigma_y_error),
+                format!("{:.3} +- {:.3}", f.a, f.a_error),
+                format!(
+                    "{:.3} +- {:.3} (chi2 {:.2} / {}, gdot {:e} .. {:e})",
+                    f.beta, f.beta_error, f.chi2, f.dof, f.rate_min, f.rate_max
+                ),
+            ),
+            Err(e) => (format!("n/a ({e})"), "-".into(), "-".into()),
+        };
+        let _ = writeln!(
+            md,
+            "| {n} ({l:.0}) | {sy} | {a} | {beta} | {} | {} | {} | {} |",
+            fitted(&fits.xi_v),
+            fitted(&fits.xi_u),
+            fitted(&fits.d_e),
+            t_eff_spread(&fits.t_eff),
+        );
+    }
+    let thesis = if drag == "pair" {
+        "| thesis (L = 160) | about 1.2e-3 | | about 1/2 | | -1/2 (intermediate rates) | -1/2 above 1e-4 | nearly constant |"
+    } else {
+        "| thesis (L = 160) | about 1.1e-3 | | about 1/3 | -1/3 | -1/3 (1e-6 .. 1e-4) | -1/3 | constant |"
+    };
+    let _ = writeln!(md, "{thesis}\n");
+}
+
 /// One family's section: its rates, then its fits.
 pub(super) fn family(
     md: &mut String,
@@ -124,54 +243,28 @@ pub(super) fn family(
             );
         }
     }
-    let exp = |f: &Result<power_law::Fit, String>| {
-        f.as_ref().map_or_else(
-            |e| format!("n/a ({e})"),
-            |f| format!("{:.3} +- {:.3}", f.exponent, f.exponent_error),
-        )
-    };
-    let ranged = |f: &Result<power_law::Fit, String>| {
-        f.as_ref().map_or_else(
-            |e| format!("n/a ({e})"),
-            |f| {
-                format!(
-                    "{:.3} +- {:.3} ({} rates)",
-                    f.exponent, f.exponent_error, f.points
-                )
-            },
-        )
-    };
     let _ = writeln!(
         md,
         "| xi (C_vy) ~ gdot^a | {} | {} |",
-        ranged(&fits.xi_v),
+        fitted(&fits.xi_v),
         thesis.2
     );
     let _ = writeln!(
         md,
         "| xi (C_uy, 1%) ~ gdot^a | {} | {} |",
-        ranged(&fits.xi_u),
+        fitted(&fits.xi_u),
         thesis.2
     );
-    let _ = writeln!(md, "| D_e ~ gdot^a | {} | {} |", exp(&fits.d_e), thesis.3);
-    let t: Vec<f64> = fits
-        .t_eff
-        .iter()
-        .map(|p| p.1)
-        .filter(|v| v.is_finite())
-        .collect();
-    let spread = if t.is_empty() {
-        "n/a (needs the HB fit)".into()
-    } else {
-        let (lo, hi) = t
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        format!("{lo:.3e} .. {hi:.3e} (max/min {:.2})", hi / lo)
-    };
+    let _ = writeln!(
+        md,
+        "| D_e ~ gdot^a | {} | {} |",
+        fitted(&fits.d_e),
+        thesis.3
+    );
+    let spread = t_eff_spread(&fits.t_eff);
     let _ = writeln!(
         md,
         "| T_eff = D_e (sigma - sigma_y) | {spread} | constant |\n"
     );
+    spectra(md, drag, points);
 }
