@@ -135,7 +135,7 @@ pub struct Origin<'t> {
     /// The places in the origin a value at `path` of the made text may have
     /// come from, tried in order before the same path (keys the origin
     /// sets under other names).
-    pub sources: fn(&[At]) -> &'static [&'static [At<'static>]],
+    pub sources: for<'p> fn(&[At<'p>]) -> Vec<Vec<At<'p>>>,
     /// Where an error that none of those find points: the table that made the text.
     pub fallback: &'static [At<'static>],
 }
@@ -197,9 +197,10 @@ impl<'t> Locator<'t> {
         let Some(o) = self.origin else {
             return self.own_at(path);
         };
-        let exact = (o.sources)(path)
+        let sources = (o.sources)(path);
+        let exact = sources
             .iter()
-            .copied()
+            .map(Vec::as_slice)
             .chain([path])
             .find_map(|p| match o.loc.find(p) {
                 (Some(line), true) => Some(line),

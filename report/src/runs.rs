@@ -438,6 +438,12 @@ pub struct RatePoint {
     pub xi_u: Option<(f64, f64)>,
     /// (value, error) of dgamma* (vacf); None and NaN as for xi.
     pub dgamma_star: Option<(f64, f64)>,
+    /// The shortest lag of the C'_vy curves: a dgamma* below it is an
+    /// interpolation between C'_vy(0) = 1 and that lag, not a measurement.
+    pub first_lag: Option<f64>,
+    /// (mean, error) over seeds of C'_vy at dgamma = 1e-2, where the thesis
+    /// has it fall to 1/e at slow rates (a test of that without a threshold).
+    pub c_prime_at_1pct: Option<(f64, f64)>,
     /// (exponent, error) of the spectra: S_vy along kx; S_uy along kx at
     /// 1%; S_eps along kx at 0.1% and at 1% (None where no seed has it).
     pub vy_kx: Option<(f64, f64)>,
@@ -490,6 +496,19 @@ fn combine(values: &[(f64, f64)]) -> (f64, f64) {
     }
 }
 
+/// The thesis's dgamma* at gdot <= 1e-4 (Fig 4.5).
+pub const DGAMMA_STAR_THESIS: f64 = 1e-2;
+
+/// `curve` (sorted by x) at `x`, linearly interpolated; None outside it.
+fn value_at(curve: &[(f64, f64)], x: f64) -> Option<f64> {
+    let i = curve.iter().position(|p| p.0 >= x)?;
+    if curve[i].0 == x {
+        return Some(curve[i].1);
+    }
+    let ((x0, y0), (x1, y1)) = (*curve.get(i.checked_sub(1)?)?, curve[i]);
+    Some(y0 + (x - x0) / (x1 - x0) * (y1 - y0))
+}
+
 /// A correlation length over seeds: a run's xi has no error of its own, so
 /// the seeds' spread; a seed without a minimum (NaN: none inside half the
 /// box) makes the rate's xi unmeasured rather than the other seeds' mean;
@@ -532,8 +551,20 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
                     let exponent = |f: &dyn Fn(&RunSummary) -> Option<PowerLaw>| {
                         combine_exponents(&rs.iter().map(|r| f(r)).collect::<Vec<_>>())
                     };
+                    let first_lag = rs
+                        .iter()
+                        // The curve starts at (0, 1).
+                        .filter_map(|r| r.curves.c_prime_vy.iter().map(|p| p.0).find(|&x| x > 0.0))
+                        .reduce(f64::min);
+                    let at_1pct: Vec<(f64, f64)> = rs
+                        .iter()
+                        .filter_map(|r| value_at(&r.curves.c_prime_vy, DGAMMA_STAR_THESIS))
+                        .map(|c| (c, 0.0))
+                        .collect();
                     RatePoint {
                         dgamma_star,
+                        first_lag,
+                        c_prime_at_1pct: (!at_1pct.is_empty()).then(|| combine(&at_1pct)),
                         vy_kx: exponent(&|r| r.exponents.vy_kx),
                         uy_kx: exponent(&|r| window_fit(r, XI_U_WINDOW, |w| w.uy_kx)),
                         eps_kx_small: exponent(&|r| window_fit(r, EPS_SMALL_WINDOW, |w| w.eps_kx)),
@@ -557,6 +588,16 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_curve_is_read_between_its_points_and_not_beyond_them() {
+        let c = [(1e-3, 0.9), (2e-3, 0.5), (4e-3, 0.1)];
+        assert_eq!(super::value_at(&c, 2e-3), Some(0.5));
+        let mid = super::value_at(&c, 3e-3).unwrap();
+        assert!((mid - 0.3).abs() < 1e-12, "{mid}");
+        assert_eq!(super::value_at(&c, 5e-4), None);
+        assert_eq!(super::value_at(&c, 1e-2), None);
+    }
+
     #[test]
     fn seeds_combine_by_their_spread_but_not_below_their_own_errors() {
         let (m, e) = super::combine(&[(1.0, 0.01), (3.0, 0.01)]);

@@ -104,12 +104,18 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
     let said = String::from_utf8_lossy(&out.stderr).into_owned()
         + &std::fs::read_to_string(dir.join("cut/report.md")).unwrap_or_default();
     if out.status.success() {
+        // "Left out, unfinished: a, b." (run names have no dots).
         let left_out = said
             .split("Left out, unfinished: ")
             .nth(1)
+            .and_then(|rest| rest.split('.').next())
             .unwrap_or_default();
         for r in &cut {
             assert!(left_out.contains(r), "{r}: {said}");
+        }
+        // ... and a run that finished is not among them (the first always is).
+        for r in runs.iter().filter(|r| done(&dir, r).exists()) {
+            assert!(!left_out.contains(r), "{r} finished: {said}");
         }
     } else {
         assert!(said.contains("unfinished"), "{said}");

@@ -96,27 +96,30 @@ fn rate_key(rate: f64) -> String {
 }
 
 /// Where a run's `[sim]` values come from in the sweep file: the keys the
-/// sweep sets per run are its own lists (see [`Origin`]).
-fn sources(path: &[At]) -> &'static [&'static [At<'static>]] {
+/// sweep sets per run are its own lists (see [`Origin`]), and any `[sim]`
+/// key may be set for one drag law in `[sweep.sim_by_drag.<drag>]` (a key
+/// set there for both laws is found at the mean-drag entry).
+fn sources<'p>(path: &[At<'p>]) -> Vec<Vec<At<'p>>> {
     use At::Key;
-    match path {
-        [Key("sim"), Key(k)] => match *k {
-            "n" => &[&[Key("sweep"), Key("sizes")]],
-            "shear_rate" => &[
-                &[Key("sweep"), Key("rates_by_drag")],
-                &[Key("sweep"), Key("rates")],
-            ],
-            "drag" => &[&[Key("sweep"), Key("drags")]],
-            "seed" => &[&[Key("sweep"), Key("seeds")]],
-            "strain" => &[&[Key("sweep"), Key("strain")]],
-            "frame_strain" => &[&[Key("sweep"), Key("frame_strain")]],
-            "integrator" | "step_tolerance" | "dt" | "mass" | "tolerance" | "regularization" => {
-                &[&[Key("sweep"), Key("sim_by_drag")]]
-            }
-            _ => &[],
-        },
+    let [Key("sim"), Key(k)] = path else {
+        return Vec::new();
+    };
+    let own: &[&str] = match *k {
+        "n" => &["sizes"],
+        "shear_rate" => &["rates_by_drag", "rates"],
+        "drag" => &["drags"],
+        "seed" => &["seeds"],
+        "strain" => &["strain"],
+        "frame_strain" => &["frame_strain"],
         _ => &[],
-    }
+    };
+    let key: &'p str = k;
+    let by_drag =
+        ["mean", "pair"].map(|drag| vec![Key("sweep"), Key("sim_by_drag"), Key(drag), Key(key)]);
+    own.iter()
+        .map(|list| vec![Key("sweep"), Key(*list)])
+        .chain(by_drag)
+        .collect()
 }
 
 /// The file's `[sweep]` table (read with the file's spans, so its errors
@@ -369,9 +372,15 @@ mod tests {
              [sweep.sim_by_drag.pair]\nintegrator = \"rkc\"\n",
         );
         assert!(
-            e.starts_with("t.toml:5: ") && e.contains("integrator"),
+            e.starts_with("t.toml:6: ") && e.contains("integrator"),
             "{e}"
         );
+        // Any [sim] key may be set per drag law, and is found there.
+        let e = error(
+            "[sweep]\nname = \"s\"\nrates = [1e-5]\ndrags = [\"pair\"]\n\
+             [sweep.sim_by_drag.pair]\nn = 300\nphi = 1.5\n",
+        );
+        assert!(e.starts_with("t.toml:7: ") && e.contains("phi"), "{e}");
         let e = error("[sweep]\nname = \"s\"\nrates = [1e-5]\n[sweep.sim_by_drag.slow]\ndt = 1\n");
         assert!(e.starts_with("t.toml:4: sweep.sim_by_drag.slow"), "{e}");
     }

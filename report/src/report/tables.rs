@@ -96,29 +96,43 @@ fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
         Some((v, _)) if v.is_nan() => "n/a".to_string(),
         Some((v, e)) => format!("{v:.2} +- {e:.2}"),
     };
-    let star = |v: Option<(f64, f64)>| match v {
+    let star = |p: &RatePoint| match (p.dgamma_star, p.first_lag) {
+        (None, _) => "-".to_string(),
+        (Some((v, _)), _) if v.is_nan() => "beyond the longest window".to_string(),
+        // C'_vy is below 1/e already at the first lag: not resolved.
+        (Some((v, _)), Some(lag)) if v < lag => format!("< {lag:.0e} (first lag)"),
+        (Some((v, e)), _) => format!("{v:.2e} +- {e:.1e}"),
+    };
+    let at_1pct = |v: Option<(f64, f64)>| match v {
         None => "-".to_string(),
-        Some((v, _)) if v.is_nan() => "beyond the longest window".to_string(),
-        Some((v, e)) => format!("{v:.2e} +- {e:.1e}"),
+        Some((v, e)) => format!("{v:.2} +- {e:.2}"),
     };
     let thesis = if drag == "pair" {
-        ["", "", "-2.7 (below xi)", "", ""]
+        ["", "", "", "-2.7 (below xi)", "", ""]
     } else {
-        ["1e-2 (gdot <= 1e-4)", "-2", "-2.7", "0", "-0.7"]
+        [
+            "1e-2 (gdot <= 1e-4)",
+            "1/e (gdot <= 1e-4)",
+            "-2",
+            "-2.7",
+            "0",
+            "-0.7",
+        ]
     };
     let _ = writeln!(
         md,
-        "| gdot | dgamma* (C'_vy = 1/e) | S_vy(kx) | S_uy(kx), 1% | S_eps(kx), 0.1% | S_eps(kx), 1% |\n\
-         | --- | --- | --- | --- | --- | --- |\n\
-         | thesis | {} | {} | {} | {} | {} |",
-        thesis[0], thesis[1], thesis[2], thesis[3], thesis[4]
+        "| gdot | dgamma* (C'_vy = 1/e) | C'_vy(1e-2) | S_vy(kx) | S_uy(kx), 1% | S_eps(kx), 0.1% | S_eps(kx), 1% |\n\
+         | --- | --- | --- | --- | --- | --- | --- |\n\
+         | thesis | {} | {} | {} | {} | {} | {} |",
+        thesis[0], thesis[1], thesis[2], thesis[3], thesis[4], thesis[5]
     );
     for p in points {
         let _ = writeln!(
             md,
-            "| {:e} | {} | {} | {} | {} | {} |",
+            "| {:e} | {} | {} | {} | {} | {} | {} |",
             p.rate,
-            star(p.dgamma_star),
+            star(p),
+            at_1pct(p.c_prime_at_1pct),
             cell(p.vy_kx),
             cell(p.uy_kx),
             cell(p.eps_kx_small),
@@ -127,7 +141,10 @@ fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
     }
     let _ = writeln!(
         md,
-        "\nExponents are fits of each run's spectrum over the analyzers' k range (fit_kmin .. fit_kmax), combined over seeds.\n"
+        "\nExponents are fits of each run's spectrum over the analyzers' k range (fit_kmin .. fit_kmax), combined over seeds. \
+         dgamma* reads \"< lag (first lag)\" where C'_vy is below 1/e already at the shortest lag the frames give \
+         (an interpolation from C'_vy(0) = 1 would be no measurement); C'_vy(1e-2) tests the thesis's \
+         dgamma* = 1e-2 without a threshold (1/e = 0.37 there).\n"
     );
 }
 
@@ -267,4 +284,47 @@ pub(super) fn family(
         "| T_eff = D_e (sigma - sigma_y) | {spread} | constant |\n"
     );
     spectra(md, drag, points);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spectra;
+    use crate::runs::RatePoint;
+
+    fn point(dgamma_star: f64, first_lag: f64) -> RatePoint {
+        RatePoint {
+            rate: 1e-6,
+            seeds: 2,
+            sigma: 0.0,
+            sigma_error: 0.0,
+            d_e: 0.0,
+            d_e_error: 0.0,
+            xi: None,
+            xi_u: None,
+            dgamma_star: Some((dgamma_star, 1e-5)),
+            first_lag: Some(first_lag),
+            c_prime_at_1pct: Some((0.08, 0.01)),
+            vy_kx: None,
+            uy_kx: None,
+            eps_kx_small: None,
+            eps_kx: None,
+        }
+    }
+
+    #[test]
+    fn a_dgamma_star_below_the_first_lag_is_not_given_as_a_number() {
+        let mut md = String::new();
+        spectra(
+            &mut md,
+            "mean",
+            &[point(6.8e-4, 1e-3), point(1.09e-2, 1e-3)],
+        );
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| 1e-6")).collect();
+        assert!(
+            rows[0].contains("| < 1e-3 (first lag) | 0.08 +- 0.01 |"),
+            "{md}"
+        );
+        assert!(!rows[0].contains("6.80e-4"), "{md}");
+        assert!(rows[1].contains("| 1.09e-2 +- 1.0e-5 |"), "{md}");
+    }
 }
