@@ -76,7 +76,8 @@ pub fn target_tmp() -> PathBuf {
     target.join("tmp")
 }
 
-/// A Python interpreter with `tests/python/requirements.txt` installed.
+/// A Python interpreter with `tests/python/requirements.txt` and the
+/// `durian` package (`python/`) installed.
 ///
 /// `DURIAN_PYTHON` names one explicitly; otherwise a virtual environment is
 /// made (once, then reused) under the build's temporary folder, so nothing is
@@ -89,7 +90,11 @@ pub fn python() -> PathBuf {
                 return PathBuf::from(p);
             }
             let requirements = python_dir().join("requirements.txt");
-            let wanted = std::fs::read_to_string(&requirements).expect("requirements.txt");
+            let package = python_package_dir();
+            // A new requirement or a new package definition makes a new venv.
+            let wanted = std::fs::read_to_string(&requirements).expect("requirements.txt")
+                + &std::fs::read_to_string(package.join("pyproject.toml"))
+                    .expect("python/pyproject.toml");
             let venv = target_tmp().join("py-venv");
             let stamp = venv.join("durian-requirements.txt");
             let python = venv.join("bin").join("python");
@@ -98,16 +103,21 @@ pub fn python() -> PathBuf {
             }
             let _ = std::fs::remove_dir_all(&venv);
             run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
-            run(Command::new(&python)
-                .args([
-                    "-m",
-                    "pip",
-                    "install",
-                    "--quiet",
-                    "--disable-pip-version-check",
-                    "-r",
-                ])
-                .arg(&requirements));
+            let pip_install = |args: &[&str], target: &Path| {
+                run(Command::new(&python)
+                    .args([
+                        "-m",
+                        "pip",
+                        "install",
+                        "--quiet",
+                        "--disable-pip-version-check",
+                    ])
+                    .args(args)
+                    .arg(target))
+            };
+            pip_install(&["-r"], &requirements);
+            // Editable: the package's sources are used where they are.
+            pip_install(&["--no-deps", "-e"], &package);
             std::fs::write(&stamp, wanted).expect("write venv stamp");
             python
         })
@@ -121,6 +131,14 @@ pub fn assert_success(out: &std::process::Output) {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The `durian` Python package (`python/` of the repository).
+pub fn python_package_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the repository")
+        .join("python")
 }
 
 /// The folder of the Python helpers (`tests/python`).

@@ -54,7 +54,7 @@ command = ["{{bin_dir}}/examples/contacts", "--live", "{{run_id}}", "--out", "{{
 
 [[analyzer]]
 name = "stress_stats"
-command = ["{}", "{}", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--from", "0.05", "--durian", "{}"]
+command = ["{}", "{}", "--live", "{{run_id}}", "--out", "{{run_dir}}", "--param", "from=0.05", "--durian", "{}"]
 frames = false
 "#,
         python().display(),

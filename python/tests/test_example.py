@@ -1,0 +1,23 @@
+"""The README's Python example is python/examples/plot_run.py, and it runs."""
+
+import re
+import subprocess
+import sys
+
+from conftest import REPO
+
+EXAMPLE = REPO / "python" / "examples" / "plot_run.py"
+
+
+def test_the_readme_shows_the_example_as_it_is():
+    readme = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert EXAMPLE.read_text() in blocks, "README.md's example differs from python/examples/plot_run.py"
+
+
+def test_the_example_plots_a_run(run_dir, tmp_path):
+    png = tmp_path / "example.png"
+    done = subprocess.run([sys.executable, str(EXAMPLE), str(run_dir), str(png)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    data = png.read_bytes()
+    assert data.startswith(b"\x89PNG") and len(data) > 20_000  # two panels, not an empty canvas
