@@ -117,7 +117,7 @@ fn sources<'p>(path: &[At<'p>]) -> Vec<Vec<At<'p>>> {
     let by_drag =
         ["mean", "pair"].map(|drag| vec![Key("sweep"), Key("sim_by_drag"), Key(drag), Key(key)]);
     own.iter()
-        .map(|list| vec![Key("sweep"), Key(*list)])
+        .map(|list| vec![Key("sweep"), Key(list)])
         .chain(by_drag)
         .collect()
 }
