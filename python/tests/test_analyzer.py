@@ -1,9 +1,9 @@
 """durian.Analyzer: a plug-in is its analysis; the base does the rest."""
 
 import json
+import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,14 +32,10 @@ def test_stress_stats_mean_equals_rheologys(run_dir, tmp_path):
     assert summary["mu"]["mean"] == pytest.approx(summary["sigma_xy"]["mean"] / summary["pressure"]["mean"])
     assert "window" in summary["units"]
     # Its results log reads back like a Rust analyzer's.
-    shutil_copy(run_dir / "frames.mcap", tmp_path / "frames.mcap")
+    shutil.copy(run_dir / "frames.mcap", tmp_path / "frames.mcap")
     results = durian.open(tmp_path).results("stress_stats")
     assert results["steady/sigma_xy"].value == summary["sigma_xy"]["mean"]
     assert results.stamps["stress_stats/steady/sigma_xy"][3] is True
-
-
-def shutil_copy(a, b):
-    Path(b).write_bytes(Path(a).read_bytes())
 
 
 def test_durian_reads_a_python_analyzers_log_as_complete(durian_bin, run_dir, tmp_path):
@@ -105,7 +101,7 @@ def test_reports_come_every_report_strain_of_frames_and_at_the_end(run_dir, tmp_
     assert code == 0
     summary = json.loads((tmp_path / "frame_count.json").read_text())
     assert summary["frames"] == 501 and summary["complete"] is True
-    shutil_copy(run_dir / "frames.mcap", tmp_path / "frames.mcap")
+    shutil.copy(run_dir / "frames.mcap", tmp_path / "frames.mcap")
     log = durian.open(tmp_path)
     results = log.results("frame_count")
     scalars = [m for m in _results(log, "frame_count") if m.path == "frame_count/frames"]

@@ -109,7 +109,7 @@ class Live:
                     raise LiveError(f"no run {run_id!r} appeared on the bus within {wait} s")
                 self._wait()
         info = self._decode(sch.RUN_INFO, data)
-        self.run = RunInfo(sch.RUN_INFO, sch.fields_of(info))
+        self.run = sch.record(info, RunInfo)
         self._obs_sub = self._obs_service = None
         if observables:
             self._obs_service = bus.observables_service(self.node, run_id)
@@ -308,7 +308,7 @@ class Live:
                     if self._gaps:
                         return self._gaps.popleft()
                 self._finished = True
-                return End(sch.RUN_END, sch.fields_of(end))
+                return sch.record(end, End)
             if time.monotonic() - self._last_data >= self.silence:
                 if not self._alive():
                     self._drain(everything=True)

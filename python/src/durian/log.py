@@ -106,7 +106,7 @@ class Log:
 
     def _first_run_info(self) -> RunInfo:
         for topic, kind, message, _ in self._messages(topics={TOPIC_RUN}, warn=False):
-            return kind(message.DESCRIPTOR.full_name, sch.fields_of(message))
+            return sch.record(message, kind)
         why = f" ({self.truncation})" if self.truncation else ""
         raise LogError(f"{self.path}: the log holds no RunInfo (no {TOPIC_RUN} message{why})")
 
@@ -116,7 +116,7 @@ class Log:
         and the end)."""
         topics = {TOPIC_OBSERVABLES, TOPIC_FRAMES, TOPIC_END}
         for topic, kind, message, _ in self._messages(topics, strain):
-            item = kind(message.DESCRIPTOR.full_name, sch.fields_of(message))
+            item = sch.record(message, kind)
             if kind is End:
                 self._end = item
             yield item
@@ -125,21 +125,17 @@ class Log:
         """The frames, each with numpy arrays x, y, vx, vy, ux, uy, radius;
         `strain=(a, b)` seeks to strain a and stops after b."""
         for topic, kind, message, _ in self._messages({TOPIC_FRAMES}, strain):
-            yield Frame(message.DESCRIPTOR.full_name, sch.fields_of(message))
+            yield sch.record(message, Frame)
 
     def observables(self, strain=None, dataframe=False):
         """Every Observables record as one structured numpy array (fields
         named as in the message), or a pandas DataFrame with `dataframe=True`."""
-        rows = []
-        names = None
-        dtype = None
-        for topic, kind, message, _ in self._messages({TOPIC_OBSERVABLES}, strain):
-            if dtype is None:
-                dtype = self.messages.dtype(sch.OBSERVABLES)
-                names = dtype.names
-            rows.append(tuple(getattr(message, n) for n in names))
-        if dtype is None:
-            dtype = self._messages_or_durian().dtype(sch.OBSERVABLES)
+        # The schemas were read with the run info, so the dtype is known.
+        dtype = self.messages.dtype(sch.OBSERVABLES)
+        rows = [
+            tuple(getattr(message, n) for n in dtype.names)
+            for _, _, message, _ in self._messages({TOPIC_OBSERVABLES}, strain)
+        ]
         table = np.array(rows, dtype=dtype)
         if dataframe:
             import pandas  # optional: only for this
@@ -152,7 +148,7 @@ class Log:
         """The end record (None if the log was cut before it)."""
         if self._end is None and not self._end_scanned:
             for topic, kind, message, _ in self._messages({TOPIC_END}):
-                self._end = End(message.DESCRIPTOR.full_name, sch.fields_of(message))
+                self._end = sch.record(message, End)
             self._end_scanned = True
         return self._end
 
@@ -181,9 +177,6 @@ class Log:
             if summary.exists():
                 results.summary = json.loads(summary.read_text())
         return results
-
-    def _messages_or_durian(self) -> sch.Messages:
-        return self.messages if self.messages is not None else sch.from_durian()
 
     # --- the records ---------------------------------------------------------
 
