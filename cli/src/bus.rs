@@ -384,6 +384,13 @@ fn play(
         })
     });
     publisher.end(&end)?;
+    let left = publisher.stats().end_not_taken;
+    if left > 0 {
+        eprintln!(
+            "durian: warning: {left} reader(s) had not taken the end of the replay after {:?}",
+            bus::END_WAIT_LIMIT
+        );
+    }
     eprintln!(
         "\rdurian: replayed {} to strain {} ({})",
         log.display(),

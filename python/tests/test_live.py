@@ -52,3 +52,24 @@ def test_no_such_run_is_an_error_naming_it(durian_bin):
     with pytest.raises(durian.LiveError, match="no run 'nobody-runs-this' appeared on the bus within 0.5 s"):
         durian.live("nobody-runs-this", wait=0.5)
     assert time.monotonic() - t < 10
+
+
+def test_a_reader_far_behind_a_finished_publisher_still_gets_the_end(durian_bin, tmp_path, run_id):
+    # A replay is done while its slow reader still has a full buffer of
+    # frames to work through; the publisher stays until the reader has
+    # taken the end. (With a publisher that left 200 ms after its end
+    # record, this reader got every frame, then "vanished".)
+    out = tmp_path / "run"
+    subprocess.run(sim_args(durian_bin, out, strain=0.013, seed=6), check=True)
+    play = subprocess.Popen([durian_bin, "bus", "play", "--run-id", run_id, "--wait-subscribers", "1",
+                             str(out / "frames.mcap")], stderr=subprocess.DEVNULL)
+    items = []
+    try:
+        for item in durian.live(run_id, wait=30):
+            if isinstance(item, durian.Frame):
+                time.sleep(0.4)
+            items.append(item)
+    finally:
+        assert play.wait(timeout=60) == 0
+    assert isinstance(items[-1], durian.End)
+    assert items == list(durian.open(out).items())

@@ -192,7 +192,9 @@ pub struct LiveSource {
     frames: Option<Subscriber<Ipc, [Particle], FrameHeader>>,
     frames_service: Option<bus::FrameService>,
     observables: Option<Subscriber<Ipc, ObservablesRecord, ()>>,
-    end_sub: Subscriber<Ipc, [u8], ()>,
+    /// The subscriptions are dropped once the end has been returned: the
+    /// publisher waits for that.
+    end_sub: Option<Subscriber<Ipc, [u8], ()>>,
     listener: Listener<Ipc>,
     queue_obs: VecDeque<Observables>,
     queue_frames: VecDeque<Frame>,
@@ -317,7 +319,7 @@ impl LiveSource {
             frames,
             frames_service,
             observables,
-            end_sub,
+            end_sub: Some(end_sub),
             listener,
             queue_obs: VecDeque::new(),
             queue_frames: VecDeque::new(),
@@ -400,7 +402,8 @@ impl LiveSource {
             }
         }
         if self.end.is_none()
-            && let Some(s) = self.end_sub.receive().map_err(bus::ice("receive end"))?
+            && let Some(sub) = &self.end_sub
+            && let Some(s) = sub.receive().map_err(bus::ice("receive end"))?
         {
             self.end = Some(
                 RunEnd::decode(s.payload()).map_err(|e| BusError::Malformed {
@@ -492,6 +495,9 @@ impl FrameSource for LiveSource {
                     }
                 }
                 self.finished = true;
+                // Every item before the end has been taken: the publisher,
+                // which waits for its lossless readers, may go.
+                (self.frames, self.observables, self.end_sub) = (None, None, None);
                 return Ok(Some(Item::End(end)));
             }
             if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
@@ -502,6 +508,9 @@ impl FrameSource for LiveSource {
                     self.drain(true)?;
                     if let Some(item) = self.pop() {
                         return Ok(Some(item));
+                    }
+                    if self.end.is_some() {
+                        continue;
                     }
                     return Err(BusError::PublisherGone {
                         run_id: self.run_id.clone(),

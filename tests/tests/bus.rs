@@ -185,6 +185,58 @@ fn live_and_replay_sources_yield_the_same_items() {
 }
 
 #[test]
+fn a_reader_far_behind_a_finished_publisher_still_gets_the_end() {
+    // A replay publishes as fast as its reader takes frames and is done
+    // while the reader still has a full buffer of frames to work through
+    // (at N = 19840, seconds of analysis): the publisher must stay until
+    // the reader has taken the end, or the reader may find it gone with
+    // the end (seen in the thesis study), and a complete run looks cut
+    // short. 400 ms a frame puts the reader's every call for the end
+    // beyond the publisher's first 200 ms.
+    let dir = scratch("bus-behind-end");
+    let run = run_id("behind-end");
+    let made = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--n", "300", "--strain", "0.01", "--out"])
+        .arg(dir.join("sim"))
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let log = dir.join("sim/frames.mcap");
+    let player = Command::new(durian_bin())
+        .args(["bus", "play", "--run-id", &run, "--wait-subscribers", "1"])
+        .arg(&log)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut live = LiveSource::connect(&run, Streams::default(), Duration::from_secs(60)).unwrap();
+    let mut items = Vec::new();
+    while let Some(item) = live.next_item().unwrap() {
+        if matches!(item, Item::Frame(_)) {
+            std::thread::sleep(Duration::from_millis(400));
+        }
+        items.push(item);
+    }
+    drop(live);
+    let out = finish(player);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut replay = ReplaySource::open(&log, Streams::default()).unwrap();
+    let mut replay_items = Vec::new();
+    while let Some(item) = replay.next_item().unwrap() {
+        replay_items.push(item);
+    }
+    assert!(matches!(items.last(), Some(Item::End(_))));
+    assert_same(&items, &replay_items, "slow reader of a replay vs the log");
+}
+
+#[test]
 fn a_late_subscriber_still_learns_the_run() {
     let dir = scratch("bus-late");
     let run = run_id("late");

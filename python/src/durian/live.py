@@ -308,6 +308,7 @@ class Live:
                     if self._gaps:
                         return self._gaps.popleft()
                 self._finished = True
+                self._let_go_of_end()
                 return sch.record(end, End)
             if time.monotonic() - self._last_data >= self.silence:
                 if not self._alive():
@@ -321,6 +322,16 @@ class Live:
                     )
                 self._last_data = time.monotonic()
             self._wait()
+
+    def _let_go_of_end(self):
+        """Every item before the end has been taken: the publisher waits for
+        its lossless readers to let go of their subscriptions before it goes."""
+        for name in ("_frames_sub", "_obs_sub", "_end_sub"):
+            port = getattr(self, name)
+            if port is not None:
+                self._ports.remove(port)
+                port.delete()
+                setattr(self, name, None)
 
     def close(self):
         """Removes this reader's ports from shared memory (also done when the

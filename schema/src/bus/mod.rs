@@ -31,7 +31,9 @@ mod services;
 pub use discovery::{port_counts, result_services, runs};
 pub use error::BusError;
 pub(crate) use error::ice;
-pub use publisher::{Awaited, BusPublisher, PublishOptions, PublishStats};
+pub use publisher::{
+    Awaited, BusPublisher, END_LINGER, END_WAIT_LIMIT, PublishOptions, PublishStats,
+};
 pub use results::{
     RESULTS_HISTORY, ResultsPublisher, ResultsSubscriber, check as check_result, results_service,
 };

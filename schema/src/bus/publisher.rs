@@ -72,7 +72,14 @@ pub struct PublishStats {
     pub previews: u64,
     /// Deliveries given up after `wait_limit` (a stuck or dead subscriber).
     pub gave_up: u64,
+    /// Readers that had not taken the end of stream after [`END_WAIT_LIMIT`].
+    pub end_not_taken: u64,
 }
+
+/// How long the end of stream stays at least, for readers still connecting.
+pub const END_LINGER: Duration = Duration::from_millis(200);
+/// How long the publisher waits at most for its readers to take the end.
+pub const END_WAIT_LIMIT: Duration = Duration::from_secs(60);
 
 /// The simulator's side of the bus.
 pub struct BusPublisher {
@@ -299,8 +306,17 @@ impl BusPublisher {
         Ok(())
     }
 
-    /// The explicit end of stream; lingers briefly so that subscribers that
-    /// are just connecting still get it from history.
+    /// The explicit end of stream. The publisher then stays until every
+    /// lossless reader has taken it (a reader lets go of its subscriptions
+    /// once it has returned the end, after every item before it), for at
+    /// least [`END_LINGER`] so that a subscriber still connecting gets it
+    /// from history, and at most [`END_WAIT_LIMIT`]. A reader a full
+    /// buffer behind (seconds of analysis at N = 19840) would otherwise
+    /// find the publisher gone and the end with it (iceoryx2 loses a
+    /// sample whose publisher left before it was received; seen at every
+    /// size in `bus play`). Preview readers are not waited for: they are
+    /// lossy by design. Readers left waiting at the limit are counted in
+    /// [`PublishStats::end_not_taken`].
     pub fn end(&mut self, end: &RunEnd) -> Result<(), BusError> {
         // What was sent, so that a subscriber can count what it missed.
         let end = RunEnd {
@@ -310,10 +326,28 @@ impl BusPublisher {
         };
         self.send_bytes("end", &end)?;
         let _ = self.wake.notify();
-        let until = Instant::now() + Duration::from_millis(200);
-        while Instant::now() < until {
+        let (frames, observables) = (
+            self.frames_service.dynamic_config(),
+            self._services.1.dynamic_config(),
+        );
+        let sent = Instant::now();
+        loop {
             let _ = self.run.update_connections();
             let _ = self.end.update_connections();
+            if sent.elapsed() >= END_LINGER {
+                // A killed reader never lets go: its node is cleaned away.
+                let _ = self.node.try_cleanup_dead_nodes();
+                let waiting = frames.number_of_subscribers() + observables.number_of_subscribers();
+                if waiting == 0 {
+                    break;
+                }
+                if sent.elapsed() >= END_WAIT_LIMIT
+                    || iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+                {
+                    self.stats.end_not_taken = waiting as u64;
+                    break;
+                }
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
         Ok(())

@@ -87,7 +87,9 @@ impl Sink for LogSink {
         Ok(self.writer.send(LogMessage::Frame(copy))?)
     }
     fn end(&mut self, e: &RunEnd) -> Result<(), SinkError> {
-        Ok(self.writer.send(LogMessage::End(e.clone()))?)
+        self.writer.send(LogMessage::End(e.clone()))?;
+        // Durable before the bus waits for its readers to take the end.
+        Ok(self.writer.sync()?)
     }
     fn checkpoint(&mut self) -> Result<(), SinkError> {
         Ok(self.writer.sync()?)
@@ -130,6 +132,13 @@ impl Sink for BusSink {
             eprintln!(
                 "durian: {} deliveries to stuck or dead subscribers were given up after the wait limit",
                 s.gave_up
+            );
+        }
+        if s.end_not_taken > 0 {
+            eprintln!(
+                "durian: {} reader(s) had not taken the end of the run after {:?}; left without it",
+                s.end_not_taken,
+                durian_schema::bus::END_WAIT_LIMIT
             );
         }
         Ok(())
