@@ -6,6 +6,7 @@ mod bus;
 #[cfg(test)]
 mod fuzz_tests;
 mod inspect;
+mod interop;
 mod launch;
 mod launch_file;
 mod replay;
@@ -64,6 +65,12 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Bring another code's run in as a durian log (LAMMPS dumps).
+    #[command(subcommand)]
+    Import(interop::ImportCommand),
+    /// Write a log in another format (extended XYZ for OVITO and ASE).
+    #[command(subcommand)]
+    Export(interop::ExportCommand),
     /// Print what a log holds: run info, channels, strain range, completeness.
     Inspect {
         /// The MCAP log (e.g. runs/NAME/frames.mcap).
@@ -111,6 +118,8 @@ fn main() -> ExitCode {
                 .map_err(|e| anyhow::anyhow!(e))
         }
         Command::Bus(cmd) => bus::run(&cmd),
+        Command::Import(cmd) => interop::run_import(&cmd),
+        Command::Export(cmd) => interop::run_export(&cmd),
         Command::Analyze(args) => analyze::run(&args),
         Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)
             .map_err(|e| anyhow::anyhow!("{}: {e}", out.display())),

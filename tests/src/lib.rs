@@ -125,6 +125,68 @@ pub fn python() -> PathBuf {
 }
 
 /// Panics with the process's stderr unless it exited successfully.
+/// A Python with LAMMPS (PyPI's `lammps[mpi]`, whose wheel brings `lmp`
+/// and MPICH) and ASE, from `tests/python/lammps-requirements.txt`, in a
+/// venv of its own (the wheels are large and only the LAMMPS tests need
+/// them). None, with the reason on stderr, where they cannot be installed,
+/// unless `DURIAN_REQUIRE_LAMMPS` is set (CI), which makes that a failure.
+pub fn lammps_python() -> Option<PathBuf> {
+    static PYTHON: OnceLock<Option<PathBuf>> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            let requirements = python_dir().join("lammps-requirements.txt");
+            let wanted = std::fs::read_to_string(&requirements).expect("lammps-requirements.txt");
+            let venv = target_tmp().join("lammps-venv");
+            let stamp = venv.join("durian-requirements.txt");
+            let python = venv.join("bin").join("python");
+            if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
+                return Some(python);
+            }
+            let _ = std::fs::remove_dir_all(&venv);
+            let installed = Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
+                .output()
+                .and_then(|o| {
+                    if !o.status.success() {
+                        return Ok(o);
+                    }
+                    Command::new(&python)
+                        .args([
+                            "-m",
+                            "pip",
+                            "install",
+                            "--quiet",
+                            "--disable-pip-version-check",
+                            "-r",
+                        ])
+                        .arg(&requirements)
+                        .output()
+                });
+            match installed {
+                Ok(o) if o.status.success() => {
+                    std::fs::write(&stamp, wanted).expect("write venv stamp");
+                    Some(python)
+                }
+                other => {
+                    let why = match other {
+                        Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+                        Err(e) => e.to_string(),
+                    };
+                    assert!(
+                        std::env::var_os("DURIAN_REQUIRE_LAMMPS").is_none(),
+                        "DURIAN_REQUIRE_LAMMPS is set but LAMMPS could not be installed: {why}"
+                    );
+                    eprintln!(
+                        "skipped: LAMMPS and ASE could not be installed from PyPI here: {why}"
+                    );
+                    None
+                }
+            }
+        })
+        .clone()
+}
+
 pub fn assert_success(out: &std::process::Output) {
     assert!(
         out.status.success(),

@@ -171,5 +171,6 @@ pub(super) fn run_info(
         } else {
             0.0
         },
+        particle_ids: Vec::new(),
     }
 }
