@@ -394,8 +394,7 @@ impl Iterator for DumpReader {
 pub fn last_timestep(path: &Path) -> Result<u64, DumpError> {
     let mut r = DumpReader::open(path)?;
     let mut last = 0;
-    loop {
-        let Some(line) = r.next_line()? else { break };
+    while let Some(line) = r.next_line()? {
         let timestep_follows = line.trim() == "ITEM: TIMESTEP";
         if timestep_follows && let Some(t) = r.next_line()? {
             last = t.trim().parse().unwrap_or(last);

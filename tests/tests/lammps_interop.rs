@@ -125,6 +125,7 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
             "frame {k}"
         );
         assert_eq!(a.step, b.step);
+        let (rule_x, rule_y) = (&u_rule[k][0], &u_rule[k][1]);
         for i in 0..a.x.len() {
             // The same point of the same cell (an atom on the edge may come
             // back as its image on the other side).
@@ -134,7 +135,7 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
             dx -= a.lx * (dx / a.lx).round();
             worst[0] = worst[0].max(dx.hypot(dy));
             worst[1] = worst[1].max((b.vx[i] - a.vx[i]).abs().max((b.vy[i] - a.vy[i]).abs()));
-            let (rx, ry) = (u_rule[k][0][i], u_rule[k][1][i]);
+            let (rx, ry) = (rule_x[i], rule_y[i]);
             worst[2] = worst[2].max((b.ux[i] - rx).abs().max((b.uy[i] - ry).abs()));
             worst_u_vs_durian =
                 worst_u_vs_durian.max((b.ux[i] - a.ux[i]).abs().max((b.uy[i] - a.uy[i]).abs()));
