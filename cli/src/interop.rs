@@ -72,7 +72,7 @@ pub enum ExportCommand {
         /// The log (e.g. runs/NAME/frames.mcap).
         log: PathBuf,
         /// Only frames with strain in A..B.
-        #[arg(long, value_parser = parse_range)]
+        #[arg(long, value_parser = parse_strain_window)]
         strain: Option<(f64, f64)>,
         /// The file to write (e.g. run.xyz).
         #[arg(long)]
@@ -95,16 +95,8 @@ fn parse_radius(s: &str) -> Result<(u32, f64), String> {
     Ok((t, r))
 }
 
-fn parse_range(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once("..")
-        .ok_or_else(|| format!("{s:?}: want A..B, e.g. 0.5..1.0"))?;
-    let num = |v: &str| {
-        v.trim()
-            .parse::<f64>()
-            .map_err(|_| format!("{v:?} in {s:?} is not a number"))
-    };
-    let (a, b) = (num(a)?, num(b)?);
+fn parse_strain_window(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = crate::parse_range(s, "A..B, e.g. 0.5..1.0")?;
     if a > b {
         return Err(format!("{s:?}: the window is empty"));
     }

@@ -83,15 +83,20 @@ enum Command {
 
 /// "1e-5..1e-3" as a rate range.
 fn parse_rate_range(s: &str) -> Result<(f64, f64), String> {
+    parse_range(s, "LOW..HIGH, e.g. 1e-5..1e-3")
+}
+
+/// "A..B" as two numbers; `want` says what the flag wants.
+pub(crate) fn parse_range(s: &str, want: &str) -> Result<(f64, f64), String> {
     let (lo, hi) = s
         .split_once("..")
-        .ok_or_else(|| format!("{s:?}: want LOW..HIGH, e.g. 1e-5..1e-3"))?;
-    let rate = |v: &str| {
+        .ok_or_else(|| format!("{s:?}: want {want}"))?;
+    let number = |v: &str| {
         v.trim()
             .parse::<f64>()
             .map_err(|e| format!("{v:?} in {s:?}: {e}"))
     };
-    Ok((rate(lo)?, rate(hi)?))
+    Ok((number(lo)?, number(hi)?))
 }
 
 fn main() -> ExitCode {

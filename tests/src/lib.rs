@@ -105,13 +105,7 @@ pub fn python() -> PathBuf {
             run(Command::new("python3").args(["-m", "venv"]).arg(&venv));
             let pip_install = |args: &[&str], target: &Path| {
                 run(Command::new(&python)
-                    .args([
-                        "-m",
-                        "pip",
-                        "install",
-                        "--quiet",
-                        "--disable-pip-version-check",
-                    ])
+                    .args(PIP_INSTALL)
                     .args(args)
                     .arg(target))
             };
@@ -125,6 +119,15 @@ pub fn python() -> PathBuf {
 }
 
 /// Panics with the process's stderr unless it exited successfully.
+/// `python -m pip install`, quietly.
+const PIP_INSTALL: [&str; 5] = [
+    "-m",
+    "pip",
+    "install",
+    "--quiet",
+    "--disable-pip-version-check",
+];
+
 /// A Python with LAMMPS (PyPI's `lammps[mpi]`, whose wheel brings `lmp`
 /// and MPICH) and ASE, from `tests/python/lammps-requirements.txt`, in a
 /// venv of its own (the wheels are large and only the LAMMPS tests need
@@ -152,14 +155,8 @@ pub fn lammps_python() -> Option<PathBuf> {
                         return Ok(o);
                     }
                     Command::new(&python)
-                        .args([
-                            "-m",
-                            "pip",
-                            "install",
-                            "--quiet",
-                            "--disable-pip-version-check",
-                            "-r",
-                        ])
+                        .args(PIP_INSTALL)
+                        .arg("-r")
                         .arg(&requirements)
                         .output()
                 });
