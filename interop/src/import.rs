@@ -110,7 +110,28 @@ pub struct ImportSummary {
 /// writes the box with 16 digits; this leaves room for its own rounding).
 const BOX_TOLERANCE: f64 = 1e-8;
 
+/// Imports `dump` into `out_dir/frames.mcap`. An existing log there is
+/// never overwritten, and a failed import leaves no partial log behind.
 pub fn import_lammps(
+    dump: &Path,
+    out_dir: &Path,
+    opts: &ImportOptions,
+) -> Result<ImportSummary, ImportError> {
+    let log_path = out_dir.join("frames.mcap");
+    if log_path.exists() {
+        return Err(ImportError::Model(format!(
+            "{} exists already: choose another --out (an import never overwrites a log)",
+            log_path.display()
+        )));
+    }
+    let imported = import_into(dump, out_dir, opts);
+    if imported.is_err() {
+        let _ = std::fs::remove_file(&log_path);
+    }
+    imported
+}
+
+fn import_into(
     dump: &Path,
     out_dir: &Path,
     opts: &ImportOptions,
