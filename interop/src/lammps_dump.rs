@@ -157,9 +157,8 @@ impl DumpReader {
             line: 0,
             message: format!("cannot read it: {e}"),
         };
-        let mut file = BufReader::new(File::open(&path).map_err(fail)?);
-        let gz = file.fill_buf().map_err(fail)?.starts_with(&[0x1f, 0x8b]);
-        let lines: Box<dyn BufRead> = if gz {
+        let file = BufReader::new(File::open(&path).map_err(fail)?);
+        let lines: Box<dyn BufRead> = if is_gzip(&path) {
             Box::new(BufReader::new(MultiGzDecoder::new(file)))
         } else {
             Box::new(file)
@@ -410,7 +409,7 @@ pub fn read_str(text: &str) -> Result<Vec<DumpFrame>, DumpError> {
     DumpReader::from_reader(PathBuf::from("<text>"), reader).collect()
 }
 
-/// Whether a file starts as a gzip stream does (for messages).
+/// Whether a file starts as a gzip stream does.
 pub fn is_gzip(path: &Path) -> bool {
     let mut magic = [0u8; 2];
     File::open(path)
