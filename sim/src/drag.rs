@@ -121,10 +121,18 @@ pub fn particle_chunks<'a>(
         .collect()
 }
 
-/// Moves one block (see [`euler_step`]) and wraps it into `cell`, the
-/// cell at the end of the step: the largest squared step (NaN if a position
-/// became NaN) and the largest squared displacement from `u_ref`. An empty
-/// `y_mid` takes the affine flow at the block's y before the step.
+/// Moves one block by `dt * v` plus the affine flow and wraps it into
+/// `cell`, the cell at the end of the step: the largest squared step (NaN if
+/// a position became NaN) and the largest squared displacement from `u_ref`.
+///
+/// The affine flow is taken at the mean of the step's first and last
+/// heights, `y + dt v_y / 2`, the height the appendix-A rule subtracts:
+/// then the position moves by exactly the non-affine step plus the rule's
+/// affine part, and the displacement the simulator integrates is the sum
+/// of the rule over its steps, the same (to rounding) as the rule rebuilds
+/// from frames taken every step. It costs nothing in order: the height of
+/// the affine flow is second-order accurate like Heun's, and more accurate
+/// than Euler's start of the step.
 #[inline(always)]
 pub fn move_block(
     cell: &Cell,
@@ -132,21 +140,18 @@ pub fn move_block(
     gdot: f64,
     p: Particles,
     v: (&[f64], &[f64]),
-    y_mid: &[f64],
     u_ref: (&[f64], &[f64]),
 ) -> (f64, f64) {
     let Particles { x, y, ux, uy } = p;
-    let avx2 = forces::Width::of_this_cpu() >= forces::Width::Avx2;
-    let (max2, moved2) = match (y_mid.is_empty(), avx2) {
-        #[cfg(target_arch = "x86_64")]
+    #[cfg(target_arch = "x86_64")]
+    let (max2, moved2) = if forces::Width::of_this_cpu() >= forces::Width::Avx2 {
         // SAFETY: `Width::of_this_cpu` found AVX2 on this CPU.
-        (true, true) => unsafe { move_avx2::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        (false, true) => unsafe { move_avx2::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref) },
-        (true, _) => move_unwrapped::<false>(dt, gdot, (x, y), (ux, uy), v, &[], u_ref),
-        (false, _) => move_unwrapped::<true>(dt, gdot, (x, y), (ux, uy), v, y_mid, u_ref),
+        unsafe { move_avx2(dt, gdot, (x, y), (ux, uy), v, u_ref) }
+    } else {
+        move_unwrapped(dt, gdot, (x, y), (ux, uy), v, u_ref)
     };
+    #[cfg(not(target_arch = "x86_64"))]
+    let (max2, moved2) = move_unwrapped(dt, gdot, (x, y), (ux, uy), v, u_ref);
     // Apart, so that the loop of the move has no branch: the few particles
     // that left the cell (or whose position is NaN, which is in no cell:
     // the max above would have skipped it).
@@ -196,16 +201,14 @@ pub fn move_outcome(
 }
 
 /// The move of one block, unwrapped: the largest squared step and the
-/// largest squared displacement from `u_ref`. With `MID`, the affine flow
-/// is taken at `y_mid`, else at the block's y before the step.
+/// largest squared displacement from `u_ref`.
 #[inline(always)]
-fn move_unwrapped<const MID: bool>(
+fn move_unwrapped(
     dt: f64,
     gdot: f64,
     (x, y): (&mut [f64], &mut [f64]),
     (ux, uy): (&mut [f64], &mut [f64]),
     (vx, vy): (&[f64], &[f64]),
-    y_mid: &[f64],
     (rx, ry): (&[f64], &[f64]),
 ) -> (f64, f64) {
     let len = x.len();
@@ -218,12 +221,11 @@ fn move_unwrapped<const MID: bool>(
         &rx[..len],
         &ry[..len],
     );
-    let y_mid = if MID { &y_mid[..len] } else { &[][..] };
     let (mut max2, mut moved2): (f64, f64) = (0.0, 0.0);
     for k in 0..len {
-        let ym = if MID { y_mid[k] } else { y[k] };
         let dux = dt * vx[k];
         let duy = dt * vy[k];
+        let ym = y[k] + 0.5 * duy;
         x[k] = x[k] + dt * gdot * ym + dux;
         y[k] += duy;
         ux[k] += dux;
@@ -245,13 +247,12 @@ fn move_unwrapped<const MID: bool>(
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn move_avx2<const MID: bool>(
+unsafe fn move_avx2(
     dt: f64,
     gdot: f64,
     (x, y): (&mut [f64], &mut [f64]),
     (ux, uy): (&mut [f64], &mut [f64]),
     (vx, vy): (&[f64], &[f64]),
-    y_mid: &[f64],
     (rx, ry): (&[f64], &[f64]),
 ) -> (f64, f64) {
     use std::arch::x86_64::*;
@@ -269,18 +270,18 @@ unsafe fn move_avx2<const MID: bool>(
         .iter()
         .all(|&l| l >= len)
     );
-    assert!(!MID || y_mid.len() >= len);
     let whole = len / 4 * 4;
     let (tdt, tdg) = (_mm256_set1_pd(dt), _mm256_set1_pd(dt * gdot));
+    let half = _mm256_set1_pd(0.5);
     let (mut max2, mut moved2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
     // SAFETY: k + 4 <= whole <= len, within every slice (asserted above).
     unsafe {
         let at = |s: &[f64], k: usize| _mm256_loadu_pd(s.as_ptr().add(k));
         let put = |s: &mut [f64], k: usize, v: __m256d| _mm256_storeu_pd(s.as_mut_ptr().add(k), v);
         for k in (0..whole).step_by(4) {
-            let ym = if MID { at(y_mid, k) } else { at(y, k) };
             let dux = _mm256_mul_pd(tdt, at(vx, k));
             let duy = _mm256_mul_pd(tdt, at(vy, k));
+            let ym = _mm256_add_pd(at(y, k), _mm256_mul_pd(half, duy));
             put(
                 x,
                 k,
@@ -307,13 +308,12 @@ unsafe fn move_avx2<const MID: bool>(
         _mm256_storeu_pd(m.as_mut_ptr(), max2);
         _mm256_storeu_pd(d.as_mut_ptr(), moved2);
     }
-    let (tail_max2, tail_moved2) = move_unwrapped::<MID>(
+    let (tail_max2, tail_moved2) = move_unwrapped(
         dt,
         gdot,
         (&mut x[whole..len], &mut y[whole..len]),
         (&mut ux[whole..len], &mut uy[whole..len]),
         (&vx[whole..len], &vy[whole..len]),
-        if MID { &y_mid[whole..len] } else { &[] },
         (&rx[whole..len], &ry[whole..len]),
     );
     let larger = |a: f64, b: f64| if b > a { b } else { a };
@@ -325,9 +325,10 @@ unsafe fn move_avx2<const MID: bool>(
 
 /// A forward-Euler step with the velocities the last `evaluate` left in
 /// `sys.vx`, `sys.vy` (mean drag's Euler, pair drag): every particle moves
-/// by `dt * (gdot * y + v)` along x and `dt * v` along y, `dt * v` is added to
-/// its non-affine displacement (so position and displacement stay exactly
-/// consistent), and it is wrapped into the cell at `strain_next`.
+/// by `dt * v` plus the affine flow at its mean height over the step (see
+/// [`move_block`]), `dt * v` is added to its non-affine displacement (so
+/// position and displacement stay exactly consistent), and it is wrapped
+/// into the cell at `strain_next`.
 ///
 /// Returns the largest `|dt * v|` (NaN if any is) and, where that is more
 /// than half the Verlet skin or not finite, the particle that made it (the
@@ -341,15 +342,7 @@ pub fn euler_step(sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f6
     let block = |b: usize, p: Particles| {
         let r = b * BLOCK..b * BLOCK + p.x.len();
         let v = (&vx[r.clone()], &vy[r.clone()]);
-        move_block(
-            &cell,
-            dt,
-            gdot,
-            p,
-            v,
-            &[],
-            (&u_ref.0[r.clone()], &u_ref.1[r]),
-        )
+        move_block(&cell, dt, gdot, p, v, (&u_ref.0[r.clone()], &u_ref.1[r]))
     };
     let chunks = particle_chunks(&mut sys.x, &mut sys.y, &mut sys.ux, &mut sys.uy);
     let blocks = forces::run_blocks(team_for(&sys.team, n), chunks, block);

@@ -21,7 +21,6 @@ pub struct MeanDrag {
     // Heun's predictor state, kept to avoid allocating per step.
     xp: Vec<f64>,
     yp: Vec<f64>,
-    ym: Vec<f64>,
     vxm: Vec<f64>,
     vym: Vec<f64>,
     ux0: Vec<f64>,
@@ -46,7 +45,6 @@ impl MeanDrag {
             integrator,
             xp: Vec::new(),
             yp: Vec::new(),
-            ym: Vec::new(),
             vxm: Vec::new(),
             vym: Vec::new(),
             ux0: Vec::new(),
@@ -177,7 +175,7 @@ fn euler_in_one_pass(
             let v2 = forces::velocities_of(inv_b, (fxb, fyb), (vxb, vyb));
             let r = b * BLOCK..b * BLOCK + vxb.len();
             let u_ref = (&u_ref.0[r.clone()], &u_ref.1[r]);
-            let moved = move_block(&cell, dt, gdot, p, (vxb, vyb), &[], u_ref);
+            let moved = move_block(&cell, dt, gdot, p, (vxb, vyb), u_ref);
             (v2, moved)
         },
     );
@@ -338,7 +336,6 @@ impl MeanDrag {
             &mut self.uy0,
             &mut self.vxm,
             &mut self.vym,
-            &mut self.ym,
         ] {
             v.resize(n, 0.0);
         }
@@ -356,7 +353,8 @@ impl MeanDrag {
     /// The rest of Heun's step once the predictor is made: its forces (the
     /// predictor swapped in at the end-of-step strain), then, in the force
     /// loop's second pass, its velocities, the corrector (the mean of the two
-    /// velocities, the affine flow at the mean y) and the move of the
+    /// velocities; the affine flow at the mean of the step's first and last
+    /// heights, see [`move_block`]) and the move of the
     /// step's state, block by block. `forces` and `pairs` are the system's,
     /// taken out for the passes and put back.
     fn correct_and_move(
@@ -383,28 +381,26 @@ impl MeanDrag {
         let items: Vec<_> = state
             .into_iter()
             .zip(self.vxm.chunks_mut(BLOCK).zip(self.vym.chunks_mut(BLOCK)))
-            .zip(self.ym.chunks_mut(BLOCK))
             .collect();
-        let (v0x, v0y, yp) = (&sys.vx, &sys.vy, &sys.y);
+        let (v0x, v0y) = (&sys.vx, &sys.vy);
         let moves = forces::cross_pass(
             &sys.neighbors,
             &pairs.cross,
             (&mut fx, &mut fy),
             items,
             team,
-            |b, fxb, fyb, ((p, (vxm, vym)), ym)| {
+            |b, fxb, fyb, (p, (vxm, vym))| {
                 forces::velocities_of(inv_b, (fxb, fyb), (vxm, vym));
                 let r = b * BLOCK..b * BLOCK + vxm.len();
                 let len = r.len();
-                let (v0x, v0y, yp) = (&v0x[r.clone()], &v0y[r.clone()], &yp[r.clone()]);
-                let (vym, ym, y0) = (&mut vym[..len], &mut ym[..len], &p.y[..len]);
+                let (v0x, v0y) = (&v0x[r.clone()], &v0y[r.clone()]);
+                let vym = &mut vym[..len];
                 for k in 0..len {
                     vxm[k] = 0.5 * (v0x[k] + vxm[k]);
                     vym[k] = 0.5 * (v0y[k] + vym[k]);
-                    ym[k] = 0.5 * (y0[k] + yp[k]);
                 }
                 let u_ref = (&u_ref.0[r.clone()], &u_ref.1[r]);
-                move_block(&cell, dt, gdot, p, (vxm, vym), ym, u_ref)
+                move_block(&cell, dt, gdot, p, (vxm, vym), u_ref)
             },
         );
         self.swap_state(sys);

@@ -305,6 +305,63 @@ fn pair_drag_dissipation_sum_rule() {
 }
 
 #[test]
+fn the_displacement_integrated_is_the_appendix_a_rule_step_by_step() {
+    // The non-affine displacement is defined (the thesis's appendix A) from
+    // positions: u_x = dx - gdot dt (y1 + dy / 2), dx taken to the nearest
+    // image. Every integrator must integrate that u, so that u rebuilt from
+    // frames taken every step (a LAMMPS dump) is the simulator's. Across
+    // the flip at strain 1/2, through contacts opening and closing.
+    let mut start = dense(200, 0.45, ContactLaw::Harmonic, 29);
+    packing::relax(&mut start, 1e-8, 100_000, false);
+    let rkc = || {
+        let mut law = MeanDrag::adaptive(1e-3);
+        law.rkc_mut().unwrap().fixed_step = Some(0.1);
+        law
+    };
+    let laws: [(&str, Box<dyn DragLaw>, f64); 5] = [
+        ("heun", Box::new(MeanDrag::new(Integrator::Heun)), 0.1),
+        ("euler", Box::new(MeanDrag::new(Integrator::Euler)), 0.1),
+        ("rkc", Box::new(rkc()), 0.1),
+        (
+            "pair",
+            Box::new(PairDrag::new(0.0, 0.05, 1e-4, 1e-12)),
+            0.05,
+        ),
+        (
+            "pair, mass",
+            Box::new(PairDrag::new(0.05, 0.05, 1e-4, 1e-12)),
+            0.05,
+        ),
+    ];
+    let gdot = 1e-2;
+    for (name, mut law, dt) in laws {
+        let mut sys = start.clone();
+        let steps = (0.1 / (gdot * dt)).round() as u64;
+        let (mut worst, mut largest_u) = (0f64, 0f64);
+        for step in 0..steps {
+            let before = sys.clone();
+            law.evaluate(&mut sys, gdot, step).unwrap();
+            law.advance(&mut sys, gdot, dt, 0.45 + gdot * dt * (step + 1) as f64);
+            for i in 0..sys.n() {
+                let (dx, dy, _) = sys
+                    .cell
+                    .minimum_image(sys.x[i] - before.x[i], sys.y[i] - before.y[i]);
+                let rule_x = dx - gdot * dt * (before.y[i] + 0.5 * dy);
+                let (dux, duy) = (sys.ux[i] - before.ux[i], sys.uy[i] - before.uy[i]);
+                worst = worst.max((rule_x - dux).abs()).max((dy - duy).abs());
+                largest_u = largest_u.max(dux.hypot(duy));
+            }
+        }
+        assert!(sys.cell.strain > 0.5, "{name}: the run must cross the flip");
+        assert!(largest_u > 1e-5, "{name}: nothing moved ({largest_u})");
+        assert!(
+            worst < 1e-12,
+            "{name}: step displacement and rule differ by {worst:e} (steps up to {largest_u:e})"
+        );
+    }
+}
+
+#[test]
 fn pair_drag_velocities_balance_the_forces() {
     for mass in [0.0, 0.05] {
         let mut sys = dense(400, 0.3, ContactLaw::Harmonic, 13);

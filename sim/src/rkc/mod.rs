@@ -347,6 +347,19 @@ impl Rkc {
             std::mem::swap(&mut self.prev, &mut self.cur);
             std::mem::swap(&mut self.cur, &mut self.next);
         }
+        // The step's affine part at the mean of its first and last heights,
+        // as the fixed-step moves take it (`drag::move_block`), so that the
+        // displacement integrated is the sum of the appendix-A rule over the
+        // steps. Second order like the stages' own combination.
+        {
+            let c = &self.cur;
+            let (x0, y0) = (&self.x0[..n], &self.y0[..n]);
+            let (cy, cux) = (&c.y[..n], &c.ux[..n]);
+            let x = &mut sys.x[..n];
+            for i in 0..n {
+                x[i] = x0[i] + (gdot * tau * (y0[i] + 0.5 * cy[i]) + cux[i]);
+            }
+        }
         // The largest non-affine move, and the error from F at the end.
         let moved = moved2.sqrt();
         let mut err = f64::INFINITY;
