@@ -29,6 +29,7 @@ use durian_schema::mcap_log::{LogError, LogMessage, LogWriter, WriterOptions};
 use durian_schema::v1::{EndReason, Frame, Observables, RunEnd, RunInfo};
 use durian_sim::contacts::ContactLaw;
 use durian_sim::lees_edwards::Cell;
+use durian_sim::pair_drag::PairDrag;
 use durian_sim::system::{Model as SimModel, System};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -547,16 +548,28 @@ impl State {
             (None, _) => (vec![0.0; n], vec![0.0; n]),
         };
         let mut sys = System::new(cell, x.clone(), y.clone(), self.radius.clone(), self.model);
-        let totals = sys.forces();
         let area = l * l;
-        let dissipation = match (self.drag.as_str(), &f.v) {
-            ("mean", Some(_)) => self.model.b * vx.iter().chain(&vy).map(|v| v * v).sum::<f64>(),
+        let b = self.model.b;
+        let (totals, dissipation, drag_virial) = match (self.drag.as_str(), &f.v) {
+            ("mean", Some(_)) => {
+                let q = b * vx.iter().chain(&vy).map(|v| v * v).sum::<f64>();
+                (sys.forces(), q, [0.0; 3])
+            }
             // Massless mean drag: v = F / b.
             ("mean", None) => {
-                sys.fx.iter().chain(&sys.fy).map(|f| f * f).sum::<f64>() / self.model.b
+                let totals = sys.forces();
+                let q = sys.fx.iter().chain(&sys.fy).map(|f| f * f).sum::<f64>() / b;
+                (totals, q, [0.0; 3])
             }
-            // Pair drag's dissipation needs the contacts' relative velocities.
-            _ => f64::NAN,
+            // Pair drag: over the contacts, from the dumped velocities.
+            (_, Some(_)) => {
+                let mut law = PairDrag::new(0.0, self.dt, 0.0, 0.0);
+                let totals = law.take_network(&mut sys);
+                let (q, virial) = law.contact_drag(b, self.gdot, |i| [vx[i], vy[i]]);
+                (totals, q, virial)
+            }
+            // Pair drag's velocities solve the contacts' drag: not without them.
+            (_, None) => (sys.forces(), f64::NAN, [f64::NAN; 3]),
         };
         let oblique: Vec<(f64, f64)> = (0..n).map(|i| cell.to_oblique(x[i], y[i])).collect();
         let step = f.timestep - self.ts0;
@@ -571,6 +584,9 @@ impl State {
             energy: totals.energy,
             dissipation,
             gamma: dissipation / self.gdot,
+            sigma_drag_xx: drag_virial[0] / area,
+            sigma_drag_xy: drag_virial[1] / area,
+            sigma_drag_yy: drag_virial[2] / area,
             contacts: totals.contacts,
             max_overlap: totals.max_overlap,
             ..Default::default()

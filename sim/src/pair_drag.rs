@@ -25,6 +25,7 @@
 use crate::choices::{Drag, Integrator};
 use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
+use crate::forces::Totals;
 use crate::system::System;
 
 pub struct PairDrag {
@@ -78,11 +79,39 @@ impl PairDrag {
             .build(&sys.neighbors, &sys.pairs.separation, &mut self.affine);
     }
 
-    /// The contact network of `sys` as it stands, for [`PairDrag::mobility`]
-    /// and [`PairDrag::hessian_times`].
-    pub fn take_network(&mut self, sys: &mut System) {
-        sys.forces_with(true);
+    /// The contact network of `sys` as it stands, for [`PairDrag::mobility`],
+    /// [`PairDrag::hessian_times`] and [`PairDrag::contact_drag`]; the
+    /// elastic totals of its forces, which this evaluates.
+    pub fn take_network(&mut self, sys: &mut System) -> Totals {
+        let totals = sys.forces_with(true);
         self.contact_network(sys);
+        totals
+    }
+
+    /// The drag of non-affine velocities `w` on the network: the
+    /// dissipation `b sum |e_ij|^2` and the drag virial `sum f^D_a r_b`
+    /// (xx, xy, yy), with the relative velocities `e_ij = w_i - w_j -
+    /// gdot dy_ij x^` (the image's affine velocity across the boundary is in
+    /// `dy_ij`). For velocities from elsewhere too (an imported trajectory).
+    pub fn contact_drag(
+        &self,
+        b: f64,
+        gdot: f64,
+        w: impl Fn(usize) -> [f64; 2],
+    ) -> (f64, [f64; 3]) {
+        let net = &self.net;
+        let mut q = 0.0;
+        let mut virial = [0.0; 3];
+        for c in 0..net.i.len() {
+            let (wi, wj) = (w(net.i[c] as usize), w(net.j[c] as usize));
+            let ex = wi[0] - wj[0] - gdot * net.dy[c];
+            let ey = wi[1] - wj[1];
+            q += ex * ex + ey * ey;
+            virial[0] += ex * net.dx[c];
+            virial[1] += ex * net.dy[c];
+            virial[2] += ey * net.dy[c];
+        }
+        (b * q, [-b * virial[0], -b * virial[1], -b * virial[2]])
     }
 
     /// The velocities `w = M^-1 f` that the drag of the taken network
@@ -242,21 +271,8 @@ impl DragLaw for PairDrag {
                 residual: f64::NAN,
                 iterations: 0,
             })?;
-        // One sweep over the contacts: with the relative velocities
-        // e_ij = w_i - w_j - gdot dy_ij x^, Q = b sum |e|^2 and the drag
-        // virial sum f^D_a r_b (f^D = -b e).
-        let (w, net) = (&self.solver.w, &self.net);
-        let mut q = 0.0;
-        let mut virial = [0.0; 3];
-        for c in 0..net.i.len() {
-            let (i, j) = (net.i[c] as usize, net.j[c] as usize);
-            let ex = w[i][0] - w[j][0] - gdot * net.dy[c];
-            let ey = w[i][1] - w[j][1];
-            q += ex * ex + ey * ey;
-            virial[0] += ex * net.dx[c];
-            virial[1] += ex * net.dy[c];
-            virial[2] += ey * net.dy[c];
-        }
+        let w = &self.solver.w;
+        let (dissipation, drag_virial) = self.contact_drag(b, gdot, |i| w[i]);
         let residual = solve.residual;
         let iterations = solve.iterations;
         for i in 0..n {
@@ -269,8 +285,6 @@ impl DragLaw for PairDrag {
                 iterations,
             });
         }
-        let dissipation = b * q;
-        let drag_virial = [-b * virial[0], -b * virial[1], -b * virial[2]];
         Ok(Evaluation {
             totals,
             dissipation,

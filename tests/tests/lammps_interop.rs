@@ -49,28 +49,21 @@ fn rule(python: &Path, npz: &Path) -> Vec<Vec<Vec<f64>>> {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-#[test]
-fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
-    // 300 disks sheared to strain 0.8: through the flip at 1/2 and across
-    // the boundaries. The dump is gzipped, its atoms shuffled, its
-    // velocities total, its box and positions LAMMPS's (flow at rest at the
-    // bottom): everything the importer has to undo.
-    let dir = scratch("lammps-roundtrip");
-    let run = dir.join("run");
-    durian(&[
-        "sim",
-        "--quiet",
-        "--n",
-        "300",
-        "--shear-rate",
-        "1e-2",
-        "--strain",
-        "0.8",
-        "--frame-strain",
-        "2e-3",
-        "--out",
-        s(&run),
-    ]);
+/// A run and its import: the log's frames, the import's, and the
+/// appendix-A rule applied to the log's own frames (u[frame][0|1][particle]).
+struct RoundTrip {
+    info: RunInfo,
+    frames: Vec<Frame>,
+    back: RunInfo,
+    got: Vec<Frame>,
+    u_rule: Vec<Vec<Vec<f64>>>,
+}
+
+/// A durian log written as a LAMMPS dump by the independent numpy writer
+/// (gzipped, atoms shuffled, velocities total, LAMMPS's box and flow
+/// frame), then imported: the log's frames, the import's, and the
+/// appendix-A rule applied to the log's own frames.
+fn through_a_dump(dir: &Path, run: &Path, model: &[&str]) -> RoundTrip {
     let (info, frames) = log(&run.join("frames.mcap"));
     let dump = dir.join("dump.lammpstrj.gz");
     let npz = dir.join("rule.npz");
@@ -89,8 +82,8 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
         .unwrap();
     assert_success(&out);
     let imported = dir.join("imported");
-    let dt = format!("{}", info.dt);
-    let out = durian(&[
+    let (dt, gdot) = (format!("{}", info.dt), format!("{}", info.shear_rate));
+    let mut args = vec![
         "import",
         "lammps",
         s(&dump),
@@ -101,10 +94,12 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
         "--radius",
         "2=0.5",
         "--shear-rate",
-        "1e-2",
+        &gdot,
         "--dt",
         &dt,
-    ]);
+    ];
+    args.extend(model);
+    let out = durian(&args);
     let said = String::from_utf8_lossy(&out.stderr);
     assert!(
         said.contains("velocities total, the streaming velocity removed"),
@@ -112,12 +107,47 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
     );
     assert!(said.contains("(1 flips of the box)"), "{said}");
     let (back, got) = log(&imported.join("frames.mcap"));
+    assert_eq!(got.len(), frames.len());
+    RoundTrip {
+        info,
+        frames,
+        back,
+        got,
+        u_rule: rule(&py, &npz),
+    }
+}
+
+#[test]
+fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
+    // 300 disks sheared to strain 0.8: through the flip at 1/2 and across
+    // the boundaries, in frames 20 steps apart.
+    let dir = scratch("lammps-roundtrip");
+    let run = dir.join("run");
+    durian(&[
+        "sim",
+        "--quiet",
+        "--n",
+        "300",
+        "--shear-rate",
+        "1e-2",
+        "--strain",
+        "0.8",
+        "--frame-strain",
+        "2e-3",
+        "--out",
+        s(&run),
+    ]);
+    let RoundTrip {
+        info,
+        frames,
+        back,
+        got,
+        u_rule,
+    } = through_a_dump(&dir, &run, &[]);
     assert_eq!(back.n, info.n);
     assert_eq!(back.particle_ids, (1..=info.n).collect::<Vec<_>>());
     assert_eq!(back.radii, info.radii);
     assert!((back.lx - info.lx).abs() < 1e-12 && (back.phi - info.phi).abs() < 1e-12);
-    assert_eq!(got.len(), frames.len());
-    let u_rule = rule(&py, &npz);
     let (mut worst_u_vs_durian, mut worst) = (0f64, [0f64; 4]);
     for (k, (a, b)) in frames.iter().zip(&got).enumerate() {
         assert!(
@@ -155,14 +185,122 @@ fn a_durian_run_written_as_a_lammps_dump_imports_back_to_the_same_run() {
         worst[2]
     );
     assert!(worst[3] < 1e-9, "sigma_xy {}", worst[3]);
-    // The rule's own error against what the simulator integrated (Heun,
-    // its affine part at the predictor's mean height): the trapezoid for
-    // the affine part over 2e-3 of strain, 2.2e-6 at worst here after 0.8
-    // of strain, for displacements of order 1.
+    // Frames 20 steps apart: the rule's trapezoid for the affine part over
+    // a frame interval is not the sum of the simulator's steps, an error
+    // of second order in the interval (about 1e-6 here after 0.8 of strain,
+    // for displacements of order 1). Frames every step: the next test.
     assert!(
         worst_u_vs_durian < 1e-5,
         "u vs durian's: {worst_u_vs_durian}"
     );
+}
+
+#[test]
+fn the_displacement_rebuilt_from_a_dump_of_every_step_is_the_one_durian_integrates() {
+    // The simulator's u is the appendix-A rule summed over its steps, so a
+    // dump of every step gives it back to rounding, across the flip.
+    let dir = scratch("lammps-every-step");
+    let (before, run) = (dir.join("before"), dir.join("run"));
+    durian(&[
+        "sim",
+        "--quiet",
+        "--n",
+        "300",
+        "--shear-rate",
+        "1e-2",
+        "--strain",
+        "0.47",
+        "--frame-strain",
+        "0.47",
+        "--out",
+        s(&before),
+    ]);
+    // 300 steps from strain 0.47 to 0.53, one frame each.
+    durian(&[
+        "sim",
+        "--quiet",
+        "--packing",
+        s(&before.join("frames.mcap")),
+        "--shear-rate",
+        "1e-2",
+        "--dt",
+        "0.02",
+        "--strain",
+        "0.06",
+        "--frame-strain",
+        "2e-4",
+        "--out",
+        s(&run),
+    ]);
+    let RoundTrip { frames, got, .. } = through_a_dump(&dir, &run, &[]);
+    assert_eq!(frames.len(), 301);
+    assert!(frames.windows(2).all(|w| w[1].step == w[0].step + 1));
+    let (a0, b0) = (&frames[0], &got[0]);
+    let (mut worst, mut largest) = (0f64, 0f64);
+    for (a, b) in frames.iter().zip(&got) {
+        for i in 0..a.x.len() {
+            let (ux, uy) = (a.ux[i] - a0.ux[i], a.uy[i] - a0.uy[i]);
+            let (bx, by) = (b.ux[i] - b0.ux[i], b.uy[i] - b0.uy[i]);
+            worst = worst.max((bx - ux).abs()).max((by - uy).abs());
+            largest = largest.max(ux.hypot(uy));
+        }
+    }
+    eprintln!("every step: rebuilt u against durian's {worst:.1e} (|u| up to {largest:.1e})");
+    assert!(largest > 1e-3, "nothing moved: {largest}");
+    assert!(worst < 1e-9, "rebuilt u against durian's: {worst:e}");
+}
+
+#[test]
+fn a_pair_drag_run_imported_from_a_dump_has_the_simulators_dissipation() {
+    // Pair drag dissipates in the contacts' relative velocities, image
+    // velocities across the sheared boundary included: the importer
+    // computes it from the dumped velocities, and must get the simulator's.
+    let dir = scratch("lammps-pair-drag");
+    let run = dir.join("run");
+    durian(&[
+        "sim",
+        "--quiet",
+        "--drag",
+        "pair",
+        "--n",
+        "300",
+        "--shear-rate",
+        "1e-2",
+        "--strain",
+        "0.6",
+        "--frame-strain",
+        "5e-3",
+        "--out",
+        s(&run),
+    ]);
+    let RoundTrip { frames, got, .. } = through_a_dump(&dir, &run, &["--drag", "pair"]);
+    let relative = |a: f64, b: f64| (a - b).abs() / a.abs().max(1e-300);
+    let mut worst = [0f64; 3];
+    for (a, b) in frames.iter().zip(&got).skip(1) {
+        worst[0] = worst[0].max(relative(a.dissipation, b.dissipation));
+        worst[1] = worst[1].max(relative(a.sigma_xy, b.sigma_xy));
+    }
+    // The drag stress is in the observables.
+    let obs = |p: &Path| -> Vec<durian_schema::v1::Observables> {
+        let mut reader = LogReader::open(p).unwrap();
+        let mut out = Vec::new();
+        while let Some(e) = reader.next_entry() {
+            if let LogMessage::Observables(o) = e.unwrap().message {
+                out.push(o);
+            }
+        }
+        out
+    };
+    let ours = obs(&run.join("frames.mcap"));
+    for o in obs(&dir.join("imported/frames.mcap")).iter().skip(1) {
+        let a = ours.iter().find(|a| a.step == o.step).unwrap();
+        worst[2] = worst[2].max(relative(a.sigma_drag_xy, o.sigma_drag_xy));
+    }
+    eprintln!(
+        "pair drag through a dump: dissipation {:.1e}, sigma_xy {:.1e}, sigma_drag_xy {:.1e} relative",
+        worst[0], worst[1], worst[2]
+    );
+    assert!(worst.iter().all(|w| *w < 1e-9), "{worst:?}");
 }
 
 #[test]
