@@ -3,7 +3,7 @@
 //! `durian export extxyz` read back by ASE.
 
 use durian_schema::mcap_log::{LogMessage, LogReader};
-use durian_schema::v1::{Frame, RunInfo};
+use durian_schema::v1::{Frame, Observables, RunInfo};
 use durian_tests::{assert_success, durian_bin, lammps_python, python, python_dir, scratch};
 use std::path::Path;
 use std::process::Command;
@@ -15,16 +15,23 @@ fn durian(args: &[&str]) -> std::process::Output {
 }
 
 fn log(path: &Path) -> (RunInfo, Vec<Frame>) {
+    let (info, frames, _) = log_with_observables(path);
+    (info, frames)
+}
+
+fn log_with_observables(path: &Path) -> (RunInfo, Vec<Frame>, Vec<Observables>) {
     let mut reader = LogReader::open(path).unwrap();
     let info = reader.run_info().unwrap().clone();
-    let mut frames = Vec::new();
+    let (mut frames, mut observables) = (Vec::new(), Vec::new());
     while let Some(e) = reader.next_entry() {
-        if let LogMessage::Frame(f) = e.unwrap().message {
-            frames.push(f);
+        match e.unwrap().message {
+            LogMessage::Frame(f) => frames.push(f),
+            LogMessage::Observables(o) => observables.push(o),
+            _ => {}
         }
     }
     assert!(reader.is_complete(), "{} is not complete", path.display());
-    (info, frames)
+    (info, frames, observables)
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -281,18 +288,9 @@ fn a_pair_drag_run_imported_from_a_dump_has_the_simulators_dissipation() {
         worst[1] = worst[1].max(relative(a.sigma_xy, b.sigma_xy));
     }
     // The drag stress is in the observables.
-    let obs = |p: &Path| -> Vec<durian_schema::v1::Observables> {
-        let mut reader = LogReader::open(p).unwrap();
-        let mut out = Vec::new();
-        while let Some(e) = reader.next_entry() {
-            if let LogMessage::Observables(o) = e.unwrap().message {
-                out.push(o);
-            }
-        }
-        out
-    };
-    let ours = obs(&run.join("frames.mcap"));
-    for o in obs(&dir.join("imported/frames.mcap")).iter().skip(1) {
+    let (_, _, ours) = log_with_observables(&run.join("frames.mcap"));
+    let (_, _, theirs) = log_with_observables(&dir.join("imported/frames.mcap"));
+    for o in theirs.iter().skip(1) {
         let a = ours.iter().find(|a| a.step == o.step).unwrap();
         worst[2] = worst[2].max(relative(a.sigma_drag_xy, o.sigma_drag_xy));
     }
