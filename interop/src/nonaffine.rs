@@ -14,12 +14,15 @@
 //! over short intervals this is the cumulative displacement; its error is
 //! that of the trapezoid rule for the affine part within each interval.
 
+use durian_analyzers::displacement_field::nonaffine_step;
 use durian_sim::lees_edwards::Cell;
 
 /// Adds the non-affine displacement of every particle between frame 1
 /// (positions `x1, y1`) and frame 2 (positions `x2, y2` in `cell2`), a time
-/// `dt` later, to `ux, uy`. Returns the largest displacement seen, which
-/// must stay well below half the cell for the minimum image to be right.
+/// `dt` later, to `ux, uy`, by the rule `displacement_field` uses for its
+/// windows. Returns the largest displacement seen (the total, affine part
+/// included), which must stay well below half the cell for the minimum
+/// image to be right.
 pub fn accumulate(
     cell2: &Cell,
     gdot_dt: f64,
@@ -29,9 +32,11 @@ pub fn accumulate(
 ) -> f64 {
     let mut largest: f64 = 0.0;
     for i in 0..x1.len() {
+        let (p1, p2) = ((x1[i], y1[i]), (x2[i], y2[i]));
+        let (dux, duy) = nonaffine_step(p1, p2, cell2.lx, cell2.tilt, gdot_dt);
+        ux[i] += dux;
+        uy[i] += duy;
         let (dx, dy, _) = cell2.minimum_image(x2[i] - x1[i], y2[i] - y1[i]);
-        ux[i] += dx - gdot_dt * (y1[i] + 0.5 * dy);
-        uy[i] += dy;
         largest = largest.max(dx.hypot(dy));
     }
     largest
