@@ -241,6 +241,7 @@ fn import_into(
         prev: None,
         largest: 0.0,
         flips: 0,
+        pair_drag: PairDrag::new(0.0, m.dt, 0.0, 0.0),
     };
     let mut out = Output {
         writer: LogWriter::create(&log_path, WriterOptions::default())?,
@@ -462,6 +463,8 @@ struct State {
     prev: Option<(u64, Vec<f64>, Vec<f64>)>,
     largest: f64,
     flips: u64,
+    /// Pair drag's contact network, rebuilt in place for each frame.
+    pair_drag: PairDrag,
 }
 
 impl State {
@@ -563,9 +566,10 @@ impl State {
             }
             // Pair drag: over the contacts, from the dumped velocities.
             (_, Some(_)) => {
-                let mut law = PairDrag::new(0.0, self.dt, 0.0, 0.0);
-                let totals = law.take_network(&mut sys);
-                let (q, virial) = law.contact_drag(b, self.gdot, |i| [vx[i], vy[i]]);
+                let totals = self.pair_drag.take_network(&mut sys);
+                let (q, virial) = self
+                    .pair_drag
+                    .contact_drag(b, self.gdot, |i| [vx[i], vy[i]]);
                 (totals, q, virial)
             }
             // Pair drag's velocities solve the contacts' drag: not without them.

@@ -36,8 +36,9 @@ pub fn accumulate(
         let (dux, duy) = nonaffine_step(p1, p2, cell2.lx, cell2.tilt, gdot_dt);
         ux[i] += dux;
         uy[i] += duy;
-        let (dx, dy, _) = cell2.minimum_image(x2[i] - x1[i], y2[i] - y1[i]);
-        largest = largest.max(dx.hypot(dy));
+        // The whole move is the step plus its affine part, by the same rule.
+        let dx = dux + gdot_dt * (y1[i] + 0.5 * duy);
+        largest = largest.max(dx.hypot(duy));
     }
     largest
 }
@@ -60,7 +61,8 @@ mod tests {
             let strain = 0.3 + k as f64 * gdot * dt;
             // Exact motion over dt: y(t) linear, x picks up gdot * mean(y).
             let y_next = y + vy * dt;
-            x += dt * (vx + gdot * 0.5 * (y + y_next));
+            let step_x = dt * (vx + gdot * 0.5 * (y + y_next));
+            x += step_x;
             y = y_next;
             let cell = Cell::new(l, l, strain);
             let now = cell.wrap(x, y);
@@ -71,7 +73,15 @@ mod tests {
                 (&[now.0], &[now.1]),
                 (&mut ux, &mut uy),
             );
-            assert!(moved < 1.0, "frame {k}: moved {moved}");
+            // The whole move, affine part included, as seen from where the
+            // particle was in the cell: across the top its image at the
+            // bottom moves with the flow there, gdot L slower than above.
+            let seen_x = step_x - gdot * dt * (y - vy * dt - prev.1);
+            let whole = seen_x.hypot(vy * dt);
+            assert!(
+                (moved - whole).abs() < 1e-12,
+                "frame {k}: moved {moved}, not {whole}"
+            );
             prev = now;
         }
         assert!((ux[0] - 5.0 * dt * vx).abs() < 1e-12, "{}", ux[0]);
