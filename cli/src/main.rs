@@ -24,7 +24,7 @@ use std::process::ExitCode;
 #[derive(Parser)]
 #[command(
     name = "durian",
-    version,
+    version = env!("DURIAN_VERSION"),
     about = "Durian's bubble model under shear: simulate, analyse, inspect"
 )]
 struct Cli {
@@ -104,6 +104,8 @@ fn main() -> ExitCode {
     // of panicking on the closed pipe (Rust ignores SIGPIPE by default).
     // SAFETY: restoring the default disposition of one signal at start-up.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    // Every log this process writes names the binary's own revision.
+    durian_schema::set_software_version(env!("DURIAN_VERSION"));
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect { file, json } => inspect::run(&file, json),

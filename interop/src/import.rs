@@ -206,7 +206,7 @@ fn import_into(
         integrator: "lammps".into(),
         shear_rate: m.shear_rate,
         initial_strain: strain0,
-        software_version: durian_schema::SOFTWARE_VERSION.into(),
+        software_version: durian_schema::software_version().into(),
         start_time_unix_ns: now_ns(),
         radius_small: r_small,
         radius_large: r_large,

@@ -27,5 +27,25 @@ pub mod v1 {
 pub const FILE_DESCRIPTOR_SET: &[u8] =
     include_bytes!(concat!(env!("OUT_DIR"), "/durian_v1.fds.bin"));
 
-/// durian's version as recorded in `RunInfo.software_version`.
-pub const SOFTWARE_VERSION: &str = env!("DURIAN_VERSION");
+/// The version a binary named with [`set_software_version`], if it did.
+static SOFTWARE_VERSION: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
+
+/// durian's version as recorded in `RunInfo.software_version` and in the MCAP
+/// header: the crate version, plus `+<git revision>` when the running binary
+/// said so at start (`durian` does; its build script reads the revision).
+///
+/// The revision is the binary's, not this library's: computed here, it would
+/// change this crate at every commit and so rebuild the whole workspace and
+/// every test target after it.
+pub fn software_version() -> &'static str {
+    SOFTWARE_VERSION
+        .get()
+        .copied()
+        .unwrap_or(env!("CARGO_PKG_VERSION"))
+}
+
+/// Names the version that [`software_version`] reports from now on; the first
+/// call wins, so a binary calls it once, before any log is written.
+pub fn set_software_version(version: &'static str) {
+    let _ = SOFTWARE_VERSION.set(version);
+}

@@ -33,7 +33,7 @@ pub fn run_info(run_id: &str, n: usize, shear_rate: f64) -> RunInfo {
         frame_interval: (1e-3 / (shear_rate * 0.1)).round().max(1.0) as u64,
         observable_interval: 1,
         threads: 1,
-        software_version: crate::SOFTWARE_VERSION.into(),
+        software_version: crate::software_version().into(),
         radius_small: 0.5,
         radius_large: 0.7,
         fraction_large: 0.5,

@@ -254,7 +254,7 @@ fn write_loop(
         .compression_level(options.compression_level)
         // One compressor thread: the simulator needs the other cores.
         .compression_threads(0)
-        .library(format!("durian {}", crate::SOFTWARE_VERSION))
+        .library(format!("durian {}", crate::software_version()))
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(mcap_err)?;
     let mut channels = Channels {

@@ -156,7 +156,7 @@ pub(super) fn run_info(
         frame_interval: res.frame_interval,
         observable_interval: p.observable_interval,
         threads: res.threads as u32,
-        software_version: durian_schema::SOFTWARE_VERSION.into(),
+        software_version: durian_schema::software_version().into(),
         start_time_unix_ns: start,
         radius_small: p.radius_small,
         radius_large: p.radius_large,
