@@ -5,7 +5,7 @@
 //! the viewer (`durian-viewer --mode save`, every frame on the preview), to
 //! compare with the log and one subscriber.
 //!
-//!     cargo bench -p durian-cli --bench bus
+//!     cargo bench --profile release -p durian-cli --bench bus
 //!
 //! N = 1240, mean drag (Heun), gdot = 1e-3, a frame every 1e-3 strain (10
 //! steps), observables every step, one simulator thread. Each configuration

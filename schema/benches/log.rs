@@ -2,7 +2,7 @@
 //! throughput and compressed size per compression, on synthetic frames with
 //! the statistics of a real run (`durian_schema::testing`).
 //!
-//!     cargo bench -p durian-schema --bench log
+//!     cargo bench --profile release -p durian-schema --bench log
 
 use durian_schema::mcap_log::{Compression, LogMessage, LogReader, LogWriter, WriterOptions};
 use durian_schema::testing::SyntheticRun;

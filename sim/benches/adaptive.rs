@@ -1,7 +1,7 @@
 //! The adaptive integrator against fixed-step Heun at slow rates: force
 //! evaluations and wall time per unit strain, in one run of the bench.
 //!
-//!     cargo bench -p durian-sim --bench adaptive [-- N ...] [rate=GDOT ...] [tol=TOL]
+//!     cargo bench --profile release -p durian-sim --bench adaptive [-- N ...] [rate=GDOT ...] [tol=TOL]
 //!
 //! For each size (default 1240) and rate (default 1e-4, 1e-5, 1e-6) the
 //! packing (FIRE, seed 1) is first sheared by RKC to strain 0.3, past the

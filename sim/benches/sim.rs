@@ -1,6 +1,6 @@
 //! Simulator throughput in particle-steps per second, stress every step.
 //!
-//!     cargo bench -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3] [skin=S]
+//!     cargo bench --profile release -p durian-sim --bench sim [-- QUICK] [N ...] [LAW ...] [t1|t2] [nolog] [long] [best3] [skin=S]
 //!
 //! Arguments narrow the table: numbers pick sizes, `MD-Euler`, `MD-Heun` or
 //! `PD`, `PD-mass` pick laws, `t1`/`t2` a thread count, `nolog` the runs without a log, `long`

@@ -1,5 +1,5 @@
 """Writes a durian log as a LAMMPS text dump, as LAMMPS would have written
-the same run (tests/tests/lammps_interop.rs), and the non-affine
+the same run (tests/tests/e2e/lammps_interop.rs), and the non-affine
 displacement that the dissertation's appendix-A rule gives on the log's own
 frames, for the importer to be checked against.
 

@@ -1,7 +1,7 @@
 """Print every frame and observables record of a log as the `durian` Python
 package reads it, one JSON object per line (floats printed exactly: repr is
 the shortest string that reads back as the same double). Used by
-tests/tests/python_package.rs to compare with the Rust reader bit for bit."""
+tests/tests/e2e/python_package.rs to compare with the Rust reader bit for bit."""
 
 import json
 import sys
