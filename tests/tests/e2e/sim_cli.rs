@@ -382,3 +382,47 @@ fn a_run_without_a_log_writes_nothing_and_says_so() {
     );
     assert!(!out_dir.exists(), "--no-log made {}", out_dir.display());
 }
+
+/// Every log names the binary that wrote it: `durian`'s own revision (its
+/// build script reads it; the libraries are handed it at start), the same
+/// string `durian --version` prints.
+#[test]
+fn a_log_names_the_revision_of_the_binary_that_wrote_it() {
+    let dir = scratch("sim-version");
+    let out = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--n", "300", "--steps", "20", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let recorded = messages(&dir.join("frames.mcap"))
+        .into_iter()
+        .find_map(|m| match m {
+            LogMessage::Run(r) => Some(r.software_version),
+            _ => None,
+        })
+        .expect("a RunInfo record");
+    let version = env!("CARGO_PKG_VERSION");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let rev = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(&repo)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned());
+    match rev {
+        // cargo rebuilds the binary when HEAD moves, so it is this commit's.
+        Some(rev) => assert_eq!(recorded, format!("{version}+{rev}")),
+        None => assert_eq!(recorded, version),
+    }
+    let printed = Command::new(durian_bin())
+        .arg("--version")
+        .output()
+        .unwrap();
+    assert_success(&printed);
+    assert_eq!(
+        String::from_utf8_lossy(&printed.stdout).trim(),
+        format!("durian {recorded}")
+    );
+}
