@@ -133,6 +133,61 @@ pub fn fit(points: &[FlowPoint]) -> Result<HbFit, String> {
     })
 }
 
+/// The fit with the exponent held at `beta` (the thesis quotes beta = 1/3 for
+/// mean drag and 1/2 for pair drag rather than fitting it): linear in sigma_y
+/// and A, so solved exactly, with errors from its 2x2 covariance;
+/// `beta_error` is 0 and `dof` is points - 2. Comparing its chi^2 with the
+/// free fit's tells how strongly the data refuse that exponent.
+pub fn fit_fixed_beta(points: &[FlowPoint], beta: f64) -> Result<HbFit, String> {
+    if points.len() < 3 {
+        return Err(format!(
+            "a Herschel-Bulkley fit at fixed beta needs at least 3 rates, got {}",
+            points.len()
+        ));
+    }
+    if !(beta > 0.0 && beta.is_finite()) {
+        return Err(format!("beta = {beta}: needs a positive exponent"));
+    }
+    if let Some(q) = points
+        .iter()
+        .find(|q| !(q.rate > 0.0 && q.error > 0.0 && q.stress.is_finite()))
+    {
+        return Err(format!(
+            "flow point {q:?}: needs a positive rate and error and a finite stress"
+        ));
+    }
+    // Weighted least squares of sigma = sigma_y + A x, x = gdot^beta.
+    let (mut s, mut sx, mut sxx, mut sy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for q in points {
+        let (w, x) = (1.0 / (q.error * q.error), q.rate.powf(beta));
+        s += w;
+        sx += w * x;
+        sxx += w * x * x;
+        sy += w * q.stress;
+        sxy += w * x * q.stress;
+    }
+    let det = s * sxx - sx * sx;
+    if !(det > 0.0) {
+        return Err("the fit is degenerate: the rates give one value of gdot^beta".into());
+    }
+    let a = (s * sxy - sx * sy) / det;
+    let sigma_y = (sxx * sy - sx * sxy) / det;
+    let p = Vector3::new(sigma_y, a, beta);
+    let rate = |f: fn(f64, f64) -> f64, init| points.iter().map(|q| q.rate).fold(init, f);
+    Ok(HbFit {
+        sigma_y,
+        a,
+        beta,
+        sigma_y_error: (sxx / det).sqrt(),
+        a_error: (s / det).sqrt(),
+        beta_error: 0.0,
+        chi2: chi2(points, &p),
+        dof: points.len() - 2,
+        rate_min: rate(f64::min, f64::INFINITY),
+        rate_max: rate(f64::max, 0.0),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,6 +237,57 @@ mod tests {
         }
         let reduced = chi2 / 200.0;
         assert!((reduced - 1.0).abs() < 0.15, "reduced chi2 {reduced}");
+    }
+
+    #[test]
+    fn the_fixed_exponent_fit_recovers_sigma_y_and_its_errors_mean_what_they_say() {
+        let truth = (1.1e-3, 0.03, 1.0 / 3.0);
+        let mut rng = Rng::new(5);
+        let (mut pulls, mut chi2) = (Vec::new(), 0.0);
+        for _ in 0..200 {
+            let f = fit_fixed_beta(&synthetic(&mut rng, truth), truth.2).unwrap();
+            assert_eq!((f.beta, f.beta_error, f.dof), (truth.2, 0.0, 7));
+            pulls.push([
+                (f.sigma_y - truth.0) / f.sigma_y_error,
+                (f.a - truth.1) / f.a_error,
+            ]);
+            chi2 += f.chi2 / f.dof as f64;
+        }
+        for k in 0..2 {
+            let mean = pulls.iter().map(|p| p[k]).sum::<f64>() / pulls.len() as f64;
+            let sd = (pulls.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>()
+                / pulls.len() as f64)
+                .sqrt();
+            assert!(
+                mean.abs() < 0.3 && (sd - 1.0).abs() < 0.2,
+                "parameter {k}: pull mean {mean}, sd {sd}"
+            );
+        }
+        assert!(
+            (chi2 / 200.0 - 1.0).abs() < 0.15,
+            "reduced chi2 {}",
+            chi2 / 200.0
+        );
+        // A wrong exponent: the chi^2 says so (beta 0.5 on a beta = 1/3 curve).
+        let points = synthetic(&mut rng, truth);
+        let wrong = fit_fixed_beta(&points, 0.5).unwrap();
+        let right = fit_fixed_beta(&points, truth.2).unwrap();
+        assert!(
+            wrong.chi2 > 10.0 * right.chi2.max(1.0),
+            "{} vs {}",
+            wrong.chi2,
+            right.chi2
+        );
+        assert!(
+            fit_fixed_beta(&points[..2], 0.5)
+                .unwrap_err()
+                .contains("at least 3")
+        );
+        assert!(
+            fit_fixed_beta(&points, 0.0)
+                .unwrap_err()
+                .contains("positive")
+        );
     }
 
     #[test]

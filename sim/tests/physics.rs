@@ -744,3 +744,64 @@ fn the_adaptive_integrator_takes_no_fixed_step_bound_and_refuses_bad_tolerances(
     p.integrator = None;
     assert!(p.resolve().is_ok());
 }
+
+/// The stress convention, by dimensional analysis: times are in tau_D = b/k,
+/// so a model with k/2 sheared at gdot is ours at 2 gdot with its clock run
+/// twice as slowly. From one packing, with dt doubled, both pass through the
+/// same configurations at the same strains, with half the energy and the
+/// stress (sigma_{k/2}(gdot) = sigma_k(2 gdot) / 2) and a quarter of the
+/// dissipation rate (the velocities halve). A stiffness that entered a force,
+/// a stress or a step other than through k and b would break it. Both drag
+/// laws (pair drag massless: a mass would need scaling too).
+#[test]
+fn half_the_stiffness_is_twice_the_rate_at_half_the_stress() {
+    let mut stiff = dense(300, 0.0, ContactLaw::Harmonic, 29);
+    packing::relax(&mut stiff, 1e-12, 1_000_000, false);
+    let mut soft_start = stiff.clone();
+    soft_start.k = 0.5;
+    let (gdot, dt, steps) = (1e-3, 0.1, 1500u64);
+    type Law = Box<dyn DragLaw>;
+    let laws: [(&str, Law, Law); 2] = [
+        (
+            "mean drag (Heun)",
+            Box::new(MeanDrag::new(Integrator::Heun)),
+            Box::new(MeanDrag::new(Integrator::Heun)),
+        ),
+        (
+            "pair drag",
+            Box::new(PairDrag::new(0.0, dt / 2.0, 1e-4, 1e-12)),
+            Box::new(PairDrag::new(0.0, dt, 1e-4, 1e-12)),
+        ),
+    ];
+    for (name, mut law_k, mut law_half) in laws {
+        let mut a = stiff.clone();
+        let mut b = soft_start.clone();
+        let strain0 = a.cell.strain;
+        let mut worst = [0.0f64; 3];
+        let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-300);
+        for step in 0..steps {
+            let ea = law_k.evaluate(&mut a, 2.0 * gdot, step).unwrap();
+            let eb = law_half.evaluate(&mut b, gdot, step).unwrap();
+            worst[0] = worst[0].max(rel(2.0 * eb.totals.virial_xy, ea.totals.virial_xy));
+            worst[1] = worst[1].max(rel(2.0 * eb.totals.energy, ea.totals.energy));
+            worst[2] = worst[2].max(rel(4.0 * eb.dissipation, ea.dissipation));
+            let next = strain0 + gdot * dt * (step + 1) as f64;
+            law_k.advance(&mut a, 2.0 * gdot, dt / 2.0, next);
+            law_half.advance(&mut b, gdot, dt, next);
+        }
+        // Sheared far enough for contacts to change (the lists were rebuilt).
+        assert!((a.cell.strain - strain0 - 0.15).abs() < 1e-12, "{name}");
+        let moved = largest_difference(&a.ux, &stiff.ux).max(largest_difference(&a.uy, &stiff.uy));
+        assert!(moved > 1e-3, "{name}: the packing hardly moved ({moved})");
+        let apart = largest_difference(&a.x, &b.x).max(largest_difference(&a.y, &b.y));
+        assert!(
+            apart < 1e-10,
+            "{name}: the two runs drifted apart by {apart}"
+        );
+        let [sigma, energy, q] = worst;
+        assert!(
+            sigma < 1e-9 && energy < 1e-9 && q < 1e-9,
+            "{name}: sigma {sigma:e}, energy {energy:e}, dissipation {q:e} off the scaling"
+        );
+    }
+}
