@@ -167,7 +167,7 @@ pub fn fit_fixed_beta(points: &[FlowPoint], beta: f64) -> Result<HbFit, String> 
         sxy += w * x * q.stress;
     }
     let det = s * sxx - sx * sx;
-    if !(det > 0.0) {
+    if det.is_nan() || det <= 0.0 {
         return Err("the fit is degenerate: the rates give one value of gdot^beta".into());
     }
     let a = (s * sxy - sx * sy) / det;
