@@ -223,9 +223,13 @@ mod tests {
             ]);
             chi2 += f.chi2 / f.dof as f64;
         }
-        // Errors that mean what they say: pulls of unit spread, centred, and
-        // a reduced chi^2 near 1 on average.
-        for k in 0..3 {
+        errors_mean_what_they_say(&pulls, chi2 / 200.0);
+    }
+
+    /// Pulls (fit - truth) / error of unit spread and centred, and a reduced
+    /// chi^2 near 1 on average.
+    fn errors_mean_what_they_say<const K: usize>(pulls: &[[f64; K]], reduced_chi2: f64) {
+        for k in 0..K {
             let mean = pulls.iter().map(|p| p[k]).sum::<f64>() / pulls.len() as f64;
             let sd = (pulls.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>()
                 / pulls.len() as f64)
@@ -235,8 +239,10 @@ mod tests {
                 "parameter {k}: pull mean {mean}, sd {sd}"
             );
         }
-        let reduced = chi2 / 200.0;
-        assert!((reduced - 1.0).abs() < 0.15, "reduced chi2 {reduced}");
+        assert!(
+            (reduced_chi2 - 1.0).abs() < 0.15,
+            "reduced chi2 {reduced_chi2}"
+        );
     }
 
     #[test]
@@ -253,21 +259,7 @@ mod tests {
             ]);
             chi2 += f.chi2 / f.dof as f64;
         }
-        for k in 0..2 {
-            let mean = pulls.iter().map(|p| p[k]).sum::<f64>() / pulls.len() as f64;
-            let sd = (pulls.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>()
-                / pulls.len() as f64)
-                .sqrt();
-            assert!(
-                mean.abs() < 0.3 && (sd - 1.0).abs() < 0.2,
-                "parameter {k}: pull mean {mean}, sd {sd}"
-            );
-        }
-        assert!(
-            (chi2 / 200.0 - 1.0).abs() < 0.15,
-            "reduced chi2 {}",
-            chi2 / 200.0
-        );
+        errors_mean_what_they_say(&pulls, chi2 / 200.0);
         // A wrong exponent: the chi^2 says so (beta 0.5 on a beta = 1/3 curve).
         let points = synthetic(&mut rng, truth);
         let wrong = fit_fixed_beta(&points, 0.5).unwrap();
