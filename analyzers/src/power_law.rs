@@ -79,6 +79,24 @@ pub fn power_law_fit(points: &[(f64, f64)], x_min: f64, x_max: f64) -> Option<Po
     })
 }
 
+/// The local slope d ln y / d ln x of a curve sampled at increasing x: at
+/// each interior point the slope of the chord through its neighbours (for
+/// a power law, its exponent exactly), from points with x, y > 0 only.
+/// Where the slope stays flat is where a power law holds; where it bends
+/// (the box at small k, the particle scale at large k) a fit window ends.
+pub fn local_slopes(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let usable: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    usable
+        .windows(3)
+        .filter(|w| w[2].0 > w[0].0)
+        .map(|w| (w[1].0.exp(), (w[2].1 - w[0].1) / (w[2].0 - w[0].0)))
+        .collect()
+}
+
 /// A power law through points with errors.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Fit {
@@ -173,5 +191,30 @@ mod tests {
         let want = 0.1 * 2f64.sqrt() / 10f64.ln();
         assert!((f.exponent_error / want - 1.0).abs() < 1e-12, "{f:?}");
         assert!(fit(&[(1.0, 1.0, 0.1), (1.0, 2.0, 0.1)]).is_err());
+    }
+
+    #[test]
+    fn local_slopes_are_flat_on_a_power_law_and_follow_a_bend() {
+        let ks: Vec<f64> = (1..100).map(|i| 0.05 * 1.08f64.powi(i)).collect();
+        let pure: Vec<(f64, f64)> = ks.iter().map(|&k| (k, 3.0 * k.powf(-2.0))).collect();
+        let slopes = local_slopes(&pure);
+        assert_eq!(slopes.len(), ks.len() - 2);
+        assert!(slopes.iter().all(|(_, s)| (s + 2.0).abs() < 1e-12));
+        // -2 below k = 1, -4 above: the local slope goes from one to the other.
+        let bent: Vec<(f64, f64)> = ks
+            .iter()
+            .map(|&k| (k, k.powf(-2.0) / (1.0 + k.powi(2))))
+            .collect();
+        let s = local_slopes(&bent);
+        let at = |k0: f64| {
+            s.iter()
+                .min_by(|a, b| (a.0 - k0).abs().total_cmp(&(b.0 - k0).abs()))
+                .unwrap()
+                .1
+        };
+        assert!((at(0.07) + 2.0).abs() < 0.02 && (at(20.0) + 4.0).abs() < 0.02);
+        assert!((at(1.0) + 3.0).abs() < 0.05, "{}", at(1.0));
+        // Zeros and negative values are left out, not turned into slopes.
+        assert_eq!(local_slopes(&[(1.0, 1.0), (2.0, 0.0), (3.0, 9.0)]).len(), 0);
     }
 }
