@@ -11,7 +11,7 @@ fn main() {
 /// `DURIAN_VERSION`: the crate version, plus `+<git revision>` of the
 /// commit checked out when built from a git checkout with git on the PATH
 /// (uncommitted changes are not marked: watching the index would rebuild
-/// the workspace at every `git add`); the crate version alone otherwise.
+/// `durian` at every `git add`); the crate version alone otherwise.
 fn software_version() {
     let version = env::var("CARGO_PKG_VERSION").unwrap_or_default();
     let git = |args: &[&str]| {

@@ -54,8 +54,9 @@ pub fn flattest(points: &[StressAndDiffusion]) -> Result<Flattest, String> {
         .fold(f64::INFINITY, f64::min);
     const SCAN: usize = 2000;
     let at = |i: usize| top * i as f64 / SCAN as f64;
-    let best = (0..SCAN)
-        .min_by(|&i, &j| spread(points, at(i)).total_cmp(&spread(points, at(j))))
+    let (best, _) = (0..SCAN)
+        .map(|i| (i, spread(points, at(i))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
         .expect("non-empty scan");
     let (mut a, mut b) = (at(best.saturating_sub(1)), at((best + 1).min(SCAN - 1)));
     let ratio = (5f64.sqrt() - 1.0) / 2.0;

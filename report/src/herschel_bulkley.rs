@@ -53,6 +53,26 @@ fn normal_equations(points: &[FlowPoint], p: &Vector3<f64>) -> (Matrix3<f64>, Ve
     (jtj, jtr)
 }
 
+/// Every point usable by a fit: a positive rate and error, a finite stress.
+fn check_points(points: &[FlowPoint]) -> Result<(), String> {
+    match points
+        .iter()
+        .find(|q| !(q.rate > 0.0 && q.error > 0.0 && q.stress.is_finite()))
+    {
+        Some(q) => Err(format!(
+            "flow point {q:?}: needs a positive rate and error and a finite stress"
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The smallest and largest rate of `points`.
+fn rate_range(points: &[FlowPoint]) -> (f64, f64) {
+    points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), q| {
+        (lo.min(q.rate), hi.max(q.rate))
+    })
+}
+
 /// The fit over `points` (rates > 0, errors > 0; at least 4 points).
 pub fn fit(points: &[FlowPoint]) -> Result<HbFit, String> {
     if points.len() < 4 {
@@ -61,14 +81,7 @@ pub fn fit(points: &[FlowPoint]) -> Result<HbFit, String> {
             points.len()
         ));
     }
-    if let Some(q) = points
-        .iter()
-        .find(|q| !(q.rate > 0.0 && q.error > 0.0 && q.stress.is_finite()))
-    {
-        return Err(format!(
-            "flow point {q:?}: needs a positive rate and error and a finite stress"
-        ));
-    }
+    check_points(points)?;
     // Start: sigma_y below the smallest stress, beta 1/2, A from the largest rate.
     let low = points
         .iter()
@@ -118,7 +131,7 @@ pub fn fit(points: &[FlowPoint]) -> Result<HbFit, String> {
     let cov = jtj
         .try_inverse()
         .ok_or("the fit is degenerate (singular covariance)")?;
-    let rate = |f: fn(f64, f64) -> f64, init| points.iter().map(|q| q.rate).fold(init, f);
+    let (rate_min, rate_max) = rate_range(points);
     Ok(HbFit {
         sigma_y: p[0],
         a: p[1],
@@ -128,8 +141,8 @@ pub fn fit(points: &[FlowPoint]) -> Result<HbFit, String> {
         beta_error: cov[(2, 2)].sqrt(),
         chi2: c,
         dof: points.len() - 3,
-        rate_min: rate(f64::min, f64::INFINITY),
-        rate_max: rate(f64::max, 0.0),
+        rate_min,
+        rate_max,
     })
 }
 
@@ -148,14 +161,7 @@ pub fn fit_fixed_beta(points: &[FlowPoint], beta: f64) -> Result<HbFit, String> 
     if !(beta > 0.0 && beta.is_finite()) {
         return Err(format!("beta = {beta}: needs a positive exponent"));
     }
-    if let Some(q) = points
-        .iter()
-        .find(|q| !(q.rate > 0.0 && q.error > 0.0 && q.stress.is_finite()))
-    {
-        return Err(format!(
-            "flow point {q:?}: needs a positive rate and error and a finite stress"
-        ));
-    }
+    check_points(points)?;
     // Weighted least squares of sigma = sigma_y + A x, x = gdot^beta.
     let (mut s, mut sx, mut sxx, mut sy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for q in points {
@@ -173,7 +179,7 @@ pub fn fit_fixed_beta(points: &[FlowPoint], beta: f64) -> Result<HbFit, String> 
     let a = (s * sxy - sx * sy) / det;
     let sigma_y = (sxx * sy - sx * sxy) / det;
     let p = Vector3::new(sigma_y, a, beta);
-    let rate = |f: fn(f64, f64) -> f64, init| points.iter().map(|q| q.rate).fold(init, f);
+    let (rate_min, rate_max) = rate_range(points);
     Ok(HbFit {
         sigma_y,
         a,
@@ -183,8 +189,8 @@ pub fn fit_fixed_beta(points: &[FlowPoint], beta: f64) -> Result<HbFit, String> 
         beta_error: 0.0,
         chi2: chi2(points, &p),
         dof: points.len() - 2,
-        rate_min: rate(f64::min, f64::INFINITY),
-        rate_max: rate(f64::max, 0.0),
+        rate_min,
+        rate_max,
     })
 }
 

@@ -789,7 +789,7 @@ fn half_the_stiffness_is_twice_the_rate_at_half_the_stress() {
             law_k.advance(&mut a, 2.0 * gdot, dt / 2.0, next);
             law_half.advance(&mut b, gdot, dt, next);
         }
-        // Sheared far enough for contacts to change (the lists were rebuilt).
+        // Both reached strain 0.15, and the packing moved, not only its cell.
         assert!((a.cell.strain - strain0 - 0.15).abs() < 1e-12, "{name}");
         let moved = largest_difference(&a.ux, &stiff.ux).max(largest_difference(&a.uy, &stiff.uy));
         assert!(moved > 1e-3, "{name}: the packing hardly moved ({moved})");

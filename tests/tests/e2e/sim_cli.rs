@@ -1,6 +1,7 @@
 //! `durian sim` as a user runs it: defaults, Ctrl-C, kill -9 and resume.
 
 use durian_schema::mcap_log::{LogMessage, LogReader};
+use durian_schema::v1::RunInfo;
 use durian_tests::{assert_success, durian_bin, scratch};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -100,6 +101,17 @@ fn sigint_stops_cleanly_with_a_complete_log() {
     let v = inspect(&log);
     assert_eq!(v["complete"], true, "{v}");
     assert_eq!(v["end_reason"], "interrupted");
+}
+
+/// The run's `RunInfo` record.
+fn run_info(log: &Path) -> RunInfo {
+    messages(log)
+        .into_iter()
+        .find_map(|m| match m {
+            LogMessage::Run(r) => Some(r),
+            _ => None,
+        })
+        .expect("a RunInfo record")
 }
 
 /// Where two log messages differ (kind, step, first differing field).
@@ -315,13 +327,7 @@ fn a_continued_runs_replay_counts_towards_its_own_target_strain() {
         assert_success(&c.output().unwrap());
     }
     let log = second.join("frames.mcap");
-    let info = messages(&log)
-        .into_iter()
-        .find_map(|m| match m {
-            LogMessage::Run(r) => Some(r),
-            _ => None,
-        })
-        .unwrap();
+    let info = run_info(&log);
     assert!(
         (info.initial_strain - 0.05).abs() < 1e-12 && (info.target_strain - 0.10).abs() < 1e-12
     );
@@ -395,13 +401,7 @@ fn a_log_names_the_revision_of_the_binary_that_wrote_it() {
         .output()
         .unwrap();
     assert_success(&out);
-    let recorded = messages(&dir.join("frames.mcap"))
-        .into_iter()
-        .find_map(|m| match m {
-            LogMessage::Run(r) => Some(r.software_version),
-            _ => None,
-        })
-        .expect("a RunInfo record");
+    let recorded = run_info(&dir.join("frames.mcap")).software_version;
     let version = env!("CARGO_PKG_VERSION");
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let rev = Command::new("git")
