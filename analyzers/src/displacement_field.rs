@@ -7,7 +7,9 @@
 //! `xi` at the first minimum of `C_uy(x)/C_uy(2)` (Fig 4.7), spectra of
 //! `ux`, `uy` with the transverse exponents `S_uy(kx)`, `S_ux(ky)`
 //! (Fig 4.8), the strain fields `eps, psi, omega` (Figs 4.11-4.14) and the
-//! rotated shear `tau(theta)` with its exponent along kx (Fig 4.16).
+//! rotated shear `tau(theta)` with its exponent along kx (Fig 4.16), and
+//! `eps_spectral`, eps by spectral derivatives, whose spectrum carries no
+//! finite-difference filter (the central-difference `eps` is kept beside it).
 //!
 //! Displacements come from the frames' cumulative non-affine `ux, uy`
 //! (exact integrals of the non-affine velocity). A log without them gets
@@ -20,6 +22,7 @@ use crate::field_stats::{
 };
 use crate::framework::summary::to_object;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
+use crate::gradients::spectral_eps;
 use crate::oblique_grid::ObliqueGrid;
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
@@ -178,8 +181,16 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
     }))
 }
 
-const NAMES: [&str; 8] = [
-    "ux", "uy", "eps", "psi", "omega", "tau_0", "tau_pi8", "tau_pi4",
+const NAMES: [&str; 9] = [
+    "ux",
+    "uy",
+    "eps",
+    "psi",
+    "omega",
+    "tau_0",
+    "tau_pi8",
+    "tau_pi4",
+    "eps_spectral",
 ];
 const CORRELATED: [&str; 5] = ["ux", "uy", "eps", "psi", "omega"];
 
@@ -348,7 +359,9 @@ impl Analyzer for DisplacementField {
             let fields = w.fields.get_or_insert_with(|| {
                 FieldSet::new(grid.ng, grid.l, &NAMES, &CORRELATED, 2.0, fit_k)
             });
+            let spectral = spectral_eps(fields.fft(), &gx, &gy, grid.ng, grid.l, grid.tilt);
             let mut items = strain_family(&gx, &gy, &grid);
+            items.push(("eps_spectral", spectral));
             items.extend([("ux", gx), ("uy", gy)]);
             fields.add(items, &grid);
             w.origins += 1;
@@ -403,6 +416,7 @@ impl Analyzer for DisplacementField {
             ("transverse_exponent_uy_kx", "the fit S_uy(kx) ~ kx^exponent: as exponent_kx".into()),
             ("transverse_exponent_ux_ky", "the fit S_ux(ky) ~ ky^exponent: as exponent_kx, along ky".into()),
             ("eps_exponent_kx", "the fit S_eps(kx) ~ kx^exponent: as exponent_kx".into()),
+            ("eps_spectral", "inside fields: eps = (dx uy + dy ux)/2 by spectral derivatives (i k in Fourier space) instead of central differences, so that S_eps carries no (sin kh / kh)^2 filter; not correlated".into()),
             ("frames", "inside fields: the time origins averaged".into()),
             ("notes", "remarks on the measurement (e.g. windows that could not be measured)".into()),
         ]);

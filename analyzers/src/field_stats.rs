@@ -32,10 +32,16 @@ struct Field {
     latest: Option<Field2D>,
     correlation: MapMean,
     spectrum: MapMean,
+    /// `|F|^2 / ng^2` averaged and the sum over frames of `<f.f>`: the
+    /// thesis's spectrum (appendix C, eqs. C.10-C.11) averages the power
+    /// first and normalises once, where `spectrum` normalises each frame.
+    power: MapMean,
+    mean_square: f64,
 }
 
-/// One field of a frame after its transforms: index, values, correlation map (if wanted), spectrum map.
-type Transformed = (usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>);
+/// One field of a frame after its transforms: index, values, correlation
+/// map (if wanted), spectrum map, the field's mean square.
+type Transformed = (usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>, f64);
 
 /// A named family of fields on the grid of one run (fixed `L` and `ng`).
 pub struct FieldSet {
@@ -66,6 +72,8 @@ impl FieldSet {
                 latest: None,
                 correlation: MapMean::new(ng * ng),
                 spectrum: MapMean::new(ng * ng),
+                power: MapMean::new(ng * ng),
+                mean_square: 0.0,
             })
             .collect();
         Self {
@@ -76,6 +84,15 @@ impl FieldSet {
             norm_at,
             fit_k,
         }
+    }
+
+    /// The planned transform of this grid size, for fields made in k space.
+    pub fn fft(&self) -> &Fft2 {
+        &self.fft
+    }
+
+    pub fn ng(&self) -> usize {
+        self.ng
     }
 
     pub fn frames(&self) -> u64 {
@@ -102,15 +119,19 @@ impl FieldSet {
                 let k = index(name);
                 let (c, s) =
                     correlation_and_spectrum(fft, &values, ng, l, grid.tilt, fields[k].correlate);
-                (k, values, c, s)
+                let ms = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
+                (k, values, c, s, ms)
             })
             .collect();
-        for (k, values, c, s) in done {
+        for (k, values, c, s, ms) in done {
             let field = &mut self.fields[k];
             if let Some(c) = c {
                 field.correlation.add(&c);
             }
             field.spectrum.add(&s);
+            let power: Vec<f64> = s.iter().map(|v| v * ms).collect();
+            field.power.add(&power);
+            field.mean_square += ms;
             field.latest = Some(grid.field2d(values, &field.name));
         }
     }
@@ -235,6 +256,14 @@ impl FieldSet {
                 }
                 cuts.push((fit, pairs(&points)));
             }
+            let mean_square = f.mean_square / f.spectrum.frames as f64;
+            let pooled: Vec<f64> = f.power.mean().iter().map(|p| p / mean_square).collect();
+            let spectrum_kx_pooled = pairs(
+                &ray(&pooled, ng, 0.0, 1)
+                    .into_iter()
+                    .map(|(r, v)| (r * dk, v))
+                    .collect::<Vec<_>>(),
+            );
             let [
                 (exponent_kx, spectrum_kx),
                 (exponent_diagonal, spectrum_diagonal),
@@ -250,6 +279,7 @@ impl FieldSet {
                     spectrum_kx,
                     spectrum_diagonal,
                     spectrum_ky,
+                    spectrum_kx_pooled,
                     frames: f.spectrum.frames,
                 },
             );
@@ -379,6 +409,39 @@ mod tests {
         // The curve is normalised by C(0) there and starts at +1.
         let c = uy.correlation_x[0].1.unwrap();
         assert!((c - 1.0).abs() < 1e-12, "{c}");
+    }
+
+    #[test]
+    fn the_pooled_spectrum_weights_frames_by_their_power_and_the_per_frame_one_does_not() {
+        // Frame 1: a wave at p = 3 of mean square 1/2; frame 2: one at p = 5
+        // of mean square 9/2. Normalised per frame, each frame counts alike
+        // (S(5) / S(3) = 1); averaged first, frame 2 counts 9 times.
+        let (l, ng) = (16.0, 32);
+        let mut rng = Rng::new(3);
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..800)
+            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
+            .unzip();
+        let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
+        let wave = |p: f64, a: f64| {
+            crate::spectra::sample(ng, l, 0.0, |x, _| {
+                a * (std::f64::consts::TAU * p * x / l).cos()
+            })
+        };
+        let mut set = FieldSet::new(ng, l, &["uy"], &[], 2.0, (0.5, 2.5));
+        set.add(vec![("uy", wave(3.0, 1.0))], &grid);
+        set.add(vec![("uy", wave(5.0, 3.0))], &grid);
+        let summary = set.emit("", &mut Emitter::new("test"), false);
+        let uy = &summary["uy"];
+        let at = |c: &Pairs, p: usize| c[p - 1].1.unwrap();
+        let per_frame = at(&uy.spectrum_kx, 5) / at(&uy.spectrum_kx, 3);
+        let pooled = at(&uy.spectrum_kx_pooled, 5) / at(&uy.spectrum_kx_pooled, 3);
+        assert!((per_frame - 1.0).abs() < 1e-9, "{per_frame}");
+        assert!((pooled - 9.0).abs() < 1e-9, "{pooled}");
+        // Both keep Parseval's sum: ng^2 / 4 at each +k of the mean (pooled:
+        // 1/2 * 1/2 / (5/2) of ng^2 at p = 3).
+        let n2 = (ng * ng) as f64;
+        assert!((at(&uy.spectrum_kx, 3) / n2 - 0.25).abs() < 1e-9);
+        assert!((at(&uy.spectrum_kx_pooled, 3) / n2 - 0.05).abs() < 1e-9);
     }
 
     #[test]

@@ -23,6 +23,11 @@ pub struct FieldSummary {
     pub spectrum_kx: Pairs,
     pub spectrum_diagonal: Pairs,
     pub spectrum_ky: Pairs,
+    /// The kx cut of the spectrum averaged over frames first and then
+    /// normalised by the frames' mean `<f.f>` (thesis eqs. C.10-C.11);
+    /// empty in summaries written before it was kept.
+    #[serde(default)]
+    pub spectrum_kx_pooled: Pairs,
     pub frames: u64,
 }
 
@@ -42,6 +47,7 @@ pub fn field_units(norm_at: f64) -> crate::framework::Units {
         ("xi", "the correlation length: the first minimum of C(x), in small diameters (null if none)".into()),
         ("correlation_x", format!("[[x, C(x)/C({norm_at})], ...], x in small diameters (normalised by C(0) where C({norm_at}) is not positive)")),
         ("spectrum_kx", "[[k, S(k)], ...] along the cut kx (likewise diagonal, ky), k in 1/small diameter; null where no frame covered k".into()),
+        ("spectrum_kx_pooled", "[[k, S(k)], ...] along kx with the power averaged over frames before it is normalised by the frames' mean <f.f> (the thesis's order), where spectrum_kx normalises each frame".into()),
         ("exponent_kx", "the power-law fit S(k) ~ k^exponent over fit_k along the cut kx (likewise diagonal, ky): exponent (dimensionless), error (its standard error), prefactor, points (k values fitted), x_min and x_max (the k range used, 1/small diameter); null with fewer than 3 points".into()),
         ("frames", "the frames (or time origins) averaged".into()),
     ]

@@ -37,6 +37,40 @@ pub fn strain_fields(ux: &[f64], uy: &[f64], ng: usize, l: f64, tilt: f64) -> [V
     [eps, psi, omega]
 }
 
+/// `eps = (dx uy + dy ux)/2` by spectral derivatives: `eps(k) = i (kx
+/// uy(k) + ky ux(k)) / 2` on the cell's wave vectors, the Nyquist rows
+/// dropped. Its spectrum has no finite-difference filter: the central
+/// differences of [`strain_fields`] multiply each derivative by
+/// `sin(k.a) / (k.a)` along the grid step `a`, which steepens S_eps by
+/// about -0.3 in slope over 0.5 <= k <= 2.5 at the default spacing.
+pub fn spectral_eps(
+    fft: &crate::spectra::Fft2,
+    ux: &[f64],
+    uy: &[f64],
+    ng: usize,
+    l: f64,
+    tilt: f64,
+) -> Vec<f64> {
+    use crate::spectra::{signed, wavevector};
+    use rustfft::num_complex::Complex;
+    let (fx, fy) = (fft.forward(ux), fft.forward(uy));
+    let nyquist = |k: usize| ng.is_multiple_of(2) && k == ng / 2;
+    let mut e = vec![Complex::new(0.0, 0.0); ng * ng];
+    for q in 0..ng {
+        for p in 0..ng {
+            if nyquist(p) || nyquist(q) {
+                continue;
+            }
+            let (kx, ky) = wavevector(signed(p, ng), signed(q, ng), l, tilt);
+            let k = q * ng + p;
+            e[k] = Complex::new(0.0, 0.5) * (fy[k] * kx + fx[k] * ky);
+        }
+    }
+    fft.inverse(&mut e);
+    let n = (ng * ng) as f64;
+    e.iter().map(|c| c.re / n).collect()
+}
+
 /// The rotated shear `tau(theta) = -psi sin 2 theta + eps cos 2 theta`.
 pub fn rotated_shear(eps: &[f64], psi: &[f64], theta: f64) -> Vec<f64> {
     let (s, c) = (2.0 * theta).sin_cos();
@@ -84,6 +118,48 @@ mod tests {
             assert!(
                 (order - 2.0).abs() < 0.1,
                 "tilt {tilt}: order {order} ({e1} -> {e2})"
+            );
+        }
+    }
+
+    #[test]
+    fn spectral_eps_is_exact_where_central_differences_filter_by_sinc_squared() {
+        let (ng, l) = (32, 16.0);
+        let fft = crate::spectra::Fft2::new(ng);
+        // Two waves periodic on a tilted cell: eps is exact at every node.
+        for tilt in [0.0, 0.25 * l, -0.5 * l] {
+            let (a, b) = (
+                crate::spectra::wavevector(3, 1, l, tilt),
+                crate::spectra::wavevector(-2, 5, l, tilt),
+            );
+            let ux = sample(ng, l, tilt, |x, y| (a.0 * x + a.1 * y).sin());
+            let uy = sample(ng, l, tilt, |x, y| 0.5 * (b.0 * x + b.1 * y).cos());
+            let want = sample(ng, l, tilt, |x, y| {
+                0.5 * (a.1 * (a.0 * x + a.1 * y).cos() - 0.5 * b.0 * (b.0 * x + b.1 * y).sin())
+            });
+            let eps = spectral_eps(&fft, &ux, &uy, ng, l, tilt);
+            let worst = eps
+                .iter()
+                .zip(&want)
+                .map(|(e, w)| (e - w).abs())
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-12, "tilt {tilt}: {worst}");
+        }
+        // A transverse wave uy = sin(kx x): the central difference's power
+        // is (sin(kx h) / (kx h))^2 of the exact one, h = l / ng.
+        let h = l / ng as f64;
+        for p in [2i64, 5, 9, 14] {
+            let kx = std::f64::consts::TAU * p as f64 / l;
+            let uy = sample(ng, l, 0.0, |x, _| (kx * x).sin());
+            let ux = vec![0.0; ng * ng];
+            let power = |f: &[f64]| f.iter().map(|v| v * v).sum::<f64>();
+            let fd = power(&strain_fields(&ux, &uy, ng, l, 0.0)[0]);
+            let exact = power(&spectral_eps(&fft, &ux, &uy, ng, l, 0.0));
+            let filter = ((kx * h).sin() / (kx * h)).powi(2);
+            assert!(
+                (fd / exact - filter).abs() < 1e-9,
+                "p {p}: {} against {filter}",
+                fd / exact
             );
         }
     }

@@ -93,6 +93,29 @@ pub fn spectrum_map(
     out
 }
 
+/// A field on the oblique grid read at nodes fixed in the lab, every
+/// `every`-th node of each axis: node `(i, j)` at `x = (i / ng - 1/2) L`,
+/// `y = (j / ng - 1/2) L` whatever the tilt, so that maps of successive
+/// frames compare the same points of space (an Eulerian average). Oblique
+/// node `(a, j)` sits at `x = (a / ng - 1/2) L + s2 tilt` on row `j`, and
+/// rows are periodic along `d1`: one shift and weight per row.
+pub fn lab_nodes(values: &[f64], ng: usize, l: f64, tilt: f64, every: usize) -> Vec<f64> {
+    assert_eq!(values.len(), ng * ng, "an ng x ng field");
+    let mut out = Vec::with_capacity(ng.div_ceil(every).pow(2));
+    for j in (0..ng).step_by(every) {
+        let row = &values[j * ng..][..ng];
+        let s2 = j as f64 / ng as f64 - 0.5;
+        let shift = -s2 * tilt / l * ng as f64;
+        let (off, w) = (shift.floor() as i64, shift - shift.floor());
+        for i in (0..ng).step_by(every) {
+            let a0 = wrap(i as i64 + off, ng);
+            let a1 = if a0 + 1 == ng { 0 } else { a0 + 1 };
+            out.push((1.0 - w) * row[a0] + w * row[a1]);
+        }
+    }
+    out
+}
+
 /// The mean of maps over frames, node by node, skipping NaN.
 #[derive(Clone, Debug)]
 pub struct MapMean {
@@ -198,6 +221,45 @@ pub fn correlation_and_spectrum(
 mod tests {
     use super::*;
     use crate::spectra::{correlation, sample, wavevector};
+
+    #[test]
+    fn lab_nodes_read_the_same_points_of_space_at_every_tilt() {
+        let (ng, l) = (64, 16.0);
+        // The oblique grid's nodes, s = (i, j) / ng - 1/2.
+        let oblique = |tilt: f64, f: &dyn Fn(f64, f64) -> f64| -> Vec<f64> {
+            let mut v = vec![0.0; ng * ng];
+            for j in 0..ng {
+                for i in 0..ng {
+                    let (s1, s2) = (i as f64 / ng as f64 - 0.5, j as f64 / ng as f64 - 0.5);
+                    v[j * ng + i] = f(s1 * l + s2 * tilt, s2 * l);
+                }
+            }
+            v
+        };
+        let lab = |i: usize, j: usize| {
+            (
+                (i as f64 / ng as f64 - 0.5) * l,
+                (j as f64 / ng as f64 - 0.5) * l,
+            )
+        };
+        for tilt in [0.0, 0.3 * l, -0.5 * l, l] {
+            let (kx, ky) = wavevector(1, 2, l, tilt);
+            let wave = |x: f64, y: f64| (kx * x + ky * y).sin();
+            let got = lab_nodes(&oblique(tilt, &wave), ng, l, tilt, 2);
+            let mut worst: f64 = 0.0;
+            for (n, v) in got.iter().enumerate() {
+                let (x, y) = lab((n % (ng / 2)) * 2, (n / (ng / 2)) * 2);
+                worst = worst.max((v - wave(x, y)).abs());
+            }
+            // Linear interpolation along x: (kx h)^2 / 8 at most.
+            let bound = (kx * l / ng as f64).powi(2) / 8.0 + 1e-12;
+            assert!(worst <= bound, "tilt {tilt}: {worst} > {bound}");
+            if tilt == l {
+                // Whole-node shifts on every row: no interpolation at all.
+                assert!(worst < 1e-12, "{worst}");
+            }
+        }
+    }
 
     #[test]
     fn spectra_of_two_tilts_average_without_smearing() {

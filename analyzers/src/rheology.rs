@@ -43,6 +43,10 @@ pub struct Summary {
     pub pressure: BlockMean,
     pub energy: BlockMean,
     pub sigma_drag_xy: BlockMean,
+    /// sigma_xy + sigma_drag_xy, block-averaged as one series (its error
+    /// keeps the two parts' correlation); absent from older summaries.
+    #[serde(default)]
+    pub sigma_total_xy: Option<BlockMean>,
 }
 
 pub struct Rheology {
@@ -145,6 +149,14 @@ impl Analyzer for Rheology {
             pressure,
             energy,
             sigma_drag_xy: block_mean(&self.drag_xy),
+            sigma_total_xy: Some(block_mean(
+                &self
+                    .sxy
+                    .iter()
+                    .zip(&self.drag_xy)
+                    .map(|(a, b)| a + b)
+                    .collect::<Vec<_>>(),
+            )),
         })
     }
 
@@ -169,6 +181,7 @@ impl Analyzer for Rheology {
             ("pressure", format!("-(sigma_xx + sigma_yy) / 2, {stress}; a block-averaged mean")),
             ("energy", "total contact energy U, in units of k; a block-averaged mean".into()),
             ("sigma_drag_xy", format!("the drag's shear stress (pair drag; zero for mean drag), {stress}; a block-averaged mean")),
+            ("sigma_total_xy", format!("sigma_xy + sigma_drag_xy, the whole shear stress the walls would feel, {stress}; a block-averaged mean of the summed series")),
         ]);
         u
     }

@@ -2,7 +2,9 @@
 //! gradient, `C'_vy(dt) = <dv_y(t) dv_y(t + dt)> / <dv_y^2>`, over
 //! multi-origin windows, against dt and against the strain window
 //! `dgamma = gdot dt`, and the strain `dgamma*` where it falls to 1/e
-//! (thesis Fig 4.5).
+//! (thesis Fig 4.5). This follows particles (Lagrangian); velocity_field
+//! measures the thesis's own Eulerian form, eq. 4.1, at fixed positions
+//! with the same [`Autocorrelation`].
 
 use crate::framework::params::{self, STEADY_FROM};
 use crate::framework::summary::{nans_if_null, to_object};
@@ -20,10 +22,71 @@ pub struct Vacf {
     /// Frames of the window used.
     frames: u64,
     frame_time: f64,
-    ladder: Option<MultiTau>,
-    /// Per lag (frames): sum of products and samples.
+    correlation: Option<Autocorrelation>,
+}
+
+/// `<a(t) a(t + dt)> / <a^2>` of a column of values (particles, or nodes
+/// fixed in space) over every time origin, by a multiple-tau ladder. NaN
+/// entries (a node no particle covered) are left out of the sums.
+pub struct Autocorrelation {
+    ladder: MultiTau,
+    /// Per lag (pushes): sum of products and samples.
     acc: std::collections::BTreeMap<u64, (f64, u64)>,
     zero: (f64, u64),
+}
+
+impl Autocorrelation {
+    /// Lags up to at least `max_lag` pushes.
+    pub fn new(max_lag: u64) -> Self {
+        Self {
+            ladder: MultiTau::new(16, max_lag.max(1)),
+            acc: Default::default(),
+            zero: (0.0, 0),
+        }
+    }
+
+    pub fn push(&mut self, values: &[f64]) {
+        let finite = values.iter().filter(|v| v.is_finite());
+        self.zero.0 += finite.clone().map(|v| v * v).sum::<f64>();
+        self.zero.1 += finite.count() as u64;
+        let acc = &mut self.acc;
+        self.ladder.push(values, |lag, then, now| {
+            // Summed per origin and then added, as before NaN was allowed,
+            // so that the particles' curve is bit for bit what it was.
+            let (mut sum, mut n) = (0.0, 0);
+            for p in then.iter().zip(now).map(|(a, b)| a * b) {
+                if p.is_finite() {
+                    sum += p;
+                    n += 1;
+                }
+            }
+            let e = acc.entry(lag).or_insert((0.0, 0));
+            e.0 += sum;
+            e.1 += n;
+        });
+    }
+
+    /// (lag x `per_push`, C/C0) for every measured lag, (0, 1) first.
+    pub fn curve(&self, per_push: f64) -> Vec<(f64, f64)> {
+        let c0 = self.zero.0 / self.zero.1.max(1) as f64;
+        std::iter::once((0.0, 1.0))
+            .chain(
+                self.acc
+                    .iter()
+                    .filter(|(_, a)| a.1 > 0)
+                    .map(|(&lag, &(s, n))| (lag as f64 * per_push, s / n as f64 / c0)),
+            )
+            .collect()
+    }
+}
+
+/// The first lag of `curve` where it falls below 1/e, interpolated linearly.
+pub fn crossing(curve: &[(f64, f64)]) -> Option<f64> {
+    let target = (-1.0f64).exp();
+    curve.windows(2).find(|w| w[1].1 < target).map(|w| {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        x0 + (y0 - target) / (y0 - y1) * (x1 - x0)
+    })
 }
 
 /// vacf's parameters.
@@ -68,34 +131,21 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         frame_strain: 0.0,
         frames: 0,
         frame_time: 0.0,
-        ladder: None,
-        acc: Default::default(),
-        zero: (0.0, 0),
+        correlation: None,
     }))
 }
 
 impl Vacf {
     /// (dgamma, C/C0) for every measured window.
     pub fn curve(&self) -> Vec<(f64, f64)> {
-        let c0 = self.zero.0 / self.zero.1.max(1) as f64;
-        std::iter::once((0.0, 1.0))
-            .chain(
-                self.acc
-                    .iter()
-                    .filter(|(_, a)| a.1 > 0)
-                    .map(|(&lag, &(s, n))| (lag as f64 * self.frame_strain, s / n as f64 / c0)),
-            )
-            .collect()
+        self.correlation
+            .as_ref()
+            .map_or_else(|| vec![(0.0, 1.0)], |c| c.curve(self.frame_strain))
     }
 
     /// The first window where C falls below 1/e, interpolated linearly.
     pub fn crossing(&self) -> Option<f64> {
-        let c = self.curve();
-        let target = (-1.0f64).exp();
-        c.windows(2).find(|w| w[1].1 < target).map(|w| {
-            let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-            x0 + (y0 - target) / (y0 - y1) * (x1 - x0)
-        })
+        crossing(&self.curve())
     }
 }
 
@@ -112,7 +162,7 @@ impl Analyzer for Vacf {
         } else {
             1
         };
-        self.ladder = Some(MultiTau::new(16, max_lag.max(1)));
+        self.correlation = Some(Autocorrelation::new(max_lag));
     }
 
     fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
@@ -120,17 +170,7 @@ impl Analyzer for Vacf {
             return;
         }
         self.frames += 1;
-        self.zero.0 += f.vy.iter().map(|v| v * v).sum::<f64>();
-        self.zero.1 += f.vy.len() as u64;
-        let acc = &mut self.acc;
-        self.ladder
-            .as_mut()
-            .expect("started")
-            .push(&f.vy, |lag, then, now| {
-                let e = acc.entry(lag).or_insert((0.0, 0));
-                e.0 += then.iter().zip(now).map(|(a, b)| a * b).sum::<f64>();
-                e.1 += then.len() as u64;
-            });
+        self.correlation.as_mut().expect("started").push(&f.vy);
     }
 
     fn report(&mut self, out: &mut Emitter) {

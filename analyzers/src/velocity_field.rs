@@ -5,15 +5,19 @@
 //! transverse ones are `S_vy(kx)` and `S_vx(ky)`), the strain-rate fields
 //! `eps'`, `psi'`, `omega'` (Figs 3.9-3.11) and the rotated shear
 //! `tau'(theta)` (Figs 3.12-3.13), averaged over the frames of the steady
-//! window.
+//! window; and the thesis's C'_vy (eq. 4.1), `<v_y(r, t + dt) v_y(r, t)>`
+//! over points `r` fixed in space (every other grid node), with the strain
+//! `dgamma*` where it falls to 1/e (vacf has the particles' form).
 
 use crate::field_stats::{
     FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
 use crate::framework::summary::to_object;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
+use crate::rectangular::lab_nodes;
 use crate::stats::PowerLaw;
-use durian_schema::v1::{Frame, RunInfo};
+use crate::vacf::{Autocorrelation, crossing};
+use durian_schema::v1::{Curve, Frame, RunInfo};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -36,7 +40,21 @@ pub struct Summary {
     /// None if no frame of the window was analysed.
     pub fields: Option<Fields>,
     pub grid_failures: Vec<String>,
+    /// [[dgamma, C'_vy / C'_vy(0)], ...] at fixed points (Eulerian); empty
+    /// in summaries written before it was measured.
+    #[serde(default)]
+    pub c_prime_vy_eulerian: Vec<(f64, f64)>,
+    /// Where that falls to 1/e (None if it does not within the windows).
+    #[serde(default)]
+    pub dgamma_star_eulerian: Option<f64>,
 }
+
+/// The longest strain window of the Eulerian C'_vy (vacf's default).
+const EULERIAN_MAX_WINDOW: f64 = 0.5;
+
+/// The Eulerian C'_vy reads every this-many grid nodes per axis: the
+/// points stay closer than a particle, at a quarter of the snapshots' memory.
+const EULERIAN_EVERY: usize = 2;
 
 pub struct VelocityField {
     from: f64,
@@ -48,6 +66,9 @@ pub struct VelocityField {
     failures: Vec<String>,
     fields: Option<FieldSet>,
     shear_rate: f64,
+    /// The strain between two analysed frames.
+    lag_strain: f64,
+    eulerian: Option<Autocorrelation>,
 }
 
 pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
@@ -63,6 +84,8 @@ pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
         failures: Vec::new(),
         fields: None,
         shear_rate: 0.0,
+        lag_strain: 0.0,
+        eulerian: None,
     }))
 }
 
@@ -71,6 +94,16 @@ const NAMES: [&str; 8] = [
 ];
 const CORRELATED: [&str; 5] = ["vx", "vy", "eps", "psi", "omega"];
 
+impl VelocityField {
+    /// The Eulerian C'_vy so far: (dgamma, C / C(0)).
+    fn eulerian_curve(&self) -> Vec<(f64, f64)> {
+        match &self.eulerian {
+            Some(c) if self.fields.is_some() => c.curve(self.lag_strain),
+            _ => Vec::new(),
+        }
+    }
+}
+
 impl Analyzer for VelocityField {
     fn name(&self) -> &'static str {
         "velocity_field"
@@ -78,6 +111,13 @@ impl Analyzer for VelocityField {
 
     fn start(&mut self, run: &RunInfo) {
         self.shear_rate = run.shear_rate;
+        self.lag_strain = run.frame_strain * self.stride as f64;
+        let max_lag = if self.lag_strain > 0.0 {
+            (EULERIAN_MAX_WINDOW / self.lag_strain).ceil() as u64
+        } else {
+            1
+        };
+        self.eulerian = Some(Autocorrelation::new(max_lag));
     }
 
     fn frame(&mut self, f: &Frame, _out: &mut Emitter) {
@@ -92,6 +132,10 @@ impl Analyzer for VelocityField {
             Ok(g) => g,
             Err(e) => {
                 self.failures.push(format!("step {}: {e}", f.step));
+                // A frame of no points keeps the Eulerian lags in step.
+                if let (Some(e), Some(set)) = (&mut self.eulerian, &self.fields) {
+                    e.push(&vec![f64::NAN; set.ng().div_ceil(EULERIAN_EVERY).pow(2)]);
+                }
                 return;
             }
         };
@@ -100,6 +144,9 @@ impl Analyzer for VelocityField {
         });
         let vx = grid.interpolate(&f.vx);
         let vy = grid.interpolate(&f.vy);
+        if let Some(e) = &mut self.eulerian {
+            e.push(&lab_nodes(&vy, grid.ng, f.lx, f.tilt, EULERIAN_EVERY));
+        }
         let mut items = strain_family(&vx, &vy, &grid);
         items.extend([("vx", vx), ("vy", vy)]);
         fields.add(items, &grid);
@@ -109,6 +156,20 @@ impl Analyzer for VelocityField {
         if let Some(fields) = &self.fields {
             // Maps at every fourth report and at the end; curves always.
             fields.emit("", out, out.every(self.map_every));
+        }
+        let c = self.eulerian_curve();
+        if c.len() >= 2 {
+            out.curve(
+                "c_prime_vy_eulerian",
+                Curve {
+                    x: c.iter().map(|p| p.0).collect(),
+                    y: c.iter().map(|p| p.1).collect(),
+                    x_label: "strain lag dgamma".into(),
+                    y_label: "C'_vy at fixed points".into(),
+                    log_x: true,
+                    ..Default::default()
+                },
+            );
         }
     }
 
@@ -128,6 +189,8 @@ impl Analyzer for VelocityField {
             tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
             grid_failures: self.failures.clone(),
             fields,
+            dgamma_star_eulerian: crossing(&self.eulerian_curve()),
+            c_prime_vy_eulerian: self.eulerian_curve(),
         })
     }
 
@@ -148,6 +211,8 @@ impl Analyzer for VelocityField {
             ("transverse_exponent_vy_kx", "the fit S_vy(kx) ~ kx^exponent: as exponent_kx".into()),
             ("transverse_exponent_vx_ky", "the fit S_vx(ky) ~ ky^exponent: as exponent_kx, along ky".into()),
             ("grid_failures", "frames whose grid could not be built, and why".into()),
+            ("c_prime_vy_eulerian", "[[dgamma, C'_vy(dgamma)/C'_vy(0)], ...]: C'_vy = <v_y(r, t + dt) v_y(r, t)> over points r fixed in space (every other grid node) and time origins t, dgamma = gdot dt in whole strides of frames; dimensionless".into()),
+            ("dgamma_star_eulerian", "the strain window at which c_prime_vy_eulerian falls to 1/e (null if it does not within 0.5)".into()),
         ]);
         u
     }

@@ -269,3 +269,84 @@ fn every_summary_says_what_its_numbers_are() {
             .contains("frame_interval")
     );
 }
+
+#[test]
+fn a_velocity_pattern_fixed_in_space_decorrelates_along_particles_but_not_at_fixed_points() {
+    // vy = sin(k x) at every particle's current x, k = 8 pi / L, while the
+    // particles move with the affine flow x = x0 + gamma y. At fixed points
+    // the field never changes (C' = 1); along a particle C' =
+    // sinc(k dgamma L / 2), which is 1/e at k dgamma L / 2 = 2.21.
+    let (n, l, frame_strain) = (1600, 40.0, 1e-2);
+    let k = std::f64::consts::TAU * 4.0 / l;
+    let mut rng = Rng::new(7);
+    let start: Vec<(f64, f64)> = (0..n)
+        .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
+        .collect();
+    let frames = 70;
+    let mut items = VecDeque::new();
+    for t in 0..frames {
+        let gamma = t as f64 * frame_strain;
+        let x: Vec<f64> = start.iter().map(|&(x0, y)| x0 + gamma * y).collect();
+        let tilt = gamma * l - (gamma * l / l).round() * l;
+        items.push_back(Item::Frame(Frame {
+            step: t as u64,
+            strain: gamma,
+            time: gamma / 1e-3,
+            lx: l,
+            tilt,
+            vy: x.iter().map(|&x| (k * x).sin()).collect(),
+            vx: vec![0.0; n],
+            y: start.iter().map(|p| p.1).collect(),
+            x,
+            ..Default::default()
+        }));
+    }
+    items.push_back(Item::End(RunEnd {
+        reason: "completed".into(),
+        ..Default::default()
+    }));
+    let info = RunInfo {
+        run_id: "synthetic".into(),
+        n: n as u64,
+        lx: l,
+        ly: l,
+        shear_rate: 1e-3,
+        dt: 0.1,
+        frame_strain,
+        frame_interval: 100,
+        ..Default::default()
+    };
+    let mut p = toml::Table::new();
+    p.insert("from".into(), 0.0.into());
+    let lagrangian = analyze(
+        "vacf",
+        p.clone(),
+        &mut VecSource {
+            info: info.clone(),
+            items: items.clone(),
+        },
+        "vacf-fixed-pattern",
+    );
+    let eulerian = analyze(
+        "velocity_field",
+        p,
+        &mut VecSource { info, items },
+        "velocity-field-fixed-pattern",
+    );
+    let star = lagrangian["dgamma_star"].as_f64().unwrap();
+    let want = 2.21 * 2.0 / (k * l);
+    assert!((star / want - 1.0).abs() < 0.1, "{star} against {want}");
+    let c = &eulerian["c_prime_vy_eulerian"];
+    let worst = c
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p[1].as_f64().unwrap())
+        .fold(1.0, f64::min);
+    // The grid interpolates a wave of 10 particle spacings from random
+    // positions: a few per cent of noise, never the particles' decay.
+    assert!(worst > 0.95, "{c}");
+    assert!(eulerian["dgamma_star_eulerian"].is_null());
+    let last = c.as_array().unwrap().last().unwrap()[0].as_f64().unwrap();
+    assert!(last > 0.5, "windows up to {last}");
+}

@@ -175,6 +175,7 @@ mod tests {
                 pressure: nothing,
                 energy: nothing,
                 sigma_drag_xy: nothing,
+                sigma_total_xy: None,
             })
             .unwrap(),
         );
@@ -196,6 +197,8 @@ mod tests {
                 tau_angles: Vec::new(),
                 fields: None,
                 grid_failures: Vec::new(),
+                c_prime_vy_eulerian: Vec::new(),
+                dgamma_star_eulerian: None,
             })
             .unwrap(),
         );

@@ -10,6 +10,8 @@ pub mod herschel_bulkley;
 pub mod plots;
 pub mod report;
 pub mod runs;
+pub mod spectral_window;
+pub mod yield_stress;
 
 /// The power-law fit the analyzers use too.
 pub use durian_analyzers::power_law;

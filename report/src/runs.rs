@@ -32,7 +32,34 @@ pub struct Curves {
     pub p_dvy_scaled: Vec<(f64, f64)>,
     /// C'_vy(dgamma) (vacf).
     pub c_prime_vy: Vec<(f64, f64)>,
+    /// S_vy along kx averaged first, normalised once (velocity_field).
+    pub s_vy_kx_pooled: Vec<(f64, f64)>,
+    /// C'_vy(dgamma) at fixed points, the thesis's eq. 4.1 (velocity_field).
+    pub c_prime_vy_eulerian: Vec<(f64, f64)>,
+    /// The displacement windows the thesis-protocol fits use
+    /// ([`CURVE_WINDOWS`]), each with its curves (displacement_field).
+    pub windows: Vec<WindowCurves>,
 }
+
+/// One displacement window's curves: C_uy(x) normalised at x = 2, and
+/// along kx S_uy, S_eps by central differences and by spectral
+/// derivatives, each normalised per frame and pooled (averaged first).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct WindowCurves {
+    pub window: f64,
+    pub c_uy: Vec<(f64, f64)>,
+    pub s_uy_kx: Vec<(f64, f64)>,
+    pub s_uy_kx_pooled: Vec<(f64, f64)>,
+    pub s_eps_kx: Vec<(f64, f64)>,
+    pub s_eps_kx_pooled: Vec<(f64, f64)>,
+    pub s_eps_spectral_kx: Vec<(f64, f64)>,
+    pub s_eps_spectral_kx_pooled: Vec<(f64, f64)>,
+}
+
+/// The windows whose curves a digest keeps: the thesis's smallest S_eps
+/// window (Fig 4.14a) and its 1% of C_uy and S_uy (Figs 4.7-4.8).
+pub const CURVE_WINDOWS: [f64; 2] = [EPS_SMALL_WINDOW, XI_U_WINDOW];
 
 /// The spectral exponents of one displacement window.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -69,6 +96,10 @@ pub struct RunSummary {
     pub sigma: (f64, f64),
     #[serde(with = "lenient::pair")]
     pub d_e: (f64, f64),
+    /// sigma_xy + sigma_drag_xy (rheology): the whole stress, which for
+    /// pair drag differs from the elastic sigma; NaN in older digests.
+    #[serde(default = "nan_pair", with = "lenient::pair")]
+    pub sigma_total: (f64, f64),
     /// From the velocity correlation C_vy(x) (velocity_field); None without
     /// that analyzer, NaN where C(x) has no minimum inside L/2.
     #[serde(with = "lenient::option")]
@@ -81,6 +112,13 @@ pub struct RunSummary {
     /// where it does not within the analyzer's longest window.
     #[serde(default, with = "lenient::option")]
     pub dgamma_star: Option<f64>,
+    /// Likewise from the Eulerian C'_vy (velocity_field).
+    #[serde(default, with = "lenient::option")]
+    pub dgamma_star_eulerian: Option<f64>,
+    /// xi of C_uy in each displacement window, (window, xi), NaN where
+    /// C_uy has no minimum inside the box.
+    #[serde(default, with = "lenient::pairs")]
+    pub xi_u_windows: Vec<(f64, f64)>,
     #[serde(default)]
     pub exponents: Exponents,
     #[serde(default)]
@@ -125,6 +163,21 @@ mod lenient {
         }
     }
 
+    pub mod pairs {
+        pub fn serialize<S: super::Serializer>(v: &[(f64, f64)], s: S) -> Result<S::Ok, S::Error> {
+            let v: Vec<_> = v.iter().map(|p| (super::to(p.0), super::to(p.1))).collect();
+            super::Serialize::serialize(&v, s)
+        }
+        pub fn deserialize<'de, D: super::Deserializer<'de>>(
+            d: D,
+        ) -> Result<Vec<(f64, f64)>, D::Error> {
+            let v: Vec<(super::Num, super::Num)> = super::Deserialize::deserialize(d)?;
+            v.into_iter()
+                .map(|(a, b)| Ok((super::from(a)?, super::from(b)?)))
+                .collect()
+        }
+    }
+
     pub mod option {
         pub fn serialize<S: super::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
             super::Serialize::serialize(&v.map(super::to), s)
@@ -138,12 +191,18 @@ mod lenient {
     }
 }
 
+fn nan_pair() -> (f64, f64) {
+    (f64::NAN, f64::NAN)
+}
+
 /// The file a finished run's [`RunSummary`] is kept in, in its directory.
 pub const DIGEST: &str = "digest.json";
 
 /// Bumped when the digest gains what older ones lack: those are read again
 /// from the run's files where they still exist.
-pub const DIGEST_VERSION: u32 = 1;
+/// Version 2 added the total stress, the Eulerian C'_vy, xi per window and
+/// the spectra and correlations the thesis-protocol fits read.
+pub const DIGEST_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct DigestFile {
@@ -298,7 +357,9 @@ fn digest_or_read(d: &Path) -> Result<RunSummary, String> {
 pub fn digest(d: &Path) -> Result<RunSummary, String> {
     let run = read_files(d)?;
     let path = d.join(DIGEST);
-    let text = serde_json::to_string_pretty(&DigestFile {
+    // One line: the curves are most of it, and pretty-printed pairs take
+    // four lines each (a digest of L = 80 would be 160 kB instead of 80).
+    let text = serde_json::to_string(&DigestFile {
         version: DIGEST_VERSION,
         run: run.clone(),
     })
@@ -343,6 +404,32 @@ fn measured(points: &durian_analyzers::field_stats::Pairs) -> Vec<(f64, f64)> {
         .iter()
         .filter_map(|&(x, y)| Some((x, y?)))
         .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect()
+}
+
+/// The curves of the [`CURVE_WINDOWS`] of a displacement_field summary.
+fn window_curves(u: &displacement_field::Summary) -> Vec<WindowCurves> {
+    u.windows
+        .iter()
+        .filter(|w| CURVE_WINDOWS.contains(&w.window))
+        .map(|w| {
+            let field = |name: &str| w.fields.as_ref().and_then(|f| f.get(name));
+            let kx = |name: &str| field(name).map_or_else(Vec::new, |f| measured(&f.spectrum_kx));
+            let pooled =
+                |name: &str| field(name).map_or_else(Vec::new, |f| measured(&f.spectrum_kx_pooled));
+            WindowCurves {
+                window: w.window,
+                c_uy: field("uy")
+                    .and_then(|f| f.correlation.as_ref())
+                    .map_or_else(Vec::new, |c| measured(&c.correlation_x)),
+                s_uy_kx: kx("uy"),
+                s_uy_kx_pooled: pooled("uy"),
+                s_eps_kx: kx("eps"),
+                s_eps_kx_pooled: pooled("eps"),
+                s_eps_spectral_kx: kx("eps_spectral"),
+                s_eps_spectral_kx_pooled: pooled("eps_spectral"),
+            }
+        })
         .collect()
 }
 
@@ -392,6 +479,13 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
                 .map(|(&w, &c)| (w, c))
                 .collect()
         }),
+        s_vy_kx_pooled: vy
+            .as_ref()
+            .map_or_else(Vec::new, |f| measured(&f.spectrum_kx_pooled)),
+        c_prime_vy_eulerian: vf
+            .as_ref()
+            .map_or_else(Vec::new, |v| v.c_prime_vy_eulerian.clone()),
+        windows: uf.as_ref().map_or_else(Vec::new, window_curves),
     };
     let exponents = Exponents {
         vy_kx: vf.as_ref().and_then(|v| v.transverse_exponent_vy_kx),
@@ -407,7 +501,21 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
         }),
     };
     let nan = (f64::NAN, f64::NAN);
+    let sigma_total = match &rh {
+        Some(r) => r.sigma_total_xy.as_ref().map_or(nan, |t| (t.mean, t.error)),
+        None => nan,
+    };
     Ok(RunSummary {
+        sigma_total,
+        dgamma_star_eulerian: vf
+            .as_ref()
+            .map(|v| v.dgamma_star_eulerian.unwrap_or(f64::NAN)),
+        xi_u_windows: uf.as_ref().map_or_else(Vec::new, |u| {
+            u.windows
+                .iter()
+                .map(|w| (w.window, w.xi.unwrap_or(f64::NAN)))
+                .collect()
+        }),
         drag: info.drag.clone(),
         n: info.n,
         l: info.lx,
@@ -444,6 +552,12 @@ pub struct RatePoint {
     /// (mean, error) over seeds of C'_vy at dgamma = 1e-2, where the thesis
     /// has it fall to 1/e at slow rates (a test of that without a threshold).
     pub c_prime_at_1pct: Option<(f64, f64)>,
+    /// The same two from the Eulerian C'_vy (velocity_field).
+    pub dgamma_star_eulerian: Option<(f64, f64)>,
+    pub c_prime_eulerian_at_1pct: Option<(f64, f64)>,
+    /// sigma_xy + sigma_drag_xy over seeds (NaN where no seed has it).
+    pub sigma_total: f64,
+    pub sigma_total_error: f64,
     /// (exponent, error) of the spectra: S_vy along kx; S_uy along kx at
     /// 1%; S_eps along kx at 0.1% and at 1% (None where no seed has it).
     pub vy_kx: Option<(f64, f64)>,
@@ -481,7 +595,7 @@ fn window_fit(
 
 /// The mean over seeds and its error: the spread of the seeds over sqrt(k)
 /// with two or more, the run's own error with one.
-fn combine(values: &[(f64, f64)]) -> (f64, f64) {
+pub(crate) fn combine(values: &[(f64, f64)]) -> (f64, f64) {
     let v: Vec<(f64, f64)> = values.iter().copied().filter(|p| p.0.is_finite()).collect();
     match v.len() {
         0 => (f64::NAN, f64::NAN),
@@ -556,15 +670,28 @@ pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> 
                         // The curve starts at (0, 1).
                         .filter_map(|r| r.curves.c_prime_vy.iter().map(|p| p.0).find(|&x| x > 0.0))
                         .reduce(f64::min);
-                    let at_1pct: Vec<(f64, f64)> = rs
-                        .iter()
-                        .filter_map(|r| value_at(&r.curves.c_prime_vy, DGAMMA_STAR_THESIS))
-                        .map(|c| (c, 0.0))
-                        .collect();
+                    let at_1pct = |curve: fn(&RunSummary) -> &[(f64, f64)]| {
+                        let v: Vec<(f64, f64)> = rs
+                            .iter()
+                            .filter_map(|r| value_at(curve(r), DGAMMA_STAR_THESIS))
+                            .map(|c| (c, 0.0))
+                            .collect();
+                        (!v.is_empty()).then(|| combine(&v))
+                    };
+                    let (sigma_total, sigma_total_error) =
+                        combine(&rs.iter().map(|r| r.sigma_total).collect::<Vec<_>>());
                     RatePoint {
+                        dgamma_star_eulerian: combine_lengths(
+                            &rs.iter()
+                                .map(|r| r.dgamma_star_eulerian)
+                                .collect::<Vec<_>>(),
+                        ),
+                        c_prime_eulerian_at_1pct: at_1pct(|r| &r.curves.c_prime_vy_eulerian),
+                        sigma_total,
+                        sigma_total_error,
                         dgamma_star,
                         first_lag,
-                        c_prime_at_1pct: (!at_1pct.is_empty()).then(|| combine(&at_1pct)),
+                        c_prime_at_1pct: at_1pct(|r| &r.curves.c_prime_vy),
                         vy_kx: exponent(&|r| r.exponents.vy_kx),
                         uy_kx: exponent(&|r| window_fit(r, XI_U_WINDOW, |w| w.uy_kx)),
                         eps_kx_small: exponent(&|r| window_fit(r, EPS_SMALL_WINDOW, |w| w.eps_kx)),
@@ -618,7 +745,10 @@ mod tests {
             rate: 1e-3,
             seed: 2,
             sigma: (1.5e-3, 1e-5),
+            sigma_total: (1.6e-3, 1e-5),
             d_e: (f64::NAN, f64::NAN),
+            dgamma_star_eulerian: None,
+            xi_u_windows: vec![(0.01, f64::NAN), (0.02, 7.5)],
             xi: Some(f64::NAN),
             xi_u: None,
             dgamma_star: Some(0.0123),
@@ -644,11 +774,28 @@ mod tests {
         assert!(r.xi.unwrap().is_nan() && r.xi_u.is_none());
         assert_eq!(r.dgamma_star, Some(0.0123));
         assert_eq!(r.curves.p_gamma, run.curves.p_gamma);
+        assert_eq!(r.sigma_total, run.sigma_total);
+        assert!(r.xi_u_windows[0].1.is_nan() && r.xi_u_windows[1] == (0.02, 7.5));
         assert_eq!(
             r.dir,
             std::path::PathBuf::new(),
             "the directory is where it is read from"
         );
+    }
+
+    #[test]
+    fn a_first_version_digest_still_reads_with_what_it_lacks_unmeasured() {
+        let v1 = r#"{"version": 1, "drag": "pair", "n": 1240, "l": 40.0, "rate": 0.001,
+            "seed": 1, "sigma": [0.002, 0.0001], "d_e": [0.5, 0.05], "xi": 6.0,
+            "xi_u": "NaN", "dgamma_star": 0.02,
+            "curves": {"c_prime_vy": [[0.0, 1.0], [0.01, 0.5]]}}"#;
+        let f: super::DigestFile = serde_json::from_str(v1).unwrap();
+        assert_eq!(f.version, 1);
+        let r = f.run;
+        assert!(r.sigma_total.0.is_nan(), "no total stress in version 1");
+        assert!(r.xi_u.unwrap().is_nan());
+        assert!(r.dgamma_star_eulerian.is_none() && r.xi_u_windows.is_empty());
+        assert!(r.curves.windows.is_empty() && r.curves.c_prime_vy.len() == 2);
     }
 
     #[test]

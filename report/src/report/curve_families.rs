@@ -5,13 +5,14 @@
 //! dashed.
 
 use crate::plots::Series;
-use crate::runs::{Curves, RunSummary};
+use crate::power_law::local_slopes;
+use crate::runs::{Curves, EPS_SMALL_WINDOW, RunSummary, WindowCurves, XI_U_WINDOW};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The pointwise mean of the seeds' curves where they share one x grid
 /// (same size and analyzer settings), else the first seed's curve.
-fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
+pub(super) fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
     let curves: Vec<&Vec<(f64, f64)>> = curves.iter().filter(|c| !c.is_empty()).collect();
     let Some(first) = curves.first() else {
         return Vec::new();
@@ -76,9 +77,76 @@ pub(super) const PLOTS: [(&str, &str, &str, &str, bool); 7] = [
     ),
 ];
 
+/// A curve of a displacement window a digest keeps (empty without it).
+fn in_window(
+    c: &Curves,
+    window: f64,
+    pick: fn(&WindowCurves) -> &Vec<(f64, f64)>,
+) -> Vec<(f64, f64)> {
+    c.windows
+        .iter()
+        .find(|w| w.window == window)
+        .map_or_else(Vec::new, |w| pick(w).clone())
+}
+
+/// Picks one curve of a run's, owned.
+type PickOwned = fn(&Curves) -> Vec<(f64, f64)>;
+
+/// The plots of the thesis's protocol: (stem, title, x label, y label, log
+/// y, whether the local slope d ln y / d ln x of the seeds' mean is drawn
+/// instead of the curve, the curve). Their x axes are logarithmic.
+pub(super) const PROTOCOL_PLOTS: [(&str, &str, &str, &str, bool, bool, PickOwned); 5] = [
+    (
+        "local_slope_s_vy",
+        "local slope of S_vy(kx) (thesis: -2; its window 2 pi / xi .. 1.2)",
+        "kx",
+        "d ln S_vy / d ln k",
+        false,
+        true,
+        |c| c.s_vy_kx_pooled.clone(),
+    ),
+    (
+        "local_slope_s_uy",
+        "local slope of S_uy(kx), 1% (thesis: -2.7)",
+        "kx",
+        "d ln S_uy / d ln k",
+        false,
+        true,
+        |c| in_window(c, XI_U_WINDOW, |w| &w.s_uy_kx_pooled),
+    ),
+    (
+        "local_slope_s_eps",
+        "local slope of S_eps(kx), 0.1%, spectral derivative (thesis: -0.7)",
+        "kx",
+        "d ln S_eps / d ln k",
+        false,
+        true,
+        |c| in_window(c, EPS_SMALL_WINDOW, |w| &w.s_eps_spectral_kx_pooled),
+    ),
+    (
+        "local_slope_s_eps_fd",
+        "local slope of S_eps(kx), 0.1%, central differences (durian's)",
+        "kx",
+        "d ln S_eps / d ln k",
+        false,
+        true,
+        |c| in_window(c, EPS_SMALL_WINDOW, |w| &w.s_eps_kx),
+    ),
+    (
+        "c_prime_vy_eulerian",
+        "C'_vy(dgamma) at fixed points (thesis eq. 4.1), 1/e at dgamma*",
+        "dgamma",
+        "C'_vy",
+        false,
+        false,
+        |c| c.c_prime_vy_eulerian.clone(),
+    ),
+];
+
 /// Writes the family plots of `runs` into `out`.
 pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), String> {
     let mut families: [Vec<Series>; 7] = Default::default();
+    let mut protocol: [Vec<Series>; 5] = Default::default();
     let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
     let mut groups: BTreeMap<(String, u64), Vec<&RunSummary>> = BTreeMap::new();
     for r in runs.iter().filter(|r| Some(r.n) == largest(&r.drag)) {
@@ -113,6 +181,19 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
             dashed: r.drag == "pair",
             ..Default::default()
         };
+        for (family, plot) in protocol.iter_mut().zip(PROTOCOL_PLOTS) {
+            let mean = mean_curve(
+                &seeds
+                    .iter()
+                    .map(|r| (plot.6)(&r.curves))
+                    .collect::<Vec<_>>(),
+            );
+            family.push(Series {
+                points: if plot.5 { local_slopes(&mean) } else { mean },
+                label: style.label.clone(),
+                ..style
+            });
+        }
         for (family, curve) in families.iter_mut().zip(CURVES) {
             family.push(Series {
                 points: mean_curve(
@@ -131,7 +212,23 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
         .zip(families)
         .map(|((stem, title, x, y, log), series)| (stem, title, x, y, log, series))
         .collect();
-    super::write_figures(out, plots)
+    super::write_figures(out, plots)?;
+    for ((stem, title, x_label, y_label, log_y, _, _), series) in
+        PROTOCOL_PLOTS.into_iter().zip(protocol)
+    {
+        crate::plots::write(
+            &out.join(stem),
+            &crate::plots::Plot {
+                title,
+                x_label,
+                y_label,
+                log_x: true,
+                log_y,
+                series,
+            },
+        )?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -43,6 +43,7 @@ pub(super) fn xi_fit(
 }
 
 /// Everything fitted for one family.
+#[derive(Clone)]
 pub(super) struct FamilyFits {
     pub hb: Result<HbFit, String>,
     pub xi_v: Result<power_law::Fit, String>,

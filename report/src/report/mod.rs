@@ -17,7 +17,9 @@
 mod curve_families;
 mod figures;
 mod fits;
+mod protocol;
 mod tables;
+mod verdicts;
 
 pub use fits::BOX_LIMIT;
 
@@ -41,6 +43,7 @@ pub fn plots() -> Vec<&'static str> {
     RATE_PLOTS
         .into_iter()
         .chain(curve_families::PLOTS.iter().map(|p| p.0))
+        .chain(curve_families::PROTOCOL_PLOTS.iter().map(|p| p.0))
         .collect()
 }
 
@@ -118,6 +121,9 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
     let mut figures = figures::RateFigures::default();
     let mut by_drag: std::collections::BTreeMap<&str, Vec<(u64, f64, fits::FamilyFits)>> =
         Default::default();
+    let mut thesis_md = String::new();
+    let mut thesis_json = Vec::new();
+    let mut protocols = Vec::new();
     for ((drag, n), points) in &fams {
         let name = label(drag, *n);
         let l = runs
@@ -128,6 +134,21 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         figures.add(&name, drag, l, points, &fits);
         tables::family(&mut md, &name, drag, l, points, &fits);
         summary.push(fits.json(drag, *n, l, points));
+        let family_runs: Vec<&crate::runs::RunSummary> = runs
+            .iter()
+            .filter(|r| &r.drag == drag && r.n == *n)
+            .collect();
+        let thesis = protocol::fit_family(drag, l, points, &family_runs, options.fit_rates);
+        protocol::section(&mut thesis_md, &name, drag, l, points, &fits, &thesis);
+        thesis_json.push(thesis.json(drag, *n, l));
+        protocols.push((
+            drag.as_str(),
+            *n,
+            l,
+            points.as_slice(),
+            fits.clone(),
+            thesis,
+        ));
         by_drag.entry(drag).or_default().push((*n, l, fits));
     }
     for (drag, rows) in &by_drag {
@@ -135,6 +156,28 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
             rows.iter().map(|(n, l, f)| (*n, *l, f)).collect();
         tables::sizes(&mut md, drag, &rows);
     }
+    let _ = writeln!(
+        md,
+        "## The thesis's protocol
+
+         The same runs measured the way the thesis measured them, each choice with the passage it follows;          durian's own protocol is the sections above.
+
+{thesis_md}"
+    );
+    // The largest size of each drag law.
+    let largest: Vec<(
+        &str,
+        u64,
+        f64,
+        &[crate::runs::RatePoint],
+        &fits::FamilyFits,
+        &protocol::ProtocolFits,
+    )> = protocols
+        .iter()
+        .filter(|(drag, n, ..)| !protocols.iter().any(|q| q.0 == *drag && q.1 > *n))
+        .map(|(drag, n, l, points, f, p)| (*drag, *n, *l, *points, f, p))
+        .collect();
+    verdicts::table(&mut md, &largest);
     figures.write(out)?;
     curve_families::write_families(&runs, out)?;
     let _ = writeln!(md, "## Plots\n");
@@ -143,8 +186,10 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
     }
     let md_path: PathBuf = out.join("report.md");
     std::fs::write(&md_path, md).map_err(|e| format!("{}: {e}", md_path.display()))?;
-    let value =
-        json!({ "dir": dir.display().to_string(), "runs": runs.len(), "families": summary });
+    let value = json!({
+        "dir": dir.display().to_string(), "runs": runs.len(), "families": summary,
+        "thesis_protocol": thesis_json,
+    });
     let json_path = out.join("report.json");
     std::fs::write(
         &json_path,

@@ -1,0 +1,397 @@
+//! The verdict table: each claim of the thesis with its value by durian's
+//! protocol, by the thesis's, the thesis's own value, and whether it holds.
+//!
+//! The rule, the same for every row: a value holds when it is within two
+//! of its errors of the thesis's plus a tolerance for how the thesis gives
+//! it ("about": 10% of an amount; 0.05 of an exponent read off a log-log
+//! plot). A fixed exponent holds when fixing it costs chi2 less than 4 over
+//! the free fit (two standard errors, one degree of freedom). A flat T_eff
+//! holds when its max/min over the rates is at most 1.2.
+
+use super::fits::FamilyFits;
+use super::protocol::{ProtocolFits, thesis_beta, thesis_sigma_y};
+use crate::power_law;
+use crate::runs::RatePoint;
+use std::fmt::Write as _;
+
+/// A measured value with its error, or why there is none.
+pub(super) type Measured = Result<(f64, f64), String>;
+
+/// How a claim is given, which sets its tolerance.
+#[derive(Clone, Copy)]
+pub(super) enum Kind {
+    Amount,
+    Exponent,
+}
+
+pub(super) fn holds(v: &Measured, thesis: f64, kind: Kind) -> &'static str {
+    match v {
+        Err(_) => "cannot be tested",
+        Ok((v, _)) if !v.is_finite() => "cannot be tested",
+        Ok((v, e)) => {
+            let tol = match kind {
+                Kind::Amount => 0.1 * thesis.abs(),
+                Kind::Exponent => 0.05,
+            };
+            if (v - thesis).abs() <= 2.0 * e.abs() + tol {
+                "holds"
+            } else {
+                "does not hold"
+            }
+        }
+    }
+}
+
+/// How far from the thesis, in errors.
+fn tension(v: &Measured, thesis: f64) -> String {
+    match v {
+        Ok((v, e)) if v.is_finite() && *e > 0.0 => format!("{:+.1} errors", (v - thesis) / e),
+        _ => "-".into(),
+    }
+}
+
+fn cell(v: &Measured) -> String {
+    match v {
+        Ok((v, e)) if v.abs() < 0.1 && *v != 0.0 => format!("{v:.3e} +- {e:.1e}"),
+        Ok((v, e)) => format!("{v:.3} +- {e:.3}"),
+        Err(e) => format!("n/a ({e})"),
+    }
+}
+
+fn exponent(f: &Result<power_law::Fit, String>) -> Measured {
+    f.as_ref()
+        .map(|f| (f.exponent, f.exponent_error))
+        .map_err(|e| e.clone())
+}
+
+/// The mean over rates in `rates` (inclusive) of a per-rate value, with the
+/// rates' spread as error (not below their own errors).
+fn over_rates(values: &[(f64, Option<(f64, f64)>)], rates: (f64, f64)) -> Measured {
+    let v: Vec<(f64, f64)> = values
+        .iter()
+        .filter(|p| p.0 >= rates.0 * (1.0 - 1e-9) && p.0 <= rates.1 * (1.0 + 1e-9))
+        .filter_map(|p| p.1)
+        .filter(|p| p.0.is_finite())
+        .collect();
+    if v.is_empty() {
+        return Err(format!("no rate in {:e} .. {:e} has it", rates.0, rates.1));
+    }
+    Ok(crate::runs::combine(&v))
+}
+
+/// One row: the claim, the thesis's value, and each protocol's value.
+struct Row {
+    claim: String,
+    thesis: String,
+    durian: String,
+    protocol: String,
+    verdict: String,
+    tension: String,
+}
+
+/// A row of a value against the thesis's number.
+fn value_row(claim: &str, thesis: f64, kind: Kind, durian: Measured, protocol: Measured) -> Row {
+    Row {
+        claim: claim.into(),
+        thesis: match kind {
+            Kind::Amount => format!("{thesis:.1e}"),
+            Kind::Exponent => format!("{thesis:.2}"),
+        },
+        verdict: format!(
+            "{} / {}",
+            holds(&durian, thesis, kind),
+            holds(&protocol, thesis, kind)
+        ),
+        tension: format!(
+            "{} / {}",
+            tension(&durian, thesis),
+            tension(&protocol, thesis)
+        ),
+        durian: cell(&durian),
+        protocol: cell(&protocol),
+    }
+}
+
+/// The rows of one drag law's family (its largest size).
+fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits) -> Vec<Row> {
+    let sy = thesis_sigma_y(drag);
+    let beta = thesis_beta(drag);
+    let sigma = |f: &Result<crate::herschel_bulkley::HbFit, String>| -> Measured {
+        f.as_ref()
+            .map(|f| (f.sigma_y, f.sigma_y_error))
+            .map_err(|e| e.clone())
+    };
+    let halve = |m: Measured| m.map(|(v, e)| (v / 2.0, e / 2.0));
+    // Pair drag's thesis flow curve is the whole stress where measured.
+    let stress = p.total.as_ref().unwrap_or(&p.elastic);
+    let flat = stress
+        .flattest
+        .as_ref()
+        .map(|f| (f.sigma_y, f.sigma_y_error))
+        .map_err(|e| e.clone());
+    let mut out = vec![
+        value_row(
+            "sigma_y",
+            sy,
+            Kind::Amount,
+            sigma(&durian.hb),
+            sigma(&stress.fixed),
+        ),
+        value_row(
+            "sigma_y, k/2 reading (our sigma_y / 2)",
+            sy,
+            Kind::Amount,
+            halve(sigma(&durian.hb)),
+            halve(sigma(&stress.fixed)),
+        ),
+        value_row(
+            "sigma_y from the flattest T_eff",
+            sy,
+            Kind::Amount,
+            sigma(&durian.hb),
+            flat.clone(),
+        ),
+        value_row(
+            "sigma_y from the flattest T_eff, k/2 reading",
+            sy,
+            Kind::Amount,
+            halve(sigma(&durian.hb)),
+            halve(flat),
+        ),
+    ];
+    let free_beta: Measured = stress
+        .free
+        .as_ref()
+        .map(|f| (f.beta, f.beta_error))
+        .map_err(|e| e.clone());
+    let durian_beta: Measured = durian
+        .hb
+        .as_ref()
+        .map(|f| (f.beta, f.beta_error))
+        .map_err(|e| e.clone());
+    out.push(Row {
+        claim: "beta".into(),
+        thesis: format!("{beta:.2}"),
+        durian: cell(&durian_beta),
+        protocol: format!(
+            "{} (fixing {beta:.2}: chi2 {})",
+            cell(&free_beta),
+            stress.delta_chi2.map_or("-".into(), |d| format!("+{d:.1}"))
+        ),
+        verdict: format!(
+            "{} / {}",
+            holds(&durian_beta, beta, Kind::Exponent),
+            match stress.delta_chi2 {
+                None => "cannot be tested",
+                Some(d) if d < 4.0 => "holds",
+                Some(_) => "does not hold",
+            }
+        ),
+        tension: format!(
+            "{} / chi2 +{}",
+            tension(&durian_beta, beta),
+            stress.delta_chi2.map_or("-".into(), |d| format!("{d:.1}"))
+        ),
+    });
+    let xi_exp = if drag == "pair" { -0.5 } else { -1.0 / 3.0 };
+    if drag != "pair" {
+        out.push(value_row(
+            "xi (C_vy) ~ gdot^a",
+            xi_exp,
+            Kind::Exponent,
+            exponent(&durian.xi_v),
+            exponent(&p.xi_v),
+        ));
+    }
+    out.push(value_row(
+        "xi (C_uy, 1%) ~ gdot^a",
+        xi_exp,
+        Kind::Exponent,
+        exponent(&durian.xi_u),
+        exponent(&p.xi_u),
+    ));
+    out.push(value_row(
+        "D_e ~ gdot^a",
+        xi_exp,
+        Kind::Exponent,
+        exponent(&durian.d_e),
+        exponent(&durian.d_e),
+    ));
+    let spread_durian = {
+        let t: Vec<f64> = durian
+            .t_eff
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .collect();
+        let (lo, hi) = t
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        (!t.is_empty()).then(|| if lo > 0.0 { hi / lo } else { f64::INFINITY })
+    };
+    let spread_protocol = stress.flattest.as_ref().ok().map(|f| f.spread);
+    let flat_verdict = |s: Option<f64>| match s {
+        None => "cannot be tested",
+        Some(s) if s <= 1.2 => "holds",
+        Some(_) => "does not hold",
+    };
+    let spread_cell = |s: Option<f64>| s.map_or("-".into(), |s| format!("max/min {s:.2}"));
+    out.push(Row {
+        claim: "T_eff = D_e (sigma - sigma_y) constant".into(),
+        thesis: "constant".into(),
+        durian: format!("{} (free HB sigma_y)", spread_cell(spread_durian)),
+        protocol: format!("{} (flattest sigma_y)", spread_cell(spread_protocol)),
+        verdict: format!(
+            "{} / {}",
+            flat_verdict(spread_durian),
+            flat_verdict(spread_protocol)
+        ),
+        tension: "-".into(),
+    });
+    if drag != "pair" {
+        let slow = (0.0, 1e-4);
+        let per_rate = |f: fn(&RatePoint) -> Option<(f64, f64)>| -> Vec<(f64, Option<(f64, f64)>)> {
+            points.iter().map(|q| (q.rate, f(q))).collect()
+        };
+        out.push(value_row(
+            "dgamma* = 1e-2 (gdot <= 1e-4)",
+            1e-2,
+            Kind::Amount,
+            over_rates(&per_rate(|q| q.dgamma_star), slow),
+            over_rates(&per_rate(|q| q.dgamma_star_eulerian), slow),
+        ));
+        let spectra = |pick: fn(&super::protocol::SpectrumRow) -> Option<(f64, f64)>,
+                       rates: (f64, f64)| {
+            over_rates(
+                &p.spectra
+                    .iter()
+                    .map(|r| (r.rate, pick(r)))
+                    .collect::<Vec<_>>(),
+                rates,
+            )
+        };
+        out.push(value_row(
+            "S_vy(kx) ~ k^-2 (gdot <= 1e-4)",
+            -2.0,
+            Kind::Exponent,
+            spectra(|r| r.vy[0], slow),
+            spectra(|r| r.vy[2], slow),
+        ));
+        out.push(value_row(
+            "S_uy(kx) ~ k^-2.7, 1% (gdot <= 1e-4)",
+            -2.7,
+            Kind::Exponent,
+            spectra(|r| r.uy[0], slow),
+            spectra(|r| r.uy[2], slow),
+        ));
+        out.push(value_row(
+            "S_eps(kx) ~ k^-0.7, 0.1% (gdot = 1e-5)",
+            -0.7,
+            Kind::Exponent,
+            spectra(|r| r.eps_small[0], (1e-5, 1e-5)),
+            spectra(|r| r.eps_small[3], (1e-5, 1e-5)),
+        ));
+    } else {
+        let all = (0.0, f64::INFINITY);
+        let spectra = |pick: fn(&super::protocol::SpectrumRow) -> Option<(f64, f64)>| {
+            over_rates(
+                &p.spectra
+                    .iter()
+                    .map(|r| (r.rate, pick(r)))
+                    .collect::<Vec<_>>(),
+                all,
+            )
+        };
+        out.push(value_row(
+            "S_uy(kx) ~ k^-2.7 below xi, 1%",
+            -2.7,
+            Kind::Exponent,
+            spectra(|r| r.uy[0]),
+            spectra(|r| r.uy[2]),
+        ));
+    }
+    out
+}
+
+/// The verdict table of each drag law at its largest size; `families` is
+/// (drag, N, L, rates, durian's fits, the thesis protocol's fits).
+pub(super) fn table(
+    md: &mut String,
+    families: &[(&str, u64, f64, &[RatePoint], &FamilyFits, &ProtocolFits)],
+) {
+    let _ = writeln!(
+        md,
+        "## Verdicts\n\n\
+         Each claim of the thesis at the largest size of each drag law here, by durian's protocol and by the thesis's \
+         (\"a / b\" in the verdict and tension columns: durian's / the thesis's protocol). A value holds when it is within two \
+         of its errors of the thesis's plus 10% of an amount or 0.05 of an exponent; a fixed beta holds when fixing it costs \
+         chi2 < 4 over the free fit; T_eff is constant when its max/min is at most 1.2. The collapses are in the plots \
+         (collapse_xi, collapse_d_e): a collapse with the thesis's exponent needs the exponent rows to hold at each size.\n"
+    );
+    for (drag, n, l, points, durian, p) in families {
+        let _ = writeln!(
+            md,
+            "### {drag} drag, N = {n} (L = {l:.0})\n\n\
+             | claim | thesis | durian's protocol | the thesis's protocol | holds? | tension |\n\
+             | --- | --- | --- | --- | --- | --- |"
+        );
+        for r in rows(drag, points, durian, p) {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} |",
+                r.claim, r.thesis, r.durian, r.protocol, r.verdict, r.tension
+            );
+        }
+        md.push('\n');
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_holds_within_two_errors_and_the_thesis_s_tolerance() {
+        assert_eq!(holds(&Ok((1.2e-3, 0.02e-3)), 1.1e-3, Kind::Amount), "holds");
+        assert_eq!(
+            holds(&Ok((2.2e-3, 0.1e-3)), 1.1e-3, Kind::Amount),
+            "does not hold"
+        );
+        assert_eq!(
+            holds(&Ok((-0.42, 0.01)), -1.0 / 3.0, Kind::Exponent),
+            "does not hold"
+        );
+        assert_eq!(
+            holds(&Ok((-0.36, 0.01)), -1.0 / 3.0, Kind::Exponent),
+            "holds"
+        );
+        assert_eq!(
+            holds(&Ok((-0.40, 0.01)), -0.5, Kind::Exponent),
+            "does not hold"
+        );
+        assert_eq!(
+            holds(&Err("none".into()), -0.5, Kind::Exponent),
+            "cannot be tested"
+        );
+        assert_eq!(
+            holds(&Ok((f64::NAN, 0.1)), -0.5, Kind::Exponent),
+            "cannot be tested"
+        );
+    }
+
+    #[test]
+    fn a_mean_over_rates_uses_only_the_rates_asked_for() {
+        let v = [
+            (1e-2, Some((5.0, 0.1))),
+            (1e-4, Some((1.0, 0.1))),
+            (1e-5, Some((3.0, 0.1))),
+            (1e-6, None),
+        ];
+        let (m, e) = over_rates(&v, (0.0, 1e-4)).unwrap();
+        assert_eq!(m, 2.0);
+        assert!((e - 1.0).abs() < 1e-12, "{e}");
+        assert!(over_rates(&v, (1e-7, 1e-7)).is_err());
+    }
+}
