@@ -302,8 +302,16 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
             State::Degraded => degraded.push(d),
         }
     }
+    let mut old = Vec::new();
     for d in dirs {
-        out.push(digest_or_read(&d)?);
+        out.push(digest_or_read(&d, &mut old)?);
+    }
+    if !old.is_empty() {
+        eprintln!(
+            "durian report: {} digests of an older version (current {DIGEST_VERSION}) and no log to read again, e.g. {}: what they lack is left out",
+            old.len(),
+            old[0].display()
+        );
     }
     if out.is_empty() {
         let mut left = String::new();
@@ -327,7 +335,8 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
 
 /// A finished run's summary: its digest where that is current (or the
 /// run's files are gone), else read from its files and the digest written.
-fn digest_or_read(d: &Path) -> Result<RunSummary, String> {
+/// A digest kept as it is for want of its logs is added to `old`.
+fn digest_or_read(d: &Path, old: &mut Vec<PathBuf>) -> Result<RunSummary, String> {
     let path = d.join(DIGEST);
     let kept = std::fs::read_to_string(&path).ok().map(|t| {
         serde_json::from_str::<DigestFile>(&t).map_err(|e| format!("{}: {e}", path.display()))
@@ -336,11 +345,7 @@ fn digest_or_read(d: &Path) -> Result<RunSummary, String> {
     match kept {
         Some(Ok(f)) if f.version == DIGEST_VERSION || !has_files => {
             if f.version != DIGEST_VERSION {
-                eprintln!(
-                    "durian report: {}: a digest of version {} (current {DIGEST_VERSION}) and no log to read again: what it lacks is left out",
-                    path.display(),
-                    f.version
-                );
+                old.push(path.clone());
             }
             Ok(RunSummary {
                 dir: d.into(),

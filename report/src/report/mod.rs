@@ -164,20 +164,11 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
 
 {thesis_md}"
     );
-    // The largest size of each drag law.
-    let largest: Vec<(
-        &str,
-        u64,
-        f64,
-        &[crate::runs::RatePoint],
-        &fits::FamilyFits,
-        &protocol::ProtocolFits,
-    )> = protocols
+    let families: Vec<verdicts::Family> = protocols
         .iter()
-        .filter(|(drag, n, ..)| !protocols.iter().any(|q| q.0 == *drag && q.1 > *n))
         .map(|(drag, n, l, points, f, p)| (*drag, *n, *l, *points, f, p))
         .collect();
-    verdicts::table(&mut md, &largest);
+    verdicts::table(&mut md, &families);
     figures.write(out)?;
     curve_families::write_families(&runs, out)?;
     let _ = writeln!(md, "## Plots\n");

@@ -149,16 +149,11 @@ fn over_seeds(runs: &[&RunSummary], way: Way) -> Option<(f64, f64)> {
 /// The spectral exponents of the runs of one rate.
 fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
     let window = |r: &RunSummary, w: f64| r.curves.windows.iter().find(|c| c.window == w).cloned();
-    let xi_at = |r: &RunSummary, w: f64| {
-        r.xi_u_windows
-            .iter()
-            .find(|p| p.0 == w)
-            .map(|p| p.1)
-            .unwrap_or(f64::NAN)
-    };
-    let thesis = |curve: &[(f64, f64)], xi: f64, l: f64| {
+    // None: not measured (no window); NaN: no minimum inside the box.
+    let xi_at = |r: &RunSummary, w: f64| r.xi_u_windows.iter().find(|p| p.0 == w).map(|p| p.1);
+    let thesis = |curve: &[(f64, f64)], xi: Option<f64>, l: f64| {
         (!curve.is_empty())
-            .then(|| spectral_window::fit(curve, xi, l).ok())
+            .then(|| spectral_window::fit(curve, xi?, l).ok())
             .flatten()
     };
     let durian_window = |r: &RunSummary, w: f64, eps: bool| {
@@ -168,7 +163,7 @@ fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
             .find(|x| x.window == w)
             .and_then(|x| if eps { x.eps_kx } else { x.uy_kx })
     };
-    let xi_v = |r: &RunSummary| r.xi.unwrap_or(f64::NAN);
+    let xi_v = |r: &RunSummary| r.xi;
     let eps = |w: f64| -> Ways {
         vec![
             over_seeds(runs, &|r| durian_window(r, w, true)),

@@ -74,9 +74,30 @@ fn over_rates(values: &[(f64, Option<(f64, f64)>)], rates: (f64, f64)) -> Measur
         .filter(|p| p.0.is_finite())
         .collect();
     if v.is_empty() {
-        return Err(format!("no rate in {:e} .. {:e} has it", rates.0, rates.1));
+        return Err(if rates.0 == rates.1 {
+            format!("not measured at {:e}", rates.0)
+        } else if rates.0 <= 0.0 {
+            if rates.1.is_finite() {
+                format!("no rate at or below {:e} has it", rates.1)
+            } else {
+                "no rate has it".into()
+            }
+        } else {
+            format!("no rate in {:e} .. {:e} has it", rates.0, rates.1)
+        });
     }
     Ok(crate::runs::combine(&v))
+}
+
+/// A measurement durian's own protocol does not make.
+fn not_durian() -> Measured {
+    Err("not in durian's protocol".into())
+}
+
+/// The thesis's protocol as far as a digest allows: the first of `ways`
+/// that was measured (version 1 digests lack the pooled spectra).
+fn first_of(ways: &[Option<(f64, f64)>]) -> Option<(f64, f64)> {
+    ways.iter().flatten().next().copied()
 }
 
 /// One row: the claim, the thesis's value, and each protocol's value.
@@ -148,14 +169,14 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
             "sigma_y from the flattest T_eff",
             sy,
             Kind::Amount,
-            sigma(&durian.hb),
+            not_durian(),
             flat.clone(),
         ),
         value_row(
             "sigma_y from the flattest T_eff, k/2 reading",
             sy,
             Kind::Amount,
-            halve(sigma(&durian.hb)),
+            not_durian(),
             halve(flat),
         ),
     ];
@@ -277,21 +298,24 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
             -2.0,
             Kind::Exponent,
             spectra(|r| r.vy[0], slow),
-            spectra(|r| r.vy[2], slow),
+            spectra(|r| first_of(&[r.vy[2], r.vy[1]]), slow),
         ));
         out.push(value_row(
             "S_uy(kx) ~ k^-2.7, 1% (gdot <= 1e-4)",
             -2.7,
             Kind::Exponent,
             spectra(|r| r.uy[0], slow),
-            spectra(|r| r.uy[2], slow),
+            spectra(|r| first_of(&[r.uy[2], r.uy[1]]), slow),
         ));
         out.push(value_row(
             "S_eps(kx) ~ k^-0.7, 0.1% (gdot = 1e-5)",
             -0.7,
             Kind::Exponent,
             spectra(|r| r.eps_small[0], (1e-5, 1e-5)),
-            spectra(|r| r.eps_small[3], (1e-5, 1e-5)),
+            spectra(
+                |r| first_of(&[r.eps_small[3], r.eps_small[2]]),
+                (1e-5, 1e-5),
+            ),
         ));
     } else {
         let all = (0.0, f64::INFINITY);
@@ -309,35 +333,165 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
             -2.7,
             Kind::Exponent,
             spectra(|r| r.uy[0]),
-            spectra(|r| r.uy[2]),
+            spectra(|r| first_of(&[r.uy[2], r.uy[1]])),
         ));
     }
     out
 }
 
-/// The verdict table of each drag law at its largest size; `families` is
-/// (drag, N, L, rates, durian's fits, the thesis protocol's fits).
-pub(super) fn table(
-    md: &mut String,
-    families: &[(&str, u64, f64, &[RatePoint], &FamilyFits, &ProtocolFits)],
-) {
+/// One family for the verdicts: (drag, N, L, rates, durian's fits, the
+/// thesis protocol's fits).
+pub(super) type Family<'a> = (
+    &'a str,
+    u64,
+    f64,
+    &'a [RatePoint],
+    &'a FamilyFits,
+    &'a ProtocolFits,
+);
+
+/// One size's series: (L, [(gdot, y, error)]).
+pub(super) type SizeSeries = (f64, Vec<(f64, f64, f64)>);
+
+/// How well `y / L` against `x = L gdot^(-z)` of several sizes falls on one
+/// curve: every point of a larger size inside a smaller size's x range is
+/// compared with that size's curve there (log-log interpolation); the
+/// answer is the worst relative deviation, in units of "10% plus two
+/// relative errors" (at most 1 holds, as for an amount), with the number of
+/// points compared. `sizes`: (L, [(gdot, y, error)]).
+pub(super) fn collapse(sizes: &[SizeSeries], z: f64) -> Result<(f64, usize), String> {
+    let scaled: Vec<Vec<(f64, f64, f64)>> = sizes
+        .iter()
+        .map(|(l, pts)| {
+            let mut v: Vec<(f64, f64, f64)> = pts
+                .iter()
+                .filter(|p| p.1.is_finite() && p.1 > 0.0)
+                .map(|&(g, y, e)| (l * g.powf(-z), y / l, e / l))
+                .collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            v
+        })
+        .collect();
+    let (mut worst, mut compared) = (0.0f64, 0);
+    for (a, small) in scaled.iter().enumerate() {
+        for large in scaled.iter().skip(a + 1) {
+            for &(x, y, e) in large {
+                let Some(i) = small.iter().position(|p| p.0 >= x) else {
+                    continue;
+                };
+                let (x1, y1, e1) = small[i];
+                let (y0, e0) = if x1 == x {
+                    (y1, e1)
+                } else if i == 0 {
+                    continue;
+                } else {
+                    let (xa, ya, ea) = small[i - 1];
+                    let t = (x.ln() - xa.ln()) / (x1.ln() - xa.ln());
+                    (
+                        (ya.ln() + t * (y1.ln() - ya.ln())).exp(),
+                        ea + t * (e1 - ea),
+                    )
+                };
+                let relative = (y / y0 - 1.0).abs();
+                let allowed = 0.1 + 2.0 * ((e / y).powi(2) + (e0 / y0).powi(2)).sqrt();
+                worst = worst.max(relative / allowed);
+                compared += 1;
+            }
+        }
+    }
+    if compared == 0 {
+        return Err("no two sizes overlap in L gdot^-z".into());
+    }
+    Ok((worst, compared))
+}
+
+/// The row of a collapse by each protocol.
+fn collapse_row(
+    claim: &str,
+    durian: Result<(f64, usize), String>,
+    protocol: Result<(f64, usize), String>,
+) -> Row {
+    let show = |c: &Result<(f64, usize), String>| match c {
+        Ok((w, n)) => format!("worst {w:.2} of allowed over {n} points"),
+        Err(e) => format!("n/a ({e})"),
+    };
+    let verdict = |c: &Result<(f64, usize), String>| match c {
+        Ok((w, _)) if *w <= 1.0 => "holds",
+        Ok(_) => "does not hold",
+        Err(_) => "cannot be tested",
+    };
+    Row {
+        claim: claim.into(),
+        thesis: "one curve".into(),
+        durian: show(&durian),
+        protocol: show(&protocol),
+        verdict: format!("{} / {}", verdict(&durian), verdict(&protocol)),
+        tension: "-".into(),
+    }
+}
+
+/// The verdict table of each drag law at its largest size, with the
+/// collapses from every size of `families`.
+pub(super) fn table(md: &mut String, families: &[Family]) {
     let _ = writeln!(
         md,
         "## Verdicts\n\n\
          Each claim of the thesis at the largest size of each drag law here, by durian's protocol and by the thesis's \
          (\"a / b\" in the verdict and tension columns: durian's / the thesis's protocol). A value holds when it is within two \
          of its errors of the thesis's plus 10% of an amount or 0.05 of an exponent; a fixed beta holds when fixing it costs \
-         chi2 < 4 over the free fit; T_eff is constant when its max/min is at most 1.2. The collapses are in the plots \
-         (collapse_xi, collapse_d_e): a collapse with the thesis's exponent needs the exponent rows to hold at each size.\n"
+         chi2 < 4 over the free fit; T_eff is constant when its max/min is at most 1.2. Spectra by the thesis's protocol are pooled, in its window, \
+         S_eps by spectral derivatives; where a digest predates the pooled spectra (version 1), the per-frame ones in that window. A collapse (plots collapse_xi, \
+         collapse_d_e) holds when every point of a larger size lies within 10% plus two errors of a smaller size's curve at \
+         the same L gdot^(1/3) (mean drag) or L gdot^(1/2) (pair drag); \"worst\" is the largest deviation in units of that.\n"
     );
-    for (drag, n, l, points, durian, p) in families {
+    let largest = families
+        .iter()
+        .filter(|f| !families.iter().any(|g| g.0 == f.0 && g.1 > f.1));
+    for (drag, n, l, points, durian, p) in largest {
+        let z = if *drag == "pair" { -0.5 } else { -1.0 / 3.0 };
+        // Each size's (L, [(gdot, y, error)]) of one quantity, points kept by `keep`.
+        let sizes = |value: fn(&RatePoint) -> Option<(f64, f64)>, keep: &dyn Fn(f64) -> bool| {
+            families
+                .iter()
+                .filter(|f| f.0 == *drag)
+                .map(|f| {
+                    let pts =
+                        f.3.iter()
+                            .filter_map(|q| value(q).map(|(v, e)| (q.rate, v, e)))
+                            .filter(|p| keep(p.1))
+                            .collect();
+                    (f.2, pts)
+                })
+                .collect::<Vec<_>>()
+        };
+        let any = |_: f64| true;
+        let long = |xi: f64| xi >= super::protocol::XI_MIN;
+        let mut collapses = Vec::new();
+        if *drag != "pair" {
+            collapses.push(collapse_row(
+                "xi (C_vy) / L is one curve of L gdot^(1/3)",
+                collapse(&sizes(|q| q.xi, &any), z),
+                collapse(&sizes(|q| q.xi, &long), z),
+            ));
+        }
+        let d_e = |q: &RatePoint| Some((q.d_e, q.d_e_error));
+        let c = collapse(&sizes(d_e, &any), z);
+        collapses.push(collapse_row(
+            if *drag == "pair" {
+                "D_e / L is one curve of L gdot^(1/2)"
+            } else {
+                "D_e / L is one curve of L gdot^(1/3)"
+            },
+            c.clone(),
+            c,
+        ));
         let _ = writeln!(
             md,
             "### {drag} drag, N = {n} (L = {l:.0})\n\n\
              | claim | thesis | durian's protocol | the thesis's protocol | holds? | tension |\n\
              | --- | --- | --- | --- | --- | --- |"
         );
-        for r in rows(drag, points, durian, p) {
+        for r in rows(drag, points, durian, p).into_iter().chain(collapses) {
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} | {} |",
@@ -379,6 +533,28 @@ mod tests {
             holds(&Ok((f64::NAN, 0.1)), -0.5, Kind::Exponent),
             "cannot be tested"
         );
+    }
+
+    #[test]
+    fn lengths_of_one_scaling_function_collapse_and_a_wrong_exponent_does_not() {
+        // xi = L f(L gdot^(1/3)), f(x) = 1 / (1 / 0.45 + x): the box plateau
+        // 0.45 L at slow rates, gdot^(-1/3) at fast ones.
+        let rates = [1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6];
+        let family = |l: f64| {
+            let pts = rates
+                .iter()
+                .map(|&g: &f64| (g, l / (1.0 / 0.45 + l * g.powf(1.0 / 3.0)), 0.001 * l))
+                .collect();
+            (l, pts)
+        };
+        let one = [family(40.0), family(80.0), family(160.0)];
+        let (worst, n) = collapse(&one, -1.0 / 3.0).unwrap();
+        // (Interpolating a curved f between rates costs a little.)
+        assert!(worst < 0.1 && n > 10, "{worst} over {n}");
+        // Scaled with the wrong exponent the sizes spread apart.
+        let (worst, _) = collapse(&one, -0.5).unwrap();
+        assert!(worst > 1.0, "{worst}");
+        assert!(collapse(&one[..1], -1.0 / 3.0).is_err());
     }
 
     #[test]
