@@ -82,6 +82,13 @@ pub fn flattest_with_error(points: &[RateData]) -> Result<FlattestWithError, Str
         .iter()
         .filter(|p| p.stress.is_finite() && p.d_e.is_finite() && p.d_e > 0.0)
         .collect();
+    // Two rates are always made flat by some sigma_y: no test of the claim.
+    if usable.len() < 3 {
+        return Err(format!(
+            "T_eff's flatness needs at least 3 rates with stress and D_e, got {}",
+            usable.len()
+        ));
+    }
     let measured: Vec<StressAndDiffusion> = usable
         .iter()
         .map(|p| StressAndDiffusion {

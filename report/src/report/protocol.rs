@@ -70,6 +70,9 @@ pub(super) struct Units {
     /// xi(C_uy, 1%) at 1e-4 and at 2e-4 (log-log between the rates around it).
     pub xi_u_same: Option<f64>,
     pub xi_u_k_half: Option<f64>,
+    /// dgamma* (particles) at 1e-4 and at 2e-4, against the thesis's 1e-2.
+    pub dgamma_star_same: Option<f64>,
+    pub dgamma_star_k_half: Option<f64>,
 }
 
 /// Everything the thesis's protocol gives for one family.
@@ -272,11 +275,17 @@ pub(super) fn fit_family(
         .iter()
         .filter_map(|p| Some((p.rate, p.xi_u?.0)))
         .collect();
+    let stars: Vec<(f64, f64)> = points
+        .iter()
+        .filter_map(|p| Some((p.rate, p.dgamma_star?.0)))
+        .collect();
     let units = Units {
         spread_same: crate::effective_temperature::spread(&stress_points, sy),
         spread_k_half: crate::effective_temperature::spread(&stress_points, 2.0 * sy),
         xi_u_same: log_interpolate(&xi_u_points, 1e-4),
         xi_u_k_half: log_interpolate(&xi_u_points, 2e-4),
+        dgamma_star_same: log_interpolate(&stars, 1e-4),
+        dgamma_star_k_half: log_interpolate(&stars, 2e-4),
     };
     ProtocolFits {
         elastic,
@@ -413,7 +422,8 @@ pub(super) fn section(
          (tested: `sim/tests/physics.rs`, k = 0.5 at gdot against k = 1 at 2 gdot): its sigma_y is half ours, its lengths at gdot \
          are ours at 2 gdot. The evidence: the k/2 column above against the thesis's sigma_y = {sy:.1e}; T_eff over the fitted \
          rates has max/min {} at sigma_y = {sy:.1e} (the conventions equal) and {} at sigma_y = {:.1e} (the k/2 reading); \
-         xi(C_uy, 1%) is {} at gdot = 1e-4 and {} at 2e-4, where the thesis has about {XI_U_AT_1E4} at 1e-4 (its section 4.2).\n",
+         xi(C_uy, 1%) is {} at gdot = 1e-4 and {} at 2e-4, where the thesis has about {XI_U_AT_1E4} at 1e-4 (its section 4.2); \
+         dgamma* (particles) is {} at 1e-4 and {} at 2e-4, where the thesis has about 1e-2 at and below 1e-4 (Fig 4.5).\n",
         if u.spread_same.is_finite() {
             format!("{:.2}", u.spread_same)
         } else {
@@ -427,6 +437,8 @@ pub(super) fn section(
         2.0 * sy,
         opt(u.xi_u_same),
         opt(u.xi_u_k_half),
+        u.dgamma_star_same.map_or("-".into(), |v| format!("{v:.2e}")),
+        u.dgamma_star_k_half.map_or("-".into(), |v| format!("{v:.2e}")),
     );
     let _ = writeln!(
         md,
@@ -553,6 +565,8 @@ impl ProtocolFits {
                 "t_eff_spread_at_twice_thesis_sigma_y": self.units.spread_k_half,
                 "xi_u_at_1e-4": self.units.xi_u_same,
                 "xi_u_at_2e-4": self.units.xi_u_k_half,
+                "dgamma_star_at_1e-4": self.units.dgamma_star_same,
+                "dgamma_star_at_2e-4": self.units.dgamma_star_k_half,
             },
             "spectra": self.spectra.iter().map(|r| json!({
                 "rate": r.rate, "vy": r.vy, "uy": r.uy, "eps_small": r.eps_small, "eps": r.eps,

@@ -307,15 +307,21 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
             spectra(|r| r.uy[0], slow),
             spectra(|r| first_of(&[r.uy[2], r.uy[1]]), slow),
         ));
+        // Fig 4.14a, at gdot = 1e-5: "from zero at dgamma = 0.1% to 0.7 at 1%".
+        let at = (1e-5, 1e-5);
         out.push(value_row(
-            "S_eps(kx) ~ k^-0.7, 0.1% (gdot = 1e-5)",
+            "S_eps(kx) flat (exponent 0), 0.1% (gdot = 1e-5)",
+            0.0,
+            Kind::Exponent,
+            spectra(|r| r.eps_small[0], at),
+            spectra(|r| first_of(&[r.eps_small[3], r.eps_small[2]]), at),
+        ));
+        out.push(value_row(
+            "S_eps(kx) ~ k^-0.7, 1% (gdot = 1e-5)",
             -0.7,
             Kind::Exponent,
-            spectra(|r| r.eps_small[0], (1e-5, 1e-5)),
-            spectra(
-                |r| first_of(&[r.eps_small[3], r.eps_small[2]]),
-                (1e-5, 1e-5),
-            ),
+            spectra(|r| r.eps[0], at),
+            spectra(|r| first_of(&[r.eps[3], r.eps[2]]), at),
         ));
     } else {
         let all = (0.0, f64::INFINITY);
