@@ -80,20 +80,31 @@ pub fn power_law_fit(points: &[(f64, f64)], x_min: f64, x_max: f64) -> Option<Po
 }
 
 /// The local slope d ln y / d ln x of a curve sampled at increasing x: at
-/// each interior point the slope of the chord through its neighbours (for
-/// a power law, its exponent exactly), from points with x, y > 0 only.
-/// Where the slope stays flat is where a power law holds; where it bends
-/// (the box at small k, the particle scale at large k) a fit window ends.
-pub fn local_slopes(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+/// each interior point the least-squares slope of ln y against ln x over
+/// its two neighbours and every point within a factor `span` (>= 1) in x
+/// centred on it (for a power law, its exponent exactly), from points with
+/// x, y > 0 only. `span` 1 is the chord through the neighbours; a wider one
+/// averages the noise of a densely sampled spectrum. Where the slope stays
+/// flat is where a power law holds; where it bends (the box at small k, the
+/// particle scale at large k) a fit window ends.
+pub fn local_slopes(points: &[(f64, f64)], span: f64) -> Vec<(f64, f64)> {
     let usable: Vec<(f64, f64)> = points
         .iter()
         .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
         .map(|(x, y)| (x.ln(), y.ln()))
         .collect();
-    usable
-        .windows(3)
-        .filter(|w| w[2].0 > w[0].0)
-        .map(|w| (w[1].0.exp(), (w[2].1 - w[0].1) / (w[2].0 - w[0].0)))
+    let half = span.max(1.0).ln() / 2.0;
+    (1..usable.len().saturating_sub(1))
+        .filter_map(|i| {
+            let c = usable[i].0;
+            let near: Vec<(f64, f64, f64)> = usable
+                .iter()
+                .enumerate()
+                .filter(|&(j, p)| (j + 1 >= i && j <= i + 1) || (p.0 - c).abs() <= half)
+                .map(|(_, p)| (p.0, p.1, 1.0))
+                .collect();
+            Some((c.exp(), line(&near)?.slope))
+        })
         .collect()
 }
 
@@ -197,7 +208,7 @@ mod tests {
     fn local_slopes_are_flat_on_a_power_law_and_follow_a_bend() {
         let ks: Vec<f64> = (1..100).map(|i| 0.05 * 1.08f64.powi(i)).collect();
         let pure: Vec<(f64, f64)> = ks.iter().map(|&k| (k, 3.0 * k.powf(-2.0))).collect();
-        let slopes = local_slopes(&pure);
+        let slopes = local_slopes(&pure, 1.0);
         assert_eq!(slopes.len(), ks.len() - 2);
         assert!(slopes.iter().all(|(_, s)| (s + 2.0).abs() < 1e-12));
         // -2 below k = 1, -4 above: the local slope goes from one to the other.
@@ -205,7 +216,7 @@ mod tests {
             .iter()
             .map(|&k| (k, k.powf(-2.0) / (1.0 + k.powi(2))))
             .collect();
-        let s = local_slopes(&bent);
+        let s = local_slopes(&bent, 1.0);
         let at = |k0: f64| {
             s.iter()
                 .min_by(|a, b| (a.0 - k0).abs().total_cmp(&(b.0 - k0).abs()))
@@ -215,6 +226,29 @@ mod tests {
         assert!((at(0.07) + 2.0).abs() < 0.02 && (at(20.0) + 4.0).abs() < 0.02);
         assert!((at(1.0) + 3.0).abs() < 0.05, "{}", at(1.0));
         // Zeros and negative values are left out, not turned into slopes.
-        assert_eq!(local_slopes(&[(1.0, 1.0), (2.0, 0.0), (3.0, 9.0)]).len(), 0);
+        assert_eq!(
+            local_slopes(&[(1.0, 1.0), (2.0, 0.0), (3.0, 9.0)], 1.0).len(),
+            0
+        );
+        // A wider span keeps a power law's slope and averages noise away.
+        let mut rng = durian_schema::rng::Rng::new(6);
+        let noisy: Vec<(f64, f64)> = (1..400)
+            .map(|i| 0.01 * i as f64)
+            .map(|k| (k, k.powf(-2.0) * (1.0 + 0.2 * rng.normal()).abs()))
+            .collect();
+        let spread = |s: &[(f64, f64)]| {
+            let inner: Vec<f64> = s
+                .iter()
+                .filter(|p| p.0 > 1.0 && p.0 < 3.0)
+                .map(|p| p.1 + 2.0)
+                .collect();
+            (inner.iter().map(|v| v * v).sum::<f64>() / inner.len() as f64).sqrt()
+        };
+        let (narrow, wide) = (
+            spread(&local_slopes(&noisy, 1.0)),
+            spread(&local_slopes(&noisy, 1.5)),
+        );
+        assert!(wide < narrow / 3.0 && wide < 0.3, "{narrow} -> {wide}");
+        assert!((local_slopes(&pure, 1.5)[40].1 + 2.0).abs() < 1e-12);
     }
 }

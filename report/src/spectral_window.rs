@@ -80,7 +80,7 @@ mod tests {
         let fixed = power_law_fit(&s, 0.5, 2.5).unwrap();
         assert!(fixed.exponent < -2.5, "{fixed:?}");
         // The local slope is the exponent inside the window, and bends out of it.
-        let slopes = local_slopes(&s);
+        let slopes = local_slopes(&s, 1.0);
         let at = |k: f64| {
             slopes
                 .iter()

@@ -89,6 +89,13 @@ fn in_window(
         .map_or_else(Vec::new, |w| pick(w).clone())
 }
 
+/// The local slopes are fitted over a factor 1.5 in k: at L = 160 the k
+/// grid is 0.04 apart and the three-point chord is mostly noise.
+const SLOPE_SPAN: f64 = 1.5;
+
+/// Past k = 3 the grid's interpolation and Nyquist dominate the slope.
+const SLOPE_K_MAX: f64 = 3.0;
+
 /// Picks one curve of a run's, owned.
 type PickOwned = fn(&Curves) -> Vec<(f64, f64)>;
 
@@ -103,7 +110,14 @@ pub(super) const PROTOCOL_PLOTS: [(&str, &str, &str, &str, bool, bool, PickOwned
         "d ln S_vy / d ln k",
         false,
         true,
-        |c| c.s_vy_kx_pooled.clone(),
+        // Per frame where a digest predates the pooled spectra (version 1).
+        |c| {
+            if c.s_vy_kx_pooled.is_empty() {
+                c.s_vy_kx.clone()
+            } else {
+                c.s_vy_kx_pooled.clone()
+            }
+        },
     ),
     (
         "local_slope_s_uy",
@@ -143,8 +157,9 @@ pub(super) const PROTOCOL_PLOTS: [(&str, &str, &str, &str, bool, bool, PickOwned
     ),
 ];
 
-/// Writes the family plots of `runs` into `out`.
-pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), String> {
+/// Writes the family plots of `runs` into `out`; returns the protocol
+/// plots written (one whose curves no digest has is left out).
+pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<Vec<&'static str>, String> {
     let mut families: [Vec<Series>; 7] = Default::default();
     let mut protocol: [Vec<Series>; 5] = Default::default();
     let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
@@ -189,7 +204,14 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
                     .collect::<Vec<_>>(),
             );
             family.push(Series {
-                points: if plot.5 { local_slopes(&mean) } else { mean },
+                points: if plot.5 {
+                    local_slopes(&mean, SLOPE_SPAN)
+                        .into_iter()
+                        .filter(|p| p.0 <= SLOPE_K_MAX)
+                        .collect()
+                } else {
+                    mean
+                },
                 label: style.label.clone(),
                 ..style
             });
@@ -213,9 +235,14 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
         .map(|((stem, title, x, y, log), series)| (stem, title, x, y, log, series))
         .collect();
     super::write_figures(out, plots)?;
+    let mut written = Vec::new();
     for ((stem, title, x_label, y_label, log_y, _, _), series) in
         PROTOCOL_PLOTS.into_iter().zip(protocol)
     {
+        if series.iter().all(|s| s.points.is_empty()) {
+            continue;
+        }
+        written.push(stem);
         crate::plots::write(
             &out.join(stem),
             &crate::plots::Plot {
@@ -228,7 +255,7 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<(), Stri
             },
         )?;
     }
-    Ok(())
+    Ok(written)
 }
 
 #[cfg(test)]

@@ -38,12 +38,12 @@ const RATE_PLOTS: [&str; 6] = [
     "collapse_d_e",
 ];
 
-/// Every plot the report writes (stems; each as .png and .svg).
+/// Every plot the report writes whatever its runs hold (stems; each as
+/// .png and .svg); the thesis protocol's come on top where their curves exist.
 pub fn plots() -> Vec<&'static str> {
     RATE_PLOTS
         .into_iter()
         .chain(curve_families::PLOTS.iter().map(|p| p.0))
-        .chain(curve_families::PROTOCOL_PLOTS.iter().map(|p| p.0))
         .collect()
 }
 
@@ -170,9 +170,9 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         .collect();
     verdicts::table(&mut md, &families);
     figures.write(out)?;
-    curve_families::write_families(&runs, out)?;
+    let protocol_plots = curve_families::write_families(&runs, out)?;
     let _ = writeln!(md, "## Plots\n");
-    for p in plots() {
+    for p in plots().into_iter().chain(protocol_plots) {
         let _ = writeln!(md, "![{p}]({p}.png)");
     }
     let md_path: PathBuf = out.join("report.md");

@@ -437,8 +437,10 @@ pub(super) fn section(
         2.0 * sy,
         opt(u.xi_u_same),
         opt(u.xi_u_k_half),
-        u.dgamma_star_same.map_or("-".into(), |v| format!("{v:.2e}")),
-        u.dgamma_star_k_half.map_or("-".into(), |v| format!("{v:.2e}")),
+        u.dgamma_star_same
+            .map_or("-".into(), |v| format!("{v:.2e}")),
+        u.dgamma_star_k_half
+            .map_or("-".into(), |v| format!("{v:.2e}")),
     );
     let _ = writeln!(
         md,
