@@ -80,6 +80,18 @@ impl Autocorrelation {
     }
 }
 
+/// A correlation against the strain lag, as a result.
+pub fn strain_lag_curve(c: &[(f64, f64)], y_label: &str) -> Curve {
+    Curve {
+        x: c.iter().map(|p| p.0).collect(),
+        y: c.iter().map(|p| p.1).collect(),
+        x_label: "strain lag dgamma".into(),
+        y_label: y_label.into(),
+        log_x: true,
+        ..Default::default()
+    }
+}
+
 /// The first lag of `curve` where it falls below 1/e, interpolated linearly.
 pub fn crossing(curve: &[(f64, f64)]) -> Option<f64> {
     let target = (-1.0f64).exp();
@@ -179,17 +191,7 @@ impl Analyzer for Vacf {
             return;
         }
         let scale = self.frame_time / self.frame_strain.max(1e-300);
-        out.curve(
-            "c_vy_strain",
-            Curve {
-                x: c.iter().map(|p| p.0).collect(),
-                y: c.iter().map(|p| p.1).collect(),
-                x_label: "strain lag dgamma".into(),
-                y_label: "C'_vy".into(),
-                log_x: true,
-                ..Default::default()
-            },
-        );
+        out.curve("c_vy_strain", strain_lag_curve(&c, "C'_vy"));
         out.curve(
             "c_vy_time",
             Curve {

@@ -16,8 +16,8 @@ use crate::framework::summary::to_object;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
 use crate::rectangular::lab_nodes;
 use crate::stats::PowerLaw;
-use crate::vacf::{Autocorrelation, crossing};
-use durian_schema::v1::{Curve, Frame, RunInfo};
+use crate::vacf::{Autocorrelation, crossing, strain_lag_curve};
+use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -161,14 +161,7 @@ impl Analyzer for VelocityField {
         if c.len() >= 2 {
             out.curve(
                 "c_prime_vy_eulerian",
-                Curve {
-                    x: c.iter().map(|p| p.0).collect(),
-                    y: c.iter().map(|p| p.1).collect(),
-                    x_label: "strain lag dgamma".into(),
-                    y_label: "C'_vy at fixed points".into(),
-                    log_x: true,
-                    ..Default::default()
-                },
+                strain_lag_curve(&c, "C'_vy at fixed points"),
             );
         }
     }

@@ -229,32 +229,19 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<Vec<&'st
             });
         }
     }
-    let plots = PLOTS
+    let mut plots: Vec<super::Figure> = PLOTS
         .into_iter()
         .zip(families)
-        .map(|((stem, title, x, y, log), series)| (stem, title, x, y, log, series))
+        .map(|((stem, title, x, y, log), series)| (stem, title, x, y, (log, log), series))
         .collect();
-    super::write_figures(out, plots)?;
     let mut written = Vec::new();
-    for ((stem, title, x_label, y_label, log_y, _, _), series) in
-        PROTOCOL_PLOTS.into_iter().zip(protocol)
-    {
-        if series.iter().all(|s| s.points.is_empty()) {
-            continue;
+    for ((stem, title, x, y, log_y, _, _), series) in PROTOCOL_PLOTS.into_iter().zip(protocol) {
+        if series.iter().any(|s| !s.points.is_empty()) {
+            written.push(stem);
+            plots.push((stem, title, x, y, (true, log_y), series));
         }
-        written.push(stem);
-        crate::plots::write(
-            &out.join(stem),
-            &crate::plots::Plot {
-                title,
-                x_label,
-                y_label,
-                log_x: true,
-                log_y,
-                series,
-            },
-        )?;
     }
+    super::write_figures(out, plots)?;
     Ok(written)
 }
 

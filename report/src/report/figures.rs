@@ -128,7 +128,7 @@ impl RateFigures {
             out,
             plots
                 .into_iter()
-                .map(|(stem, title, x, y, series)| (stem, title, x, y, true, series))
+                .map(|(stem, title, x, y, series)| (stem, title, x, y, (true, true), series))
                 .collect(),
         )
     }

@@ -42,6 +42,19 @@ pub(super) fn xi_fit(
     power_law::fit(&usable)
 }
 
+/// The points whose rate is in `fit_rates` (all if None), with a tiny
+/// tolerance: rates are decimals.
+pub(super) fn in_rates(points: &[RatePoint], fit_rates: Option<(f64, f64)>) -> Vec<RatePoint> {
+    points
+        .iter()
+        .filter(|p| {
+            fit_rates
+                .is_none_or(|(lo, hi)| p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9))
+        })
+        .cloned()
+        .collect()
+}
+
 /// Everything fitted for one family.
 #[derive(Clone)]
 pub(super) struct FamilyFits {
@@ -60,15 +73,7 @@ pub(super) fn fit_family(
     l: f64,
     fit_rates: Option<(f64, f64)>,
 ) -> FamilyFits {
-    // The fits see the chosen rates (a tiny tolerance: rates are decimals).
-    let fitted: Vec<RatePoint> = points
-        .iter()
-        .filter(|p| {
-            fit_rates
-                .is_none_or(|(lo, hi)| p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9))
-        })
-        .cloned()
-        .collect();
+    let fitted = in_rates(points, fit_rates);
     let flow_pts: Vec<FlowPoint> = fitted
         .iter()
         .filter(|p| p.sigma.is_finite() && p.sigma_error > 0.0)

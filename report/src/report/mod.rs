@@ -47,28 +47,28 @@ pub fn plots() -> Vec<&'static str> {
         .collect()
 }
 
-/// A plot of the report: its file stem, title, axis labels, whether both
-/// axes are logarithmic, and its curves.
+/// A plot of the report: its file stem, title, axis labels, whether its
+/// (x, y) axes are logarithmic, and its curves.
 type Figure<'a> = (
     &'a str,
     &'a str,
     &'a str,
     &'a str,
-    bool,
+    (bool, bool),
     Vec<crate::plots::Series>,
 );
 
 /// Writes each figure as `out/<stem>.svg` and `.png`.
 fn write_figures(out: &Path, figures: Vec<Figure>) -> Result<(), String> {
-    for (stem, title, x_label, y_label, log, series) in figures {
+    for (stem, title, x_label, y_label, (log_x, log_y), series) in figures {
         crate::plots::write(
             &out.join(stem),
             &crate::plots::Plot {
                 title,
                 x_label,
                 y_label,
-                log_x: log,
-                log_y: log,
+                log_x,
+                log_y,
                 series,
             },
         )?;

@@ -235,14 +235,7 @@ pub(super) fn fit_family(
     runs: &[&RunSummary],
     fit_rates: Option<(f64, f64)>,
 ) -> ProtocolFits {
-    let fitted: Vec<RatePoint> = points
-        .iter()
-        .filter(|p| {
-            fit_rates
-                .is_none_or(|(lo, hi)| p.rate >= lo * (1.0 - 1e-9) && p.rate <= hi * (1.0 + 1e-9))
-        })
-        .cloned()
-        .collect();
+    let fitted = super::fits::in_rates(points, fit_rates);
     let elastic = yield_stress_of(&fitted, drag, |p| (p.sigma, p.sigma_error));
     let total = (drag == "pair" && fitted.iter().any(|p| p.sigma_total.is_finite()))
         .then(|| yield_stress_of(&fitted, drag, |p| (p.sigma_total, p.sigma_total_error)));
@@ -475,39 +468,19 @@ pub(super) fn section(
          | --- | --- | --- | --- | --- | --- | --- |",
         spectral_window::K_MAX
     );
-    for r in &p.spectra {
-        let _ = writeln!(
-            md,
-            "| {:e} | {} | {} | {} | {} | {} | {} |",
-            r.rate,
-            way(r.vy[0]),
-            way(r.vy[1]),
-            way(r.vy[2]),
-            way(r.uy[0]),
-            way(r.uy[1]),
-            way(r.uy[2])
-        );
-    }
+    let rows = |md: &mut String, ways: fn(&SpectrumRow) -> Ways| {
+        for r in &p.spectra {
+            let cells: Vec<String> = ways(r).into_iter().map(way).collect();
+            let _ = writeln!(md, "| {:e} | {} |", r.rate, cells.join(" | "));
+        }
+    };
+    rows(md, |r| [r.vy.clone(), r.uy.clone()].concat());
     let _ = writeln!(
         md,
         "\n| gdot | S_eps 0.1% d | fd t | sp t | sp t pooled | S_eps 1% d | fd t | sp t | sp t pooled |\n\
          | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     );
-    for r in &p.spectra {
-        let _ = writeln!(
-            md,
-            "| {:e} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.rate,
-            way(r.eps_small[0]),
-            way(r.eps_small[1]),
-            way(r.eps_small[2]),
-            way(r.eps_small[3]),
-            way(r.eps[0]),
-            way(r.eps[1]),
-            way(r.eps[2]),
-            way(r.eps[3])
-        );
-    }
+    rows(md, |r| [r.eps_small.clone(), r.eps.clone()].concat());
     let _ = writeln!(
         md,
         "\n\"-\": no window (2 pi / xi leaves less than a factor {} below k = {}) or no curve in the digest.\n\n\
