@@ -28,6 +28,17 @@ impl RateFigures {
             markers: true,
             ..Default::default()
         });
+        if points
+            .iter()
+            .any(|p| p.sigma_total.is_finite() && p.sigma_total != p.sigma)
+        {
+            self.flow.push(Series {
+                label: format!("{name}, sigma_xy + sigma_drag_xy"),
+                points: points.iter().map(|p| (p.rate, p.sigma_total)).collect(),
+                markers: true,
+                ..Default::default()
+            });
+        }
         if let Ok(f) = &fits.hb {
             let (lo, hi) = (f.rate_min.ln(), f.rate_max.ln());
             let curve = (0..=60)

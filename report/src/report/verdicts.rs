@@ -6,7 +6,8 @@
 //! it ("about": 10% of an amount; 0.05 of an exponent read off a log-log
 //! plot). A fixed exponent holds when fixing it costs chi2 less than 4 over
 //! the free fit (two standard errors, one degree of freedom). A flat T_eff
-//! holds when its max/min over the rates is at most 1.2.
+//! holds when its max/min over the rates is at most 1.2. A claim made over
+//! several rates holds when it holds at each of them.
 
 use super::fits::FamilyFits;
 use super::protocol::{ProtocolFits, thesis_beta, thesis_sigma_y};
@@ -64,14 +65,16 @@ fn exponent(f: &Result<power_law::Fit, String>) -> Measured {
         .map_err(|e| e.clone())
 }
 
-/// The mean over rates in `rates` (inclusive) of a per-rate value, with the
-/// rates' spread as error (not below their own errors).
-fn over_rates(values: &[(f64, Option<(f64, f64)>)], rates: (f64, f64)) -> Measured {
-    let v: Vec<(f64, f64)> = values
+/// A claim made at several rates: each rate's (gdot, (value, error)).
+pub(super) type PerRate = Result<Vec<(f64, (f64, f64))>, String>;
+
+/// The measured values of the rates in `rates` (inclusive).
+fn over_rates(values: &[(f64, Option<(f64, f64)>)], rates: (f64, f64)) -> PerRate {
+    let v: Vec<(f64, (f64, f64))> = values
         .iter()
         .filter(|p| p.0 >= rates.0 * (1.0 - 1e-9) && p.0 <= rates.1 * (1.0 + 1e-9))
-        .filter_map(|p| p.1)
-        .filter(|p| p.0.is_finite())
+        .filter_map(|p| Some((p.0, p.1?)))
+        .filter(|p| p.1.0.is_finite())
         .collect();
     if v.is_empty() {
         return Err(if rates.0 == rates.1 {
@@ -86,7 +89,61 @@ fn over_rates(values: &[(f64, Option<(f64, f64)>)], rates: (f64, f64)) -> Measur
             format!("no rate in {:e} .. {:e} has it", rates.0, rates.1)
         });
     }
-    Ok(crate::runs::combine(&v))
+    Ok(v)
+}
+
+/// A row of a claim that holds at every rate or does not: the range of the
+/// values, and the rate furthest from the thesis in errors.
+fn rates_row(claim: &str, thesis: f64, kind: Kind, durian: PerRate, protocol: PerRate) -> Row {
+    let show = |v: &PerRate| match v {
+        Err(e) => format!("n/a ({e})"),
+        Ok(v) if v.len() == 1 => cell(&Ok(v[0].1)),
+        Ok(v) => {
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.1.0), b.max(p.1.0))
+                });
+            let f = |x: f64| {
+                if x.abs() < 0.1 {
+                    format!("{x:.2e}")
+                } else {
+                    format!("{x:.2}")
+                }
+            };
+            format!("{} .. {} over {} rates", f(lo), f(hi), v.len())
+        }
+    };
+    let verdict = |v: &PerRate| match v {
+        Err(_) => "cannot be tested",
+        Ok(v) if v.iter().all(|p| holds(&Ok(p.1), thesis, kind) == "holds") => "holds",
+        Ok(_) => "does not hold",
+    };
+    let worst = |v: &PerRate| match v {
+        Ok(v) => v
+            .iter()
+            .filter(|p| p.1.1 > 0.0)
+            .max_by(|a, b| {
+                ((a.1.0 - thesis) / a.1.1)
+                    .abs()
+                    .total_cmp(&((b.1.0 - thesis) / b.1.1).abs())
+            })
+            .map_or("-".into(), |p| {
+                format!("{} at {:e}", tension(&Ok(p.1), thesis), p.0)
+            }),
+        Err(_) => "-".into(),
+    };
+    Row {
+        claim: claim.into(),
+        thesis: match kind {
+            Kind::Amount => format!("{thesis:.1e}"),
+            Kind::Exponent => format!("{thesis:.2}"),
+        },
+        durian: show(&durian),
+        protocol: show(&protocol),
+        verdict: format!("{} / {}", verdict(&durian), verdict(&protocol)),
+        tension: format!("{} / {}", worst(&durian), worst(&protocol)),
+    }
 }
 
 /// A measurement durian's own protocol does not make.
@@ -276,7 +333,7 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
         let per_rate = |f: fn(&RatePoint) -> Option<(f64, f64)>| -> Vec<(f64, Option<(f64, f64)>)> {
             points.iter().map(|q| (q.rate, f(q))).collect()
         };
-        out.push(value_row(
+        out.push(rates_row(
             "dgamma* = 1e-2 (gdot <= 1e-4)",
             1e-2,
             Kind::Amount,
@@ -293,14 +350,14 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
                 rates,
             )
         };
-        out.push(value_row(
+        out.push(rates_row(
             "S_vy(kx) ~ k^-2 (gdot <= 1e-4)",
             -2.0,
             Kind::Exponent,
             spectra(|r| r.vy[0], slow),
             spectra(|r| first_of(&[r.vy[2], r.vy[1]]), slow),
         ));
-        out.push(value_row(
+        out.push(rates_row(
             "S_uy(kx) ~ k^-2.7, 1% (gdot <= 1e-4)",
             -2.7,
             Kind::Exponent,
@@ -309,14 +366,14 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
         ));
         // Fig 4.14a, at gdot = 1e-5: "from zero at dgamma = 0.1% to 0.7 at 1%".
         let at = (1e-5, 1e-5);
-        out.push(value_row(
+        out.push(rates_row(
             "S_eps(kx) flat (exponent 0), 0.1% (gdot = 1e-5)",
             0.0,
             Kind::Exponent,
             spectra(|r| r.eps_small[0], at),
             spectra(|r| first_of(&[r.eps_small[3], r.eps_small[2]]), at),
         ));
-        out.push(value_row(
+        out.push(rates_row(
             "S_eps(kx) ~ k^-0.7, 1% (gdot = 1e-5)",
             -0.7,
             Kind::Exponent,
@@ -334,7 +391,7 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
                 all,
             )
         };
-        out.push(value_row(
+        out.push(rates_row(
             "S_uy(kx) ~ k^-2.7 below xi, 1%",
             -2.7,
             Kind::Exponent,
@@ -445,7 +502,7 @@ pub(super) fn table(md: &mut String, families: &[Family]) {
          Each claim of the thesis at the largest size of each drag law here, by durian's protocol and by the thesis's \
          (\"a / b\" in the verdict and tension columns: durian's / the thesis's protocol). A value holds when it is within two \
          of its errors of the thesis's plus 10% of an amount or 0.05 of an exponent; a fixed beta holds when fixing it costs \
-         chi2 < 4 over the free fit; T_eff is constant when its max/min is at most 1.2. Spectra by the thesis's protocol are pooled, in its window, \
+         chi2 < 4 over the free fit; T_eff is constant when its max/min is at most 1.2; a claim over several rates holds when it holds at each (its tension: the rate furthest off). Spectra by the thesis's protocol are pooled, in its window, \
          S_eps by spectral derivatives; where a digest predates the pooled spectra (version 1), the per-frame ones in that window. A collapse (plots collapse_xi, \
          collapse_d_e) holds when every point of a larger size lies within 10% plus two errors of a smaller size's curve at \
          the same L gdot^(1/3) (mean drag) or L gdot^(1/2) (pair drag); \"worst\" is the largest deviation in units of that.\n"
@@ -564,16 +621,29 @@ mod tests {
     }
 
     #[test]
-    fn a_mean_over_rates_uses_only_the_rates_asked_for() {
+    fn a_claim_over_rates_reads_only_those_rates_and_holds_only_at_every_one() {
         let v = [
             (1e-2, Some((5.0, 0.1))),
             (1e-4, Some((1.0, 0.1))),
             (1e-5, Some((3.0, 0.1))),
             (1e-6, None),
         ];
-        let (m, e) = over_rates(&v, (0.0, 1e-4)).unwrap();
-        assert_eq!(m, 2.0);
-        assert!((e - 1.0).abs() < 1e-12, "{e}");
+        let got = over_rates(&v, (0.0, 1e-4)).unwrap();
+        assert_eq!(got, vec![(1e-4, (1.0, 0.1)), (1e-5, (3.0, 0.1))]);
+        // Every rate must hold: one that does not decides the claim.
+        let row = rates_row(
+            "x",
+            1.0,
+            Kind::Amount,
+            Ok(got),
+            Ok(vec![(1e-4, (1.05, 0.1))]),
+        );
+        assert_eq!(row.verdict, "does not hold / holds");
+        assert!(
+            row.tension.starts_with("+20.0 errors at 1e-5"),
+            "{}",
+            row.tension
+        );
         assert!(over_rates(&v, (1e-7, 1e-7)).is_err());
     }
 }
