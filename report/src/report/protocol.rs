@@ -353,8 +353,14 @@ fn yield_table(md: &mut String, what: &str, y: &YieldStress, drag: &str) {
         Ok(f) => {
             let _ = writeln!(
                 md,
-                "| flattest T_eff = D_e (sigma - sigma_y) | {:.3e} +- {:.1e} (bootstrap, {} draws) | - | T_eff max/min {:.3} | {} | {:.1e} |",
-                f.sigma_y,
+                "| flattest T_eff = D_e (sigma - sigma_y) | {} +- {:.1e} (bootstrap, {} draws) | - | T_eff max/min {:.3} | {} | {:.1e} |",
+                // The scan runs over 0 <= sigma_y < min sigma: at its lower
+                // end no positive yield stress flattens T_eff.
+                if f.sigma_y < 1e-12 {
+                    "0 (the lower end of the scan)".to_string()
+                } else {
+                    format!("{:.3e}", f.sigma_y)
+                },
                 f.sigma_y_error,
                 f.draws,
                 f.spread,

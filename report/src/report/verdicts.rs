@@ -53,7 +53,9 @@ fn tension(v: &Measured, thesis: f64) -> String {
 
 fn cell(v: &Measured) -> String {
     match v {
-        Ok((v, e)) if v.abs() < 0.1 && *v != 0.0 => format!("{v:.3e} +- {e:.1e}"),
+        Ok((v, e)) if v.abs() < 0.1 && (*v != 0.0 || e.abs() < 0.1) => {
+            format!("{v:.3e} +- {e:.1e}")
+        }
         Ok((v, e)) => format!("{v:.3} +- {e:.3}"),
         Err(e) => format!("n/a ({e})"),
     }
@@ -128,8 +130,10 @@ fn rates_row(claim: &str, thesis: f64, kind: Kind, durian: PerRate, protocol: Pe
                     .abs()
                     .total_cmp(&((b.1.0 - thesis) / b.1.1).abs())
             })
-            .map_or("-".into(), |p| {
-                format!("{} at {:e}", tension(&Ok(p.1), thesis), p.0)
+            .map_or("-".into(), |p| match kind {
+                // An amount's errors can be tiny beside how far it is: say how far.
+                Kind::Amount => format!("{:+.0}% at {:e}", (p.1.0 / thesis - 1.0) * 100.0, p.0),
+                Kind::Exponent => format!("{} at {:e}", tension(&Ok(p.1), thesis), p.0),
             }),
         Err(_) => "-".into(),
     };
@@ -205,7 +209,13 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
     let flat = stress
         .flattest
         .as_ref()
-        .map(|f| (f.sigma_y, f.sigma_y_error))
+        // The scan's lower end, 0, is where no yield stress flattens T_eff.
+        .map(|f| {
+            (
+                if f.sigma_y < 1e-12 { 0.0 } else { f.sigma_y },
+                f.sigma_y_error,
+            )
+        })
         .map_err(|e| e.clone());
     let mut out = vec![
         value_row(
