@@ -375,6 +375,65 @@ fn yield_table(md: &mut String, what: &str, y: &YieldStress, drag: &str) {
     md.push('\n');
 }
 
+/// The family's rates in the thesis's units under the k/2 hypothesis: our
+/// run at gdot is its run at gdot / 2, with half the stress; strains and
+/// lengths are the same, so every exponent is too. The Herschel-Bulkley
+/// fit becomes sigma_y / 2, A 2^(beta - 1), beta.
+fn units_table(md: &mut String, points: &[RatePoint], y: &YieldStress) {
+    use std::fmt::Write as _;
+    let cell = |v: Option<(f64, f64)>| match v {
+        Some((v, e)) if v.is_finite() => format!("{v:.2} +- {e:.2}"),
+        Some(_) => "no minimum".into(),
+        None => "-".into(),
+    };
+    let _ = writeln!(
+        md,
+        "In the thesis's units under the k/2 hypothesis (rate and stress halved):\n\n\
+         | gdot (thesis's units) | sigma | D_e | xi (C_vy) | xi (C_uy, 1%) | dgamma* |\n\
+         | --- | --- | --- | --- | --- | --- |"
+    );
+    for q in points {
+        let _ = writeln!(
+            md,
+            "| {:.1e} | {:.4e} +- {:.1e} | {:.3} +- {:.3} | {} | {} | {} |",
+            q.rate / 2.0,
+            q.sigma / 2.0,
+            q.sigma_error / 2.0,
+            q.d_e,
+            q.d_e_error,
+            cell(q.xi),
+            cell(q.xi_u),
+            q.dgamma_star
+                .filter(|d| d.0.is_finite())
+                .map_or("-".into(), |d| format!("{:.2e}", d.0)),
+        );
+    }
+    if let Ok(f) = &y.free {
+        let t = in_thesis_units(f);
+        let _ = writeln!(
+            md,
+            "\nIts free Herschel-Bulkley fit there: sigma_y = {:.3e} +- {:.1e}, A = {:.4} +- {:.4}, beta = {:.3} +- {:.3}.",
+            t.sigma_y, t.sigma_y_error, t.a, t.a_error, t.beta, t.beta_error
+        );
+    }
+    md.push('\n');
+}
+
+/// A Herschel-Bulkley fit of ours in the thesis's units under the k/2
+/// hypothesis: sigma'(gdot) = sigma(2 gdot) / 2 = sigma_y / 2 + A 2^(beta - 1) gdot^beta.
+fn in_thesis_units(f: &HbFit) -> HbFit {
+    let scale = 2f64.powf(f.beta - 1.0);
+    HbFit {
+        sigma_y: f.sigma_y / 2.0,
+        sigma_y_error: f.sigma_y_error / 2.0,
+        a: f.a * scale,
+        a_error: f.a_error * scale,
+        rate_min: f.rate_min / 2.0,
+        rate_max: f.rate_max / 2.0,
+        ..*f
+    }
+}
+
 /// The family's section of the thesis's protocol.
 pub(super) fn section(
     md: &mut String,
@@ -441,6 +500,7 @@ pub(super) fn section(
         u.dgamma_star_k_half
             .map_or("-".into(), |v| format!("{v:.2e}")),
     );
+    units_table(md, points, &p.elastic);
     let _ = writeln!(
         md,
         "| correlation length | durian's protocol | the thesis's protocol |\n| --- | --- | --- |\n\
@@ -596,6 +656,34 @@ mod tests {
         // (In a box where 1e-6's xi = 100 is below L/3.)
         let ranged = xi_fit(&points, 320.0, 0.0, Some(XI_U_RATES)).unwrap();
         assert_eq!((ranged.points, ranged.x_min, ranged.x_max), (4, 3e-6, 1e-4));
+    }
+
+    #[test]
+    fn a_flow_curve_in_the_thesis_units_is_the_fit_of_the_rescaled_curve() {
+        use crate::herschel_bulkley::{FlowPoint, fit};
+        let ours = |g: f64| 2.2e-3 + 0.03 * g.powf(0.4);
+        let rates = [1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5];
+        let point = |g: f64, s: f64| FlowPoint {
+            rate: g,
+            stress: s,
+            error: 1e-3 * s,
+        };
+        let f = fit(&rates.iter().map(|&g| point(g, ours(g))).collect::<Vec<_>>()).unwrap();
+        // The thesis's run at gdot is ours at 2 gdot with half the stress.
+        let direct = fit(&rates
+            .iter()
+            .map(|&g| point(g / 2.0, ours(g) / 2.0))
+            .collect::<Vec<_>>())
+        .unwrap();
+        let t = in_thesis_units(&f);
+        for (a, b) in [
+            (t.sigma_y, direct.sigma_y),
+            (t.a, direct.a),
+            (t.beta, direct.beta),
+        ] {
+            assert!((a / b - 1.0).abs() < 1e-6, "{a} against {b}");
+        }
+        assert!((t.sigma_y - 1.1e-3).abs() < 1e-9);
     }
 
     #[test]

@@ -649,11 +649,7 @@ mod tests {
             Ok(vec![(1e-4, (1.05, 0.1))]),
         );
         assert_eq!(row.verdict, "does not hold / holds");
-        assert!(
-            row.tension.starts_with("+20.0 errors at 1e-5"),
-            "{}",
-            row.tension
-        );
+        assert!(row.tension.starts_with("+200% at 1e-5"), "{}", row.tension);
         assert!(over_rates(&v, (1e-7, 1e-7)).is_err());
     }
 }
