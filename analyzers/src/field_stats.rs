@@ -117,9 +117,8 @@ impl FieldSet {
             .into_par_iter()
             .map(|(name, values)| {
                 let k = index(name);
-                let (c, s) =
+                let (c, s, ms) =
                     correlation_and_spectrum(fft, &values, ng, l, grid.tilt, fields[k].correlate);
-                let ms = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
                 (k, values, c, s, ms)
             })
             .collect();
@@ -467,7 +466,7 @@ mod tests {
                 .find(|f| f.0 == "eps")
                 .unwrap()
                 .1;
-            let (c, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt, true);
+            let (c, _, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt, true);
             let c = c.unwrap();
             // C_eps on a ring of radius 12 grid steps (6 length units, past the core).
             let at = |theta: f64| ray(&c, 48, theta, 12)[0].1;

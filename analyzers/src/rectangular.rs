@@ -201,7 +201,8 @@ fn snap(v: f64) -> f64 {
 }
 
 /// One frame's spectrum of a field, and its correlation if `correlate`,
-/// from one forward FFT.
+/// from one forward FFT, with the field's mean square `<f.f>` that
+/// normalises the spectrum.
 pub fn correlation_and_spectrum(
     fft: &Fft2,
     values: &[f64],
@@ -209,12 +210,12 @@ pub fn correlation_and_spectrum(
     l: f64,
     tilt: f64,
     correlate: bool,
-) -> (Option<Vec<f64>>, Vec<f64>) {
+) -> (Option<Vec<f64>>, Vec<f64>, f64) {
     let f = fft.forward(values);
     let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
     let c =
         correlate.then(|| correlation_map(&crate::spectra::correlation_of(fft, &f), ng, l, tilt));
-    (c, spectrum_map(&f, mean_square, ng, l, tilt))
+    (c, spectrum_map(&f, mean_square, ng, l, tilt), mean_square)
 }
 
 #[cfg(test)]
@@ -270,7 +271,7 @@ mod tests {
         let mut mean = MapMean::new(ng * ng);
         for tilt in [0.0, 0.25 * l, -0.5 * l] {
             let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-            let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
+            let (_, s, _) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
             mean.add(&s);
         }
         let s = mean.mean();
@@ -294,7 +295,7 @@ mod tests {
         let (kx, ky) = wavevector(1, 2, l, tilt);
         let fft = Fft2::new(ng);
         let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-        let (_, s) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
+        let (_, s, _) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
         let h = half(ng);
         let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
         // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.

@@ -170,6 +170,7 @@ impl Analyzer for VelocityField {
         let mut out = Emitter::new("velocity_field");
         let fields = self.fields.as_ref().map(|f| f.emit("", &mut out, false));
         let field = |name: &str| fields.as_ref().and_then(|f| f.get(name));
+        let eulerian = self.eulerian_curve();
         to_object(&Summary {
             window: [self.from, self.to],
             frames: self.fields.as_ref().map_or(0, |f| f.frames()),
@@ -182,8 +183,8 @@ impl Analyzer for VelocityField {
             tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
             grid_failures: self.failures.clone(),
             fields,
-            dgamma_star_eulerian: crossing(&self.eulerian_curve()),
-            c_prime_vy_eulerian: self.eulerian_curve(),
+            dgamma_star_eulerian: crossing(&eulerian),
+            c_prime_vy_eulerian: eulerian,
         })
     }
 

@@ -69,7 +69,9 @@ pub fn flattest(points: &[StressAndDiffusion]) -> Result<Flattest, String> {
             a = c;
         }
     }
-    let sigma_y = 0.5 * (a + b);
+    // A minimum at the scan's lower end stays there: the bracket [0, b]
+    // shrinks onto 0 without reaching it.
+    let sigma_y = if a == 0.0 { 0.0 } else { 0.5 * (a + b) };
     Ok(Flattest {
         sigma_y,
         spread: spread(points, sigma_y),

@@ -586,7 +586,7 @@ fn combine_exponents(fits: &[Option<PowerLaw>]) -> Option<(f64, f64)> {
 }
 
 /// A displacement window's fit of a run, by the window asked for.
-fn window_fit(
+pub(crate) fn window_fit(
     r: &RunSummary,
     window: f64,
     pick: fn(&WindowExponents) -> Option<PowerLaw>,

@@ -74,14 +74,34 @@ pub fn estimate(points: &[RateData], beta: f64) -> YieldStress {
     }
 }
 
+/// The rates of `points` with a stress and a positive D_e: those with a T_eff.
+fn with_d_e(points: &[RateData]) -> Vec<&RateData> {
+    points
+        .iter()
+        .filter(|p| p.stress.is_finite() && p.d_e.is_finite() && p.d_e > 0.0)
+        .collect()
+}
+
+fn measured(points: &[&RateData]) -> Vec<StressAndDiffusion> {
+    points
+        .iter()
+        .map(|p| StressAndDiffusion {
+            stress: p.stress,
+            d_e: p.d_e,
+        })
+        .collect()
+}
+
+/// T_eff's max/min over the rates of `points` that have one, at `sigma_y`.
+pub fn t_eff_spread(points: &[RateData], sigma_y: f64) -> f64 {
+    effective_temperature::spread(&measured(&with_d_e(points)), sigma_y)
+}
+
 /// The flattest T_eff over `points` with D_e measured, and its error by
 /// [`DRAWS`] parametric bootstrap draws (a fixed seed: the report is
 /// reproducible).
 pub fn flattest_with_error(points: &[RateData]) -> Result<FlattestWithError, String> {
-    let usable: Vec<&RateData> = points
-        .iter()
-        .filter(|p| p.stress.is_finite() && p.d_e.is_finite() && p.d_e > 0.0)
-        .collect();
+    let usable = with_d_e(points);
     // Two rates are always made flat by some sigma_y: no test of the claim.
     if usable.len() < 3 {
         return Err(format!(
@@ -89,14 +109,7 @@ pub fn flattest_with_error(points: &[RateData]) -> Result<FlattestWithError, Str
             usable.len()
         ));
     }
-    let measured: Vec<StressAndDiffusion> = usable
-        .iter()
-        .map(|p| StressAndDiffusion {
-            stress: p.stress,
-            d_e: p.d_e,
-        })
-        .collect();
-    let Flattest { sigma_y, spread } = effective_temperature::flattest(&measured)?;
+    let Flattest { sigma_y, spread } = effective_temperature::flattest(&measured(&usable))?;
     let mut rng = Rng::new(20);
     let mut values = Vec::with_capacity(DRAWS);
     for _ in 0..DRAWS {

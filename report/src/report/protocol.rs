@@ -6,7 +6,7 @@
 
 use crate::herschel_bulkley::HbFit;
 use crate::power_law::{self, PowerLaw};
-use crate::runs::{RatePoint, RunSummary, XI_U_WINDOW, combine};
+use crate::runs::{RatePoint, RunSummary, WindowCurves, XI_U_WINDOW, combine, window_fit};
 use crate::spectral_window;
 use crate::yield_stress::{self, RateData, YieldStress};
 use serde_json::{Value, json};
@@ -149,9 +149,13 @@ fn over_seeds(runs: &[&RunSummary], way: Way) -> Option<(f64, f64)> {
     (!v.is_empty()).then(|| combine(&v))
 }
 
+/// A run's curves of displacement window `w` (None where its digest has none).
+fn window(r: &RunSummary, w: f64) -> Option<&WindowCurves> {
+    r.curves.windows.iter().find(|c| c.window == w)
+}
+
 /// The spectral exponents of the runs of one rate.
 fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
-    let window = |r: &RunSummary, w: f64| r.curves.windows.iter().find(|c| c.window == w).cloned();
     // None: not measured (no window); NaN: no minimum inside the box.
     let xi_at = |r: &RunSummary, w: f64| r.xi_u_windows.iter().find(|p| p.0 == w).map(|p| p.1);
     let thesis = |curve: &[(f64, f64)], xi: Option<f64>, l: f64| {
@@ -159,17 +163,10 @@ fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
             .then(|| spectral_window::fit(curve, xi?, l).ok())
             .flatten()
     };
-    let durian_window = |r: &RunSummary, w: f64, eps: bool| {
-        r.exponents
-            .windows
-            .iter()
-            .find(|x| x.window == w)
-            .and_then(|x| if eps { x.eps_kx } else { x.uy_kx })
-    };
     let xi_v = |r: &RunSummary| r.xi;
     let eps = |w: f64| -> Ways {
         vec![
-            over_seeds(runs, &|r| durian_window(r, w, true)),
+            over_seeds(runs, &|r| window_fit(r, w, |x| x.eps_kx)),
             over_seeds(runs, &|r| thesis(&window(r, w)?.s_eps_kx, xi_at(r, w), r.l)),
             over_seeds(runs, &|r| {
                 thesis(&window(r, w)?.s_eps_spectral_kx, xi_at(r, w), r.l)
@@ -187,7 +184,7 @@ fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
             over_seeds(runs, &|r| thesis(&r.curves.s_vy_kx_pooled, xi_v(r), r.l)),
         ],
         uy: vec![
-            over_seeds(runs, &|r| durian_window(r, XI_U_WINDOW, false)),
+            over_seeds(runs, &|r| window_fit(r, XI_U_WINDOW, |x| x.uy_kx)),
             over_seeds(runs, &|r| {
                 thesis(&window(r, XI_U_WINDOW)?.s_uy_kx, xi_at(r, XI_U_WINDOW), r.l)
             }),
@@ -204,13 +201,9 @@ fn spectrum_row(rate: f64, runs: &[&RunSummary]) -> SpectrumRow {
     }
 }
 
-/// The yield stress three ways from one stress series of `points`.
-fn yield_stress_of(
-    points: &[RatePoint],
-    drag: &str,
-    stress: fn(&RatePoint) -> (f64, f64),
-) -> YieldStress {
-    let data: Vec<RateData> = points
+/// One stress series of `points` with their D_e, as the yield-stress fits take it.
+fn rate_data(points: &[RatePoint], stress: fn(&RatePoint) -> (f64, f64)) -> Vec<RateData> {
+    points
         .iter()
         .map(|p| {
             let (s, e) = stress(p);
@@ -222,8 +215,7 @@ fn yield_stress_of(
                 d_e_error: p.d_e_error,
             }
         })
-        .collect();
-    yield_stress::estimate(&data, thesis_beta(drag))
+        .collect()
 }
 
 /// The thesis's protocol for a family: `points` its rates (all), `runs`
@@ -236,9 +228,15 @@ pub(super) fn fit_family(
     fit_rates: Option<(f64, f64)>,
 ) -> ProtocolFits {
     let fitted = super::fits::in_rates(points, fit_rates);
-    let elastic = yield_stress_of(&fitted, drag, |p| (p.sigma, p.sigma_error));
-    let total = (drag == "pair" && fitted.iter().any(|p| p.sigma_total.is_finite()))
-        .then(|| yield_stress_of(&fitted, drag, |p| (p.sigma_total, p.sigma_total_error)));
+    let beta = thesis_beta(drag);
+    let elastic_data = rate_data(&fitted, |p| (p.sigma, p.sigma_error));
+    let elastic = yield_stress::estimate(&elastic_data, beta);
+    let total = (drag == "pair" && fitted.iter().any(|p| p.sigma_total.is_finite())).then(|| {
+        yield_stress::estimate(
+            &rate_data(&fitted, |p| (p.sigma_total, p.sigma_total_error)),
+            beta,
+        )
+    });
     let xi_of = |f: fn(&RatePoint) -> Option<(f64, f64)>| -> Vec<(f64, Option<(f64, f64)>)> {
         points.iter().map(|p| (p.rate, f(p))).collect()
     };
@@ -255,14 +253,6 @@ pub(super) fn fit_family(
             spectrum_row(p.rate, &at)
         })
         .collect();
-    let stress_points: Vec<crate::effective_temperature::StressAndDiffusion> = fitted
-        .iter()
-        .filter(|p| p.sigma.is_finite() && p.d_e.is_finite() && p.d_e > 0.0)
-        .map(|p| crate::effective_temperature::StressAndDiffusion {
-            stress: p.sigma,
-            d_e: p.d_e,
-        })
-        .collect();
     let sy = thesis_sigma_y(drag);
     let xi_u_points: Vec<(f64, f64)> = points
         .iter()
@@ -273,8 +263,8 @@ pub(super) fn fit_family(
         .filter_map(|p| Some((p.rate, p.dgamma_star?.0)))
         .collect();
     let units = Units {
-        spread_same: crate::effective_temperature::spread(&stress_points, sy),
-        spread_k_half: crate::effective_temperature::spread(&stress_points, 2.0 * sy),
+        spread_same: yield_stress::t_eff_spread(&elastic_data, sy),
+        spread_k_half: yield_stress::t_eff_spread(&elastic_data, 2.0 * sy),
         xi_u_same: log_interpolate(&xi_u_points, 1e-4),
         xi_u_k_half: log_interpolate(&xi_u_points, 2e-4),
         dgamma_star_same: log_interpolate(&stars, 1e-4),
@@ -356,7 +346,7 @@ fn yield_table(md: &mut String, what: &str, y: &YieldStress, drag: &str) {
                 "| flattest T_eff = D_e (sigma - sigma_y) | {} +- {:.1e} (bootstrap, {} draws) | - | T_eff max/min {:.3} | {} | {:.1e} |",
                 // The scan runs over 0 <= sigma_y < min sigma: at its lower
                 // end no positive yield stress flattens T_eff.
-                if f.sigma_y < 1e-12 {
+                if f.sigma_y == 0.0 {
                     "0 (the lower end of the scan)".to_string()
                 } else {
                     format!("{:.3e}", f.sigma_y)

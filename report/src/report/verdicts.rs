@@ -209,13 +209,7 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
     let flat = stress
         .flattest
         .as_ref()
-        // The scan's lower end, 0, is where no yield stress flattens T_eff.
-        .map(|f| {
-            (
-                if f.sigma_y < 1e-12 { 0.0 } else { f.sigma_y },
-                f.sigma_y_error,
-            )
-        })
+        .map(|f| (f.sigma_y, f.sigma_y_error))
         .map_err(|e| e.clone());
     let mut out = vec![
         value_row(
