@@ -1,5 +1,7 @@
-"""The fidelity table of bench/adaptive/fidelity: fixed-step Heun against
-adaptive RKC, N = 1240, from the runs in $DURIAN_FIDELITY_DIR."""
+"""The fidelity table of bench/adaptive/fidelity (fixed-step Heun against
+adaptive RKC, mean drag) and of bench/pair_drag/fidelity (fixed-step Euler
+against RKC, pair drag, with DURIAN_FIDELITY_DRAG=pair), N = 1240, from the
+runs in $DURIAN_FIDELITY_DIR."""
 import json, os, sys, glob, math
 import numpy as np
 from scipy import stats
@@ -7,6 +9,10 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 DIR = os.environ.get('DURIAN_FIDELITY_DIR', '/tmp/durian-fidelity')
+PAIR = os.environ.get('DURIAN_FIDELITY_DRAG', 'mean') == 'pair'
+# The reference (fixed step) and the adaptive run, as the run folders name them.
+REF, ADA = ('euler', 'rkc') if PAIR else ('heun', 'rkc')
+REF_NAME = 'Euler, default dt' if PAIR else 'Heun dt = 0.1'
 
 
 def gammas(log, frm=0.3):
@@ -23,16 +29,20 @@ def get(d, path):
         d = d[k]
     return d
 
-rows = [('sigma_xy', 'rheology', 'sigma_xy.mean'), ('<Gamma>', 'dissipation', 'gamma.mean'),
+rows = [('sigma_xy', 'rheology', 'sigma_xy.mean')]
+if PAIR:
+    rows += [('sigma_drag_xy', 'rheology', 'sigma_drag_xy.mean'),
+             ('sigma_xy + sigma_drag_xy', 'rheology', 'sigma_total_xy.mean')]
+rows += [('<Gamma>', 'dissipation', 'gamma.mean'),
         ('sum rule (rel.)', 'dissipation', 'sum_rule_relative_difference'),
         ('D_e', 'diffusion', 'd_e'), ('xi (v_y)', 'velocity_field', 'fields.vy.xi')]
 for rate in sys.argv[1:]:
     print(f"\n### gdot = {rate}, N = 1240, 4 seeds each, steady window strain 0.3 .. 1.0\n")
-    print("| quantity | Heun dt = 0.1 | RKC | difference / combined SE |")
+    print(f"| quantity | {REF_NAME} | RKC | difference / combined SE |")
     print("| --- | --- | --- | --- |")
     for name, an, path in rows:
         vals = {}
-        for m in ['heun', 'rkc']:
+        for m in [REF, ADA]:
             v = []
             for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]')):
                 try:
@@ -40,7 +50,7 @@ for rate in sys.argv[1:]:
                 except (KeyError, FileNotFoundError, TypeError):
                     pass
             vals[m] = np.array(v)
-        h, k = vals['heun'], vals['rkc']
+        h, k = vals[REF], vals[ADA]
         if len(h) < 2 or len(k) < 2:
             print(f"| {name} | {h} | {k} | n/a |"); continue
         se = math.sqrt(h.var(ddof=1) / len(h) + k.var(ddof=1) / len(k))
@@ -49,19 +59,19 @@ for rate in sys.argv[1:]:
         print(f"| {name} | {fmt(h)} | {fmt(k)} | {z:+.2f} |")
     # P(Gamma): pooled samples at the same instants, log bins, chi^2 on
     # counts divided by the statistical inefficiency 1 + 2 tau of Gamma.
-    g = {m: np.concatenate([gammas(f'{d}/frames.mcap') for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]'))]) for m in ['heun', 'rkc']}
+    g = {m: np.concatenate([gammas(f'{d}/frames.mcap') for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]'))]) for m in [REF, ADA]}
     taus = [json.load(open(f'{d}/dissipation.json'))['gamma']['tau'] for d in glob.glob(f'{DIR}/*-r{rate}-s[1-4]')]
     ineff = 1 + 2 * float(np.mean(taus))
-    lo = max(min(g['heun'][g['heun'] > 0].min(), g['rkc'][g['rkc'] > 0].min()), 1e-6)
-    edges = np.logspace(np.log10(lo), np.log10(max(g['heun'].max(), g['rkc'].max())) + 1e-9, 21)
-    a, _ = np.histogram(g['heun'], edges); b, _ = np.histogram(g['rkc'], edges)
+    lo = max(min(g[REF][g[REF] > 0].min(), g[ADA][g[ADA] > 0].min()), 1e-6)
+    edges = np.logspace(np.log10(lo), np.log10(max(g[REF].max(), g[ADA].max())) + 1e-9, 21)
+    a, _ = np.histogram(g[REF], edges); b, _ = np.histogram(g[ADA], edges)
     keep = (a + b) >= 10 * ineff
     a, b = a[keep] / ineff, b[keep] / ineff
     na, nb = a.sum(), b.sum()
     chi2 = float(np.sum((math.sqrt(nb / na) * a - math.sqrt(na / nb) * b) ** 2 / (a + b)))
     dof = int(keep.sum()) - 1
     p = 1 - stats.chi2.cdf(chi2, dof)
-    ks = stats.ks_2samp(g['heun'], g['rkc'])
-    print(f"\nP(Gamma): {len(g['heun'])} vs {len(g['rkc'])} samples, {dof + 1} log bins with enough counts, "
+    ks = stats.ks_2samp(g[REF], g[ADA])
+    print(f"\nP(Gamma): {len(g[REF])} vs {len(g[ADA])} samples, {dof + 1} log bins with enough counts, "
           f"counts / (1 + 2 tau) = /{ineff:.1f}: chi2 = {chi2:.1f} for {dof} dof, p = {p:.2f} "
           f"(KS on raw samples, ignoring correlation: D = {ks.statistic:.3f})")

@@ -303,8 +303,17 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     );
     if let Some(st) = &outcome.step_stats {
         let time = end.time.max(f64::MIN_POSITIVE);
+        // Pair drag solves for its velocities at every stage; mean drag has none.
+        let (solves, fixed) = if st.velocity_solves > 0 {
+            (
+                format!(", {} velocity solves", st.velocity_solves),
+                "fixed-step Euler at dt = 0.05: 20",
+            )
+        } else {
+            (String::new(), "fixed-step Heun at dt = 0.1: 20")
+        };
         eprintln!(
-            "durian: rkc: {} steps ({} refused), dt {} .. {}, {} force evaluations ({} per unit time; fixed-step Heun at dt = 0.1: 20)",
+            "durian: rkc: {} steps ({} refused), dt {} .. {}, {} force evaluations{solves} ({} per unit time; {fixed})",
             st.taken,
             st.rejected,
             num(st.dt_min),

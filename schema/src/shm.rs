@@ -320,6 +320,7 @@ pub struct ObservablesRecord {
     pub step_dt: f64,
     pub solver_iterations: u64,
     pub solver_residual: f64,
+    pub velocity_solves: u64,
     /// The record's number on the bus, from 0 for each publisher (left 0
     /// for the publisher to set): a reader that sees it jump has missed
     /// records. Not part of `Observables` (a log has every record).
@@ -366,6 +367,7 @@ observables_record_fields!(
     step_dt,
     solver_iterations,
     solver_residual,
+    velocity_solves,
 );
 
 impl ObservablesRecord {

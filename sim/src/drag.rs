@@ -23,6 +23,8 @@ pub struct Evaluation {
     pub factorized: bool,
     /// Contacts the factor followed by rank-one updates (pair drag).
     pub updates: u32,
+    /// Velocity solves behind this evaluation (pair drag: one).
+    pub solves: u32,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -10,11 +10,56 @@ use crate::drag::{
     particle_chunks,
 };
 use crate::forces::{self, BLOCK};
-use crate::rkc::{Rkc, StepStats};
+use crate::rkc::{Rkc, StepStats, Velocities};
 use crate::system::{System, team_for};
 
 // Mean drag's integrators were defined here before pair drag's joined them.
 pub use crate::choices::Integrator;
+
+/// Mean drag's non-affine velocities `F / b`, for [`Rkc`]: a force pass.
+pub struct Drift;
+
+impl Velocities for Drift {
+    fn velocities(&mut self, sys: &mut System, _gdot: f64) -> Result<Evaluation, Instability> {
+        let (totals, v2) = sys.forces_and_velocities();
+        Ok(Evaluation {
+            totals,
+            dissipation: sys.b * v2,
+            ..Default::default()
+        })
+    }
+
+    /// `lambda_max(H) / b`, with `H v ~ -(F(r + h v) - F(r)) / h` from
+    /// finite differences of the forces (`h v` at most 1e-7 long).
+    fn stiffest_rate(
+        &mut self,
+        sys: &mut System,
+        start: Vec<[f64; 2]>,
+        iterations: usize,
+        stats: &mut StepStats,
+    ) -> (f64, Vec<[f64; 2]>) {
+        let n = sys.n();
+        let (x0, y0, ux0, uy0) = (sys.x.clone(), sys.y.clone(), sys.ux.clone(), sys.uy.clone());
+        let (f0x, f0y) = (sys.fx.clone(), sys.fy.clone());
+        let (lambda, v) = crate::stability::power_iteration(start, iterations, |v| {
+            let vmax = v.iter().map(|a| a[0].hypot(a[1])).fold(0.0, f64::max);
+            let h = 1e-7 / vmax.max(1e-300);
+            for i in 0..n {
+                sys.x[i] = x0[i] + h * v[i][0];
+                sys.y[i] = y0[i] + h * v[i][1];
+                sys.ux[i] = ux0[i] + h * v[i][0];
+                sys.uy[i] = uy0[i] + h * v[i][1];
+            }
+            sys.forces();
+            stats.force_evaluations += 1;
+            (0..n)
+                .map(|i| [-(sys.fx[i] - f0x[i]) / h, -(sys.fy[i] - f0y[i]) / h])
+                .collect()
+        });
+        (sys.x, sys.y, sys.ux, sys.uy, sys.fx, sys.fy) = (x0, y0, ux0, uy0, f0x, f0y);
+        (lambda / sys.b, v)
+    }
+}
 
 pub struct MeanDrag {
     pub integrator: Integrator,
@@ -77,19 +122,13 @@ impl DragLaw for MeanDrag {
     fn evaluate(
         &mut self,
         sys: &mut System,
-        _gdot: f64,
+        gdot: f64,
         _step: u64,
     ) -> Result<Evaluation, Instability> {
-        let (totals, v2) = match self.rkc.as_mut() {
-            Some(rkc) => rkc.evaluate(sys),
-            None => sys.forces_and_velocities(),
-        };
-        let dissipation = sys.b * v2;
-        Ok(Evaluation {
-            totals,
-            dissipation,
-            ..Default::default()
-        })
+        match self.rkc.as_mut() {
+            Some(rkc) => rkc.evaluate(sys, &mut Drift, gdot),
+            None => Drift.velocities(sys, gdot),
+        }
     }
 
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
@@ -98,7 +137,7 @@ impl DragLaw for MeanDrag {
             Integrator::Heun => self.heun(sys, gdot, dt, strain_next),
             Integrator::Rkc => {
                 let rkc = self.rkc.as_mut().expect("an RKC integrator");
-                rkc.advance(sys, gdot, dt, strain_next)
+                rkc.advance(sys, &mut Drift, gdot, dt, strain_next)
             }
             Integrator::SemiImplicit => unreachable!("refused by MeanDrag::new"),
         }

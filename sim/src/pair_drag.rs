@@ -21,11 +21,17 @@
 //!   Euler), so it is stable at any dt for the drag part; the elastic force
 //!   is explicit. The affine-acceleration term `-m gdot w_y x^` is kept.
 //!   Positions then advance with the new velocity (semi-implicit Euler).
+//!
+//! Massless pair drag is a first-order system like mean drag, `dr/dt =
+//! gdot y x^ + w(r)`, so it is integrated either by the fixed-step Euler
+//! above or by [`crate::rkc`] under error control, one velocity solve per
+//! stage ([`PairDrag::adaptive`]).
 
 use crate::choices::{Drag, Integrator};
 use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
 use crate::forces::Totals;
+use crate::rkc::{Rkc, StepStats, Velocities};
 use crate::system::System;
 
 pub struct PairDrag {
@@ -44,6 +50,8 @@ pub struct PairDrag {
     old_y: Vec<f64>,
     /// Per particle: its contacts' `sum dy`.
     affine: Vec<f64>,
+    /// The adaptive integrator (massless only), none for the fixed step.
+    rkc: Option<Rkc>,
 }
 
 impl PairDrag {
@@ -60,7 +68,22 @@ impl PairDrag {
             old_x: Vec::new(),
             old_y: Vec::new(),
             affine: Vec::new(),
+            rkc: None,
         }
+    }
+
+    /// Massless pair drag under [`Rkc`] with steps under the local error
+    /// `step_tolerance` (a length); `dt` is then the interval between
+    /// samples and enters no equation.
+    pub fn adaptive(regularization: f64, tolerance: f64, step_tolerance: f64) -> Self {
+        let mut law = Self::new(0.0, 1.0, regularization, tolerance);
+        law.rkc = Some(Rkc::new(step_tolerance));
+        law
+    }
+
+    /// The RKC integrator, if this is one (to set a fixed step).
+    pub fn rkc_mut(&mut self) -> Option<&mut Rkc> {
+        self.rkc.as_mut()
     }
 
     /// The diagonal shift `m/dt + eps b` of the velocity system.
@@ -210,20 +233,10 @@ impl PairDrag {
     }
 }
 
-impl DragLaw for PairDrag {
-    fn drag(&self) -> Drag {
-        Drag::Pair
-    }
-
-    fn integrator(&self) -> Integrator {
-        if self.mass > 0.0 {
-            Integrator::SemiImplicit
-        } else {
-            Integrator::Euler
-        }
-    }
-
-    fn evaluate(
+impl PairDrag {
+    /// Forces, the contact network and the velocity solve at the current
+    /// state (the fixed step's evaluation, and each RKC stage's).
+    fn solve_at(
         &mut self,
         sys: &mut System,
         gdot: f64,
@@ -293,15 +306,100 @@ impl DragLaw for PairDrag {
             iterations,
             factorized: solve.factorized,
             updates: solve.updates,
+            solves: 1,
         })
+    }
+}
+
+impl Velocities for PairDrag {
+    fn velocities(&mut self, sys: &mut System, gdot: f64) -> Result<Evaluation, Instability> {
+        // (Between samples no step number is at hand; a failed solve
+        // refuses the stage's step, see `Rkc`.)
+        self.solve_at(sys, gdot, 0)
+    }
+
+    /// `lambda_max(M^-1 H)` on the network of the state, with `H v` from
+    /// the contacts ([`PairDrag::hessian_times`]) and `M^-1` by the solve
+    /// ([`PairDrag::mobility`]): the shear source's own dependence on the
+    /// positions is of order gdot and left out (RKC's safety factor and its
+    /// refusal of a step whose error is far above the tolerance cover it).
+    fn stiffest_rate(
+        &mut self,
+        sys: &mut System,
+        start: Vec<[f64; 2]>,
+        iterations: usize,
+        stats: &mut StepStats,
+    ) -> (f64, Vec<[f64; 2]>) {
+        // The network of this state (a refused step leaves the last trial's),
+        // and the state's forces back afterwards.
+        let (fx, fy) = (sys.fx.clone(), sys.fy.clone());
+        self.take_network(sys);
+        stats.force_evaluations += 1;
+        let out = crate::stability::power_iteration(start, iterations, |v| {
+            let hv = self.hessian_times(sys, v);
+            stats.velocity_solves += 1;
+            self.mobility(sys, &hv)
+        });
+        (sys.fx, sys.fy) = (fx, fy);
+        out
+    }
+}
+
+impl DragLaw for PairDrag {
+    fn drag(&self) -> Drag {
+        Drag::Pair
+    }
+
+    fn integrator(&self) -> Integrator {
+        if self.rkc.is_some() {
+            Integrator::Rkc
+        } else if self.mass > 0.0 {
+            Integrator::SemiImplicit
+        } else {
+            Integrator::Euler
+        }
+    }
+
+    fn evaluate(
+        &mut self,
+        sys: &mut System,
+        gdot: f64,
+        step: u64,
+    ) -> Result<Evaluation, Instability> {
+        match self.rkc.take() {
+            Some(mut rkc) => {
+                let e = rkc.evaluate(sys, self, gdot);
+                self.rkc = Some(rkc);
+                e
+            }
+            None => self.solve_at(sys, gdot, step),
+        }
     }
 
     fn advance(&mut self, sys: &mut System, gdot: f64, dt: f64, strain_next: f64) -> (f64, usize) {
-        euler_step(sys, gdot, dt, strain_next)
+        match self.rkc.take() {
+            Some(mut rkc) => {
+                let moved = rkc.advance(sys, self, gdot, dt, strain_next);
+                self.rkc = Some(rkc);
+                moved
+            }
+            None => euler_step(sys, gdot, dt, strain_next),
+        }
+    }
+
+    fn step_stats(&self) -> Option<&StepStats> {
+        self.rkc.as_ref().map(|r| &r.stats)
+    }
+
+    fn step_stats_mut(&mut self) -> Option<&mut StepStats> {
+        self.rkc.as_mut().map(|r| &mut r.stats)
     }
 
     fn forget_caches(&mut self, sys: &mut System) {
         self.solver.forget();
+        if let Some(rkc) = self.rkc.as_mut() {
+            rkc.forget();
+        }
         sys.neighbors.invalidate();
     }
 }

@@ -29,10 +29,13 @@ pub struct SimParams {
     /// Time step; default 0.1 (mean drag) or 0.05 (pair drag), scaled down
     /// above gdot = 1e-3 as the thesis does. With the adaptive integrator
     /// ("rkc") the interval between samples of the state (observables,
-    /// frames), default 1e-4 / gdot (at least 0.1): it takes steps of its own.
+    /// frames), default 1e-4 / gdot, at least 0.1 (mean drag) or 1 (pair
+    /// drag, at most a frame's strain): it takes steps of its own.
     pub dt: Option<f64>,
     /// Mean drag: "heun" (default, the thesis's predictor-corrector),
-    /// "euler", or "rkc" (Runge-Kutta-Chebyshev, adaptive steps).
+    /// "euler", or "rkc" (Runge-Kutta-Chebyshev, adaptive steps). Massless
+    /// pair drag: "euler" (fixed step, a velocity solve each) or "rkc" (a
+    /// solve per stage); with mass its own semi-implicit scheme.
     pub integrator: Option<Integrator>,
     /// Adaptive integrator: the largest local error of one step in any
     /// particle's non-affine displacement (length units).
@@ -227,20 +230,27 @@ impl SimParams {
             ));
         }
         match (p.integrator, p.drag) {
-            (Some(integrator), Drag::Pair) => {
+            (Some(Integrator::Heun), Drag::Pair) => {
+                return Err(bad(
+                    "integrator",
+                    Integrator::Heun,
+                    "pair drag takes euler (fixed step) or rkc (adaptive; massless only)",
+                ));
+            }
+            (Some(integrator), Drag::Pair) if p.mass > 0.0 => {
                 return Err(bad(
                     "integrator",
                     integrator,
-                    "pair drag has its own scheme (massless: velocity solve + Euler; finite mass: semi-implicit Euler)",
+                    "pair drag with mass has its own scheme (semi-implicit Euler: drag implicit, elastic force explicit); leave the integrator unset",
                 ));
             }
             // Not in a launch file nor on the command line (neither can
             // spell it), but a library user can set it.
-            (Some(Integrator::SemiImplicit), Drag::Mean) => {
+            (Some(Integrator::SemiImplicit), _) => {
                 return Err(bad(
                     "integrator",
                     Integrator::SemiImplicit,
-                    "is pair drag's scheme with mass; mean drag takes euler, heun or rkc",
+                    "is pair drag's scheme with mass, chosen by setting the mass",
                 ));
             }
             _ => {}
@@ -248,7 +258,7 @@ impl SimParams {
         let integrator = match p.drag {
             Drag::Mean => p.integrator.unwrap_or(Integrator::Heun),
             Drag::Pair if p.mass > 0.0 => Integrator::SemiImplicit,
-            Drag::Pair => Integrator::Euler,
+            Drag::Pair => p.integrator.unwrap_or(Integrator::Euler),
         };
         let adaptive = integrator.is_adaptive();
         if adaptive {
@@ -332,6 +342,13 @@ impl SimParams {
             Some(dt) => {
                 positive("dt", dt)?;
                 dt
+            }
+            // Pair drag's stages are solves and its relaxation time about
+            // 0.5 (mean drag's 0.1): samples closer than a time unit would
+            // cut steps that its error allows, so they are no closer, short
+            // of the frames' own interval.
+            None if adaptive && p.drag == Drag::Pair => {
+                (1e-4 / gdot).max(1.0).min(p.frame_strain / gdot)
             }
             None if adaptive => (1e-4 / gdot).max(0.1),
             None => {

@@ -241,10 +241,11 @@ fn sum_rule(c: &Collect, from_strain: f64) -> (f64, f64, f64) {
     let info = c.info.as_ref().unwrap();
     let area = info.lx * info.ly;
     let obs = &c.observables;
-    let dt = info.dt;
     let mut q = 0.0;
     let mut w = 0.0;
     for pair in obs.windows(2) {
+        // (Observables need not come every step.)
+        let dt = pair[1].time - pair[0].time;
         q += 0.5 * (pair[0].dissipation + pair[1].dissipation) * dt;
         let total = |o: &Observables| o.sigma_xy + o.sigma_drag_xy;
         w += 0.5 * (total(&pair[0]) + total(&pair[1])) * area * info.shear_rate * dt;
@@ -529,32 +530,69 @@ fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// RKC on either law at the local error `tol`.
+fn adaptive(drag: Drag, tol: f64) -> Box<dyn DragLaw> {
+    match drag {
+        Drag::Mean => Box::new(MeanDrag::adaptive(tol)),
+        Drag::Pair => Box::new(PairDrag::adaptive(1e-4, 1e-12, tol)),
+    }
+}
+
+/// RKC with exactly steps of `tau` (no error control), on either law.
+fn fixed_rkc(drag: Drag, tau: f64) -> Box<dyn DragLaw> {
+    match drag {
+        Drag::Mean => {
+            let mut law = MeanDrag::adaptive(1e-3);
+            law.rkc_mut().unwrap().fixed_step = Some(tau);
+            Box::new(law)
+        }
+        Drag::Pair => {
+            let mut law = PairDrag::adaptive(1e-4, 1e-12, 1e-3);
+            law.rkc_mut().unwrap().fixed_step = Some(tau);
+            Box::new(law)
+        }
+    }
+}
+
 #[test]
 fn rkc_is_second_order_and_its_error_falls_with_the_tolerance() {
     let mut start = dense(200, 0.0, ContactLaw::Harmonic, 23);
     packing::relax(&mut start, 1e-12, 1_000_000, false);
+    for drag in [Drag::Mean, Drag::Pair] {
+        rkc_order_and_tolerance(&start, drag);
+    }
+}
+
+fn rkc_order_and_tolerance(start: &System, drag: Drag) {
     // The order, where the motion is smooth (no contact opens or closes):
     // the relaxation of a small kick, unsheared, in fixed steps of two
-    // stages. Halving the step divides the error by 4.
+    // stages. Halving the step divides the error by 4. (Pair drag: the
+    // kick is 10x smaller, as its relaxation is 5x slower and a contact
+    // change would make its velocities jump.)
+    let kick = if drag == Drag::Mean { 1e-4 } else { 1e-5 };
     let mut kicked = start.clone();
     for i in 0..kicked.n() {
-        kicked.x[i] += 1e-4 * ((i * 37 % 11) as f64 - 5.0);
-        kicked.y[i] += 1e-4 * ((i * 53 % 7) as f64 - 3.0);
+        kicked.x[i] += kick * ((i * 37 % 11) as f64 - 5.0);
+        kicked.y[i] += kick * ((i * 53 % 7) as f64 - 3.0);
     }
     let span = 20.0;
-    let fine = displacement_after(
-        &kicked,
-        &mut MeanDrag::new(Integrator::Heun),
-        0.0,
-        span,
-        1e-3,
-    );
+    // Heun at a small step, or (pair drag, whose fixed step is Euler's)
+    // RKC's own at one.
+    let fine = match drag {
+        Drag::Mean => displacement_after(
+            &kicked,
+            &mut MeanDrag::new(Integrator::Heun),
+            0.0,
+            span,
+            1e-3,
+        ),
+        Drag::Pair => displacement_after(&kicked, fixed_rkc(drag, 2e-3).as_mut(), 0.0, span, span),
+    };
     let fixed = |tau: f64| {
-        let mut law = MeanDrag::adaptive(1e-3);
-        law.rkc_mut().unwrap().fixed_step = Some(tau);
-        let u = displacement_after(&kicked, &mut law, 0.0, span, span);
+        let mut law = fixed_rkc(drag, tau);
+        let u = displacement_after(&kicked, law.as_mut(), 0.0, span, span);
         let st = law.step_stats().unwrap();
-        assert_eq!(st.stages_last, 2, "tau {tau}");
+        assert_eq!(st.stages_last, 2, "{drag}: tau {tau}");
         assert_eq!(st.taken, (span / tau).round() as u64);
         largest_difference(&u, &fine)
     };
@@ -562,37 +600,50 @@ fn rkc_is_second_order_and_its_error_falls_with_the_tolerance() {
     let order = (e1 / e2).log2();
     assert!(
         (1.8..2.3).contains(&order),
-        "fixed-step errors {e1:e}, {e2:e}: order {order}"
+        "{drag}: fixed-step errors {e1:e}, {e2:e}: order {order}"
     );
     // Under error control, sheared (contacts open and close): the error
     // falls with the tolerance, in more steps. A second-order method held
     // at an error tol per step takes steps ~ tol^(1/3) and ends between tol
     // (errors damped) and tol^(2/3) (errors accumulated): measured here
-    // ~tol^0.5.
+    // ~tol^0.5 (mean drag), ~tol^0.6-0.9 (pair drag).
     let (gdot, span) = (1e-3, 100.0);
-    let reference = displacement_after(
-        &start,
-        &mut MeanDrag::new(Integrator::Heun),
-        gdot,
-        span,
-        5e-4,
-    );
+    // (Pair drag: its own at a far tighter tolerance, as Euler would need
+    // a million steps.)
+    let reference = match drag {
+        Drag::Mean => displacement_after(
+            start,
+            &mut MeanDrag::new(Integrator::Heun),
+            gdot,
+            span,
+            5e-4,
+        ),
+        Drag::Pair => displacement_after(start, adaptive(drag, 1e-8).as_mut(), gdot, span, span),
+    };
     let mut last: Option<(f64, u64)> = None;
     for tol in [1e-3, 1e-4, 1e-5, 1e-6] {
-        let mut law = MeanDrag::adaptive(tol);
-        let u = displacement_after(&start, &mut law, gdot, span, span);
+        let mut law = adaptive(drag, tol);
+        let u = displacement_after(start, law.as_mut(), gdot, span, span);
         let err = largest_difference(&u, &reference);
-        let taken = law.step_stats().unwrap().taken;
-        eprintln!("tol {tol:e}: error {err:e} in {taken} steps");
+        let st = law.step_stats().unwrap();
+        let taken = st.taken;
+        eprintln!("{drag}: tol {tol:e}: error {err:e} in {taken} steps");
+        if drag == Drag::Pair {
+            // A solve per stage, and one per iteration of each estimate of
+            // the spectral radius.
+            assert!(st.velocity_solves >= st.force_evaluations - 1, "{st:?}");
+        } else {
+            assert_eq!(st.velocity_solves, 0);
+        }
         if let Some((e, steps)) = last {
             let slope = (e / err).log10();
             assert!(
                 (0.25..1.0).contains(&slope),
-                "tol {tol:e}: error {err:e} after {e:e} at 10x the tolerance (slope {slope})"
+                "{drag}: tol {tol:e}: error {err:e} after {e:e} at 10x the tolerance (slope {slope})"
             );
             assert!(taken > steps, "tol {tol:e}: {taken} steps, {steps} at 10x");
         }
-        assert!(err < 30.0 * tol, "tol {tol:e}: error {err:e}");
+        assert!(err < 30.0 * tol, "{drag}: tol {tol:e}: error {err:e}");
         last = Some((err, taken));
     }
 }
@@ -617,12 +668,25 @@ fn steady_mean(c: &Collect, from: f64, value: impl Fn(&Observables) -> f64) -> (
 }
 
 #[test]
-fn a_slow_rkc_run_samples_at_exact_strains_and_agrees_with_heun() {
+fn a_slow_rkc_run_samples_at_exact_strains_and_agrees_with_the_fixed_step() {
+    for drag in [Drag::Mean, Drag::Pair] {
+        rkc_samples_and_steady_state(drag);
+    }
+}
+
+/// RKC against the fixed step of `drag` (mean drag: Heun, dt = 0.1; pair
+/// drag: Euler, dt = 0.05) at gdot = 1e-4, sampled at the same instants.
+fn rkc_samples_and_steady_state(drag: Drag) {
     let gdot = 1e-4;
-    let mut p = params(Drag::Mean, 300, gdot, 0.6);
+    let mut p = params(drag, 300, gdot, 0.6);
     p.frame_strain = 0.01;
-    // Heun's observables at the instants RKC samples (every 1e-4 strain).
-    p.observable_interval = 10;
+    // The fixed step's observables at the instants RKC samples (every 1e-4
+    // strain: 10 Heun steps, 20 Euler steps).
+    let (every, evaluations_per_step) = match drag {
+        Drag::Mean => (10, 2),
+        Drag::Pair => (20, 1),
+    };
+    p.observable_interval = every;
     let heun = run(&p);
     p.integrator = Some(Integrator::Rkc);
     p.observable_interval = 1;
@@ -663,15 +727,26 @@ fn a_slow_rkc_run_samples_at_exact_strains_and_agrees_with_heun() {
     assert_eq!(end.steps_taken, last.steps_taken);
     assert_eq!(end.dt_histogram.iter().sum::<u64>(), end.steps_taken);
     assert_eq!(end.dt_histogram.len(), end.dt_histogram_edges.len());
-    // Heun: two evaluations a step.
-    let heun_evaluations = 2 * heun.end.as_ref().unwrap().step;
+    let heun_evaluations = evaluations_per_step * heun.end.as_ref().unwrap().step;
     assert!(
         2 * end.force_evaluations < heun_evaluations,
-        "{} evaluations, Heun {heun_evaluations}",
+        "{drag}: {} evaluations, the fixed step {heun_evaluations}",
         end.force_evaluations
     );
-    // (The explicit bound here is about 0.2; steps reach the sampling
-    // interval, 1.)
+    // Pair drag: a solve per stage (and per iteration of a spectral-radius
+    // estimate), counted like the steps.
+    assert_eq!(end.velocity_solves, last.velocity_solves);
+    match drag {
+        Drag::Mean => assert_eq!(end.velocity_solves, 0),
+        Drag::Pair => assert!(
+            end.velocity_solves >= end.force_evaluations - 1,
+            "{} solves, {} evaluations",
+            end.velocity_solves,
+            end.force_evaluations
+        ),
+    }
+    // (The explicit bound here is about 0.2 for mean drag, 1.1 for pair
+    // drag; steps reach the sampling interval, 1.)
     assert!(end.dt_max > 0.999 * info.dt, "longest step {}", end.dt_max);
     assert!(heun.observables.iter().all(|o| o.steps_taken == 0));
     // The same steady state: sigma_xy and <Gamma> within three combined
@@ -687,62 +762,98 @@ fn a_slow_rkc_run_samples_at_exact_strains_and_agrees_with_heun() {
         let (a, ea) = steady_mean(&heun, 0.2, value);
         let (b, eb) = steady_mean(&rkc, 0.2, value);
         let z = (a - b) / (ea * ea + eb * eb).sqrt();
-        eprintln!("{name}: Heun {a} +- {ea}, RKC {b} +- {eb}: z = {z}");
-        assert!(z.abs() < 3.0, "{name}: Heun {a} +- {ea}, RKC {b} +- {eb}");
+        eprintln!("{drag}: {name}: fixed step {a} +- {ea}, RKC {b} +- {eb}: z = {z}");
+        assert!(
+            z.abs() < 3.0,
+            "{drag}: {name}: fixed step {a} +- {ea}, RKC {b} +- {eb}"
+        );
     }
-    let (_, gamma, virial) = sum_rule(&rkc, 0.2);
-    let (_, gamma_heun, virial_heun) = sum_rule(&heun, 0.2);
+    let (balance, gamma, virial) = sum_rule(&rkc, 0.2);
+    let (balance_heun, gamma_heun, virial_heun) = sum_rule(&heun, 0.2);
     let (rel, rel_heun) = (
         (gamma - virial) / virial,
         (gamma_heun - virial_heun) / virial_heun,
     );
-    eprintln!("sum rule: RKC {rel}, Heun {rel_heun}");
-    // (A short window: neither is at zero, both off by the same.)
-    assert!(
-        (rel - rel_heun).abs() < 0.01,
-        "sum rule: RKC {rel} (<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}), Heun {rel_heun}"
+    eprintln!(
+        "{drag}: sum rule: RKC {rel}, fixed step {rel_heun}; power balance {balance}, {balance_heun}"
     );
+    // The power balance of each run, from its samples (the trapezoid over
+    // the sampling interval, which is all that is off).
+    for (b, who) in [(balance, "RKC"), (balance_heun, "fixed step")] {
+        assert!(b.abs() < 0.02, "{drag}: {who}: power balance off by {b}");
+    }
+    // The steady sum rule over a short window holds only up to the change
+    // of the energy: mean drag's two trajectories stay close, so they are
+    // off by the same; pair drag's part (velocities jump where contacts
+    // change) and only the balance above is shared.
+    if drag == Drag::Mean {
+        assert!(
+            (rel - rel_heun).abs() < 0.01,
+            "{drag}: sum rule: RKC {rel} (<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}), fixed step {rel_heun}"
+        );
+    }
 }
 
 #[test]
 fn rkc_runs_are_identical_across_thread_counts_and_resume_bit_for_bit() {
-    let mut p = params(Drag::Mean, 700, 1e-4, 0.05);
-    p.integrator = Some(Integrator::Rkc);
-    let a = run(&p);
-    p.threads = Some(2);
-    let b = run(&p);
-    assert_eq!(a.frames, b.frames, "1 vs 2 threads");
-    assert_eq!(a.observables, b.observables);
-    p.threads = Some(1);
-    p.checkpoint_strain = 0.02;
-    let (whole, _, resumed) = run_and_resume(&p, "rkc");
-    // The counts go on from the checkpoint's.
-    assert_eq!(
-        whole.end.unwrap().force_evaluations,
-        resumed.end.unwrap().force_evaluations
-    );
+    for drag in [Drag::Mean, Drag::Pair] {
+        let mut p = params(drag, 700, 1e-4, 0.05);
+        p.integrator = Some(Integrator::Rkc);
+        let a = run(&p);
+        p.threads = Some(2);
+        let b = run(&p);
+        assert_eq!(a.frames, b.frames, "{drag}: 1 vs 2 threads");
+        assert_eq!(a.observables, b.observables);
+        p.threads = Some(1);
+        p.checkpoint_strain = 0.02;
+        let (whole, _, resumed) = run_and_resume(&p, &format!("rkc-{drag}"));
+        // The counts go on from the checkpoint's.
+        let (whole, resumed) = (whole.end.unwrap(), resumed.end.unwrap());
+        assert_eq!(whole.force_evaluations, resumed.force_evaluations);
+        assert_eq!(whole.velocity_solves, resumed.velocity_solves);
+    }
 }
 
 #[test]
 fn the_adaptive_integrator_takes_no_fixed_step_bound_and_refuses_bad_tolerances() {
-    // A sampling interval of 100 is far above the explicit bound (~0.2).
-    let mut p = params(Drag::Mean, 300, 1e-6, 1e-3);
-    p.integrator = Some(Integrator::Rkc);
-    let sim = Simulation::prepare(&p).unwrap();
-    assert!((sim.res.dt - 100.0).abs() < 1e-9);
-    for (tol, why) in [
-        (0.0, "must be a positive number"),
-        (-1e-3, "must be a positive number"),
-        (0.05, "too loose"),
-    ] {
-        p.step_tolerance = tol;
-        let e = p.resolve().unwrap_err();
-        assert_eq!(e.key, "step_tolerance");
-        assert!(e.to_string().contains(why), "{e}");
+    // A sampling interval of 100 is far above the explicit bounds (~0.2
+    // mean drag, ~1.1 pair drag).
+    for drag in [Drag::Mean, Drag::Pair] {
+        let mut p = params(drag, 300, 1e-6, 1e-3);
+        p.integrator = Some(Integrator::Rkc);
+        let sim = Simulation::prepare(&p).unwrap();
+        assert!((sim.res.dt - 100.0).abs() < 1e-9, "{drag}: {}", sim.res.dt);
+        for (tol, why) in [
+            (0.0, "must be a positive number"),
+            (-1e-3, "must be a positive number"),
+            (0.05, "too loose"),
+        ] {
+            p.step_tolerance = tol;
+            let e = p.resolve().unwrap_err();
+            assert_eq!(e.key, "step_tolerance");
+            assert!(e.to_string().contains(why), "{drag}: {e}");
+        }
+        // The tolerance means nothing to a fixed step.
+        p.integrator = None;
+        assert!(p.resolve().is_ok());
     }
-    // The tolerance means nothing to a fixed step.
-    p.integrator = None;
-    assert!(p.resolve().is_ok());
+    // Pair drag's samples are no closer than a time unit, nor further apart
+    // than its frames.
+    let mut p = params(Drag::Pair, 300, 1e-3, 1e-3);
+    p.integrator = Some(Integrator::Rkc);
+    assert!((p.resolve().unwrap().dt - 1.0).abs() < 1e-12);
+    p.shear_rate = 1e-2;
+    assert!((p.resolve().unwrap().dt - 0.1).abs() < 1e-12);
+    // What pair drag cannot take, named.
+    p.integrator = Some(Integrator::Heun);
+    let e = p.resolve().unwrap_err();
+    assert_eq!(e.key, "integrator");
+    assert!(e.to_string().contains("euler (fixed step) or rkc"), "{e}");
+    p.integrator = Some(Integrator::Rkc);
+    p.mass = 0.01;
+    let e = p.resolve().unwrap_err();
+    assert_eq!(e.key, "integrator");
+    assert!(e.to_string().contains("semi-implicit"), "{e}");
 }
 
 /// The stress convention, by dimensional analysis: times are in tau_D = b/k,

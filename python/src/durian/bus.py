@@ -85,6 +85,7 @@ class ObservablesRecord(ctypes.Structure):
         + [(f, ctypes.c_uint64) for f in "steps_taken steps_rejected force_evaluations".split()]
         + [("step_dt", ctypes.c_double)]
         + [("solver_iterations", ctypes.c_uint64), ("solver_residual", ctypes.c_double)]
+        + [("velocity_solves", ctypes.c_uint64)]
         + [("sequence", ctypes.c_uint64)]
     )
 

@@ -1,6 +1,11 @@
-//! Mean drag with a step that follows the dynamics: the second-order
-//! Runge-Kutta-Chebyshev method (RKC; Sommeijer, Shampine and Verwer 1998)
-//! under local error control.
+//! A step that follows the dynamics: the second-order Runge-Kutta-Chebyshev
+//! method (RKC; Sommeijer, Shampine and Verwer 1998) under local error
+//! control, for both massless drag laws. What it integrates is the
+//! [`Velocities`] of a law: mean drag's `F / b`, or pair drag's velocity
+//! solve `M^-1 (F + b gdot A)` (`M = b (eps I + L)`), whose Jacobian
+//! `-M^-1 H` is similar to a symmetric matrix and so has a real,
+//! non-positive spectrum too (reaching about -1.8 at phi = 0.9, against
+//! mean drag's -10: pair drag's stages are fewer, each one a solve).
 //!
 //! Why this method: mean drag is `du/dt = F(u)/b` with Jacobian `-H/b`,
 //! whose spectrum is real and reaches `-lambda_max(H)/b` (about -10 here).
@@ -39,9 +44,31 @@ mod step_stats;
 
 pub use step_stats::{DT_BINS, StepStats, dt_bin_edge};
 
-use crate::forces::Totals;
+use crate::drag::{Evaluation, Instability};
 use crate::system::System;
 use coefficients::{Coefficients, longest_step, stages_for};
+
+/// The right-hand side that RKC integrates: the non-affine velocities of a
+/// massless drag law at the state in `sys`.
+pub trait Velocities {
+    /// Forces and non-affine velocities (`sys.vx`, `sys.vy`, from which a
+    /// solve may start) at the current positions and strain, with what the
+    /// observables need of them.
+    fn velocities(&mut self, sys: &mut System, gdot: f64) -> Result<Evaluation, Instability>;
+
+    /// The largest rate `lambda_max` of the linearised dynamics at the
+    /// evaluated state in `sys` (its forces and velocities are those of
+    /// [`Velocities::velocities`] there), by `iterations` of power iteration
+    /// from `start`, with the last iterate. Leaves the state as it was,
+    /// forces and velocities included; counts what it evaluates in `stats`.
+    fn stiffest_rate(
+        &mut self,
+        sys: &mut System,
+        start: Vec<[f64; 2]>,
+        iterations: usize,
+        stats: &mut StepStats,
+    ) -> (f64, Vec<[f64; 2]>);
+}
 
 /// Accepted steps between two estimates of the spectral radius.
 pub const RHO_EVERY: u64 = 50;
@@ -142,9 +169,9 @@ pub struct Rkc {
     prev: Displacement,
     cur: Displacement,
     next: Displacement,
-    /// Totals and `sum v^2` of the last force evaluation, at the state the
-    /// step left (the next sample's evaluation), while that state stands.
-    fresh: Option<(Totals, f64)>,
+    /// The last evaluation, at the state the step left (the next sample's
+    /// evaluation), while that state stands.
+    fresh: Option<Evaluation>,
 }
 
 /// The state an RKC step starts from must have been evaluated (forces and
@@ -177,14 +204,30 @@ impl Rkc {
 
     /// The forces and velocities at the current state: those the last step
     /// ended with when the state has not changed since, else evaluated.
-    pub fn evaluate(&mut self, sys: &mut System) -> (Totals, f64) {
+    /// (What its solve cost is in the step counts already.)
+    pub fn evaluate(
+        &mut self,
+        sys: &mut System,
+        rate: &mut dyn Velocities,
+        gdot: f64,
+    ) -> Result<Evaluation, Instability> {
         match self.fresh.take() {
-            Some(e) => e,
-            None => {
-                self.stats.force_evaluations += 1;
-                sys.forces_and_velocities()
-            }
+            Some(e) => Ok(e),
+            None => self.stage(sys, rate, gdot),
         }
+    }
+
+    /// One evaluation of `rate`, counted with its solve.
+    fn stage(
+        &mut self,
+        sys: &mut System,
+        rate: &mut dyn Velocities,
+        gdot: f64,
+    ) -> Result<Evaluation, Instability> {
+        self.stats.force_evaluations += 1;
+        let e = rate.velocities(sys, gdot)?;
+        self.stats.count_solve(&e);
+        Ok(e)
     }
 
     /// Drops what carries from step to step (the step proposal, the
@@ -206,6 +249,7 @@ impl Rkc {
     pub fn advance(
         &mut self,
         sys: &mut System,
+        rate: &mut dyn Velocities,
         gdot: f64,
         span: f64,
         strain_next: f64,
@@ -215,7 +259,7 @@ impl Rkc {
         let mut largest = (0.0f64, 0usize);
         loop {
             let remaining = span - done;
-            let rho = self.spectral_radius(sys);
+            let rho = self.spectral_radius(sys, rate);
             let wanted = self
                 .fixed_step
                 .or(self.proposal)
@@ -235,7 +279,7 @@ impl Rkc {
             } else {
                 strain0 + gdot * (done + tau)
             };
-            match self.step(sys, gdot, tau, rho, strain_end) {
+            match self.step(sys, rate, gdot, tau, rho, strain_end) {
                 // (An accepted step's move is finite: `step` refuses others.)
                 Ok(moved) => {
                     if moved.0 > largest.0 {
@@ -267,6 +311,7 @@ impl Rkc {
     fn step(
         &mut self,
         sys: &mut System,
+        rate: &mut dyn Velocities,
         gdot: f64,
         tau: f64,
         rho: f64,
@@ -280,6 +325,10 @@ impl Rkc {
         // The start is kept aside (swapped, not copied: every stage
         // overwrites the system's arrays).
         self.swap_start(sys);
+        // A solve's warm start: the velocities at the start (mean drag
+        // overwrites them).
+        sys.vx[..n].copy_from_slice(&self.v0x[..n]);
+        sys.vy[..n].copy_from_slice(&self.v0y[..n]);
         self.prev.zero(n);
         self.cur.size(n);
         self.next.size(n);
@@ -306,13 +355,16 @@ impl Rkc {
             let r2 = largest_distance2((ux, uy), Some((rx, ry)));
             sys.neighbors.note_moved(r2);
         }
-        let mut totals = (Totals::default(), 0.0);
+        let mut end = None;
+        let mut failed = false;
         let mut moved2 = 0.0f64;
         for j in 2..=s {
             // F at Y_{j-1}, at its time; then Y_j, placed for the next.
             sys.cell.set_strain(strain_at(k.c[j - 1]));
-            totals = sys.forces_and_velocities();
-            self.stats.force_evaluations += 1;
+            if self.stage(sys, rate, gdot).is_err() {
+                failed = true;
+                break;
+            }
             let (mu, nu) = (k.mu[j], k.nu[j]);
             let (ht, hg) = (k.mu_t[j] * tau, k.gamma_t[j] * tau);
             let (p, c, q) = (&self.prev, &self.cur, &mut self.next);
@@ -363,10 +415,11 @@ impl Rkc {
         // The largest non-affine move, and the error from F at the end.
         let moved = moved2.sqrt();
         let mut err = f64::INFINITY;
-        if moved.is_finite() && moved <= 0.25 * sys.neighbors.skin {
+        if !failed && moved.is_finite() && moved <= 0.25 * sys.neighbors.skin {
             sys.cell.set_strain(strain_end);
-            totals = sys.forces_and_velocities();
-            self.stats.force_evaluations += 1;
+            end = self.stage(sys, rate, gdot).ok();
+        }
+        if end.is_some() {
             let c = &self.cur;
             let (cy, cux) = (&c.y[..n], &c.ux[..n]);
             let (v0x, v0y) = (&self.v0x[..n], &self.v0y[..n]);
@@ -379,8 +432,9 @@ impl Rkc {
             err = largest_distance2((ex, ey), None).sqrt() / self.tolerance;
         }
         // A position gone NaN leaves the maxima above alone (NaN never
-        // wins a comparison) but not the energy.
-        if err.is_nan() || !totals.0.energy.is_finite() {
+        // wins a comparison) but not the energy; a failed solve refuses the
+        // step too (a shorter one changes fewer contacts).
+        if err.is_nan() || end.is_none_or(|e| !e.totals.energy.is_finite()) {
             err = f64::INFINITY;
         }
         if err <= 1.0 || (self.fixed_step.is_some() && err.is_finite()) {
@@ -403,7 +457,7 @@ impl Rkc {
             self.stats.accept(tau, s);
             self.since_rho += 1;
             sys.wrap_all();
-            self.fresh = Some(totals);
+            self.fresh = end;
             // The particle of the largest move, for the run loop's message.
             let c = &self.cur;
             let who = (0..n)
@@ -454,10 +508,10 @@ impl Rkc {
         }
     }
 
-    /// `rho = 1.1 lambda_max(H) / b`, estimated afresh when there is none
+    /// `rho = 1.1 lambda_max` of the linearised dynamics, estimated afresh when there is none
     /// or it is [`RHO_EVERY`] steps old. Leaves the state of `sys` as it
     /// was (its forces and velocities too).
-    fn spectral_radius(&mut self, sys: &mut System) -> f64 {
+    fn spectral_radius(&mut self, sys: &mut System, rate: &mut dyn Velocities) -> f64 {
         if let Some(rho) = self.rho
             && self.since_rho < RHO_EVERY
         {
@@ -469,34 +523,9 @@ impl Rkc {
         } else {
             (crate::stability::power_start(n), 40)
         };
-        let fresh = self.fresh.take();
-        // The evaluated state aside (its forces are F(r) below), and back
-        // unchanged at the end.
-        self.swap_start(sys);
-        let strain0 = sys.cell.strain;
-        let (x0, y0, ux0, uy0) = (&self.x0, &self.y0, &self.ux0, &self.uy0);
-        let (f0x, f0y, stats) = (&self.f0x, &self.f0y, &mut self.stats);
-        // H v ~ -(F(r + h v) - F(r)) / h, with h v at most 1e-7 long.
-        let (lambda, v) = crate::stability::power_iteration(start, iterations, |v| {
-            let vmax = v.iter().map(|a| a[0].hypot(a[1])).fold(0.0, f64::max);
-            let h = 1e-7 / vmax.max(1e-300);
-            for i in 0..n {
-                sys.x[i] = x0[i] + h * v[i][0];
-                sys.y[i] = y0[i] + h * v[i][1];
-                sys.ux[i] = ux0[i] + h * v[i][0];
-                sys.uy[i] = uy0[i] + h * v[i][1];
-            }
-            sys.forces();
-            stats.force_evaluations += 1;
-            (0..n)
-                .map(|i| [-(sys.fx[i] - f0x[i]) / h, -(sys.fy[i] - f0y[i]) / h])
-                .collect()
-        });
+        let (lambda, v) = rate.stiffest_rate(sys, start, iterations, &mut self.stats);
         self.eigenvector = v;
-        self.swap_start(sys);
-        sys.cell.set_strain(strain0);
-        self.fresh = fresh;
-        let rho = SAFETY * lambda / sys.b;
+        let rho = SAFETY * lambda;
         self.rho = Some(rho);
         self.since_rho = 0;
         rho

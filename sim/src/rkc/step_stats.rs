@@ -25,6 +25,18 @@ pub struct StepStats {
     pub rejected: u64,
     /// Force evaluations, spectral-radius estimates included.
     pub force_evaluations: u64,
+    /// Pair drag: velocity solves (one per stage, and one per iteration of
+    /// a spectral-radius estimate); 0 for mean drag.
+    #[serde(default)]
+    pub velocity_solves: u64,
+    /// Pair drag: the solver's iterations, factorisations and rank-one
+    /// updates of all those solves.
+    #[serde(default)]
+    pub solver_iterations: u64,
+    #[serde(default)]
+    pub factorizations: u64,
+    #[serde(default)]
+    pub factor_updates: u64,
     /// Accepted steps by length ([`dt_bin_edge`]).
     pub dt_histogram: [u64; DT_BINS],
     /// Shortest and longest accepted step.
@@ -36,6 +48,14 @@ pub struct StepStats {
 }
 
 impl StepStats {
+    /// Counts the velocity solve of an evaluation (none for mean drag).
+    pub fn count_solve(&mut self, e: &crate::drag::Evaluation) {
+        self.velocity_solves += u64::from(e.solves);
+        self.solver_iterations += u64::from(e.iterations);
+        self.factorizations += u64::from(e.factorized);
+        self.factor_updates += u64::from(e.updates);
+    }
+
     pub(super) fn accept(&mut self, dt: f64, stages: usize) {
         self.taken += 1;
         self.dt_histogram[dt_bin(dt)] += 1;

@@ -105,6 +105,7 @@ impl Simulation {
         let start = Instant::now();
         let first_step = self.step;
         let builds0 = self.sys.neighbors.builds;
+        let stats0 = self.law.step_stats().cloned();
         let (mut solver_iterations, mut factorizations, mut factor_updates) = (0u64, 0u64, 0u64);
         let end = loop {
             let step = self.step;
@@ -179,6 +180,12 @@ impl Simulation {
         sink.end(&end).map_err(sink_err)?;
         let wall = start.elapsed();
         let steps = self.step - first_step;
+        // The adaptive integrator counts its solves itself, stages included.
+        if let (Some(st), Some(st0)) = (self.law.step_stats(), &stats0) {
+            solver_iterations = st.solver_iterations - st0.solver_iterations;
+            factorizations = st.factorizations - st0.factorizations;
+            factor_updates = st.factor_updates - st0.factor_updates;
+        }
         Ok(Outcome {
             end,
             steps,

@@ -22,6 +22,7 @@ impl Simulation {
             end.steps_taken = st.taken;
             end.steps_rejected = st.rejected;
             end.force_evaluations = st.force_evaluations;
+            end.velocity_solves = st.velocity_solves;
             end.dt_min = st.dt_min;
             end.dt_max = st.dt_max;
             end.dt_histogram_edges = (0..DT_BINS).map(dt_bin_edge).collect();
@@ -73,6 +74,7 @@ impl Simulation {
                 steps_taken: st.taken,
                 steps_rejected: st.rejected,
                 force_evaluations: st.force_evaluations,
+                velocity_solves: st.velocity_solves,
                 step_dt: st.dt_last,
                 ..Default::default()
             },

@@ -152,6 +152,11 @@ fn drag_law(res: &Resolved) -> Box<dyn DragLaw> {
     match p.drag {
         Drag::Mean if res.adaptive() => Box::new(MeanDrag::adaptive(p.step_tolerance)),
         Drag::Mean => Box::new(MeanDrag::new(res.integrator)),
+        Drag::Pair if res.adaptive() => Box::new(PairDrag::adaptive(
+            p.regularization,
+            p.tolerance,
+            p.step_tolerance,
+        )),
         Drag::Pair => Box::new(PairDrag::new(p.mass, res.dt, p.regularization, p.tolerance)),
     }
 }
