@@ -24,9 +24,21 @@ def gammas(log, frm=0.3):
                 out.append(m.gamma)
     return np.array(out)
 
+def runs(m, rate):
+    """The finished run folders of method m at the rate, seeds in order."""
+    found = glob.glob(f'{DIR}/{m}-r{rate}-s*/done')
+    return sorted((os.path.dirname(p) for p in found), key=lambda d: int(d.rsplit('-s', 1)[1]))
+
+
 def get(d, path):
+    """A summary's value by its dotted path; `curve@x` reads a curve of
+    (x, value) pairs at x, linearly between its points."""
+    path, _, at = path.partition('@')
     for k in path.split('.'):
         d = d[k]
+    if at:
+        xs, ys = zip(*d)
+        return float(np.interp(float(at), xs, ys))
     return d
 
 rows = [('sigma_xy', 'rheology', 'sigma_xy.mean')]
@@ -35,16 +47,22 @@ if PAIR:
              ('sigma_xy + sigma_drag_xy', 'rheology', 'sigma_total_xy.mean')]
 rows += [('<Gamma>', 'dissipation', 'gamma.mean'),
         ('sum rule (rel.)', 'dissipation', 'sum_rule_relative_difference'),
-        ('D_e', 'diffusion', 'd_e'), ('xi (v_y)', 'velocity_field', 'fields.vy.xi')]
+        ('D_e', 'diffusion', 'd_e'), ('xi (v_y)', 'velocity_field', 'fields.vy.xi'),
+        # The curve xi is read from, where a minimum beyond half the box
+        # leaves xi undefined (slow pair drag at L = 40).
+        ('C_vy(x = 5) / C_vy(1)', 'velocity_field', 'fields.vy.correlation_x@5'),
+        ('C_vy(x = 10) / C_vy(1)', 'velocity_field', 'fields.vy.correlation_x@10'),
+        ('C_vy(x = 19.5) / C_vy(1)', 'velocity_field', 'fields.vy.correlation_x@19.5')]
 for rate in sys.argv[1:]:
-    print(f"\n### gdot = {rate}, N = 1240, 4 seeds each, steady window strain 0.3 .. 1.0\n")
+    seeds = len(runs(ADA, rate))
+    print(f"\n### gdot = {rate}, N = 1240, {seeds} seeds each, steady window strain 0.3 .. 1.0\n")
     print(f"| quantity | {REF_NAME} | RKC | difference / combined SE |")
     print("| --- | --- | --- | --- |")
     for name, an, path in rows:
         vals = {}
         for m in [REF, ADA]:
             v = []
-            for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]')):
+            for d in runs(m, rate):
                 try:
                     v.append(float(get(json.load(open(f'{d}/{an}.json')), path)))
                 except (KeyError, FileNotFoundError, TypeError):
@@ -59,11 +77,14 @@ for rate in sys.argv[1:]:
         print(f"| {name} | {fmt(h)} | {fmt(k)} | {z:+.2f} |")
     # P(Gamma): pooled samples at the same instants, log bins, chi^2 on
     # counts divided by the statistical inefficiency 1 + 2 tau of Gamma.
-    g = {m: np.concatenate([gammas(f'{d}/frames.mcap') for d in sorted(glob.glob(f'{DIR}/{m}-r{rate}-s[1-4]'))]) for m in [REF, ADA]}
-    taus = [json.load(open(f'{d}/dissipation.json'))['gamma']['tau'] for d in glob.glob(f'{DIR}/*-r{rate}-s[1-4]')]
+    g = {m: np.concatenate([gammas(f'{d}/frames.mcap') for d in runs(m, rate)]) for m in [REF, ADA]}
+    taus = [json.load(open(f'{d}/dissipation.json'))['gamma']['tau'] for m in [REF, ADA] for d in runs(m, rate)]
     ineff = 1 + 2 * float(np.mean(taus))
     lo = max(min(g[REF][g[REF] > 0].min(), g[ADA][g[ADA] > 0].min()), 1e-6)
-    edges = np.logspace(np.log10(lo), np.log10(max(g[REF].max(), g[ADA].max())) + 1e-9, 21)
+    # As many log bins (at most 20, at least 4) as hold about 10 independent
+    # samples each.
+    bins = int(np.clip((len(g[REF]) + len(g[ADA])) / ineff / 10, 4, 20))
+    edges = np.logspace(np.log10(lo), np.log10(max(g[REF].max(), g[ADA].max())) + 1e-9, bins + 1)
     a, _ = np.histogram(g[REF], edges); b, _ = np.histogram(g[ADA], edges)
     keep = (a + b) >= 10 * ineff
     a, b = a[keep] / ineff, b[keep] / ineff

@@ -47,11 +47,12 @@ pub struct SimArgs {
     /// Contact law, with delta = r / (R_i + R_j) - 1 and U in units of k [default: harmonic]
     #[arg(long)]
     pub contact: Option<ContactLaw>,
-    /// Time step (tau_D); with --integrator rkc the interval between samples
-    /// [default: 0.1 mean drag, 0.05 pair drag, smaller above gdot 1e-3; rkc: 1e-4/gdot]
+    /// Time step (tau_D); with rkc the interval between samples [default: 0.1 mean
+    /// drag, 0.05 pair drag, smaller above gdot 1e-3; rkc: 1e-4/gdot, at least 0.1
+    /// (mean) or 1 (pair, at most a frame)]
     #[arg(long)]
     pub dt: Option<f64>,
-    /// Mean drag's integrator; pair drag has its own scheme [default: heun]
+    /// Integrator [default: heun (mean drag), rkc (massless pair drag); pair drag takes euler or rkc, with mass its own semi-implicit scheme]
     #[arg(long)]
     pub integrator: Option<Integrator>,
     /// rkc: largest local error of one step in any particle's non-affine displacement (diameters) [default: 1e-3]

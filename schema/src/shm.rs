@@ -491,5 +491,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<Particle>(), 56);
         assert_eq!(std::mem::size_of::<Name>(), 68);
         assert_eq!(std::mem::size_of::<FrameHeader>(), 14 * 8 + 2 * 68);
+        // (python/src/durian/bus.py mirrors it.)
+        assert_eq!(std::mem::size_of::<ObservablesRecord>(), 184);
     }
 }

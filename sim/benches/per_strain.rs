@@ -8,7 +8,7 @@
 //! 1e-4) the FIRE packing of seed 1 is sheared by mean drag (RKC) to strain
 //! 0.2; from there each candidate shears 0.05 of its own (its start-up
 //! transient, not timed) and then the timed window (0.2 strain at 1e-2,
-//! 0.1 at 1e-3, 0.02 at 1e-4). Candidates: pair drag at the fixed step
+//! 0.1 at 1e-3, 0.02 at 1e-4; below 3e-5 0.005 of each). Candidates: pair drag at the fixed step
 //! (Euler, dt = 0.05 scaled down above 1e-3: the default before the adaptive
 //! integrator), pair drag under RKC (`tol=`, default 1e-3, samples as the
 //! default), and mean drag's default (Heun, dt = 0.1 likewise scaled);
@@ -74,17 +74,20 @@ fn main() {
             let res = base.resolve().unwrap();
             let start = relaxed_packing(&base, res.n, res.l);
             let (sheared, strain0) = shear(&base, (Drag::Mean, Integrator::Rkc), start, 0.0, 0.2).0;
-            let window = if gdot > 3e-3 {
-                0.2
+            // (Its own transient, then the timed window.)
+            let (settle, window) = if gdot > 3e-3 {
+                (0.05, 0.2)
             } else if gdot > 3e-4 {
-                0.1
+                (0.05, 0.1)
+            } else if gdot > 3e-5 {
+                (0.05, 0.02)
             } else {
-                0.02
+                (0.005, 0.005)
             };
             let mut walls = Vec::new();
             for &(name, drag, integrator) in &candidates {
                 let law = (drag, integrator);
-                let (own, strain1) = shear(&base, law, sheared.clone(), strain0, 0.05).0;
+                let (own, strain1) = shear(&base, law, sheared.clone(), strain0, settle).0;
                 let (_, c) = shear(&base, law, own, strain1, window);
                 println!(
                     "{n:>6} {gdot:>6.0e} {name:>11} {:>10.2} {:>12.4e} {:>12.4e}",

@@ -34,11 +34,11 @@ impl fmt::Display for Drag {
     }
 }
 
-/// The time integrator. Mean drag takes the one asked for (`euler`, `heun`,
-/// `rkc`); pair drag has a scheme of its own that follows from its mass
-/// (massless: the velocity solve and an Euler move, `euler`; with mass,
-/// `semi-implicit`), so `semi-implicit` is written to `RunInfo` but can be
-/// asked for neither in the `[sim]` table nor on the command line.
+/// The time integrator. Mean drag takes `euler`, `heun` (default) or `rkc`;
+/// massless pair drag `rkc` (default) or `euler`, a velocity solve per
+/// stage or step; pair drag with mass has a scheme of its own,
+/// `semi-implicit`, which is written to `RunInfo` but can be asked for
+/// neither in the `[sim]` table nor on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {

@@ -34,8 +34,8 @@ pub struct SimParams {
     pub dt: Option<f64>,
     /// Mean drag: "heun" (default, the thesis's predictor-corrector),
     /// "euler", or "rkc" (Runge-Kutta-Chebyshev, adaptive steps). Massless
-    /// pair drag: "euler" (fixed step, a velocity solve each) or "rkc" (a
-    /// solve per stage); with mass its own semi-implicit scheme.
+    /// pair drag: "rkc" (default, a velocity solve per stage) or "euler"
+    /// (fixed step, a solve each); with mass its own semi-implicit scheme.
     pub integrator: Option<Integrator>,
     /// Adaptive integrator: the largest local error of one step in any
     /// particle's non-affine displacement (length units).
@@ -258,7 +258,9 @@ impl SimParams {
         let integrator = match p.drag {
             Drag::Mean => p.integrator.unwrap_or(Integrator::Heun),
             Drag::Pair if p.mass > 0.0 => Integrator::SemiImplicit,
-            Drag::Pair => p.integrator.unwrap_or(Integrator::Euler),
+            // Faster than the fixed step at equal fidelity in all but one
+            // cell of bench/pair_drag (PHYSICS.md, "Adaptive steps").
+            Drag::Pair => p.integrator.unwrap_or(Integrator::Rkc),
         };
         let adaptive = integrator.is_adaptive();
         if adaptive {

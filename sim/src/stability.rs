@@ -105,3 +105,53 @@ pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
     let c = law.drag_of(sys.b, &v);
     (1.0 + (1.0 + 4.0 * lambda * mass / c).sqrt()) / lambda
 }
+
+/// A mode of massless pair drag's dynamics by its Rayleigh quotients: drag
+/// `c = v.(bL)v / v.v` and stiffness `k = v.Hv / v.v`.
+#[derive(Clone, Copy, Debug)]
+pub struct Mode {
+    pub drag: f64,
+    pub stiffness: f64,
+}
+
+impl Mode {
+    /// The damping ratio `c / (2 sqrt(m k))` this mode has at mass `m`:
+    /// below 1 it rings (underdamped), above 1 it relaxes.
+    pub fn damping_ratio(&self, mass: f64) -> f64 {
+        self.drag / (2.0 * (mass * self.stiffness).sqrt())
+    }
+}
+
+/// Two modes of pair drag on the contacts of `sys`, for the damping a mass
+/// gives them: the stiffest of `M^-1 H` (power iteration; the mode the
+/// time step must resolve) and the box's longest shear wave,
+/// `v_i = sin(2 pi y_i / L_y) x^` (continuous across the sheared boundary),
+/// whose drag is the least of any non-trivial pattern: the mode a mass
+/// makes ring first.
+pub fn pair_drag_modes(sys: &System, eps: f64) -> (Mode, Mode) {
+    let mut probe = sys.clone();
+    probe.team = None;
+    let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
+    law.take_network(&mut probe);
+    let (lambda, v) = power_iteration(power_start(sys.n()), 60, |v| {
+        let hv = law.hessian_times(&probe, v);
+        law.mobility(&probe, &hv)
+    });
+    let c = law.drag_of(sys.b, &v);
+    let stiffest = Mode {
+        drag: c,
+        stiffness: lambda * c,
+    };
+    let ly = sys.cell.ly;
+    let wave: Vec<[f64; 2]> = (0..sys.n())
+        .map(|i| [(std::f64::consts::TAU * sys.y[i] / ly).sin(), 0.0])
+        .collect();
+    let hv = law.hessian_times(&probe, &wave);
+    let vv: f64 = wave.iter().map(|a| a[0] * a[0]).sum();
+    let vhv: f64 = wave.iter().zip(&hv).map(|(a, h)| a[0] * h[0]).sum();
+    let slowest = Mode {
+        drag: law.drag_of(sys.b, &wave),
+        stiffness: vhv / vv,
+    };
+    (stiffest, slowest)
+}

@@ -276,16 +276,26 @@ fn mean_drag_dissipation_sum_rule() {
 
 #[test]
 fn pair_drag_dissipation_sum_rule() {
-    let c = run(&params(Drag::Pair, 600, 1e-2, 1.5));
+    for integrator in [Integrator::Euler, Integrator::Rkc] {
+        let mut p = params(Drag::Pair, 600, 1e-2, 1.5);
+        p.integrator = Some(integrator);
+        pair_drag_sum_rule(&run(&p), integrator);
+    }
+}
+
+fn pair_drag_sum_rule(c: &Collect, integrator: Integrator) {
     // Every step's solve is in the observables: converged, and not trivially.
     let worst = c
         .observables
         .iter()
         .map(|o| o.solver_residual)
         .fold(0.0, f64::max);
-    assert!(worst > 0.0 && worst < 1e-7, "largest residual {worst}");
+    assert!(
+        worst > 0.0 && worst < 1e-7,
+        "{integrator}: largest residual {worst}"
+    );
     assert!(c.observables.iter().any(|o| o.solver_iterations > 0));
-    let (balance, gamma, virial) = sum_rule(&c, 0.5);
+    let (balance, gamma, virial) = sum_rule(c, 0.5);
     let elastic: f64 = c
         .observables
         .iter()
@@ -294,14 +304,17 @@ fn pair_drag_dissipation_sum_rule() {
         .sum::<f64>()
         / c.observables.iter().filter(|o| o.strain >= 0.5).count() as f64;
     eprintln!(
-        "PD balance {balance}, <Gamma> {gamma}, L^2<sigma_tot> {virial}, L^2<sigma_xy> elastic only {}",
+        "PD {integrator}: balance {balance}, <Gamma> {gamma}, L^2<sigma_tot> {virial}, L^2<sigma_xy> elastic only {}",
         elastic * c.info.as_ref().unwrap().lx.powi(2)
     );
-    assert!(balance.abs() < 5e-3, "power balance off by {balance}");
+    assert!(
+        balance.abs() < 5e-3,
+        "{integrator}: power balance off by {balance}"
+    );
     let rel = (gamma - virial) / virial;
     assert!(
         rel.abs() < 0.02,
-        "<Gamma> = {gamma}, L^2 <sigma_xy> = {virial}: {rel}"
+        "{integrator}: <Gamma> = {gamma}, L^2 <sigma_xy> = {virial}: {rel}"
     );
 }
 
@@ -421,11 +434,14 @@ fn a_pair_drag_run_resumed_from_a_checkpoint_goes_on_bit_for_bit() {
     // The velocity solve keeps a factor from step to step and updates it as
     // contacts change; the resumed run must make its factors at the same
     // steps, on the same Verlet lists.
-    for mass in [0.0, 0.001] {
+    // (Massless under RKC too, the default: there the factor follows the
+    // contacts of the stages.)
+    for (mass, integrator) in [(0.0, Some(Integrator::Euler)), (0.0, None), (0.001, None)] {
         let mut p = params(Drag::Pair, 500, 1e-3, 0.05);
         p.mass = mass;
+        p.integrator = integrator;
         p.checkpoint_strain = 0.02;
-        let (_, out, _) = run_and_resume(&p, &format!("pd-{mass}"));
+        let (_, out, _) = run_and_resume(&p, &format!("pd-{mass}-{integrator:?}"));
         assert!(out.factorizations > 2, "{}", out.factorizations);
     }
 }
@@ -682,11 +698,12 @@ fn rkc_samples_and_steady_state(drag: Drag) {
     p.frame_strain = 0.01;
     // The fixed step's observables at the instants RKC samples (every 1e-4
     // strain: 10 Heun steps, 20 Euler steps).
-    let (every, evaluations_per_step) = match drag {
-        Drag::Mean => (10, 2),
-        Drag::Pair => (20, 1),
+    let (every, evaluations_per_step, fixed) = match drag {
+        Drag::Mean => (10, 2, Integrator::Heun),
+        Drag::Pair => (20, 1, Integrator::Euler),
     };
     p.observable_interval = every;
+    p.integrator = Some(fixed);
     let heun = run(&p);
     p.integrator = Some(Integrator::Rkc);
     p.observable_interval = 1;
@@ -834,7 +851,7 @@ fn the_adaptive_integrator_takes_no_fixed_step_bound_and_refuses_bad_tolerances(
             assert!(e.to_string().contains(why), "{drag}: {e}");
         }
         // The tolerance means nothing to a fixed step.
-        p.integrator = None;
+        p.integrator = Some(Integrator::Euler);
         assert!(p.resolve().is_ok());
     }
     // Pair drag's samples are no closer than a time unit, nor further apart

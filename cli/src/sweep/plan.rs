@@ -363,13 +363,13 @@ mod tests {
             doc["sim"].as_table().unwrap().clone()
         };
         assert_eq!(sim("mean")["integrator"].as_str(), Some("rkc"));
-        // Pair drag has no adaptive integrator: the key must not reach it.
+        // The key set for mean drag does not reach pair drag's runs.
         assert!(!sim("pair").contains_key("integrator"));
         // Beside [sim], a per-drag key that does not fit its law is refused
         // with the sweep file's line.
         let e = error(
             "[sweep]\nname = \"s\"\nrates = [1e-5]\ndrags = [\"pair\"]\n\
-             [sweep.sim_by_drag.pair]\nintegrator = \"rkc\"\n",
+             [sweep.sim_by_drag.pair]\nintegrator = \"heun\"\n",
         );
         assert!(
             e.starts_with("t.toml:6: ") && e.contains("integrator"),

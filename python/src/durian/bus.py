@@ -97,7 +97,7 @@ class ObservablesRecord(ctypes.Structure):
 # The Rust sizes (a mismatch would only show as a refused connection).
 assert ctypes.sizeof(FrameHeader) == 248 and ctypes.alignment(FrameHeader) == 8
 assert ctypes.sizeof(Particle) == 56
-assert ctypes.sizeof(ObservablesRecord) == 176 and ctypes.alignment(ObservablesRecord) == 8
+assert ctypes.sizeof(ObservablesRecord) == 184 and ctypes.alignment(ObservablesRecord) == 8
 
 # [u8] on the Rust side.
 Bytes = iox2.Slice[ctypes.c_uint8]

@@ -251,7 +251,8 @@ mod tests {
             (Drag::Mean, 0.0, None, Heun),
             (Drag::Mean, 0.0, Some(Euler), Euler),
             (Drag::Mean, 0.0, Some(Rkc), Rkc),
-            (Drag::Pair, 0.0, None, Euler),
+            (Drag::Pair, 0.0, None, Rkc),
+            (Drag::Pair, 0.0, Some(Euler), Euler),
             (Drag::Pair, 0.2, None, SemiImplicit),
         ] {
             let p = SimParams {

@@ -196,14 +196,17 @@ fn resume_after_kill_equals_an_uninterrupted_run() {
 #[test]
 fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
     let dir = scratch("sim-unstable");
-    // Massless pair drag at a time step just inside the packing's bound but
-    // with a strain of 0.01 per step: a particle soon jumps beyond the skin.
+    // Massless pair drag at a fixed time step just inside the packing's
+    // bound but with a strain of 0.01 per step: a particle soon jumps
+    // beyond the skin.
     let out = Command::new(durian_bin())
         .args([
             "sim",
             "--quiet",
             "--drag",
             "pair",
+            "--integrator",
+            "euler",
             "--n",
             "400",
             "--dt",
@@ -239,13 +242,14 @@ fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
         err.contains("sim.dt = 0.5") && err.contains("stable bound"),
         "{err}"
     );
-    // So does pair drag, massless and with mass, with its own bound (about
-    // 1 here, some 5 times mean drag's).
-    for mass in ["0", "0.05"] {
+    // So does pair drag at a fixed step, massless and with mass, with its
+    // own bound (about 1 here, some 5 times mean drag's).
+    for (mass, fixed) in [("0", &["--integrator", "euler"][..]), ("0.05", &[][..])] {
         let out = Command::new(durian_bin())
             .args([
                 "sim", "--quiet", "--n", "400", "--drag", "pair", "--dt", "5",
             ])
+            .args(fixed)
             .args(["--mass", mass, "--out"])
             .arg(dir.join(format!("refused-pair-{mass}")))
             .output()
