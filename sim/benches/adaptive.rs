@@ -17,7 +17,7 @@ use durian_sim::{SimParams, Simulation};
 use std::time::Instant;
 
 mod common;
-use common::relaxed_packing;
+use common::one_thread;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -56,16 +56,7 @@ fn main() {
     );
     for &n in &sizes {
         for &gdot in &rates {
-            let base = SimParams {
-                n: Some(n),
-                shear_rate: gdot,
-                threads: Some(1),
-                checkpoint_strain: 0.0,
-                step_tolerance: tolerance,
-                ..Default::default()
-            };
-            let res = base.resolve().unwrap();
-            let start = relaxed_packing(&base, res.n, res.l);
+            let (base, start) = one_thread(n, gdot, tolerance);
             // Past the transient of the first shear.
             let (sheared, strain0) = shear(&base, Integrator::Rkc, start, 0.0, 0.3).0;
             let window = 1e5 * 0.1 * gdot * 1240.0 / n as f64;

@@ -21,13 +21,15 @@ use durian_sim::system::System;
 use durian_sim::{SimParams, Simulation};
 
 mod common;
-use common::relaxed_packing;
+use common::one_thread;
 
 /// One candidate's cost over the window: per unit strain.
 struct Cost {
     wall: f64,
     evaluations: f64,
     solves: f64,
+    /// The factor's rank-one updates (contacts opened or closed in it).
+    updates: f64,
 }
 
 fn main() {
@@ -58,21 +60,12 @@ fn main() {
         candidates.push(("mean rkc", Drag::Mean, Integrator::Rkc));
     }
     println!(
-        "{:>6} {:>6} {:>11} {:>10} {:>12} {:>12}",
-        "N", "gdot", "candidate", "s/strain", "evals/strain", "solves/strain"
+        "{:>6} {:>6} {:>11} {:>10} {:>12} {:>12} {:>12}",
+        "N", "gdot", "candidate", "s/strain", "evals/strain", "solves/strain", "updates/strain"
     );
     for &n in &sizes {
         for &gdot in &rates {
-            let base = SimParams {
-                n: Some(n),
-                shear_rate: gdot,
-                threads: Some(1),
-                checkpoint_strain: 0.0,
-                step_tolerance: tolerance,
-                ..Default::default()
-            };
-            let res = base.resolve().unwrap();
-            let start = relaxed_packing(&base, res.n, res.l);
+            let (base, start) = one_thread(n, gdot, tolerance);
             let (sheared, strain0) = shear(&base, (Drag::Mean, Integrator::Rkc), start, 0.0, 0.2).0;
             // (Its own transient, then the timed window.)
             let (settle, window) = if gdot > 3e-3 {
@@ -90,8 +83,8 @@ fn main() {
                 let (own, strain1) = shear(&base, law, sheared.clone(), strain0, settle).0;
                 let (_, c) = shear(&base, law, own, strain1, window);
                 println!(
-                    "{n:>6} {gdot:>6.0e} {name:>11} {:>10.2} {:>12.4e} {:>12.4e}",
-                    c.wall, c.evaluations, c.solves
+                    "{n:>6} {gdot:>6.0e} {name:>11} {:>10.2} {:>12.4e} {:>12.4e} {:>12.4e}",
+                    c.wall, c.evaluations, c.solves, c.updates
                 );
                 walls.push((name, c.wall));
             }
@@ -135,6 +128,7 @@ fn shear(
         wall: out.wall.as_secs_f64() / window,
         evaluations: evaluations / window,
         solves: solves / window,
+        updates: out.factor_updates as f64 / window,
     };
     ((sim.sys, strain), cost)
 }

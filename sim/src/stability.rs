@@ -91,19 +91,37 @@ pub fn mean_drag_dt_bound(sys: &System) -> f64 {
 /// The largest stable time step of pair drag (mass `mass`, regularisation
 /// `eps`) for this packing.
 pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
-    let mut probe = sys.clone();
-    probe.team = None;
-    let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
-    law.take_network(&mut probe);
-    let (lambda, v) = power_iteration(power_start(sys.n()), 60, |v| {
-        let hv = law.hessian_times(&probe, v);
-        law.mobility(&probe, &hv)
-    });
+    let (stiffest, _) = Stiffest::of(sys, eps);
+    let lambda = stiffest.rate;
     if mass == 0.0 {
         return 2.0 / lambda;
     }
-    let c = law.drag_of(sys.b, &v);
+    let c = stiffest.law.drag_of(sys.b, &stiffest.mode);
     (1.0 + (1.0 + 4.0 * lambda * mass / c).sqrt()) / lambda
+}
+
+/// The stiffest mode of massless pair drag, `M^-1 H`, on the contacts of
+/// a packing: its rate and pattern, with the law that holds the network.
+struct Stiffest {
+    rate: f64,
+    mode: Vec<[f64; 2]>,
+    law: PairDrag,
+}
+
+impl Stiffest {
+    /// By power iteration; with the probe (a single-threaded copy of `sys`)
+    /// the network was taken on.
+    fn of(sys: &System, eps: f64) -> (Stiffest, System) {
+        let mut probe = sys.clone();
+        probe.team = None;
+        let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
+        law.take_network(&mut probe);
+        let (rate, mode) = power_iteration(power_start(sys.n()), 60, |v| {
+            let hv = law.hessian_times(&probe, v);
+            law.mobility(&probe, &hv)
+        });
+        (Stiffest { rate, mode, law }, probe)
+    }
 }
 
 /// A mode of massless pair drag's dynamics by its Rayleigh quotients: drag
@@ -129,18 +147,11 @@ impl Mode {
 /// whose drag is the least of any non-trivial pattern: the mode a mass
 /// makes ring first.
 pub fn pair_drag_modes(sys: &System, eps: f64) -> (Mode, Mode) {
-    let mut probe = sys.clone();
-    probe.team = None;
-    let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
-    law.take_network(&mut probe);
-    let (lambda, v) = power_iteration(power_start(sys.n()), 60, |v| {
-        let hv = law.hessian_times(&probe, v);
-        law.mobility(&probe, &hv)
-    });
-    let c = law.drag_of(sys.b, &v);
+    let (Stiffest { rate, mode, law }, probe) = Stiffest::of(sys, eps);
+    let c = law.drag_of(sys.b, &mode);
     let stiffest = Mode {
         drag: c,
-        stiffness: lambda * c,
+        stiffness: rate * c,
     };
     let ly = sys.cell.ly;
     let wave: Vec<[f64; 2]> = (0..sys.n())

@@ -933,3 +933,78 @@ fn half_the_stiffness_is_twice_the_rate_at_half_the_stress() {
         );
     }
 }
+
+/// The damping ratio the mode analysis gives a mass is what the motion
+/// does. The box's longest shear wave, set moving in a relaxed packing with
+/// pair drag and a mass: an oscillator started from rest position with a
+/// velocity turns back when `omega_d t = atan(sqrt(1 - zeta^2) / zeta)`
+/// (0.21 of a damped period at zeta = 0.25) and rings on, its velocity
+/// changing sign every half period; overdamped (zeta = 4) it turns back
+/// once and creeps home.
+#[test]
+fn a_mass_makes_the_longest_shear_wave_ring_where_its_damping_ratio_says() {
+    let mut sys = dense(400, 0.0, ContactLaw::Harmonic, 31);
+    packing::relax(&mut sys, 1e-12, 1_000_000, false);
+    let (stiffest, wave) = durian_sim::stability::pair_drag_modes(&sys, 1e-4);
+    // The least drag of any pattern is the wave's.
+    assert!(wave.drag < 0.2 * stiffest.drag, "{wave:?} {stiffest:?}");
+    let ly = sys.cell.ly;
+    let pattern: Vec<f64> = (0..sys.n())
+        .map(|i| (std::f64::consts::TAU * sys.y[i] / ly).sin())
+        .collect();
+    let norm: f64 = pattern.iter().map(|p| p * p).sum();
+    for zeta in [0.25, 4.0] {
+        let mass = (wave.drag / (2.0 * zeta)).powi(2) / wave.stiffness;
+        assert!((wave.damping_ratio(mass) - zeta).abs() < 1e-12);
+        let omega = (wave.stiffness / mass).sqrt();
+        let period = std::f64::consts::TAU / (omega * (1.0 - zeta * zeta).max(0.0).sqrt());
+        // Overdamped: its slow time is c / k.
+        let span = if zeta < 1.0 {
+            2.0 * period
+        } else {
+            5.0 * wave.drag / wave.stiffness
+        };
+        let steps = 2000u64;
+        let dt = span / steps as f64;
+        let mut s = sys.clone();
+        for (v, p) in s.vx.iter_mut().zip(&pattern) {
+            *v = 1e-6 * p;
+        }
+        let mut law = PairDrag::new(mass, dt, 1e-4, 1e-12);
+        // (The velocity's projection: the displacement's drifts, as part of
+        // the pattern is on floppy modes that nothing restores.)
+        let along = |s: &System| (0..s.n()).map(|i| s.vx[i] * pattern[i]).sum::<f64>() / norm;
+        let mut crossings = Vec::new();
+        let (v0, mut lowest) = (along(&s), 0.0f64);
+        let mut last = 0.0;
+        for step in 0..steps {
+            law.evaluate(&mut s, 0.0, step).unwrap();
+            law.advance(&mut s, 0.0, dt, 0.0);
+            let a = along(&s);
+            lowest = lowest.min(a / v0);
+            if step > 0 && a * last < 0.0 {
+                crossings.push((step + 1) as f64 * dt);
+            }
+            last = a;
+        }
+        eprintln!(
+            "zeta {zeta}: m = {mass:.3e}, damped period {period:.2}, crossings at {crossings:?}, swing back {lowest:.3} of the start"
+        );
+        if zeta < 1.0 {
+            assert!(crossings.len() >= 3, "zeta {zeta}: {crossings:?}");
+            // (The pattern is not quite a mode of the disordered packing:
+            // its later turns come up to 40% later than the sine's.)
+            let first = crossings[0] / period;
+            assert!(
+                (0.15..0.3).contains(&first),
+                "first turn at {first} periods"
+            );
+            assert!(lowest < -0.15, "swing back {lowest}");
+        } else {
+            // Turned back by the slow, stiff part of the pattern, but only
+            // a creep (a sine rings back at e^(-zeta omega t) of the start:
+            // a quarter here at zeta = 0.25).
+            assert!(lowest > -0.05, "zeta {zeta}: swing back {lowest}");
+        }
+    }
+}

@@ -37,3 +37,21 @@ pub fn relaxed_packing(base: &SimParams, n: usize, l: f64) -> System {
     checkpoint::write(&path, &header, &sys).expect("cache the bench packing");
     sys
 }
+
+// (Each bench uses what it needs of this module.)
+#[allow(dead_code)]
+/// The parameters of a bench run at `n` particles and `gdot` on one thread
+/// (no checkpoints, RKC at `tolerance`), and the relaxed packing of seed 1.
+pub fn one_thread(n: u64, gdot: f64, tolerance: f64) -> (SimParams, System) {
+    let base = SimParams {
+        n: Some(n),
+        shear_rate: gdot,
+        threads: Some(1),
+        checkpoint_strain: 0.0,
+        step_tolerance: tolerance,
+        ..Default::default()
+    };
+    let res = base.resolve().unwrap();
+    let start = relaxed_packing(&base, res.n, res.l);
+    (base, start)
+}
