@@ -9,17 +9,18 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Par, Side};
+use faer::{Conj, MatMut, Par, Side};
 
 /// A Cholesky factor `P P^T` of the matrix of the current step, on the
 /// pattern of one Verlet list, with the scratch of its solves and updates.
 pub(super) struct Factor {
     pub(super) symbolic: SymbolicCholesky<u32>,
     pub(super) values: Vec<f64>,
+    pub(super) scratch: MemBuffer,
     /// The list's build count and the shift when the factor was made.
     pub(super) build: u64,
     pub(super) shift: f64,
@@ -32,8 +33,6 @@ pub(super) struct Factor {
     /// One work column per change of a batch, and the changes of a step.
     pub(super) work: Vec<f64>,
     pub(super) changes: Vec<(u32, u32, f64)>,
-    /// The right-hand side of a solve in the factor's order.
-    permuted: Vec<[f64; 2]>,
 }
 
 /// Changes an update carries along the union of their paths at once.
@@ -102,6 +101,7 @@ impl Factor {
                 Default::default(),
             )
             .map_err(|e| fail(&e))?;
+        let scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(2, Par::Seq));
         let SymbolicCholeskyRaw::Simplicial(l) = symbolic.raw() else {
             return Err(FactorError::Failed("a supernodal factor".into()));
         };
@@ -125,6 +125,7 @@ impl Factor {
         Ok(Factor {
             symbolic,
             values,
+            scratch,
             build: nl.builds,
             shift,
             touching: net.touching.clone(),
@@ -132,7 +133,6 @@ impl Factor {
             position,
             work: vec![0.0; BATCH * n],
             changes: Vec::new(),
-            permuted: Vec::new(),
         })
     }
 
@@ -278,44 +278,15 @@ impl Factor {
         })
     }
 
-    /// `z = M^-1 z` for both components: `P^T L^-T L^-1 P` by columns of
-    /// L, both components side by side. (faer's solve takes the two as the
-    /// columns of a matrix and sweeps L once per column: this one sweeps it
-    /// once for both, 1.3x faster at N = 4960, where L holds 33 entries a
-    /// column and the solve reads it from memory.)
+    /// `z = M^-1 z` for both components.
     pub(super) fn solve2(&mut self, z: &mut [[f64; 2]]) {
-        let SymbolicCholeskyRaw::Simplicial(l) = self.symbolic.raw() else {
-            unreachable!("made simplicial in Factor::new")
-        };
-        let (lp, li, lx) = (l.col_ptr(), l.row_idx(), &self.values[..]);
         let n = z.len();
-        let y = &mut self.permuted;
-        y.resize(n, [0.0; 2]);
-        for (i, &k) in self.position.iter().enumerate() {
-            y[k as usize] = z[i];
-        }
-        // L y' = y, column by column (each column's diagonal comes first).
-        for j in 0..n {
-            let (d, end) = (lp[j] as usize, lp[j + 1] as usize);
-            let yj = [y[j][0] / lx[d], y[j][1] / lx[d]];
-            y[j] = yj;
-            for p in d + 1..end {
-                let r = li[p] as usize;
-                y[r] = [y[r][0] - lx[p] * yj[0], y[r][1] - lx[p] * yj[1]];
-            }
-        }
-        // L^T y = y', from the last column.
-        for j in (0..n).rev() {
-            let (d, end) = (lp[j] as usize, lp[j + 1] as usize);
-            let mut acc = y[j];
-            for p in d + 1..end {
-                let r = li[p] as usize;
-                acc = [acc[0] - lx[p] * y[r][0], acc[1] - lx[p] * y[r][1]];
-            }
-            y[j] = [acc[0] / lx[d], acc[1] / lx[d]];
-        }
-        for (i, &k) in self.position.iter().enumerate() {
-            z[i] = y[k as usize];
-        }
+        let z = MatMut::from_row_major_slice_mut(z.as_flattened_mut(), n, 2);
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            z,
+            Par::Seq,
+            MemStack::new(&mut self.scratch),
+        );
     }
 }
