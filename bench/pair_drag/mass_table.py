@@ -19,8 +19,18 @@ def digests(mass, n, rate):
     return [json.load(open(p)) for p in sorted(glob.glob(pattern))]
 
 
+def num(v):
+    """A digest's number: NaN is written as a string, or missing as null."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float('nan')
+
+
 def mean_err(values):
-    """The mean of the seeds and its standard error (half their spread for two)."""
+    """The mean of the seeds and its standard error (half their spread for two);
+    seeds without a value (xi with no minimum in the half box) left out."""
+    values = [num(v) for v in values if num(v) == num(v)]
     if not values:
         return float('nan'), float('nan')
     m = sum(values) / len(values)
@@ -33,7 +43,7 @@ def mean_err(values):
 def xi_u(d, window=0.01):
     for w, xi in d.get('xi_u_windows') or []:
         if abs(w - window) < 1e-9:
-            return xi
+            return num(xi)
     return float('nan')
 
 
@@ -88,8 +98,9 @@ def main():
                 xv = mean_err([d['xi'] for d in ds])
                 xu = mean_err([xi_u(d) for d in ds])
                 s = stress(ds)
-                print(f'| {n} | {m} | {rate} | {xv[0]:.1f} +- {xv[1]:.1f} | {xu[0]:.1f} +- {xu[1]:.1f} '
-                      f'| {s[0]:.4e} +- {s[1]:.1e} |')
+                show = lambda x: (f'{x[0]:.1f} +- {x[1]:.1f}' if x[1] == x[1]
+                                  else f'{x[0]:.1f} (one seed; no minimum in the other)')
+                print(f'| {n} | {m} | {rate} | {show(xv)} | {show(xu)} | {s[0]:.4e} +- {s[1]:.1e} |')
     print('\n### Herschel-Bulkley fit of the whole stress over gdot = 1e-2 .. 1e-4\n')
     print('| N | m | beta (1-sigma range) | sigma_y | chi2 / dof | rates |')
     print('| --- | --- | --- | --- | --- | --- |')
