@@ -99,7 +99,8 @@ def main():
                 xu = mean_err([xi_u(d) for d in ds])
                 s = stress(ds)
                 show = lambda x: (f'{x[0]:.1f} +- {x[1]:.1f}' if x[1] == x[1]
-                                  else f'{x[0]:.1f} (one seed; no minimum in the other)')
+                                  else f'{x[0]:.1f} (one seed; no minimum in the other)' if x[0] == x[0]
+                                  else 'no minimum in the half box')
                 print(f'| {n} | {m} | {rate} | {show(xv)} | {show(xu)} | {s[0]:.4e} +- {s[1]:.1e} |')
     print('\n### Herschel-Bulkley fit of the whole stress over gdot = 1e-2 .. 1e-4\n')
     print('| N | m | beta (1-sigma range) | sigma_y | chi2 / dof | rates |')

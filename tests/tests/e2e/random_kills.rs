@@ -365,7 +365,13 @@ fn trial(k: usize, plan: &Plan, reference: &LogItems, root: &Path) -> Outcome {
         }
         for name in ANALYZERS {
             let last = last_line(name);
-            if !last.starts_with(&format!("durian: {name}: ")) {
+            // A launcher killed early stops the run before the analyzers'
+            // strain window holds a block-averaged error's worth of frames:
+            // then "no data", naming the window and the run's strains, is
+            // the clear end (how early depends on the machine's load).
+            let no_data =
+                last.starts_with("durian: no data: ") && last.contains("the run covers strain");
+            if !(last.starts_with(&format!("durian: {name}: ")) || no_data) {
                 problems.push(format!("{name}'s last words: {last:?}"));
             }
         }
