@@ -10,11 +10,10 @@
 //! at the default tolerance (or `tol=`), sampling every 1e-4 strain. The
 //! window is chosen so that Heun takes about 1e5 steps of 1240 disks.
 
+use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
-use durian_sim::run::{Control, Discard};
+use durian_sim::params::Drag;
 use durian_sim::system::System;
-use durian_sim::{SimParams, Simulation};
-use std::time::Instant;
 
 mod common;
 use common::one_thread;
@@ -75,8 +74,8 @@ fn main() {
     }
 }
 
-/// Shears `sys` from `strain0` by `window` with `integrator`: the state
-/// reached and its strain, and (force evaluations, wall seconds).
+/// Shears `sys` from `strain0` by `window` with mean drag's `integrator`:
+/// the state reached and its strain, and (force evaluations, wall seconds).
 fn shear(
     base: &SimParams,
     integrator: Integrator,
@@ -84,20 +83,11 @@ fn shear(
     strain0: f64,
     window: f64,
 ) -> ((System, f64), (f64, f64)) {
-    let mut p = base.clone();
-    p.integrator = Some(integrator);
-    p.strain = window;
-    // Frames as a run records them (every 1e-3 strain).
-    let mut sim = Simulation::with_system(&p, sys, strain0, "bench".into()).unwrap();
-    let t = Instant::now();
-    let out = sim.run(&mut Discard, &Control::default()).unwrap();
-    let wall = t.elapsed().as_secs_f64();
-    assert_eq!(out.end.reason, "completed", "{}", out.end.message);
+    let (sys, strain, out) = common::shear(base, (Drag::Mean, integrator), sys, strain0, window);
     let evals = match &out.step_stats {
         Some(st) => st.force_evaluations as f64,
         // Heun: two a step.
         None => 2.0 * out.steps as f64,
     };
-    let strain = sim.sys.cell.strain;
-    ((sim.sys, strain), (evals, wall))
+    ((sys, strain), (evals, out.wall.as_secs_f64()))
 }

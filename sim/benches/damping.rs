@@ -7,14 +7,13 @@
 //!
 //!     cargo bench --profile release -p durian-sim --bench damping [-- N ...]
 
+use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
-use durian_sim::run::{Control, Discard};
 use durian_sim::stability::pair_drag_modes;
-use durian_sim::{SimParams, Simulation};
 
 mod common;
-use common::relaxed_packing;
+use common::{relaxed_packing, shear};
 
 const MASSES: [f64; 4] = [1e-3, 1e-2, 1e-1, 1.0];
 
@@ -32,19 +31,15 @@ fn main() {
         let p = SimParams {
             n: Some(n),
             drag: Drag::Pair,
-            integrator: Some(Integrator::Rkc),
             shear_rate: 1e-3,
-            strain: 0.3,
             threads: Some(2),
             checkpoint_strain: 0.0,
             ..Default::default()
         };
         let res = p.resolve().unwrap();
         let start = relaxed_packing(&p, res.n, res.l);
-        let mut sim = Simulation::with_system(&p, start, 0.0, "damping".into()).unwrap();
-        let out = sim.run(&mut Discard, &Control::default()).unwrap();
-        assert_eq!(out.end.reason, "completed", "{}", out.end.message);
-        let (stiffest, wave) = pair_drag_modes(&sim.sys, p.regularization);
+        let (sheared, _, _) = shear(&p, (Drag::Pair, Integrator::Rkc), start, 0.0, 0.3);
+        let (stiffest, wave) = pair_drag_modes(&sheared, p.regularization);
         for (name, m) in [
             ("stiffest of M^-1 H", stiffest),
             ("longest shear wave", wave),

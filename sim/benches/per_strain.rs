@@ -14,11 +14,10 @@
 //! default), and mean drag's default (Heun, dt = 0.1 likewise scaled);
 //! `mean-rkc` adds mean drag under RKC.
 
+use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
 use durian_sim::params::Drag;
-use durian_sim::run::{Control, Discard};
 use durian_sim::system::System;
-use durian_sim::{SimParams, Simulation};
 
 mod common;
 use common::one_thread;
@@ -104,31 +103,24 @@ fn main() {
 /// strain.
 fn shear(
     base: &SimParams,
-    (drag, integrator): (Drag, Integrator),
+    law: (Drag, Integrator),
     sys: System,
     strain0: f64,
     window: f64,
 ) -> ((System, f64), Cost) {
-    let mut p = base.clone();
-    p.drag = drag;
-    p.integrator = Some(integrator);
-    p.strain = window;
-    let mut sim = Simulation::with_system(&p, sys, strain0, "bench".into()).unwrap();
-    let out = sim.run(&mut Discard, &Control::default()).unwrap();
-    assert_eq!(out.end.reason, "completed", "{}", out.end.message);
+    let (sys, strain, out) = common::shear(base, law, sys, strain0, window);
     let steps = out.steps as f64;
-    let (evaluations, solves) = match (&out.step_stats, drag) {
+    let (evaluations, solves) = match (&out.step_stats, law.0) {
         (Some(st), _) => (st.force_evaluations as f64, st.velocity_solves as f64),
         (None, Drag::Pair) => (steps, steps),
         // Heun: two a step.
         (None, Drag::Mean) => (2.0 * steps, 0.0),
     };
-    let strain = sim.sys.cell.strain;
     let cost = Cost {
         wall: out.wall.as_secs_f64() / window,
         evaluations: evaluations / window,
         solves: solves / window,
         updates: out.factor_updates as f64 / window,
     };
-    ((sim.sys, strain), cost)
+    ((sys, strain), cost)
 }

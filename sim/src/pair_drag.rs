@@ -313,8 +313,8 @@ impl PairDrag {
 
 impl Velocities for PairDrag {
     fn velocities(&mut self, sys: &mut System, gdot: f64) -> Result<Evaluation, Instability> {
-        // (Between samples no step number is at hand; a failed solve
-        // refuses the stage's step, see `Rkc`.)
+        // (No step number: a failed stage refuses its step, see `Rkc`, and a
+        // failed sample evaluation gets the sample's in `evaluate`.)
         self.solve_at(sys, gdot, 0)
     }
 
@@ -370,7 +370,19 @@ impl DragLaw for PairDrag {
             Some(mut rkc) => {
                 let e = rkc.evaluate(sys, self, gdot);
                 self.rkc = Some(rkc);
-                e
+                // (`Velocities` has no step number: the sample's is this one.)
+                e.map_err(|e| match e {
+                    Instability::Solver {
+                        residual,
+                        iterations,
+                        ..
+                    } => Instability::Solver {
+                        step,
+                        residual,
+                        iterations,
+                    },
+                    other => other,
+                })
             }
             None => self.solve_at(sys, gdot, step),
         }

@@ -91,7 +91,7 @@ pub fn mean_drag_dt_bound(sys: &System) -> f64 {
 /// The largest stable time step of pair drag (mass `mass`, regularisation
 /// `eps`) for this packing.
 pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
-    let (stiffest, _) = Stiffest::of(sys, eps);
+    let stiffest = Stiffest::of(sys, eps);
     let lambda = stiffest.rate;
     if mass == 0.0 {
         return 2.0 / lambda;
@@ -101,17 +101,18 @@ pub fn pair_drag_dt_bound(sys: &System, mass: f64, eps: f64) -> f64 {
 }
 
 /// The stiffest mode of massless pair drag, `M^-1 H`, on the contacts of
-/// a packing: its rate and pattern, with the law that holds the network.
+/// a packing: its rate and pattern, with the law that holds the network
+/// and the probe (a single-threaded copy of the packing) it was taken on.
 struct Stiffest {
     rate: f64,
     mode: Vec<[f64; 2]>,
     law: PairDrag,
+    probe: System,
 }
 
 impl Stiffest {
-    /// By power iteration; with the probe (a single-threaded copy of `sys`)
-    /// the network was taken on.
-    fn of(sys: &System, eps: f64) -> (Stiffest, System) {
+    /// By power iteration.
+    fn of(sys: &System, eps: f64) -> Stiffest {
         let mut probe = sys.clone();
         probe.team = None;
         let mut law = PairDrag::new(0.0, 1.0, eps, 1e-10);
@@ -120,7 +121,12 @@ impl Stiffest {
             let hv = law.hessian_times(&probe, v);
             law.mobility(&probe, &hv)
         });
-        (Stiffest { rate, mode, law }, probe)
+        Stiffest {
+            rate,
+            mode,
+            law,
+            probe,
+        }
     }
 }
 
@@ -143,11 +149,17 @@ impl Mode {
 /// Two modes of pair drag on the contacts of `sys`, for the damping a mass
 /// gives them: the stiffest of `M^-1 H` (power iteration; the mode the
 /// time step must resolve) and the box's longest shear wave,
-/// `v_i = sin(2 pi y_i / L_y) x^` (continuous across the sheared boundary),
-/// whose drag is the least of any non-trivial pattern: the mode a mass
+/// `v_i = sin(2 pi y_i / L_y) x^` (continuous across the sheared boundary):
+/// the Laplacian's lowest modes are the longest waves, so its drag is
+/// about the least of any non-trivial pattern, and it is the mode a mass
 /// makes ring first.
 pub fn pair_drag_modes(sys: &System, eps: f64) -> (Mode, Mode) {
-    let (Stiffest { rate, mode, law }, probe) = Stiffest::of(sys, eps);
+    let Stiffest {
+        rate,
+        mode,
+        law,
+        probe,
+    } = Stiffest::of(sys, eps);
     let c = law.drag_of(sys.b, &mode);
     let stiffest = Mode {
         drag: c,

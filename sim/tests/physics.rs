@@ -622,7 +622,8 @@ fn rkc_order_and_tolerance(start: &System, drag: Drag) {
     // falls with the tolerance, in more steps. A second-order method held
     // at an error tol per step takes steps ~ tol^(1/3) and ends between tol
     // (errors damped) and tol^(2/3) (errors accumulated): measured here
-    // ~tol^0.5 (mean drag), ~tol^0.6-0.9 (pair drag).
+    // ~tol^0.5 (mean drag; slopes 0.32 to 0.71), slopes 0.51 to 0.97
+    // (pair drag).
     let (gdot, span) = (1e-3, 100.0);
     // (Pair drag: its own at a far tighter tolerance, as Euler would need
     // a million steps.)
@@ -946,7 +947,7 @@ fn a_mass_makes_the_longest_shear_wave_ring_where_its_damping_ratio_says() {
     let mut sys = dense(400, 0.0, ContactLaw::Harmonic, 31);
     packing::relax(&mut sys, 1e-12, 1_000_000, false);
     let (stiffest, wave) = durian_sim::stability::pair_drag_modes(&sys, 1e-4);
-    // The least drag of any pattern is the wave's.
+    // The wave drags far less than the stiffest mode.
     assert!(wave.drag < 0.2 * stiffest.drag, "{wave:?} {stiffest:?}");
     let ly = sys.cell.ly;
     let pattern: Vec<f64> = (0..sys.n())

@@ -2,8 +2,11 @@
 
 use durian_sim::checkpoint::{self, Header};
 use durian_sim::lees_edwards::Cell;
+use durian_sim::mean_drag::Integrator;
+use durian_sim::params::Drag;
+use durian_sim::run::{Control, Discard, Outcome};
 use durian_sim::system::System;
-use durian_sim::{SimParams, packing};
+use durian_sim::{SimParams, Simulation, packing};
 
 /// The FIRE packing of seed 1, kept between runs of the bench (relaxing
 /// 19840 disks takes a minute; profiles should see the shear, not that).
@@ -54,4 +57,27 @@ pub fn one_thread(n: u64, gdot: f64, tolerance: f64) -> (SimParams, System) {
     let res = base.resolve().unwrap();
     let start = relaxed_packing(&base, res.n, res.l);
     (base, start)
+}
+
+// (Each bench uses what it needs of this module.)
+#[allow(dead_code)]
+/// Shears `sys` from `strain0` by `window` with the drag law and integrator
+/// (frames as a run records them, into no sink): the state reached, its
+/// strain, and what the run loop counted (its wall time excludes set-up).
+pub fn shear(
+    base: &SimParams,
+    (drag, integrator): (Drag, Integrator),
+    sys: System,
+    strain0: f64,
+    window: f64,
+) -> (System, f64, Outcome) {
+    let mut p = base.clone();
+    p.drag = drag;
+    p.integrator = Some(integrator);
+    p.strain = window;
+    let mut sim = Simulation::with_system(&p, sys, strain0, "bench".into()).unwrap();
+    let out = sim.run(&mut Discard, &Control::default()).unwrap();
+    assert_eq!(out.end.reason, "completed", "{}", out.end.message);
+    let strain = sim.sys.cell.strain;
+    (sim.sys, strain, out)
 }
