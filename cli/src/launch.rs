@@ -3,7 +3,7 @@
 //! the viewer, then the simulator, which waits until each lossless analyzer
 //! has subscribed before it shears; supervises them until the run ends.
 
-use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode, ViewerTable};
+use crate::launch_file::{AnalyzerKind, Launch, ViewerMode, ViewerTable};
 use crate::supervise::{Pipeline, Role, conclude};
 use anyhow::Context;
 use clap::Args;
@@ -117,15 +117,15 @@ const WAIT_FOR_RUN: &str = "3600";
 /// whether a viewer was started (the source then waits for it too).
 pub fn spawn_consumers(
     pipeline: &mut Pipeline,
-    analyzers: &[AnalyzerEntry],
-    viewer: &ViewerTable,
+    launch: &Launch,
     config: &Path,
     run: &str,
     run_dir: &Path,
     log: &Path,
 ) -> anyhow::Result<bool> {
     let bin = bin_dir();
-    for a in analyzers {
+    let (viewer, analyzer_threads) = (&launch.viewer, launch.run.analyzer_threads);
+    for a in &launch.analyzers {
         let cmd = match &a.kind {
             AnalyzerKind::Builtin => {
                 let mut c = durian();
@@ -134,6 +134,9 @@ pub fn spawn_consumers(
                     .arg("--out")
                     .arg(run_dir)
                     .args(["--wait", WAIT_FOR_RUN]);
+                if let Some(n) = analyzer_threads {
+                    c.args(["--threads", &n.to_string()]);
+                }
                 c
             }
             AnalyzerKind::External { command, env, .. } => {
@@ -150,6 +153,10 @@ pub fn spawn_consumers(
                     .env("DURIAN_RUN_DIR", run_dir)
                     .env("DURIAN_LOG", log)
                     .env("DURIAN_BIN_DIR", &bin);
+                if let Some(n) = analyzer_threads {
+                    c.env("DURIAN_THREADS", n.to_string())
+                        .env("RAYON_NUM_THREADS", n.to_string());
+                }
                 c
             }
         };
@@ -222,15 +229,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         run_dir.display()
     );
     let mut pipeline = Pipeline::new(&run_dir.join("logs"));
-    let viewer = spawn_consumers(
-        &mut pipeline,
-        &launch.analyzers,
-        &launch.viewer,
-        &config,
-        &run,
-        &run_dir,
-        &log,
-    )?;
+    let viewer = spawn_consumers(&mut pipeline, &launch, &config, &run, &run_dir, &log)?;
     let mut sim = durian();
     sim.args(["sim", "--config"])
         .arg(&config)

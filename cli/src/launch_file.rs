@@ -32,6 +32,11 @@ pub struct RunTable {
     pub name: String,
     /// Each launch makes `<output_dir>/<name>-<timestamp>/`.
     pub output_dir: PathBuf,
+    /// Threads of each analyzer's parallel transforms (`durian analyze
+    /// --threads`; `RAYON_NUM_THREADS` and `DURIAN_THREADS` for a plug-in).
+    /// Default: the machine's cores. A sweep sets it to share the cores
+    /// between its runs.
+    pub analyzer_threads: Option<u16>,
 }
 
 impl Default for RunTable {
@@ -39,6 +44,7 @@ impl Default for RunTable {
         Self {
             name: "run".into(),
             output_dir: "runs".into(),
+            analyzer_threads: None,
         }
     }
 }
@@ -289,6 +295,12 @@ impl Launch {
                 "{}: run.name = {:?}: a run name needs no '/' or spaces",
                 loc.at(&[Key("run"), Key("name")]),
                 raw.run.name
+            );
+        }
+        if raw.run.analyzer_threads == Some(0) {
+            bail!(
+                "{}: run.analyzer_threads = 0: must be at least 1",
+                loc.at(&[Key("run"), Key("analyzer_threads")])
             );
         }
         let v = &raw.viewer;

@@ -94,15 +94,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         out.display()
     );
     let mut pipeline = Pipeline::new(&out.join("logs"));
-    let viewer = spawn_consumers(
-        &mut pipeline,
-        &launch.analyzers,
-        &launch.viewer,
-        &config,
-        &run,
-        &out,
-        &args.log,
-    )?;
+    let viewer = spawn_consumers(&mut pipeline, &launch, &config, &run, &out, &args.log)?;
     let mut play = crate::launch::durian();
     play.args(["bus", "play"])
         .arg(&args.log)

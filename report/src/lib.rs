@@ -5,6 +5,7 @@
 //! rendered plots with real axes).
 
 pub mod colormap;
+pub mod cost;
 pub mod effective_temperature;
 pub mod herschel_bulkley;
 pub mod plots;

@@ -123,6 +123,9 @@ pub struct RunSummary {
     pub exponents: Exponents,
     #[serde(default)]
     pub curves: Curves,
+    /// What the run cost (None in digests older than the record).
+    #[serde(default)]
+    pub cost: Option<crate::cost::Cost>,
 }
 
 /// Numbers that may be NaN (unmeasured) in JSON, which has no NaN: finite
@@ -533,6 +536,7 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
         dgamma_star: va.map(|v| v.dgamma_star.unwrap_or(f64::NAN)),
         exponents,
         curves,
+        cost: crate::cost::read(d, &d.join("frames.mcap")).ok(),
         dir: d.into(),
     })
 }
@@ -762,6 +766,18 @@ mod tests {
                 p_gamma: vec![(1e-6, 3.0), (2e-6, 0.0)],
                 ..Default::default()
             },
+            cost: Some(crate::cost::Cost {
+                integrator: "rkc".into(),
+                threads: 1,
+                strain: 1.5,
+                steps: 1000,
+                force_evaluations: 5400,
+                velocity_solves: 0,
+                wall_seconds: Some(61.5),
+                sittings: 2,
+                sitting_spans: vec![(1_700_000_000, 60.0), (1_700_090_000, 1.5)],
+                disk_bytes: 12345,
+            }),
         };
         let text = serde_json::to_string(&super::DigestFile {
             version: super::DIGEST_VERSION,
@@ -780,6 +796,7 @@ mod tests {
         assert_eq!(r.dgamma_star, Some(0.0123));
         assert_eq!(r.curves.p_gamma, run.curves.p_gamma);
         assert_eq!(r.sigma_total, run.sigma_total);
+        assert_eq!(r.cost, run.cost);
         assert!(r.xi_u_windows[0].1.is_nan() && r.xi_u_windows[1] == (0.02, 7.5));
         assert_eq!(
             r.dir,

@@ -40,6 +40,11 @@ pub struct AnalyzerArgs {
     /// Do not publish the results on the bus.
     #[arg(long)]
     pub no_publish: bool,
+    /// Threads for the analyzer's parallel transforms (the field
+    /// analyzers' FFTs) [default: the machine's cores]. Results do not
+    /// depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
 }
 
 /// The exit status of an analyzer that read the run to its end but missed
@@ -134,6 +139,13 @@ pub fn run_from_args(
     args: &AnalyzerArgs,
 ) -> Result<(), CommandError> {
     let params = args.params(name)?;
+    if let Some(n) = args.threads {
+        // The global pool can be set once per process; a second analyzer
+        // run in the same process (tests) keeps the first one's.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.into())
+            .build_global();
+    }
     let mut analyzer =
         build(&params).map_err(|e| CommandError::failed(format!("analyzer {name}: {e}")))?;
     let fail = |e: &dyn std::fmt::Display| CommandError::failed(e.to_string());

@@ -42,7 +42,13 @@ pub struct SweepArgs {
 }
 
 pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
-    let sweep = Sweep::load(&args.file)?;
+    // A Slurm task (`--only`) is one run on the cores it was given.
+    let jobs = if args.only.is_some() {
+        Some(1)
+    } else {
+        args.jobs
+    };
+    let sweep = Sweep::load(&args.file, jobs)?;
     if args.list {
         list(&sweep);
         return Ok(());
@@ -53,7 +59,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<()> {
     if let Some(k) = args.only {
         return only(&sweep, k);
     }
-    pool::run(&sweep, args.jobs.unwrap_or(sweep.jobs).max(1))
+    pool::run(&sweep, sweep.jobs)
 }
 
 fn list(sweep: &Sweep) {

@@ -24,6 +24,11 @@ pub struct SweepTable {
     drags: Vec<String>,
     #[serde(default = "default_seeds")]
     seeds: Vec<u64>,
+    /// Seeds for one drag law at one rate instead of `seeds`
+    /// (`[sweep.seeds_by_rate.mean]`, `"1e-5" = [1, 2, 3, 4]`): more seeds
+    /// where the statistics are thin.
+    #[serde(default)]
+    seeds_by_rate: std::collections::BTreeMap<String, std::collections::BTreeMap<String, Vec<u64>>>,
     jobs: Option<usize>,
     /// Strain per rate ("1e-5" = 1.0), else [sim].strain.
     #[serde(default)]
@@ -108,7 +113,7 @@ fn sources<'p>(path: &[At<'p>]) -> Vec<Vec<At<'p>>> {
         "n" => &["sizes"],
         "shear_rate" => &["rates_by_drag", "rates"],
         "drag" => &["drags"],
-        "seed" => &["seeds"],
+        "seed" => &["seeds_by_rate", "seeds"],
         "strain" => &["strain"],
         "frame_strain" => &["frame_strain"],
         _ => &[],
@@ -129,8 +134,18 @@ struct SweepFile {
     sweep: Option<SweepTable>,
 }
 
+/// Threads for each of `jobs` runs at once on `cores` cores: the cores
+/// shared out, so that a sweep never puts more busy simulator threads on
+/// the machine than it has cores (two runs of two threads on two cores
+/// each did 0.55 of their work alone; README, "Sweeps").
+pub fn threads_per_run(cores: usize, jobs: usize) -> usize {
+    (cores / jobs.max(1)).max(1)
+}
+
 impl Sweep {
-    pub fn load(file: &Path) -> anyhow::Result<Self> {
+    /// The sweep of `file`, its runs made for `jobs` at once (`None`: the
+    /// file's `jobs`, else one per two cores).
+    pub fn load(file: &Path, jobs: Option<usize>) -> anyhow::Result<Self> {
         use At::Key;
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("sweep file {}", file.display()))?;
@@ -192,6 +207,39 @@ impl Sweep {
                 );
             }
         }
+        for (drag, by_rate) in &table.seeds_by_rate {
+            let at = |rate: &str| {
+                let mut path = vec![Key("sweep"), Key("seeds_by_rate"), Key(drag.as_str())];
+                if !rate.is_empty() {
+                    path.push(Key(rate));
+                }
+                loc.at(&path)
+            };
+            if !table.drags.contains(drag) {
+                bail!(
+                    "{}: sweep.seeds_by_rate.{drag}: the sweep has no {drag:?} runs (drags = {:?})",
+                    at(""),
+                    table.drags
+                );
+            }
+            let rates = table.rates_by_drag.get(drag).unwrap_or(&table.rates);
+            for (rate, seeds) in by_rate {
+                if !rates.iter().any(|&r| rate_key(r) == *rate) {
+                    let keys: Vec<String> = rates.iter().map(|&r| rate_key(r)).collect();
+                    bail!(
+                        "{}: sweep.seeds_by_rate.{drag}.{rate:?}: no such rate of {drag} drag (its rates, so written: {})",
+                        at(rate),
+                        keys.join(", ")
+                    );
+                }
+                if seeds.is_empty() {
+                    bail!(
+                        "{}: sweep.seeds_by_rate.{drag}.{rate:?} = []: need at least one seed",
+                        at(rate)
+                    );
+                }
+            }
+        }
         let origin = Origin {
             loc: Locator::new(file, &text),
             sources,
@@ -208,6 +256,14 @@ impl Sweep {
             table.sizes.clone()
         };
         let dir = table.output_dir.join(&table.name);
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let jobs = jobs.or(table.jobs).unwrap_or((cores / 2).max(1)).max(1);
+        let threads = threads_per_run(cores, jobs) as i64;
+        let run_table = doc
+            .get("run")
+            .and_then(|r| r.as_table())
+            .cloned()
+            .unwrap_or_default();
         let mut runs = Vec::new();
         // Small sizes first, then fast rates: the results come soonest, and a
         // study interrupted after a sitting has whole sizes done.
@@ -221,7 +277,12 @@ impl Sweep {
                     .clone();
                 rates.sort_by(|a, b| b.total_cmp(a));
                 for rate in rates {
-                    for &seed in &table.seeds {
+                    let seeds = table
+                        .seeds_by_rate
+                        .get(drag)
+                        .and_then(|by_rate| by_rate.get(&rate_key(rate)))
+                        .unwrap_or(&table.seeds);
+                    for &seed in seeds {
                         let name = format!("{drag}-n{n}-g{}-s{seed}", rate_key(rate));
                         let mut d = doc.clone();
                         let mut s = sim.clone();
@@ -233,6 +294,7 @@ impl Sweep {
                         s.insert("shear_rate".into(), rate.into());
                         s.insert("drag".into(), drag.clone().into());
                         s.insert("seed".into(), (seed as i64).into());
+                        s.entry("threads").or_insert(threads.into());
                         if let Some(&strain) = table.strain.get(&rate_key(rate)) {
                             s.insert("strain".into(), strain.into());
                         }
@@ -243,6 +305,8 @@ impl Sweep {
                         let mut run = toml::Table::new();
                         run.insert("name".into(), name.clone().into());
                         run.insert("output_dir".into(), dir.display().to_string().into());
+                        let own = run_table.get("analyzer_threads").cloned();
+                        run.insert("analyzer_threads".into(), own.unwrap_or(threads.into()));
                         d.insert("run".into(), run.into());
                         let mut viewer = toml::Table::new();
                         viewer.insert("mode".into(), "off".into());
@@ -261,8 +325,6 @@ impl Sweep {
                 }
             }
         }
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let jobs = table.jobs.unwrap_or((cores / 2).max(1));
         Ok(Self {
             dir,
             runs,
@@ -306,7 +368,10 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("t.toml");
         std::fs::write(&file, text).unwrap();
-        let e = format!("{:#}", super::Sweep::load(&file).err().expect("an error"));
+        let e = format!(
+            "{:#}",
+            super::Sweep::load(&file, None).err().expect("an error")
+        );
         e.replace(&file.display().to_string(), "t.toml")
     }
 
@@ -342,6 +407,114 @@ mod tests {
     }
 
     #[test]
+    fn the_cores_are_shared_out_between_the_runs_at_once() {
+        use super::threads_per_run;
+        assert_eq!(threads_per_run(2, 2), 1);
+        assert_eq!(threads_per_run(2, 1), 2);
+        assert_eq!(threads_per_run(8, 3), 2);
+        assert_eq!(threads_per_run(1, 4), 1);
+        let dir = std::env::temp_dir().join(format!("durian-plan-th-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("t.toml");
+        let head =
+            "[sweep]\nname = \"s\"\nrates = [1e-2]\nseeds = [1, 2]\ndrags = [\"mean\", \"pair\"]\n";
+        let cores = std::thread::available_parallelism().unwrap().get();
+        // Each launch file the sweep writes, as `durian launch` reads it.
+        let launches = |text: &str, jobs: Option<usize>| {
+            std::fs::write(&file, text).unwrap();
+            let sweep = super::Sweep::load(&file, jobs).unwrap();
+            assert_eq!(sweep.runs.len(), 4);
+            sweep
+                .runs
+                .iter()
+                .map(|r| {
+                    crate::launch_file::Launch::parse(&dir.join("run.toml"), r.launch.clone())
+                        .unwrap()
+                })
+                .collect::<Vec<_>>()
+        };
+        for jobs in [1, 2, 3] {
+            let each = threads_per_run(cores, jobs);
+            for l in launches(&format!("{head}\n[sim]\nn = 300\n"), Some(jobs)) {
+                assert_eq!(l.sim.threads, each, "{jobs} jobs on {cores} cores");
+                assert_eq!(l.run.analyzer_threads, Some(each as u16));
+            }
+        }
+        // The file's `jobs` when the command line gives none.
+        for l in launches(&format!("{head}jobs = 2\n\n[sim]\nn = 300\n"), None) {
+            assert_eq!(l.sim.threads, threads_per_run(cores, 2));
+        }
+        // Thread counts the file sets are kept, per drag law too.
+        let own = format!(
+            "{head}jobs = 2\n[sweep.sim_by_drag.pair]\nthreads = 3\n\n[run]\nanalyzer_threads = 5\n\n[sim]\nn = 300\n"
+        );
+        for l in launches(&own, None) {
+            let want = match l.sim.params.drag {
+                durian_sim::choices::Drag::Pair => 3,
+                _ => threads_per_run(cores, 2),
+            };
+            assert_eq!(l.sim.threads, want);
+            assert_eq!(l.run.analyzer_threads, Some(5));
+        }
+    }
+
+    #[test]
+    fn seeds_by_rate_gives_one_drag_law_more_seeds_at_one_rate() {
+        let dir = std::env::temp_dir().join(format!("durian-plan-sr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("t.toml");
+        let head = "[sweep]\nname = \"s\"\nrates = [1e-2, 1e-5]\ndrags = [\"mean\", \"pair\"]\nseeds = [1, 2]\n";
+        std::fs::write(
+            &file,
+            format!(
+                "{head}[sweep.seeds_by_rate.mean]\n\"1e-5\" = [1, 2, 3, 4]\n\n[sim]\nn = 300\n"
+            ),
+        )
+        .unwrap();
+        let sweep = super::Sweep::load(&file, None).unwrap();
+        let names: Vec<&str> = sweep.runs.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "mean-n300-g1e-2-s1",
+                "mean-n300-g1e-2-s2",
+                "mean-n300-g1e-5-s1",
+                "mean-n300-g1e-5-s2",
+                "mean-n300-g1e-5-s3",
+                "mean-n300-g1e-5-s4",
+                "pair-n300-g1e-2-s1",
+                "pair-n300-g1e-2-s2",
+                "pair-n300-g1e-5-s1",
+                "pair-n300-g1e-5-s2",
+            ]
+        );
+        let e = error(&format!(
+            "{head}[sweep.seeds_by_rate.mean]\n\"1e-4\" = [3]\n"
+        ));
+        assert!(
+            e.starts_with("t.toml:7: sweep.seeds_by_rate.mean.\"1e-4\": no such rate")
+                && e.ends_with("1e-2, 1e-5)"),
+            "{e}"
+        );
+        let e = error(&format!(
+            "{head}[sweep.seeds_by_rate.slow]\n\"1e-5\" = [3]\n"
+        ));
+        assert!(e.starts_with("t.toml:6: sweep.seeds_by_rate.slow"), "{e}");
+        let e = error(&format!(
+            "{head}[sweep.seeds_by_rate.mean]\n\"1e-5\" = []\n"
+        ));
+        assert!(
+            e.starts_with("t.toml:7: ") && e.contains("at least one seed"),
+            "{e}"
+        );
+        // A bad seed there is found at its line.
+        let e = error(&format!(
+            "{head}[sweep.seeds_by_rate.mean]\n\"1e-5\" = [-1]\n"
+        ));
+        assert!(e.starts_with("t.toml:7: "), "{e}");
+    }
+
+    #[test]
     fn sim_by_drag_sets_keys_for_one_drag_law_only() {
         let dir = std::env::temp_dir().join(format!("durian-plan-bd-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -352,7 +525,7 @@ mod tests {
              [sweep.sim_by_drag.mean]\nintegrator = \"rkc\"\n\n[sim]\nn = 300\n",
         )
         .unwrap();
-        let sweep = super::Sweep::load(&file).unwrap();
+        let sweep = super::Sweep::load(&file, None).unwrap();
         let sim = |name: &str| {
             let run = sweep
                 .runs
@@ -408,7 +581,7 @@ mod tests {
         }
         fuzz_toml("sweep-files", 30_000, seeds, ABSENT, |path, text| {
             std::fs::write(path, text)?;
-            super::Sweep::load(path).map(|_| ())
+            super::Sweep::load(path, None).map(|_| ())
         });
     }
 }

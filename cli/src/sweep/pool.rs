@@ -17,7 +17,32 @@ struct Going<'a> {
     run: &'a Run,
     process: Process,
     started: Instant,
+    /// This sitting's start (unix seconds), the key of its line in the
+    /// run's sittings record, and when that line was last written.
+    sitting: u64,
+    recorded: Instant,
     log: LogProgress,
+    /// The run's progress when this sitting first saw it: a resumed run's
+    /// pace is that of this sitting's part.
+    first: Option<f64>,
+}
+
+impl Going<'_> {
+    /// Writes this sitting's wall time into the run's record (the run's
+    /// cost in its digest adds its sittings up).
+    fn record(&mut self, sweep: &Sweep) {
+        self.recorded = Instant::now();
+        let dir = sweep.run_dir(self.run);
+        let seconds = self.started.elapsed().as_secs_f64();
+        let recorded = std::fs::create_dir_all(&dir)
+            .and_then(|()| durian_report::cost::record_sitting(&dir, self.sitting, seconds));
+        if let Err(e) = recorded {
+            status_line::note(&format!(
+                "durian: WARNING: {}: its wall time is not recorded: {e}",
+                self.run.name
+            ));
+        }
+    }
 }
 
 /// Starts run `run` as a `durian launch` in its own process group.
@@ -30,7 +55,7 @@ pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     // from scratch.
     let log = rd.join("frames.mcap");
     let shear_done = || durian_schema::mcap_log::inspect(&log).is_ok_and(|i| i.shear_completed());
-    let resumable = std::fs::read_to_string(&launch).is_ok_and(|text| text == run.launch)
+    let resumable = std::fs::read_to_string(&launch).is_ok_and(|text| same_run(&text, &run.launch))
         && log.exists()
         && (rd.join("checkpoint.bin").exists() || shear_done());
     if rd.exists() && !resumable {
@@ -45,6 +70,22 @@ pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     }
     // Its output goes to `<sweep dir>/<run>.log`, beside its directory.
     Process::spawn(&run.name, Role::Source, command, &sweep.dir, &[])
+}
+
+/// Whether two launch files make the same run: equal but for the thread
+/// counts, which the results do not depend on (a sweep resumed with another
+/// `--jobs` shares the cores out again and keeps its runs' checkpoints).
+fn same_run(a: &str, b: &str) -> bool {
+    let without_threads = |text: &str| {
+        let mut doc: toml::Table = toml::from_str(text).ok()?;
+        for (table, key) in [("sim", "threads"), ("run", "analyzer_threads")] {
+            if let Some(t) = doc.get_mut(table).and_then(|t| t.as_table_mut()) {
+                t.remove(key);
+            }
+        }
+        Some(doc)
+    };
+    a == b || matches!((without_threads(a), without_threads(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// How a run's pipeline ended, for the sweep.
@@ -153,6 +194,14 @@ fn eta(finished: &[f64], running: &[(f64, Option<f64>)], queued: usize, jobs: us
     (mean * queued as f64 + remaining) / jobs.max(1) as f64
 }
 
+/// The part of what was left at this sitting's start (fraction `first`)
+/// that is done at fraction `now`: the pace of a resumed run is that of
+/// this sitting, not of its time since strain 0.
+fn sitting_part(first: Option<f64>, now: Option<f64>) -> Option<f64> {
+    let (first, now) = (first?, now?);
+    (first < 1.0).then(|| ((now - first) / (1.0 - first)).max(0.0))
+}
+
 /// Runs the unfinished runs of `sweep`, `jobs` at a time.
 pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
     let pending: Vec<&Run> = sweep.runs.iter().filter(|r| !sweep.finished(r)).collect();
@@ -181,23 +230,38 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
         }
         while running.len() < jobs {
             let Some(run) = queue.next() else { break };
+            // Every sitting gets its line from the start, so that one
+            // killed early is counted too.
             match start(sweep, run) {
                 Ok(process) => running.push(Going {
                     run,
                     process,
                     started: Instant::now(),
+                    sitting: std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |t| t.as_secs()),
+                    recorded: Instant::now(),
                     log: follow(sweep, run),
+                    first: None,
                 }),
                 Err(e) => {
                     status_line::note(&format!("durian: {e:#}"));
                     failed.push(run.name.clone());
+                    continue;
                 }
+            }
+            if let Some(g) = running.last_mut() {
+                g.record(sweep);
             }
         }
         let mut k = 0;
         while k < running.len() {
+            if running[k].recorded.elapsed() > Duration::from_secs(10) {
+                running[k].record(sweep);
+            }
             if let Some(exit) = running[k].process.poll() {
-                let going = running.remove(k);
+                let mut going = running.remove(k);
+                going.record(sweep);
                 durations.push(going.started.elapsed().as_secs_f64());
                 match finish(sweep, going.run, exit) {
                     Ok(Finished::Complete) => done += 1,
@@ -227,10 +291,11 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
             let mut now = Vec::new();
             for g in &mut running {
                 let progress = g.log.poll();
-                paces.push((
-                    g.started.elapsed().as_secs_f64(),
-                    progress.and_then(|p| p.fraction()),
-                ));
+                let f = progress.and_then(|p| p.fraction());
+                if g.first.is_none() {
+                    g.first = f;
+                }
+                paces.push((g.started.elapsed().as_secs_f64(), sitting_part(g.first, f)));
                 now.push(describe(g.run, progress));
             }
             let degraded = if degraded.is_empty() {
@@ -293,7 +358,28 @@ mod tests {
             ),
         )
         .unwrap();
-        Sweep::load(&file).unwrap()
+        Sweep::load(&file, None).unwrap()
+    }
+
+    #[test]
+    fn a_run_whose_launch_differs_only_in_threads_is_resumed() {
+        let base =
+            "[sim]\nn = 300\nseed = 1\nthreads = 2\n\n[run]\nname = \"r\"\nanalyzer_threads = 2\n";
+        let fewer = base.replace("threads = 2", "threads = 1");
+        assert!(same_run(base, &fewer));
+        assert!(same_run(base, &base.replace("\nthreads = 2", "")));
+        assert!(!same_run(base, &base.replace("seed = 1", "seed = 2")));
+        assert!(!same_run(base, "not toml ["));
+    }
+
+    #[test]
+    fn a_resumed_runs_pace_is_that_of_its_sitting() {
+        // Resumed at 0.6 of its strain, now at 0.8: half of what was left.
+        assert!((sitting_part(Some(0.6), Some(0.8)).unwrap() - 0.5).abs() < 1e-12);
+        assert_eq!(sitting_part(Some(0.0), Some(0.25)), Some(0.25));
+        assert_eq!(sitting_part(None, Some(0.5)), None);
+        // The log's last frame is ahead of the resumed shear at first.
+        assert_eq!(sitting_part(Some(0.6), Some(0.6)), Some(0.0));
     }
 
     #[test]

@@ -10,10 +10,12 @@
 //!
 //! `fits` fits each (drag, N) family, `tables` writes its text and the
 //! table across sizes, `figures` its series against the rate,
-//! `curve_families` the curves of the largest size. Each run is read
+//! `curve_families` the curves of the largest size, `costs` what the
+//! runs cost. Each run is read
 //! through its digest (`runs`), so a study whose logs are gone reports the
 //! same.
 
+mod costs;
 mod curve_families;
 mod figures;
 mod fits;
@@ -169,6 +171,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
         .map(|(drag, n, l, points, f, p)| (*drag, *n, *l, *points, f, p))
         .collect();
     verdicts::table(&mut md, &families);
+    let cost = costs::section(&mut md, &runs);
     figures.write(out)?;
     let protocol_plots = curve_families::write_families(&runs, out)?;
     let _ = writeln!(md, "## Plots\n");
@@ -179,7 +182,7 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
     std::fs::write(&md_path, md).map_err(|e| format!("{}: {e}", md_path.display()))?;
     let value = json!({
         "dir": dir.display().to_string(), "runs": runs.len(), "families": summary,
-        "thesis_protocol": thesis_json,
+        "thesis_protocol": thesis_json, "cost": cost,
     });
     let json_path = out.join("report.json");
     std::fs::write(

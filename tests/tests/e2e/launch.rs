@@ -23,7 +23,7 @@ fn launch_file(dir: &Path, strain: f64, analyzers: &str, viewer: &str) -> PathBu
     std::fs::write(
         &path,
         format!(
-            "[run]\nname = \"tiny\"\noutput_dir = \"{}\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrain = {strain}\n\n{analyzers}\n[viewer]\n{viewer}\n",
+            "[run]\nname = \"tiny\"\noutput_dir = \"{}\"\nanalyzer_threads = 1\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrain = {strain}\n\n{analyzers}\n[viewer]\n{viewer}\n",
             dir.join("runs").display()
         ),
     )

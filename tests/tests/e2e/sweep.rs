@@ -186,7 +186,9 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         md.contains("| 1e-2 | 1 |")
             && md.contains("| 4e-3 | 1 |")
             && md.contains("Herschel-Bulkley")
-            && md.contains("3 runs in 1 families. Left out, unfinished: mean-n300-g2e-3-s1."),
+            && md.contains("3 runs in 1 families. Left out, unfinished: mean-n300-g2e-3-s1.")
+            && md.contains("## What the runs cost")
+            && md.contains("3 of 3 runs recorded their wall time"),
         "{md}"
     );
 
@@ -540,6 +542,24 @@ fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries
             i.map(|i| String::from_utf8_lossy(&resumed[i].1)),
             i.map(|i| String::from_utf8_lossy(&uninterrupted[i].1)),
         );
+    }
+    // Its cost adds both sittings up; the uninterrupted run had one.
+    let cost = |run: &Path| {
+        let d: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("digest.json")).unwrap())
+                .unwrap();
+        d["cost"].clone()
+    };
+    let (c, w) = (cost(&killed_run), cost(&whole_run));
+    assert_eq!(
+        (c["sittings"].as_u64(), w["sittings"].as_u64()),
+        (Some(2), Some(1)),
+        "{c} {w}"
+    );
+    assert!(c["wall_seconds"].as_f64().unwrap() > 0.0, "{c}");
+    // The simulator's work is the same, interrupted or not.
+    for key in ["steps", "strain", "integrator", "threads"] {
+        assert_eq!(c[key], w[key], "{key}: {c} {w}");
     }
     for analyzer in ["rheology", "dissipation", "velocity_field"] {
         let (a, b) = (
