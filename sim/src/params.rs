@@ -410,12 +410,10 @@ impl SimParams {
         let threads = match p.threads {
             Some(0) => return Err(bad("threads", 0, "must be at least 1")),
             Some(t) => t,
-            // Below a few thousand particles a step is too short for a
-            // second thread to pay (see `cargo bench --bench sim`).
-            None => {
-                let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-                cores.min((n / 2500).max(1))
-            }
+            None => default_threads(
+                n,
+                std::thread::available_parallelism().map_or(1, |c| c.get()),
+            ),
         };
         let compression = p.compression;
         Ok(Resolved {
@@ -431,4 +429,11 @@ impl SimParams {
             checkpoint_interval,
         })
     }
+}
+/// The simulator's threads for `n` particles on `cores` cores when the
+/// parameters set none: one per 2500 particles, at most the cores. Below a
+/// few thousand particles a step is too short for a second thread to pay
+/// (see `cargo bench --bench sim`).
+pub fn default_threads(n: usize, cores: usize) -> usize {
+    cores.max(1).min((n / 2500).max(1))
 }

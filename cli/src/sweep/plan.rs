@@ -134,10 +134,12 @@ struct SweepFile {
     sweep: Option<SweepTable>,
 }
 
-/// Threads for each of `jobs` runs at once on `cores` cores: the cores
+/// The cores of each of `jobs` runs at once on `cores` cores: the cores
 /// shared out, so that a sweep never puts more busy simulator threads on
 /// the machine than it has cores (two runs of two threads on two cores
-/// each did 0.55 of their work alone; README, "Sweeps").
+/// each did 0.55 of their work alone; README, "Sweeps"). A run takes as
+/// many simulator threads as its size pays for within its share
+/// ([`durian_sim::params::default_threads`]), and its analyzers the share.
 pub fn threads_per_run(cores: usize, jobs: usize) -> usize {
     (cores / jobs.max(1)).max(1)
 }
@@ -258,7 +260,7 @@ impl Sweep {
         let dir = table.output_dir.join(&table.name);
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let jobs = jobs.or(table.jobs).unwrap_or((cores / 2).max(1)).max(1);
-        let threads = threads_per_run(cores, jobs) as i64;
+        let share = threads_per_run(cores, jobs);
         let run_table = doc
             .get("run")
             .and_then(|r| r.as_table())
@@ -294,6 +296,7 @@ impl Sweep {
                         s.insert("shear_rate".into(), rate.into());
                         s.insert("drag".into(), drag.clone().into());
                         s.insert("seed".into(), (seed as i64).into());
+                        let threads = durian_sim::params::default_threads(n as usize, share) as i64;
                         s.entry("threads").or_insert(threads.into());
                         if let Some(&strain) = table.strain.get(&rate_key(rate)) {
                             s.insert("strain".into(), strain.into());
@@ -306,7 +309,10 @@ impl Sweep {
                         run.insert("name".into(), name.clone().into());
                         run.insert("output_dir".into(), dir.display().to_string().into());
                         let own = run_table.get("analyzer_threads").cloned();
-                        run.insert("analyzer_threads".into(), own.unwrap_or(threads.into()));
+                        run.insert(
+                            "analyzer_threads".into(),
+                            own.unwrap_or((share as i64).into()),
+                        );
                         d.insert("run".into(), run.into());
                         let mut viewer = toml::Table::new();
                         viewer.insert("mode".into(), "off".into());
@@ -435,23 +441,30 @@ mod tests {
         };
         for jobs in [1, 2, 3] {
             let each = threads_per_run(cores, jobs);
-            for l in launches(&format!("{head}\n[sim]\nn = 300\n"), Some(jobs)) {
-                assert_eq!(l.sim.threads, each, "{jobs} jobs on {cores} cores");
-                assert_eq!(l.run.analyzer_threads, Some(each as u16));
+            // A large run takes its share; a small one the one thread its
+            // size pays for.
+            for (n, threads) in [(19840, each.min(7)), (300, 1)] {
+                for l in launches(&format!("{head}\n[sim]\nn = {n}\n"), Some(jobs)) {
+                    assert_eq!(
+                        l.sim.threads, threads,
+                        "N = {n}, {jobs} jobs on {cores} cores"
+                    );
+                    assert_eq!(l.run.analyzer_threads, Some(each as u16));
+                }
             }
         }
         // The file's `jobs` when the command line gives none.
-        for l in launches(&format!("{head}jobs = 2\n\n[sim]\nn = 300\n"), None) {
-            assert_eq!(l.sim.threads, threads_per_run(cores, 2));
+        for l in launches(&format!("{head}jobs = 2\n\n[sim]\nn = 19840\n"), None) {
+            assert_eq!(l.sim.threads, threads_per_run(cores, 2).min(7));
         }
         // Thread counts the file sets are kept, per drag law too.
         let own = format!(
-            "{head}jobs = 2\n[sweep.sim_by_drag.pair]\nthreads = 3\n\n[run]\nanalyzer_threads = 5\n\n[sim]\nn = 300\n"
+            "{head}jobs = 2\n[sweep.sim_by_drag.pair]\nthreads = 3\n\n[run]\nanalyzer_threads = 5\n\n[sim]\nn = 19840\n"
         );
         for l in launches(&own, None) {
             let want = match l.sim.params.drag {
                 durian_sim::choices::Drag::Pair => 3,
-                _ => threads_per_run(cores, 2),
+                _ => threads_per_run(cores, 2).min(7),
             };
             assert_eq!(l.sim.threads, want);
             assert_eq!(l.run.analyzer_threads, Some(5));
