@@ -8,6 +8,9 @@ use durian_schema::mcap_log::{Compression, LogMessage, LogReader, LogWriter, Wri
 use std::path::{Path, PathBuf};
 
 pub const LOG: &str = "frames.mcap";
+/// The log a resumed run writes until it is finished (then it replaces
+/// [`LOG`]): where a resumed run's progress is.
+pub const RESUMING_LOG: &str = "frames.mcap.resuming";
 pub const CHECKPOINT: &str = "checkpoint.bin";
 
 fn writer(path: &Path, compression: Compression) -> Result<LogWriter, RunError> {
@@ -87,7 +90,7 @@ pub fn resume(
     let params: SimParams = serde_json::from_value(ck.header.params.clone())
         .map_err(|e| RunError::Setup(format!("{}: parameters: {e}", ck_path.display())))?;
     let res = params.resolve()?;
-    let new_path: PathBuf = dir.join(format!("{LOG}.resuming"));
+    let new_path: PathBuf = dir.join(RESUMING_LOG);
     let mut log = LogSink {
         writer: writer(&new_path, res.compression)?,
     };

@@ -21,7 +21,7 @@ struct Going<'a> {
     /// run's sittings record, and when that line was last written.
     sitting: u64,
     recorded: Instant,
-    log: LogProgress,
+    log: Follower,
     /// The run's progress when this sitting first saw it: a resumed run's
     /// pace is that of this sitting's part.
     first: Option<f64>,
@@ -146,9 +146,37 @@ pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Fi
     })
 }
 
-/// The follower of a run's log, for its progress.
-fn follow(sweep: &Sweep, run: &Run) -> LogProgress {
-    LogProgress::new(sweep.run_log(run))
+/// The follower of a run's progress: its log as the simulator writes it,
+/// or the log a resumed run writes until it is finished.
+struct Follower {
+    dir: std::path::PathBuf,
+    log: LogProgress,
+}
+
+impl Follower {
+    /// The latest progress, and whether the log followed changed since the
+    /// last poll (a resumed run's copies the old one up to its checkpoint).
+    fn poll(&mut self) -> (Option<Progress>, bool) {
+        let current = [durian_sim::run_dir::RESUMING_LOG, durian_sim::run_dir::LOG]
+            .map(|name| self.dir.join(name))
+            .into_iter()
+            .find(|p| p.exists());
+        let switched = match current {
+            Some(log) if log != self.log.path() => {
+                self.log = LogProgress::new(log);
+                true
+            }
+            _ => false,
+        };
+        (self.log.poll(), switched)
+    }
+}
+
+fn follow(sweep: &Sweep, run: &Run) -> Follower {
+    Follower {
+        dir: sweep.run_dir(run),
+        log: LogProgress::new(sweep.run_log(run)),
+    }
 }
 
 /// A run in the status line: `NAME [strain 0.0412 / 0.2000]`, or the bare
@@ -290,7 +318,10 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
             let mut paces = Vec::new();
             let mut now = Vec::new();
             for g in &mut running {
-                let progress = g.log.poll();
+                let (progress, switched) = g.log.poll();
+                if switched {
+                    g.first = None;
+                }
                 let f = progress.and_then(|p| p.fraction());
                 if g.first.is_none() {
                     g.first = f;
@@ -398,7 +429,11 @@ mod tests {
         let sweep = test_sweep(&dir);
         let run = &sweep.runs[0];
         let mut log = follow(&sweep, run);
-        assert_eq!(describe(run, log.poll()), run.name, "no log yet: no strain");
+        assert_eq!(
+            describe(run, log.poll().0),
+            run.name,
+            "no log yet: no strain"
+        );
         std::fs::create_dir_all(sweep.run_dir(run)).unwrap();
         // A simulator part way: strain 0 to 0.029 of 1 written, no end yet.
         let messages = SyntheticRun::new(&run.name, 50, 1e-2, 1).messages(30);
@@ -407,13 +442,29 @@ mod tests {
             writer.send(m.clone()).unwrap();
         }
         writer.sync().unwrap();
-        let progress = log.poll();
+        let (progress, switched) = log.poll();
         assert_eq!(
             describe(run, progress),
             format!("{} [strain 0.0290 / 1.0000]", run.name)
         );
+        assert!(!switched);
         let fraction = progress.and_then(|p| p.fraction()).unwrap();
         assert!((fraction - 0.029).abs() < 1e-9, "{fraction}");
+        drop(writer);
+        // Resumed: its progress is in the log it writes until it is done.
+        let resuming = sweep.run_dir(run).join(durian_sim::run_dir::RESUMING_LOG);
+        let mut writer = LogWriter::create(&resuming, WriterOptions::default()).unwrap();
+        let later = SyntheticRun::new(&run.name, 50, 1e-2, 1).messages(45);
+        for m in &later[..later.len() - 1] {
+            writer.send(m.clone()).unwrap();
+        }
+        writer.sync().unwrap();
+        let (progress, switched) = log.poll();
+        assert!(switched);
+        assert_eq!(
+            describe(run, progress),
+            format!("{} [strain 0.0440 / 1.0000]", run.name)
+        );
         drop(writer);
         std::fs::remove_dir_all(&dir).unwrap();
     }
