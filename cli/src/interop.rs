@@ -3,6 +3,7 @@
 use anyhow::Context;
 use clap::{Subcommand, ValueEnum};
 use durian_interop::import::{self, ImportOptions, Model, Velocities};
+use durian_schema::choices::Drag;
 use durian_sim::contacts::ContactLaw;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -38,8 +39,8 @@ pub struct LammpsArgs {
     #[arg(long)]
     pub dt: f64,
     /// The drag law of the run.
-    #[arg(long, default_value = "mean", value_parser = ["mean", "pair"])]
-    pub drag: String,
+    #[arg(long, value_enum, default_value_t = Drag::Mean)]
+    pub drag: Drag,
     #[arg(long, value_enum, default_value_t = ContactLaw::Harmonic)]
     pub contact: ContactLaw,
     /// Contact stiffness k.
@@ -121,7 +122,7 @@ pub fn run_import(cmd: &ImportCommand) -> anyhow::Result<()> {
             radii,
             shear_rate: a.shear_rate,
             dt: a.dt,
-            drag: a.drag.clone(),
+            drag: a.drag,
             contact: a.contact,
             k: a.k,
             b: a.b,

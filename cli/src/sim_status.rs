@@ -3,6 +3,7 @@
 //! loop: what the line says is what the run's readers see too.
 
 use crate::status_line::{self, StatusLine};
+use durian_schema::choices::Integrator;
 use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
 use durian_sim::human::num;
 use durian_sim::run::{Sink, SinkError};
@@ -44,7 +45,10 @@ impl SimStatus {
             particles: info.n as f64,
             target_strain: info.target_strain,
             total,
-            adaptive: info.integrator == "rkc",
+            adaptive: info
+                .integrator
+                .parse::<Integrator>()
+                .is_ok_and(Integrator::is_adaptive),
             going: None,
         }
     }

@@ -25,6 +25,7 @@
 use crate::lammps_dump::{DumpError, DumpFrame, DumpReader};
 use crate::lammps_thermo::{self, StressRow, TableError};
 use crate::nonaffine;
+use durian_schema::choices::Drag;
 use durian_schema::mcap_log::{LogError, LogMessage, LogWriter, WriterOptions};
 use durian_schema::v1::{EndReason, Frame, Observables, RunEnd, RunInfo};
 use durian_sim::contacts::ContactLaw;
@@ -54,8 +55,7 @@ pub struct Model {
     pub shear_rate: f64,
     /// LAMMPS's timestep, in durian's time unit `tau_D = b / k`.
     pub dt: f64,
-    /// "mean" or "pair".
-    pub drag: String,
+    pub drag: Drag,
     pub contact: ContactLaw,
     pub k: f64,
     pub b: f64,
@@ -197,7 +197,7 @@ fn import_into(
         lx: l,
         ly: l,
         phi,
-        drag: m.drag.clone(),
+        drag: m.drag.to_string(),
         contact: m.contact.to_string(),
         k: m.k,
         b: m.b,
@@ -233,7 +233,7 @@ fn import_into(
             b: m.b,
             skin: 0.3,
         },
-        drag: m.drag.clone(),
+        drag: m.drag,
         radius,
         velocities,
         ux: vec![0.0; n],
@@ -407,9 +407,6 @@ fn check_model(m: &Model) -> Result<(), ImportError> {
     if !(m.dt.is_finite() && m.dt > 0.0) {
         return bad(format!("--dt {}: must be LAMMPS's positive timestep", m.dt));
     }
-    if m.drag != "mean" && m.drag != "pair" {
-        return bad(format!("--drag {:?}: want mean or pair", m.drag));
-    }
     if !(m.k > 0.0 && m.b > 0.0) {
         return bad(format!("--k {} --b {}: both must be positive", m.k, m.b));
     }
@@ -454,7 +451,7 @@ struct State {
     ts0: u64,
     strain0: f64,
     model: SimModel,
-    drag: String,
+    drag: Drag,
     radius: Vec<f64>,
     velocities: Option<Velocities>,
     ux: Vec<f64>,
@@ -553,13 +550,13 @@ impl State {
         let mut sys = System::new(cell, x.clone(), y.clone(), self.radius.clone(), self.model);
         let area = l * l;
         let b = self.model.b;
-        let (totals, dissipation, drag_virial) = match (self.drag.as_str(), &f.v) {
-            ("mean", Some(_)) => {
+        let (totals, dissipation, drag_virial) = match (self.drag, &f.v) {
+            (Drag::Mean, Some(_)) => {
                 let q = b * vx.iter().chain(&vy).map(|v| v * v).sum::<f64>();
                 (sys.forces(), q, [0.0; 3])
             }
             // Massless mean drag: v = F / b.
-            ("mean", None) => {
+            (Drag::Mean, None) => {
                 let totals = sys.forces();
                 let q = sys.fx.iter().chain(&sys.fy).map(|f| f * f).sum::<f64>() / b;
                 (totals, q, [0.0; 3])
@@ -604,7 +601,7 @@ impl State {
             lx: l,
             ly: l,
             shear_rate: self.gdot,
-            drag: self.drag.clone(),
+            drag: self.drag.to_string(),
             sigma_xx: obs.sigma_xx,
             sigma_xy: obs.sigma_xy,
             sigma_yy: obs.sigma_yy,

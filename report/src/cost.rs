@@ -4,6 +4,7 @@
 //! sitting, so that a run resumed over several sittings (or killed in one)
 //! still adds up.
 
+use durian_schema::choices::Integrator;
 use durian_schema::mcap_log::{LogMessage, LogReader, TOPIC_END};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -41,11 +42,14 @@ impl Cost {
     /// Force evaluations: the adaptive integrators count theirs; a fixed
     /// step makes one (Euler) or two (Heun) a step.
     pub fn evaluations(&self) -> u64 {
-        match self.integrator.as_str() {
-            _ if self.force_evaluations > 0 => self.force_evaluations,
-            "heun" => 2 * self.steps,
-            _ => self.steps,
+        if self.force_evaluations > 0 {
+            return self.force_evaluations;
         }
+        let per_step = self
+            .integrator
+            .parse::<Integrator>()
+            .map_or(1, Integrator::evaluations_per_step);
+        per_step * self.steps
     }
 }
 

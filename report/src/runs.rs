@@ -9,6 +9,7 @@
 use durian_analyzers::framework::summary;
 use durian_analyzers::power_law::PowerLaw;
 use durian_analyzers::{diffusion, displacement_field, rheology, vacf, velocity_field};
+use durian_schema::choices::Drag;
 use durian_schema::mcap_log::LogReader;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -87,7 +88,7 @@ pub struct RunSummary {
     /// Where it was read from (not kept in the digest).
     #[serde(skip)]
     pub dir: PathBuf,
-    pub drag: String,
+    pub drag: Drag,
     pub n: u64,
     pub l: f64,
     pub rate: f64,
@@ -524,7 +525,10 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
                 .map(|w| (w.window, w.xi.unwrap_or(f64::NAN)))
                 .collect()
         }),
-        drag: info.drag.clone(),
+        drag: info
+            .drag
+            .parse()
+            .map_err(|e| format!("{}: {e}", d.display()))?,
         n: info.n,
         l: info.lx,
         rate: info.shear_rate,
@@ -648,11 +652,11 @@ fn combine_lengths(values: &[Option<f64>]) -> Option<(f64, f64)> {
 }
 
 /// (drag, N) -> rate points, rates ascending.
-pub fn families(runs: &[RunSummary]) -> BTreeMap<(String, u64), Vec<RatePoint>> {
-    let mut groups: BTreeMap<(String, u64), BTreeMap<u64, Vec<&RunSummary>>> = BTreeMap::new();
+pub fn families(runs: &[RunSummary]) -> BTreeMap<(Drag, u64), Vec<RatePoint>> {
+    let mut groups: BTreeMap<(Drag, u64), BTreeMap<u64, Vec<&RunSummary>>> = BTreeMap::new();
     for r in runs {
         groups
-            .entry((r.drag.clone(), r.n))
+            .entry((r.drag, r.n))
             .or_default()
             .entry(r.rate.to_bits())
             .or_default()
@@ -748,7 +752,7 @@ mod tests {
     fn a_digest_keeps_nan_apart_from_absent_and_reads_back_what_was_written() {
         let run = super::RunSummary {
             dir: "x".into(),
-            drag: "mean".into(),
+            drag: super::Drag::Mean,
             n: 300,
             l: 20.0,
             rate: 1e-3,

@@ -10,7 +10,10 @@ use std::path::Path;
 /// called from the repository's root.
 const REPORTS: [(&str, &str); 3] = [
     ("studies/runs/thesis", "studies/thesis-report-1st"),
-    ("studies/runs/thesis-protocol", "studies/thesis-protocol-report"),
+    (
+        "studies/runs/thesis-protocol",
+        "studies/thesis-protocol-report",
+    ),
     ("studies/runs/thesis-2", "studies/thesis-report"),
 ];
 

@@ -4,9 +4,11 @@
 //!   public format that users' own code reads.
 //! - [`shm`]: the fixed layout of a frame in shared memory, for the live bus.
 //! - [`mcap_log`]: the MCAP log, its writer and its reader.
+//! - [`choices`]: a run's named choices (drag law, integrator), spelt once.
 //! - [`viewer_options`]: how a run is shown (viewer mode, colouring).
 
 pub mod bus;
+pub mod choices;
 mod end_reason;
 pub mod executables;
 pub mod mcap_log;

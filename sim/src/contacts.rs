@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// The pair law, a choice of the run spelt like the others ([`crate::choices`]).
+/// The pair law, a choice of the run spelt like the others (`durian_schema::choices`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ContactLaw {
@@ -74,6 +74,17 @@ impl ContactLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// serde, clap and `as_str` must agree, as for the run's other choices
+    /// (`durian_schema::choices`).
+    #[test]
+    fn every_spelling_agrees() {
+        use clap::ValueEnum;
+        for c in ContactLaw::value_variants() {
+            assert_eq!(serde_json::to_value(c).unwrap(), c.as_str());
+            assert_eq!(c.to_possible_value().unwrap().get_name(), c.as_str());
+        }
+    }
 
     #[test]
     fn force_is_minus_the_derivative_of_the_energy() {

@@ -1,11 +1,11 @@
 //! The drag-law interface: what a family of equations of motion provides
 //! to the run loop. Implementations: [`crate::mean_drag`], [`crate::pair_drag`].
 
-use crate::choices::{Drag, Integrator};
 use crate::forces::Totals;
 use crate::forces::{self, BLOCK};
 use crate::lees_edwards::Cell;
 use crate::system::{System, team_for};
+use durian_schema::choices::{Drag, Integrator};
 
 /// The state at the current step, as the observables need it.
 #[derive(Clone, Copy, Debug, Default)]

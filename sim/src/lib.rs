@@ -8,7 +8,7 @@
 //! [`rkc`]) and [`pair_drag`]
 //! (its velocity system in [`contact_laplacian`]),
 //! [`packing`] (set-up), [`params`] (checked once into what a run is made
-//! of) with [`choices`] (the named choices, spelt once), [`run`] (the loop,
+//! of) with the named choices of `durian_schema::choices`, [`run`] (the loop,
 //! its set-up and its sinks), [`checkpoint`];
 //! [`team`] runs the step's block loops on several threads; [`human`]
 //! formats numbers for terminal lines.
@@ -18,7 +18,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;
-pub mod choices;
 pub mod contact_laplacian;
 pub mod contacts;
 pub mod dissection;

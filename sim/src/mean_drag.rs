@@ -4,7 +4,6 @@
 //! first-order predictor-corrector, second-order accurate) at a fixed step,
 //! or by [`crate::rkc`] with a step under error control.
 
-use crate::choices::Drag;
 use crate::drag::{
     DragLaw, Evaluation, Instability, Particles, euler_step, move_block, move_outcome,
     particle_chunks,
@@ -12,9 +11,10 @@ use crate::drag::{
 use crate::forces::{self, BLOCK};
 use crate::rkc::{Rkc, StepStats, Velocities};
 use crate::system::{System, team_for};
+use durian_schema::choices::Drag;
 
 // Mean drag's integrators were defined here before pair drag's joined them.
-pub use crate::choices::Integrator;
+pub use durian_schema::choices::Integrator;
 
 /// Mean drag's non-affine velocities `F / b`, for [`Rkc`]: a force pass.
 pub struct Drift;

@@ -27,12 +27,12 @@
 //! above or by [`crate::rkc`] under error control, one velocity solve per
 //! stage ([`PairDrag::adaptive`]).
 
-use crate::choices::{Drag, Integrator};
 use crate::contact_laplacian::{Network, Solver};
 use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
 use crate::forces::Totals;
 use crate::rkc::{Rkc, StepStats, Velocities};
 use crate::system::System;
+use durian_schema::choices::{Drag, Integrator};
 
 pub struct PairDrag {
     pub mass: f64,

@@ -1,14 +1,14 @@
 //! The parameters of a run: the `[sim]` table of a launch file or the flags
 //! of `durian sim`, checked and resolved into what the run loop needs.
 
-use crate::choices::Integrator;
 use crate::contacts::ContactLaw;
+use durian_schema::choices::Integrator;
 use durian_schema::mcap_log::Compression;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 // The drag law was defined here before the run's other choices joined it.
-pub use crate::choices::Drag;
+pub use durian_schema::choices::Drag;
 
 /// Everything a user can set. Units as in PHYSICS.md (lengths in small
 /// diameters, times in tau_D = b/k).

@@ -190,7 +190,7 @@ impl Sweep {
         }
         let is_drag = |drag: &str| {
             toml::Value::from(drag)
-                .try_into::<durian_sim::choices::Drag>()
+                .try_into::<durian_schema::choices::Drag>()
                 .is_ok()
         };
         for drag in &table.drags {
@@ -463,7 +463,7 @@ mod tests {
         );
         for l in launches(&own, None) {
             let want = match l.sim.params.drag {
-                durian_sim::choices::Drag::Pair => 3,
+                durian_schema::choices::Drag::Pair => 3,
                 _ => threads_per_run(cores, 2).min(7),
             };
             assert_eq!(l.sim.threads, want);

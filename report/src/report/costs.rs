@@ -5,13 +5,14 @@
 
 use crate::cost::{Cost, union_seconds};
 use crate::runs::RunSummary;
+use durian_schema::choices::Drag;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 /// One (drag, N, rate) row: its runs' costs.
 struct Row<'a> {
-    drag: &'a str,
+    drag: Drag,
     n: u64,
     rate: f64,
     costs: Vec<&'a Cost>,
@@ -41,17 +42,13 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
         );
         return Value::Null;
     }
-    let mut rows: BTreeMap<(String, u64, i64), Row> = BTreeMap::new();
+    let mut rows: BTreeMap<(Drag, u64, i64), Row> = BTreeMap::new();
     for (r, c) in &with {
         // Slow rates last within a family.
-        let key = (
-            r.drag.clone(),
-            r.n,
-            (-r.rate.log10() * 1000.0).round() as i64,
-        );
+        let key = (r.drag, r.n, (-r.rate.log10() * 1000.0).round() as i64);
         rows.entry(key)
             .or_insert_with(|| Row {
-                drag: &r.drag,
+                drag: r.drag,
                 n: r.n,
                 rate: r.rate,
                 costs: Vec::new(),
@@ -86,7 +83,7 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
         "| drag | N | gdot | runs | integrator, threads | wall per run | evaluations / strain | velocity solves / strain |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
     );
     let mut json_rows = Vec::new();
-    let mut families: BTreeMap<(&str, u64), f64> = BTreeMap::new();
+    let mut families: BTreeMap<(Drag, u64), f64> = BTreeMap::new();
     for row in rows.values() {
         let per_strain = |f: fn(&Cost) -> f64| {
             mean(

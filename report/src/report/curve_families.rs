@@ -7,6 +7,7 @@
 use crate::plots::Series;
 use crate::power_law::local_slopes;
 use crate::runs::{Curves, EPS_SMALL_WINDOW, RunSummary, WindowCurves, XI_U_WINDOW};
+use durian_schema::choices::Drag;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -162,11 +163,11 @@ pub(super) const PROTOCOL_PLOTS: [(&str, &str, &str, &str, bool, bool, PickOwned
 pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<Vec<&'static str>, String> {
     let mut families: [Vec<Series>; 7] = Default::default();
     let mut protocol: [Vec<Series>; 5] = Default::default();
-    let largest = |drag: &str| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
-    let mut groups: BTreeMap<(String, u64), Vec<&RunSummary>> = BTreeMap::new();
-    for r in runs.iter().filter(|r| Some(r.n) == largest(&r.drag)) {
+    let largest = |drag: Drag| runs.iter().filter(|r| r.drag == drag).map(|r| r.n).max();
+    let mut groups: BTreeMap<(Drag, u64), Vec<&RunSummary>> = BTreeMap::new();
+    for r in runs.iter().filter(|r| Some(r.n) == largest(r.drag)) {
         groups
-            .entry((r.drag.clone(), r.rate.to_bits()))
+            .entry((r.drag, r.rate.to_bits()))
             .or_default()
             .push(r);
     }
@@ -193,7 +194,7 @@ pub(super) fn write_families(runs: &[RunSummary], out: &Path) -> Result<Vec<&'st
                 rates.iter().position(|&g| g == r.rate).unwrap_or(0),
                 rates.len(),
             )),
-            dashed: r.drag == "pair",
+            dashed: r.drag == Drag::Pair,
             ..Default::default()
         };
         for (family, plot) in protocol.iter_mut().zip(PROTOCOL_PLOTS) {

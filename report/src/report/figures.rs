@@ -5,6 +5,7 @@
 use super::fits::FamilyFits;
 use crate::plots::Series;
 use crate::runs::RatePoint;
+use durian_schema::choices::Drag;
 use std::path::Path;
 
 /// The series of every family so far.
@@ -20,7 +21,7 @@ pub(super) struct RateFigures {
 
 impl RateFigures {
     /// Adds a family (`name`, of drag law `drag` and box side `l`).
-    pub fn add(&mut self, name: &str, drag: &str, l: f64, points: &[RatePoint], fits: &FamilyFits) {
+    pub fn add(&mut self, name: &str, drag: Drag, l: f64, points: &[RatePoint], fits: &FamilyFits) {
         let xi_value = |xi: Option<(f64, f64)>| xi.map_or(f64::NAN, |x| x.0);
         self.flow.push(Series {
             label: name.to_owned(),
@@ -78,7 +79,7 @@ impl RateFigures {
             markers: true,
             ..Default::default()
         });
-        let z = if drag == "pair" { 0.5 } else { 1.0 / 3.0 };
+        let z = if drag == Drag::Pair { 0.5 } else { 1.0 / 3.0 };
         self.collapse.push(Series {
             label: format!("{name} (L gdot^{z:.2})"),
             points: points

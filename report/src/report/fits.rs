@@ -5,6 +5,7 @@
 use crate::herschel_bulkley::{self, FlowPoint, HbFit};
 use crate::power_law;
 use crate::runs::RatePoint;
+use durian_schema::choices::Drag;
 use serde_json::{Value, json};
 
 /// A correlation length at or above this fraction of L is box-limited: its
@@ -117,7 +118,7 @@ pub(super) fn fit_family(
 
 impl FamilyFits {
     /// The family's entry of report.json.
-    pub fn json(&self, drag: &str, n: u64, l: f64, points: &[RatePoint]) -> Value {
+    pub fn json(&self, drag: Drag, n: u64, l: f64, points: &[RatePoint]) -> Value {
         let ok = |f: &Result<power_law::Fit, String>| {
             f.as_ref()
                 .ok()

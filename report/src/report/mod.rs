@@ -15,6 +15,7 @@
 //! through its digest (`runs`), so a study whose logs are gone reports the
 //! same.
 
+use durian_schema::choices::Drag;
 mod costs;
 mod curve_families;
 mod figures;
@@ -78,7 +79,7 @@ fn write_figures(out: &Path, figures: Vec<Figure>) -> Result<(), String> {
     Ok(())
 }
 
-fn label(drag: &str, n: u64) -> String {
+fn label(drag: Drag, n: u64) -> String {
     format!("{drag} drag, N = {n}")
 }
 
@@ -121,42 +122,33 @@ pub fn report_with(dir: &Path, out: &Path, options: &Options) -> Result<Value, S
     );
     let mut summary = Vec::new();
     let mut figures = figures::RateFigures::default();
-    let mut by_drag: std::collections::BTreeMap<&str, Vec<(u64, f64, fits::FamilyFits)>> =
+    let mut by_drag: std::collections::BTreeMap<Drag, Vec<(u64, f64, fits::FamilyFits)>> =
         Default::default();
     let mut thesis_md = String::new();
     let mut thesis_json = Vec::new();
     let mut protocols = Vec::new();
-    for ((drag, n), points) in &fams {
-        let name = label(drag, *n);
+    for (&(drag, n), points) in &fams {
+        let name = label(drag, n);
         let l = runs
             .iter()
-            .find(|r| &r.drag == drag && r.n == *n)
+            .find(|r| r.drag == drag && r.n == n)
             .map_or(f64::NAN, |r| r.l);
         let fits = fits::fit_family(points, l, options.fit_rates);
         figures.add(&name, drag, l, points, &fits);
         tables::family(&mut md, &name, drag, l, points, &fits);
-        summary.push(fits.json(drag, *n, l, points));
-        let family_runs: Vec<&crate::runs::RunSummary> = runs
-            .iter()
-            .filter(|r| &r.drag == drag && r.n == *n)
-            .collect();
+        summary.push(fits.json(drag, n, l, points));
+        let family_runs: Vec<&crate::runs::RunSummary> =
+            runs.iter().filter(|r| r.drag == drag && r.n == n).collect();
         let thesis = protocol::fit_family(drag, l, points, &family_runs, options.fit_rates);
         protocol::section(&mut thesis_md, &name, drag, l, points, &fits, &thesis);
-        thesis_json.push(thesis.json(drag, *n, l));
-        protocols.push((
-            drag.as_str(),
-            *n,
-            l,
-            points.as_slice(),
-            fits.clone(),
-            thesis,
-        ));
-        by_drag.entry(drag).or_default().push((*n, l, fits));
+        thesis_json.push(thesis.json(drag, n, l));
+        protocols.push((drag, n, l, points.as_slice(), fits.clone(), thesis));
+        by_drag.entry(drag).or_default().push((n, l, fits));
     }
     for (drag, rows) in &by_drag {
         let rows: Vec<(u64, f64, &fits::FamilyFits)> =
             rows.iter().map(|(n, l, f)| (*n, *l, f)).collect();
-        tables::sizes(&mut md, drag, &rows);
+        tables::sizes(&mut md, *drag, &rows);
     }
     let _ = writeln!(
         md,

@@ -9,18 +9,19 @@ use crate::power_law::{self, PowerLaw};
 use crate::runs::{RatePoint, RunSummary, WindowCurves, XI_U_WINDOW, combine, window_fit};
 use crate::spectral_window;
 use crate::yield_stress::{self, RateData, YieldStress};
+use durian_schema::choices::Drag;
 use serde_json::{Value, json};
 
 /// The thesis's exponents of the flow curve: 1/3 for mean drag "for over a
 /// decade" (its section 3.1, Fig 3.2), about 1/2 for pair drag (Fig 5.2).
-pub(super) fn thesis_beta(drag: &str) -> f64 {
-    if drag == "pair" { 0.5 } else { 1.0 / 3.0 }
+pub(super) fn thesis_beta(drag: Drag) -> f64 {
+    if drag == Drag::Pair { 0.5 } else { 1.0 / 3.0 }
 }
 
 /// The thesis's yield stress: 0.0011 for mean drag (Fig 4.4, the sigma_y
 /// that shows T_eff flat), about 0.0012 for pair drag (chapter 5).
-pub(super) fn thesis_sigma_y(drag: &str) -> f64 {
-    if drag == "pair" { 1.2e-3 } else { 1.1e-3 }
+pub(super) fn thesis_sigma_y(drag: Drag) -> f64 {
+    if drag == Drag::Pair { 1.2e-3 } else { 1.1e-3 }
 }
 
 /// The thesis fits xi(C_vy) only where xi is at least this: "deviations
@@ -221,7 +222,7 @@ fn rate_data(points: &[RatePoint], stress: fn(&RatePoint) -> (f64, f64)) -> Vec<
 /// The thesis's protocol for a family: `points` its rates (all), `runs`
 /// its runs, `fit_rates` the rates the stress fits see.
 pub(super) fn fit_family(
-    drag: &str,
+    drag: Drag,
     l: f64,
     points: &[RatePoint],
     runs: &[&RunSummary],
@@ -231,17 +232,18 @@ pub(super) fn fit_family(
     let beta = thesis_beta(drag);
     let elastic_data = rate_data(&fitted, |p| (p.sigma, p.sigma_error));
     let elastic = yield_stress::estimate(&elastic_data, beta);
-    let total = (drag == "pair" && fitted.iter().any(|p| p.sigma_total.is_finite())).then(|| {
-        yield_stress::estimate(
-            &rate_data(&fitted, |p| (p.sigma_total, p.sigma_total_error)),
-            beta,
-        )
-    });
+    let total =
+        (drag == Drag::Pair && fitted.iter().any(|p| p.sigma_total.is_finite())).then(|| {
+            yield_stress::estimate(
+                &rate_data(&fitted, |p| (p.sigma_total, p.sigma_total_error)),
+                beta,
+            )
+        });
     let xi_of = |f: fn(&RatePoint) -> Option<(f64, f64)>| -> Vec<(f64, Option<(f64, f64)>)> {
         points.iter().map(|p| (p.rate, f(p))).collect()
     };
     let xi_v = xi_fit(&xi_of(|p| p.xi), l, XI_MIN, None);
-    let xi_u = if drag == "pair" {
+    let xi_u = if drag == Drag::Pair {
         xi_fit(&xi_of(|p| p.xi_u), l, XI_MIN, None)
     } else {
         xi_fit(&xi_of(|p| p.xi_u), l, 0.0, Some(XI_U_RATES))
@@ -297,10 +299,10 @@ fn way(v: Option<(f64, f64)>) -> String {
 }
 
 /// The yield-stress table of one stress series.
-fn yield_table(md: &mut String, what: &str, y: &YieldStress, drag: &str) {
+fn yield_table(md: &mut String, what: &str, y: &YieldStress, drag: Drag) {
     use std::fmt::Write as _;
     let half = |v: f64, e: f64| format!("{:.3e} +- {:.1e}", v / 2.0, e / 2.0);
-    let beta_name = if drag == "pair" { "1/2" } else { "1/3" };
+    let beta_name = if drag == Drag::Pair { "1/2" } else { "1/3" };
     let _ = writeln!(
         md,
         "Yield stress of {what}, three ways:\n\n\
@@ -428,7 +430,7 @@ fn in_thesis_units(f: &HbFit) -> HbFit {
 pub(super) fn section(
     md: &mut String,
     name: &str,
-    drag: &str,
+    drag: Drag,
     l: f64,
     points: &[RatePoint],
     durian: &super::fits::FamilyFits,
@@ -437,7 +439,7 @@ pub(super) fn section(
     use super::tables::fitted;
     use std::fmt::Write as _;
     let _ = writeln!(md, "### {name} (L = {l:.2}): the thesis's protocol\n");
-    if drag == "pair" {
+    if drag == Drag::Pair {
         yield_table(
             md,
             "the elastic stress sigma_xy (durian's flow curve)",
@@ -500,7 +502,7 @@ pub(super) fn section(
         fitted(&p.xi_v),
         fitted(&durian.xi_u),
         fitted(&p.xi_u),
-        if drag == "pair" {
+        if drag == Drag::Pair {
             format!("xi >= {XI_MIN}")
         } else {
             format!(
@@ -567,7 +569,7 @@ pub(super) fn section(
 
 impl ProtocolFits {
     /// The family's entry of report.json's `thesis_protocol`.
-    pub fn json(&self, drag: &str, n: u64, l: f64) -> Value {
+    pub fn json(&self, drag: Drag, n: u64, l: f64) -> Value {
         let hb = |f: &Result<HbFit, String>| {
             f.as_ref()
                 .ok()

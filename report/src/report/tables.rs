@@ -4,6 +4,7 @@
 use super::fits::{BOX_LIMIT, FamilyFits};
 use crate::power_law;
 use crate::runs::RatePoint;
+use durian_schema::choices::Drag;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -90,7 +91,7 @@ pub(super) fn t_eff_spread(t_eff: &[(f64, f64)]) -> String {
 
 /// The per-rate spectral exponents and dgamma* of a family, each column
 /// headed by the thesis's value.
-fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
+fn spectra(md: &mut String, drag: Drag, points: &[RatePoint]) {
     let cell = |v: Option<(f64, f64)>| match v {
         None => "-".to_string(),
         Some((v, _)) if v.is_nan() => "n/a".to_string(),
@@ -107,7 +108,7 @@ fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
         None => "-".to_string(),
         Some((v, e)) => format!("{v:.2} +- {e:.2}"),
     };
-    let thesis = if drag == "pair" {
+    let thesis = if drag == Drag::Pair {
         ["", "", "", "-2.7 (below xi)", "", ""]
     } else {
         [
@@ -150,7 +151,7 @@ fn spectra(md: &mut String, drag: &str, points: &[RatePoint]) {
 
 /// The fits of every size of one drag law side by side, with the thesis's
 /// values (at L = 160) in the last row.
-pub(super) fn sizes(md: &mut String, drag: &str, rows: &[(u64, f64, &FamilyFits)]) {
+pub(super) fn sizes(md: &mut String, drag: Drag, rows: &[(u64, f64, &FamilyFits)]) {
     let _ = writeln!(
         md,
         "## {drag} drag across sizes\n\n\
@@ -178,7 +179,7 @@ pub(super) fn sizes(md: &mut String, drag: &str, rows: &[(u64, f64, &FamilyFits)
             t_eff_spread(&fits.t_eff),
         );
     }
-    let thesis = if drag == "pair" {
+    let thesis = if drag == Drag::Pair {
         "| thesis (L = 160) | about 1.2e-3 | | about 1/2 | | -1/2 (intermediate rates) | -1/2 above 1e-4 | nearly constant |"
     } else {
         "| thesis (L = 160) | about 1.1e-3 | | about 1/3 | -1/3 | -1/3 (1e-6 .. 1e-4) | -1/3 | constant |"
@@ -190,7 +191,7 @@ pub(super) fn sizes(md: &mut String, drag: &str, rows: &[(u64, f64, &FamilyFits)
 pub(super) fn family(
     md: &mut String,
     name: &str,
-    drag: &str,
+    drag: Drag,
     l: f64,
     points: &[RatePoint],
     fits: &FamilyFits,
@@ -226,7 +227,7 @@ pub(super) fn family(
         "\n\\* box-limited: no first minimum of C(x) inside L/2 for some seed, or one at or above L/3 = {:.1}; shown, not fitted.",
         BOX_LIMIT * l
     );
-    let thesis = if drag == "pair" {
+    let thesis = if drag == Drag::Pair {
         ("about 1.2e-3", "about 1/2", "-1/2", "-1/2")
     } else {
         ("about 1.1e-3", "about 1/3", "-1/3", "-1/3")
@@ -320,7 +321,7 @@ mod tests {
         let mut md = String::new();
         spectra(
             &mut md,
-            "mean",
+            durian_schema::choices::Drag::Mean,
             &[point(6.8e-4, 1e-3), point(1.09e-2, 1e-3)],
         );
         let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| 1e-6")).collect();

@@ -13,6 +13,7 @@ use super::fits::FamilyFits;
 use super::protocol::{ProtocolFits, thesis_beta, thesis_sigma_y};
 use crate::power_law;
 use crate::runs::RatePoint;
+use durian_schema::choices::Drag;
 use std::fmt::Write as _;
 
 /// A measured value with its error, or why there is none.
@@ -195,7 +196,7 @@ fn value_row(claim: &str, thesis: f64, kind: Kind, durian: Measured, protocol: M
 }
 
 /// The rows of one drag law's family (its largest size).
-fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits) -> Vec<Row> {
+fn rows(drag: Drag, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits) -> Vec<Row> {
     let sy = thesis_sigma_y(drag);
     let beta = thesis_beta(drag);
     let sigma = |f: &Result<crate::herschel_bulkley::HbFit, String>| -> Measured {
@@ -275,8 +276,8 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
             stress.delta_chi2.map_or("-".into(), |d| format!("{d:.1}"))
         ),
     });
-    let xi_exp = if drag == "pair" { -0.5 } else { -1.0 / 3.0 };
-    if drag != "pair" {
+    let xi_exp = if drag == Drag::Pair { -0.5 } else { -1.0 / 3.0 };
+    if drag != Drag::Pair {
         out.push(value_row(
             "xi (C_vy) ~ gdot^a",
             xi_exp,
@@ -332,7 +333,7 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
         ),
         tension: "-".into(),
     });
-    if drag != "pair" {
+    if drag != Drag::Pair {
         let slow = (0.0, 1e-4);
         let per_rate = |f: fn(&RatePoint) -> Option<(f64, f64)>| -> Vec<(f64, Option<(f64, f64)>)> {
             points.iter().map(|q| (q.rate, f(q))).collect()
@@ -409,7 +410,7 @@ fn rows(drag: &str, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
 /// One family for the verdicts: (drag, N, L, rates, durian's fits, the
 /// thesis protocol's fits).
 pub(super) type Family<'a> = (
-    &'a str,
+    Drag,
     u64,
     f64,
     &'a [RatePoint],
@@ -515,7 +516,11 @@ pub(super) fn table(md: &mut String, families: &[Family]) {
         .iter()
         .filter(|f| !families.iter().any(|g| g.0 == f.0 && g.1 > f.1));
     for (drag, n, l, points, durian, p) in largest {
-        let z = if *drag == "pair" { -0.5 } else { -1.0 / 3.0 };
+        let z = if *drag == Drag::Pair {
+            -0.5
+        } else {
+            -1.0 / 3.0
+        };
         // Each size's (L, [(gdot, y, error)]) of one quantity, points kept by `keep`.
         let sizes = |value: fn(&RatePoint) -> Option<(f64, f64)>, keep: &dyn Fn(f64) -> bool| {
             families
@@ -534,7 +539,7 @@ pub(super) fn table(md: &mut String, families: &[Family]) {
         let any = |_: f64| true;
         let long = |xi: f64| xi >= super::protocol::XI_MIN;
         let mut collapses = Vec::new();
-        if *drag != "pair" {
+        if *drag != Drag::Pair {
             collapses.push(collapse_row(
                 "xi (C_vy) / L is one curve of L gdot^(1/3)",
                 collapse(&sizes(|q| q.xi, &any), z),
@@ -544,7 +549,7 @@ pub(super) fn table(md: &mut String, families: &[Family]) {
         let d_e = |q: &RatePoint| Some((q.d_e, q.d_e_error));
         let c = collapse(&sizes(d_e, &any), z);
         collapses.push(collapse_row(
-            if *drag == "pair" {
+            if *drag == Drag::Pair {
                 "D_e / L is one curve of L gdot^(1/2)"
             } else {
                 "D_e / L is one curve of L gdot^(1/3)"
@@ -558,7 +563,7 @@ pub(super) fn table(md: &mut String, families: &[Family]) {
              | claim | thesis | durian's protocol | the thesis's protocol | holds? | tension |\n\
              | --- | --- | --- | --- | --- | --- |"
         );
-        for r in rows(drag, points, durian, p).into_iter().chain(collapses) {
+        for r in rows(*drag, points, durian, p).into_iter().chain(collapses) {
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} | {} |",

@@ -6,7 +6,6 @@
 
 use super::{RunError, Simulation, records};
 use crate::checkpoint::{self, Checkpoint};
-use crate::choices::Drag;
 use crate::drag::DragLaw;
 use crate::human;
 use crate::lees_edwards::Cell;
@@ -15,6 +14,7 @@ use crate::packing;
 use crate::pair_drag::PairDrag;
 use crate::params::{Resolved, SimParams};
 use crate::system::System;
+use durian_schema::choices::Drag;
 use durian_schema::mcap_log::{LogMessage, LogReader};
 use durian_schema::v1::{Frame, RunInfo};
 use std::path::Path;
@@ -240,7 +240,7 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::choices::Integrator;
+    use durian_schema::choices::Integrator;
 
     /// The integrator resolved from the parameters is the one the run
     /// steps with and the one its `RunInfo` names.
