@@ -117,11 +117,13 @@ pub fn read_sittings(dir: &Path) -> Vec<(u64, f64)> {
 }
 
 /// Records that the sitting that began at `start` (unix seconds) has lasted
-/// `seconds` so far: its line is added, or rewritten if it is the last.
-pub fn record_sitting(dir: &Path, start: u64, seconds: f64) -> std::io::Result<()> {
+/// `seconds` so far: its line is added when it is `new`, else the last line
+/// is rewritten (two sittings may begin within one second: a sweep killed
+/// at once and started again).
+pub fn record_sitting(dir: &Path, start: u64, seconds: f64, new: bool) -> std::io::Result<()> {
     let mut sittings = read_sittings(dir);
     match sittings.last_mut() {
-        Some(last) if last.0 == start => last.1 = seconds,
+        Some(last) if !new => *last = (start, seconds),
         _ => sittings.push((start, seconds)),
     }
     let text: String = sittings
@@ -144,10 +146,16 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let _ = std::fs::remove_file(dir.join(SITTINGS));
         assert!(read_sittings(&dir).is_empty());
-        record_sitting(&dir, 100, 5.0).unwrap();
-        record_sitting(&dir, 100, 12.0).unwrap();
-        record_sitting(&dir, 500, 3.0).unwrap();
-        assert_eq!(read_sittings(&dir), vec![(100, 12.0), (500, 3.0)]);
+        record_sitting(&dir, 100, 5.0, true).unwrap();
+        record_sitting(&dir, 100, 12.0, false).unwrap();
+        record_sitting(&dir, 500, 3.0, true).unwrap();
+        // A sitting begun in the same second as the one before is its own.
+        record_sitting(&dir, 500, 0.0, true).unwrap();
+        record_sitting(&dir, 500, 1.5, false).unwrap();
+        assert_eq!(
+            read_sittings(&dir),
+            vec![(100, 12.0), (500, 3.0), (500, 1.5)]
+        );
         let heun = Cost {
             integrator: "heun".into(),
             steps: 10,

@@ -21,6 +21,8 @@ struct Going<'a> {
     /// run's sittings record, and when that line was last written.
     sitting: u64,
     recorded: Instant,
+    /// This sitting has its line in the record.
+    has_line: bool,
     log: Follower,
     /// The run's progress when this sitting first saw it: a resumed run's
     /// pace is that of this sitting's part.
@@ -34,8 +36,10 @@ impl Going<'_> {
         self.recorded = Instant::now();
         let dir = sweep.run_dir(self.run);
         let seconds = self.started.elapsed().as_secs_f64();
+        let new = !self.has_line;
         let recorded = std::fs::create_dir_all(&dir)
-            .and_then(|()| durian_report::cost::record_sitting(&dir, self.sitting, seconds));
+            .and_then(|()| durian_report::cost::record_sitting(&dir, self.sitting, seconds, new));
+        self.has_line |= recorded.is_ok();
         if let Err(e) = recorded {
             status_line::note(&format!(
                 "durian: WARNING: {}: its wall time is not recorded: {e}",
@@ -269,6 +273,7 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
                         .duration_since(std::time::UNIX_EPOCH)
                         .map_or(0, |t| t.as_secs()),
                     recorded: Instant::now(),
+                    has_line: false,
                     log: follow(sweep, run),
                     first: None,
                 }),
