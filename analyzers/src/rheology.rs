@@ -186,3 +186,86 @@ impl Analyzer for Rheology {
         u
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The summary of rheology over observables `(strain, sigma_xy,
+    /// sigma_drag_xy)`, with sigma_xx = 2 sigma_xy and sigma_yy = 1.
+    fn summary_of(series: &[(f64, f64, f64)]) -> Summary {
+        let mut a = build(&Params::new()).unwrap();
+        let mut out = Emitter::new("rheology");
+        for &(strain, sxy, drag) in series {
+            let o = Observables {
+                strain,
+                sigma_xy: sxy,
+                sigma_xx: 2.0 * sxy,
+                sigma_yy: 1.0,
+                sigma_drag_xy: drag,
+                energy: 0.5,
+                ..Default::default()
+            };
+            a.observables(&o, &mut out);
+        }
+        serde_json::from_value(a.summary()).unwrap()
+    }
+
+    #[test]
+    fn a_constant_stress_is_its_own_mean_with_no_error_over_the_window_only() {
+        // 2001 records over strain 0 .. 2; the window 0.5 .. 1.5 holds 1001.
+        let series: Vec<(f64, f64, f64)> = (0..=2000)
+            .map(|k| {
+                let strain = k as f64 * 1e-3;
+                // Outside the window the stress is something else.
+                let sxy = if (0.5..=1.5).contains(&strain) {
+                    2.5e-3
+                } else {
+                    9.0
+                };
+                (strain, sxy, 1e-4)
+            })
+            .collect();
+        let s = summary_of(&series);
+        assert_eq!(s.sigma_xy.samples, 1001);
+        assert!((s.sigma_xy.mean - 2.5e-3).abs() < 1e-15, "{:?}", s.sigma_xy);
+        assert!(s.sigma_xy.error.abs() < 1e-15, "{:?}", s.sigma_xy);
+        assert!((s.pressure.mean - -(5e-3 + 1.0) / 2.0).abs() < 1e-12);
+        let total = s.sigma_total_xy.unwrap();
+        assert!((total.mean - 2.6e-3).abs() < 1e-15, "{total:?}");
+        assert_eq!(s.window, [0.5, 1.5]);
+    }
+
+    #[test]
+    fn the_block_error_of_uncorrelated_noise_is_its_standard_error() {
+        // sigma_xy = 1e-3 + noise of standard deviation 1e-4, uncorrelated
+        // (a fixed LCG, so the test is the same every time).
+        let mut state = 12345u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 8001;
+        let series: Vec<(f64, f64, f64)> = (0..n)
+            .map(|k| {
+                // Uniform on [-a, a] has standard deviation a / sqrt(3).
+                let noise = (2.0 * uniform() - 1.0) * 1e-4 * 3f64.sqrt();
+                (0.5 + k as f64 / (n - 1) as f64, 1e-3 + noise, 0.0)
+            })
+            .collect();
+        let s = summary_of(&series);
+        let expected = 1e-4 / (n as f64).sqrt();
+        assert!(
+            (s.sigma_xy.error / expected - 1.0).abs() < 0.3,
+            "error {} against sigma / sqrt(n) = {expected}",
+            s.sigma_xy.error
+        );
+        assert!(
+            (s.sigma_xy.mean - 1e-3).abs() < 3.0 * expected,
+            "{:?}",
+            s.sigma_xy
+        );
+    }
+}
