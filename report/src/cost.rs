@@ -53,9 +53,8 @@ impl Cost {
     }
 }
 
-/// The cost of the run in `dir` whose log is `log`.
-pub fn read(dir: &Path, log: &Path) -> Result<Cost, String> {
-    let mut reader = LogReader::open(log).map_err(|e| e.to_string())?;
+/// The cost of the run in `dir` whose log `reader` has opened.
+pub fn read(dir: &Path, mut reader: LogReader) -> Result<Cost, String> {
     let info = reader.run_info().map_err(|e| e.to_string())?.clone();
     reader.only_topics(&[TOPIC_END]);
     let mut end = None;

@@ -540,7 +540,7 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
         dgamma_star: va.map(|v| v.dgamma_star.unwrap_or(f64::NAN)),
         exponents,
         curves,
-        cost: crate::cost::read(d, &d.join("frames.mcap")).ok(),
+        cost: crate::cost::read(d, reader).ok(),
         dir: d.into(),
     })
 }

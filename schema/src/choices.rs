@@ -51,17 +51,7 @@ impl Drag {
 impl FromStr for Drag {
     type Err = UnknownChoice;
     fn from_str(s: &str) -> Result<Self, UnknownChoice> {
-        Self::value_variants()
-            .iter()
-            .copied()
-            .find(|d| d.as_str() == s)
-            .ok_or_else(|| {
-                UnknownChoice::new(
-                    "drag law",
-                    s,
-                    Self::value_variants().iter().map(|d| d.as_str()),
-                )
-            })
+        named("drag law", s, Self::value_variants(), |d| d.as_str())
     }
 }
 
@@ -106,6 +96,15 @@ impl Integrator {
     pub fn is_adaptive(self) -> bool {
         self == Integrator::Rkc
     }
+
+    /// Force evaluations per step of a fixed-step integrator (the adaptive
+    /// one counts its own).
+    pub fn evaluations_per_step(self) -> u64 {
+        match self {
+            Integrator::Heun => 2,
+            Integrator::Euler | Integrator::Rkc | Integrator::SemiImplicit => 1,
+        }
+    }
 }
 
 /// `RunInfo.integrator` read back, pair drag's scheme with mass included
@@ -119,21 +118,25 @@ impl FromStr for Integrator {
             Integrator::Rkc,
             Integrator::SemiImplicit,
         ];
-        ALL.into_iter()
-            .find(|i| i.as_str() == s)
-            .ok_or_else(|| UnknownChoice::new("integrator", s, ALL.iter().map(|i| i.as_str())))
+        named("integrator", s, &ALL, |i| i.as_str())
     }
 }
 
-impl Integrator {
-    /// Force evaluations per step of a fixed-step integrator (the adaptive
-    /// one counts its own).
-    pub fn evaluations_per_step(self) -> u64 {
-        match self {
-            Integrator::Heun => 2,
-            Integrator::Euler | Integrator::Rkc | Integrator::SemiImplicit => 1,
-        }
-    }
+/// The one of `all` whose name is `s`.
+fn named<T: Copy>(
+    what: &'static str,
+    s: &str,
+    all: &[T],
+    name: fn(T) -> &'static str,
+) -> Result<T, UnknownChoice> {
+    all.iter()
+        .copied()
+        .find(|&c| name(c) == s)
+        .ok_or_else(|| UnknownChoice {
+            what,
+            given: s.into(),
+            known: all.iter().map(|&c| name(c)).collect::<Vec<_>>().join(", "),
+        })
 }
 
 /// A choice's name that names none of its values (a log from another
@@ -144,16 +147,6 @@ pub struct UnknownChoice {
     pub what: &'static str,
     pub given: String,
     pub known: String,
-}
-
-impl UnknownChoice {
-    fn new<'a>(what: &'static str, given: &str, known: impl Iterator<Item = &'a str>) -> Self {
-        Self {
-            what,
-            given: given.into(),
-            known: known.collect::<Vec<_>>().join(", "),
-        }
-    }
 }
 
 impl fmt::Display for Integrator {

@@ -86,8 +86,7 @@ fn shear(
     let (sys, strain, out) = common::shear(base, (Drag::Mean, integrator), sys, strain0, window);
     let evals = match &out.step_stats {
         Some(st) => st.force_evaluations as f64,
-        // Heun: two a step.
-        None => 2.0 * out.steps as f64,
+        None => (integrator.evaluations_per_step() * out.steps) as f64,
     };
     ((sys, strain), (evals, out.wall.as_secs_f64()))
 }

@@ -112,9 +112,11 @@ fn shear(
     let steps = out.steps as f64;
     let (evaluations, solves) = match (&out.step_stats, law.0) {
         (Some(st), _) => (st.force_evaluations as f64, st.velocity_solves as f64),
-        (None, Drag::Pair) => (steps, steps),
-        // Heun: two a step.
-        (None, Drag::Mean) => (2.0 * steps, 0.0),
+        // A fixed step: pair drag's Euler solves once a step.
+        (None, drag) => (
+            law.1.evaluations_per_step() as f64 * steps,
+            if drag == Drag::Pair { steps } else { 0.0 },
+        ),
     };
     let cost = Cost {
         wall: out.wall.as_secs_f64() / window,

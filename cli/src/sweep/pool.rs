@@ -24,9 +24,6 @@ struct Going<'a> {
     /// This sitting has its line in the record.
     has_line: bool,
     log: Follower,
-    /// The run's progress when this sitting first saw it: a resumed run's
-    /// pace is that of this sitting's part.
-    first: Option<f64>,
 }
 
 impl Going<'_> {
@@ -155,6 +152,9 @@ pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Fi
 struct Follower {
     dir: std::path::PathBuf,
     log: LogProgress,
+    /// The fraction done when the log followed was first read: a resumed
+    /// run's pace is that of this sitting's part.
+    first: Option<f64>,
 }
 
 impl Follower {
@@ -168,11 +168,22 @@ impl Follower {
         let switched = match current {
             Some(log) if log != self.log.path() => {
                 self.log = LogProgress::new(log);
+                self.first = None;
                 true
             }
             _ => false,
         };
-        (self.log.poll(), switched)
+        let progress = self.log.poll();
+        if self.first.is_none() {
+            self.first = progress.and_then(|p| p.fraction());
+        }
+        (progress, switched)
+    }
+
+    /// The part of what was left at this sitting's start that `progress`
+    /// has done ([`sitting_part`]).
+    fn sitting_part(&self, progress: Option<Progress>) -> Option<f64> {
+        sitting_part(self.first, progress.and_then(|p| p.fraction()))
     }
 }
 
@@ -180,6 +191,7 @@ fn follow(sweep: &Sweep, run: &Run) -> Follower {
     Follower {
         dir: sweep.run_dir(run),
         log: LogProgress::new(sweep.run_log(run)),
+        first: None,
     }
 }
 
@@ -262,29 +274,28 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
         }
         while running.len() < jobs {
             let Some(run) = queue.next() else { break };
-            // Every sitting gets its line from the start, so that one
-            // killed early is counted too.
             match start(sweep, run) {
-                Ok(process) => running.push(Going {
-                    run,
-                    process,
-                    started: Instant::now(),
-                    sitting: std::time::SystemTime::now()
-                        .duration_since(std::time::UNIX_EPOCH)
-                        .map_or(0, |t| t.as_secs()),
-                    recorded: Instant::now(),
-                    has_line: false,
-                    log: follow(sweep, run),
-                    first: None,
-                }),
+                Ok(process) => {
+                    let mut going = Going {
+                        run,
+                        process,
+                        started: Instant::now(),
+                        sitting: std::time::SystemTime::now()
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .map_or(0, |t| t.as_secs()),
+                        recorded: Instant::now(),
+                        has_line: false,
+                        log: follow(sweep, run),
+                    };
+                    // Every sitting gets its line from the start, so that
+                    // one killed early is counted too.
+                    going.record(sweep);
+                    running.push(going);
+                }
                 Err(e) => {
                     status_line::note(&format!("durian: {e:#}"));
                     failed.push(run.name.clone());
-                    continue;
                 }
-            }
-            if let Some(g) = running.last_mut() {
-                g.record(sweep);
             }
         }
         let mut k = 0;
@@ -323,15 +334,11 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
             let mut paces = Vec::new();
             let mut now = Vec::new();
             for g in &mut running {
-                let (progress, switched) = g.log.poll();
-                if switched {
-                    g.first = None;
-                }
-                let f = progress.and_then(|p| p.fraction());
-                if g.first.is_none() {
-                    g.first = f;
-                }
-                paces.push((g.started.elapsed().as_secs_f64(), sitting_part(g.first, f)));
+                let (progress, _) = g.log.poll();
+                paces.push((
+                    g.started.elapsed().as_secs_f64(),
+                    g.log.sitting_part(progress),
+                ));
                 now.push(describe(g.run, progress));
             }
             let degraded = if degraded.is_empty() {

@@ -7,16 +7,9 @@ use crate::cost::{Cost, union_seconds};
 use crate::runs::RunSummary;
 use durian_schema::choices::Drag;
 use serde_json::{Value, json};
+use std::cmp::Reverse;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-
-/// One (drag, N, rate) row: its runs' costs.
-struct Row<'a> {
-    drag: Drag,
-    n: u64,
-    rate: f64,
-    costs: Vec<&'a Cost>,
-}
 
 fn mean(values: impl Iterator<Item = f64>) -> f64 {
     let v: Vec<f64> = values.collect();
@@ -42,18 +35,12 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
         );
         return Value::Null;
     }
-    let mut rows: BTreeMap<(Drag, u64, i64), Row> = BTreeMap::new();
+    // One row per (drag, N, rate), slow rates last within a family (a
+    // positive rate's bits order as the rate does).
+    let mut rows: BTreeMap<(Drag, u64, Reverse<u64>), Vec<&Cost>> = BTreeMap::new();
     for (r, c) in &with {
-        // Slow rates last within a family.
-        let key = (r.drag, r.n, (-r.rate.log10() * 1000.0).round() as i64);
-        rows.entry(key)
-            .or_insert_with(|| Row {
-                drag: r.drag,
-                n: r.n,
-                rate: r.rate,
-                costs: Vec::new(),
-            })
-            .costs
+        rows.entry((r.drag, r.n, Reverse(r.rate.to_bits())))
+            .or_default()
             .push(c);
     }
     let spans: Vec<(u64, f64)> = with
@@ -84,10 +71,11 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
     );
     let mut json_rows = Vec::new();
     let mut families: BTreeMap<(Drag, u64), f64> = BTreeMap::new();
-    for row in rows.values() {
+    for (&(drag, n, Reverse(bits)), costs) in &rows {
+        let rate = f64::from_bits(bits);
         let per_strain = |f: fn(&Cost) -> f64| {
             mean(
-                row.costs
+                costs
                     .iter()
                     .filter(|c| c.strain > 0.0)
                     .map(|c| f(c) / c.strain),
@@ -95,25 +83,22 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
         };
         let evals = per_strain(|c| c.evaluations() as f64);
         let solves = per_strain(|c| c.velocity_solves as f64);
-        let walls: Vec<f64> = row.costs.iter().filter_map(|c| c.wall_seconds).collect();
-        let wall = if walls.is_empty() {
-            f64::NAN
-        } else {
-            mean(walls.iter().copied())
-        };
-        *families.entry((row.drag, row.n)).or_default() += walls.iter().sum::<f64>();
-        let first = row.costs[0];
+        let walls: Vec<f64> = costs.iter().filter_map(|c| c.wall_seconds).collect();
+        // NaN where no run of the row recorded its wall time.
+        let per_run = mean(walls.iter().copied());
+        *families.entry((drag, n)).or_default() += walls.iter().sum::<f64>();
+        let first = costs[0];
         let _ = writeln!(
             md,
             "| {} | {} | {:e} | {} | {}, {} | {} | {:.3e} | {} |",
-            row.drag,
-            row.n,
-            row.rate,
-            row.costs.len(),
+            drag,
+            n,
+            rate,
+            costs.len(),
             first.integrator,
             first.threads,
-            if wall.is_finite() {
-                format!("{wall:.0} s")
+            if per_run.is_finite() {
+                format!("{per_run:.0} s")
             } else {
                 "-".into()
             },
@@ -125,9 +110,9 @@ pub(super) fn section(md: &mut String, runs: &[RunSummary]) -> Value {
             },
         );
         json_rows.push(json!({
-            "drag": row.drag, "n": row.n, "rate": row.rate, "runs": row.costs.len(),
+            "drag": drag, "n": n, "rate": rate, "runs": costs.len(),
             "integrator": first.integrator, "threads": first.threads,
-            "wall_seconds_per_run": wall.is_finite().then_some(wall),
+            "wall_seconds_per_run": per_run.is_finite().then_some(per_run),
             "evaluations_per_strain": evals,
             "velocity_solves_per_strain": (solves > 0.0).then_some(solves),
         }));

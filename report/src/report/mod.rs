@@ -15,7 +15,6 @@
 //! through its digest (`runs`), so a study whose logs are gone reports the
 //! same.
 
-use durian_schema::choices::Drag;
 mod costs;
 mod curve_families;
 mod figures;
@@ -27,6 +26,7 @@ mod verdicts;
 pub use fits::BOX_LIMIT;
 
 use crate::runs::{families, read};
+use durian_schema::choices::Drag;
 use serde_json::{Value, json};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -59,11 +59,11 @@ pub fn one_thread(n: u64, gdot: f64, tolerance: f64) -> (SimParams, System) {
     (base, start)
 }
 
-// (Each bench uses what it needs of this module.)
-#[allow(dead_code)]
 /// Shears `sys` from `strain0` by `window` with the drag law and integrator
 /// (frames as a run records them, into no sink): the state reached, its
 /// strain, and what the run loop counted (its wall time excludes set-up).
+// (Each bench uses what it needs of this module.)
+#[allow(dead_code)]
 pub fn shear(
     base: &SimParams,
     (drag, integrator): (Drag, Integrator),
