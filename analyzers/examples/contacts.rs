@@ -14,9 +14,8 @@
 //!
 //! Run it by hand: `contacts --log runs/X/frames.mcap --out /tmp/f`.
 
-use durian_analyzers::framework::params::{self, STEADY_FROM};
-use durian_analyzers::framework::summary::to_object;
-use durian_analyzers::framework::{self, Analyzer, Emitter, ParamError, Params};
+use durian_analyzers::framework::params::STEADY_FROM;
+use durian_analyzers::framework::{self, Analyzer, Emitter, ParamError};
 use durian_analyzers::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -41,7 +40,7 @@ impl Default for Parameters {
 }
 
 /// contacts.json (beside the framework's keys).
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct Summary {
     from: f64,
     /// None with fewer than 16 records in the steady state.
@@ -58,21 +57,20 @@ struct Contacts {
     seen: u64,
 }
 
-fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let p: Parameters = params::parse(p)?;
-    Ok(Box::new(Contacts {
-        from: p.from,
-        n: 1.0,
-        z: Vec::new(),
-        overlap: Vec::new(),
-        every: p.every.max(1),
-        seen: 0,
-    }))
-}
-
 impl Analyzer for Contacts {
-    fn name(&self) -> &'static str {
-        "contacts"
+    const NAME: &'static str = "contacts";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(p: Parameters) -> Result<Self, ParamError> {
+        Ok(Contacts {
+            from: p.from,
+            n: 1.0,
+            z: Vec::new(),
+            overlap: Vec::new(),
+            every: p.every.max(1),
+            seen: 0,
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -105,16 +103,16 @@ impl Analyzer for Contacts {
         }
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let stat = |v: &[f64]| (v.len() >= 16).then(|| block_mean(v));
-        to_object(&Summary {
+        Summary {
             from: self.from,
             z: stat(&self.z),
             max_overlap: stat(&self.overlap),
-        })
+        }
     }
 }
 
 fn main() -> std::process::ExitCode {
-    framework::main("contacts", build)
+    framework::main::<Contacts>()
 }

@@ -6,9 +6,9 @@
 //! Displacements are the frames' cumulative non-affine `uy`, which along the
 //! gradient is the whole displacement: no affine part to remove.
 
-use crate::framework::params::{self, STEADY_FROM};
-use crate::framework::summary::{nan_if_null, nans_if_null, to_object};
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
+use crate::framework::params::STEADY_FROM;
+use crate::framework::summary::{nan_if_null, nans_if_null};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
@@ -77,22 +77,6 @@ pub struct Summary {
     pub samples: Vec<u64>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let c: Parameters = params::parse(p)?;
-    Ok(Box::new(Diffusion {
-        from: c.from,
-        to: c.to,
-        plateau_from: c.plateau_from,
-        max_window: c.max_window,
-        show: c.windows,
-        frame_strain: 0.0,
-        frames: 0,
-        ladder: None,
-        acc: Default::default(),
-        hist: Vec::new(),
-    }))
-}
-
 pub struct Point {
     pub window: f64,
     pub msd_over_2g: f64,
@@ -142,8 +126,23 @@ impl Diffusion {
 }
 
 impl Analyzer for Diffusion {
-    fn name(&self) -> &'static str {
-        "diffusion"
+    const NAME: &'static str = "diffusion";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        Ok(Diffusion {
+            from: c.from,
+            to: c.to,
+            plateau_from: c.plateau_from,
+            max_window: c.max_window,
+            show: c.windows,
+            frame_strain: 0.0,
+            frames: 0,
+            ladder: None,
+            acc: Default::default(),
+            hist: Vec::new(),
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -227,10 +226,10 @@ impl Analyzer for Diffusion {
         }
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let (d, err, n) = self.plateau();
         let points = self.points();
-        to_object(&Summary {
+        Summary {
             from: self.from,
             plateau_from: self.plateau_from,
             d_e: d,
@@ -240,7 +239,7 @@ impl Analyzer for Diffusion {
             msd_over_2dgamma: points.iter().map(|p| p.msd_over_2g).collect(),
             alpha: points.iter().map(|p| p.alpha).collect(),
             samples: points.iter().map(|p| p.samples).collect(),
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

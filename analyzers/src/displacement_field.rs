@@ -20,14 +20,12 @@
 use crate::field_stats::{
     FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
-use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::gradients::spectral_eps;
 use crate::oblique_grid::ObliqueGrid;
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
@@ -135,51 +133,13 @@ pub struct WindowSummary {
     pub fields: Option<Fields>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let c: Parameters = params::parse(p)?;
-    let grid = FieldParameters {
-        from: c.from,
-        to: c.to,
-        stride: c.stride,
-        spacing: c.spacing,
-        margin: c.margin,
-        fit_kmin: c.fit_kmin,
-        fit_kmax: c.fit_kmax,
-        map_every: c.map_every,
-    }
-    .check()?;
-    if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
-        return Err(ParamError::new(
-            "windows",
-            format!(
-                "windows = {:?}: expected positive strain windows",
-                c.windows
-            ),
-        ));
-    }
-    Ok(Box::new(DisplacementField {
-        from: c.from,
-        to: c.to,
-        stride: c.stride,
-        map_every: c.map_every,
-        grid,
-        windows: c
-            .windows
-            .into_iter()
-            .map(|asked| Window {
-                asked,
-                lag: 0,
-                origins: 0,
-                fields: None,
-            })
-            .collect(),
-        ring: VecDeque::new(),
-        frame_strain: 0.0,
-        frames: 0,
-        rebuilt: false,
-        notes: Vec::new(),
-    }))
-}
+/// The results a viewer shows unless asked for more (every window has maps,
+/// correlations, spectra and fits of nine fields).
+pub const HEADLINES: [&str; 3] = [
+    "dgamma_0.01/uy/",
+    "dgamma_0.01/eps/",
+    "dgamma_0.01/tau_0/spectrum",
+];
 
 const NAMES: [&str; 9] = [
     "ux",
@@ -244,8 +204,53 @@ impl DisplacementField {
 }
 
 impl Analyzer for DisplacementField {
-    fn name(&self) -> &'static str {
-        "displacement_field"
+    const NAME: &'static str = "displacement_field";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        let grid = FieldParameters {
+            from: c.from,
+            to: c.to,
+            stride: c.stride,
+            spacing: c.spacing,
+            margin: c.margin,
+            fit_kmin: c.fit_kmin,
+            fit_kmax: c.fit_kmax,
+            map_every: c.map_every,
+        }
+        .check()?;
+        if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
+            return Err(ParamError::new(
+                "windows",
+                format!(
+                    "windows = {:?}: expected positive strain windows",
+                    c.windows
+                ),
+            ));
+        }
+        Ok(DisplacementField {
+            from: c.from,
+            to: c.to,
+            stride: c.stride,
+            map_every: c.map_every,
+            grid,
+            windows: c
+                .windows
+                .into_iter()
+                .map(|asked| Window {
+                    asked,
+                    lag: 0,
+                    origins: 0,
+                    fields: None,
+                })
+                .collect(),
+            ring: VecDeque::new(),
+            frame_strain: 0.0,
+            frames: 0,
+            rebuilt: false,
+            notes: Vec::new(),
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -373,9 +378,9 @@ impl Analyzer for DisplacementField {
         self.emit(out, out.every(self.map_every));
     }
 
-    fn summary(&self) -> Value {
-        let windows = self.emit(&mut Emitter::new("displacement_field"), false);
-        to_object(&Summary {
+    fn summary(&self) -> Summary {
+        let windows = self.emit(&mut Emitter::new(Self::NAME), false);
+        Summary {
             steady: [self.from, self.to],
             stride: self.stride,
             frame_strain: self.frame_strain,
@@ -389,7 +394,7 @@ impl Analyzer for DisplacementField {
             tau_angles: TAU_ANGLES.iter().map(|t| t.1).collect(),
             windows,
             notes: self.notes.clone(),
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

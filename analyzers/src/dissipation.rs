@@ -4,8 +4,8 @@
 //! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
 
 use crate::framework::params::HistogramWindow;
-use crate::framework::summary::{nan_if_null, to_object};
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
+use crate::framework::summary::nan_if_null;
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -37,29 +37,32 @@ pub struct Dissipation {
     virial: Vec<f64>,
 }
 
+/// The result P(Gamma), a histogram on log bins.
+pub const P_GAMMA: &str = "p_gamma";
+
 /// The parameters: the steady-state window and the bins per decade.
 pub type Parameters = HistogramWindow;
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let HistogramWindow {
-        from,
-        to,
-        bins_per_decade: per_decade,
-    } = HistogramWindow::parse(p)?;
-    Ok(Box::new(Dissipation {
-        from,
-        to,
-        per_decade,
-        area: 0.0,
-        gamma: Vec::new(),
-        defect: Vec::new(),
-        virial: Vec::new(),
-    }))
-}
-
 impl Analyzer for Dissipation {
-    fn name(&self) -> &'static str {
-        "dissipation"
+    const NAME: &'static str = "dissipation";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        let HistogramWindow {
+            from,
+            to,
+            bins_per_decade: per_decade,
+        } = c.check()?;
+        Ok(Dissipation {
+            from,
+            to,
+            per_decade,
+            area: 0.0,
+            gamma: Vec::new(),
+            defect: Vec::new(),
+            virial: Vec::new(),
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -80,7 +83,7 @@ impl Analyzer for Dissipation {
             return;
         }
         out.log_histogram(
-            "p_gamma",
+            P_GAMMA,
             &log_histogram(&self.gamma, self.per_decade),
             "Gamma [k]",
         );
@@ -90,13 +93,13 @@ impl Analyzer for Dissipation {
         out.scalar("sum_rule", rel, err, "<Gamma>/(L^2 <sigma_tot>) - 1");
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let g = block_mean(&self.gamma);
         let n = self.gamma.len().max(1) as f64;
         let m2 = self.gamma.iter().map(|v| (v - g.mean).powi(2)).sum::<f64>() / n;
         let m3 = self.gamma.iter().map(|v| (v - g.mean).powi(3)).sum::<f64>() / n;
         let (rel, err) = self.sum_rule();
-        to_object(&Summary {
+        Summary {
             window: [self.from, self.to],
             gamma: g,
             variance: m2,
@@ -104,7 +107,7 @@ impl Analyzer for Dissipation {
             virial: block_mean(&self.virial),
             sum_rule_relative_difference: rel,
             sum_rule_error: err,
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

@@ -2,8 +2,8 @@
 //! `FrameSource` and compute the measurements of PHYSICS.md.
 //!
 //! A new analyzer is one file with a type implementing
-//! [`framework::Analyzer`] and a `build` function, plus one line in
-//! [`REGISTRY`].
+//! [`framework::Analyzer`] (its name, parameters and summary are associated
+//! items of that impl), plus one line in [`REGISTRY`].
 
 pub mod diffusion;
 pub mod displacement_field;
@@ -28,13 +28,13 @@ use framework::Registration;
 
 #[rustfmt::skip]
 pub static REGISTRY: &[Registration] = &[
-    Registration { name: "rheology", about: "stress against strain; steady-state means with block errors", build: rheology::build },
-    Registration { name: "dissipation", about: "P(Gamma) on log bins, moments, the dissipation sum rule", build: dissipation::build },
-    Registration { name: "velocity", about: "P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>", build: velocity::build },
-    Registration { name: "vacf", about: "C'_vy against dt and dgamma, and dgamma* where it falls to 1/e", build: vacf::build },
-    Registration { name: "diffusion", about: "<dy^2>/(2 dgamma), alpha, P(|dy|) over multi-origin strain windows; D_e", build: diffusion::build },
-    Registration { name: "velocity_field", about: "v on the oblique grid: maps, C_vy and xi, spectra, strain-rate fields, tau'(theta)", build: velocity_field::build },
-    Registration { name: "displacement_field", about: "non-affine u over strain windows: maps, C_uy and xi, spectra and exponents, strain fields", build: displacement_field::build },
+    Registration::of::<rheology::Rheology>("stress against strain; steady-state means with block errors"),
+    Registration::of::<dissipation::Dissipation>("P(Gamma) on log bins, moments, the dissipation sum rule"),
+    Registration::of::<velocity::Velocity>("P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>"),
+    Registration::of::<vacf::Vacf>("C'_vy against dt and dgamma, and dgamma* where it falls to 1/e"),
+    Registration::of::<diffusion::Diffusion>("<dy^2>/(2 dgamma), alpha, P(|dy|) over multi-origin strain windows; D_e"),
+    Registration::of::<velocity_field::VelocityField>("v on the oblique grid: maps, C_vy and xi, spectra, strain-rate fields, tau'(theta)"),
+    Registration::of::<displacement_field::DisplacementField>("non-affine u over strain windows: maps, C_uy and xi, spectra and exponents, strain fields"),
 ];
 
 /// The registration of analyzer `name`.

@@ -4,9 +4,8 @@
 //! against strain; the mean of each over the steady-state window (default
 //! strain 0.5 to 1.5, the thesis's) with a block-averaged standard error.
 
-use crate::framework::params::{self, STEADY_FROM, STEADY_TO, check_window};
-use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
+use crate::framework::params::{STEADY_FROM, STEADY_TO, check_window};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -63,23 +62,6 @@ pub struct Rheology {
     shear_rate: f64,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let c: Parameters = params::parse(p)?;
-    check_window(c.from, c.to)?;
-    Ok(Box::new(Rheology {
-        from: c.from,
-        to: c.to,
-        every: c.every.max(1),
-        seen: 0,
-        sxy: Vec::new(),
-        sxx: Vec::new(),
-        syy: Vec::new(),
-        energy: Vec::new(),
-        drag_xy: Vec::new(),
-        shear_rate: 0.0,
-    }))
-}
-
 impl Rheology {
     fn stats(&self) -> [(&'static str, BlockMean); 5] {
         let pressure: Vec<f64> = self
@@ -99,8 +81,24 @@ impl Rheology {
 }
 
 impl Analyzer for Rheology {
-    fn name(&self) -> &'static str {
-        "rheology"
+    const NAME: &'static str = "rheology";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        check_window(c.from, c.to)?;
+        Ok(Rheology {
+            from: c.from,
+            to: c.to,
+            every: c.every.max(1),
+            seen: 0,
+            sxy: Vec::new(),
+            sxx: Vec::new(),
+            syy: Vec::new(),
+            energy: Vec::new(),
+            drag_xy: Vec::new(),
+            shear_rate: 0.0,
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -138,9 +136,9 @@ impl Analyzer for Rheology {
         }
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let [sigma_xy, sigma_xx, sigma_yy, pressure, energy] = self.stats().map(|s| s.1);
-        to_object(&Summary {
+        Summary {
             window: [self.from, self.to],
             shear_rate: self.shear_rate,
             sigma_xy,
@@ -157,7 +155,7 @@ impl Analyzer for Rheology {
                     .map(|(a, b)| a + b)
                     .collect::<Vec<_>>(),
             )),
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {
@@ -194,8 +192,8 @@ mod tests {
     /// The summary of rheology over observables `(strain, sigma_xy,
     /// sigma_drag_xy)`, with sigma_xx = 2 sigma_xy and sigma_yy = 1.
     fn summary_of(series: &[(f64, f64, f64)]) -> Summary {
-        let mut a = build(&Params::new()).unwrap();
-        let mut out = Emitter::new("rheology");
+        let mut a = Rheology::new(Parameters::default()).unwrap();
+        let mut out = Emitter::new(Rheology::NAME);
         for &(strain, sxy, drag) in series {
             let o = Observables {
                 strain,
@@ -208,7 +206,7 @@ mod tests {
             };
             a.observables(&o, &mut out);
         }
-        serde_json::from_value(a.summary()).unwrap()
+        a.summary()
     }
 
     #[test]

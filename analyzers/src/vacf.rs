@@ -6,9 +6,9 @@
 //! measures the thesis's own Eulerian form, eq. 4.1, at fixed positions
 //! with the same [`Autocorrelation`].
 
-use crate::framework::params::{self, STEADY_FROM};
-use crate::framework::summary::{nans_if_null, to_object};
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
+use crate::framework::params::STEADY_FROM;
+use crate::framework::summary::nans_if_null;
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -134,19 +134,6 @@ pub struct Summary {
     pub c_vy: Vec<f64>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let c: Parameters = params::parse(p)?;
-    Ok(Box::new(Vacf {
-        from: c.from,
-        to: c.to,
-        max_window: c.max_window,
-        frame_strain: 0.0,
-        frames: 0,
-        frame_time: 0.0,
-        correlation: None,
-    }))
-}
-
 impl Vacf {
     /// (dgamma, C/C0) for every measured window.
     pub fn curve(&self) -> Vec<(f64, f64)> {
@@ -162,8 +149,20 @@ impl Vacf {
 }
 
 impl Analyzer for Vacf {
-    fn name(&self) -> &'static str {
-        "vacf"
+    const NAME: &'static str = "vacf";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        Ok(Vacf {
+            from: c.from,
+            to: c.to,
+            max_window: c.max_window,
+            frame_strain: 0.0,
+            frames: 0,
+            frame_time: 0.0,
+            correlation: None,
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -208,14 +207,14 @@ impl Analyzer for Vacf {
         }
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let c = self.curve();
-        to_object(&Summary {
+        Summary {
             from: self.from,
             dgamma_star: self.crossing(),
             windows: c.iter().map(|p| p.0).collect(),
             c_vy: c.iter().map(|p| p.1).collect(),
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

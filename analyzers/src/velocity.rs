@@ -4,8 +4,8 @@
 //! the mean square non-affine velocity, over the steady-state window.
 
 use crate::framework::params::HistogramWindow;
-use crate::framework::summary::{nan_if_null, to_object};
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units};
+use crate::framework::summary::nan_if_null;
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
@@ -33,29 +33,33 @@ pub struct Velocity {
     mean_square: Vec<f64>,
 }
 
+/// The results P(|dv_y|) and P(|dv_y| / gdot^(2/3)), histograms on log bins.
+pub const P_DVY: &str = "p_dvy";
+pub const P_DVY_SCALED: &str = "p_dvy_scaled";
+
 /// The parameters: the steady-state window and the bins per decade.
 pub type Parameters = HistogramWindow;
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let HistogramWindow {
-        from,
-        to,
-        bins_per_decade: per_decade,
-    } = HistogramWindow::parse(p)?;
-    Ok(Box::new(Velocity {
-        from,
-        to,
-        shear_rate: 0.0,
-        abs_vy: LogBins::new(per_decade),
-        scaled: LogBins::new(per_decade),
-        sum_abs: 0.0,
-        mean_square: Vec::new(),
-    }))
-}
-
 impl Analyzer for Velocity {
-    fn name(&self) -> &'static str {
-        "velocity"
+    const NAME: &'static str = "velocity";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        let HistogramWindow {
+            from,
+            to,
+            bins_per_decade: per_decade,
+        } = c.check()?;
+        Ok(Velocity {
+            from,
+            to,
+            shear_rate: 0.0,
+            abs_vy: LogBins::new(per_decade),
+            scaled: LogBins::new(per_decade),
+            sum_abs: 0.0,
+            mean_square: Vec::new(),
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -86,26 +90,22 @@ impl Analyzer for Velocity {
         if self.mean_square.is_empty() {
             return;
         }
-        out.log_histogram("p_dvy", &self.abs_vy.histogram(), "|dv_y| [D_S/tau_D]");
-        out.log_histogram(
-            "p_dvy_scaled",
-            &self.scaled.histogram(),
-            "|dv_y|/gdot^(2/3)",
-        );
+        out.log_histogram(P_DVY, &self.abs_vy.histogram(), "|dv_y| [D_S/tau_D]");
+        out.log_histogram(P_DVY_SCALED, &self.scaled.histogram(), "|dv_y|/gdot^(2/3)");
         let ms = block_mean(&self.mean_square);
         out.scalar("mean_square", ms.mean, ms.error, "<|dv|^2>");
     }
 
-    fn summary(&self) -> serde_json::Value {
+    fn summary(&self) -> Summary {
         let h = self.abs_vy.histogram();
         let n = h.samples.max(1) as f64;
-        to_object(&Summary {
+        Summary {
             window: [self.from, self.to],
             mean_square_velocity: block_mean(&self.mean_square),
             mean_abs_dvy: self.sum_abs / n,
             mean_abs_dvy_scaled: self.sum_abs / n / self.shear_rate.powf(2.0 / 3.0),
             samples: h.samples,
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

@@ -12,14 +12,12 @@
 use crate::field_stats::{
     FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
 };
-use crate::framework::summary::to_object;
-use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Params, Units, params};
+use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::rectangular::lab_nodes;
 use crate::stats::PowerLaw;
 use crate::vacf::{Autocorrelation, crossing, strain_lag_curve};
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
 /// The parameters: the steady-state window, the stride and the grid.
 pub type Parameters = FieldParameters;
@@ -71,23 +69,9 @@ pub struct VelocityField {
     eulerian: Option<Autocorrelation>,
 }
 
-pub fn build(p: &Params) -> Result<Box<dyn Analyzer>, ParamError> {
-    let c: Parameters = params::parse(p)?;
-    let grid = c.check()?;
-    Ok(Box::new(VelocityField {
-        from: c.from,
-        to: c.to,
-        stride: c.stride,
-        map_every: c.map_every,
-        grid,
-        seen: 0,
-        failures: Vec::new(),
-        fields: None,
-        shear_rate: 0.0,
-        lag_strain: 0.0,
-        eulerian: None,
-    }))
-}
+/// The results a viewer shows unless asked for more (each field has maps,
+/// correlations, spectra and fits: hundreds of entities in all).
+pub const HEADLINES: [&str; 3] = ["vy/", "eps/", "tau_0/spectrum"];
 
 const NAMES: [&str; 8] = [
     "vx", "vy", "eps", "psi", "omega", "tau_0", "tau_pi8", "tau_pi4",
@@ -105,8 +89,25 @@ impl VelocityField {
 }
 
 impl Analyzer for VelocityField {
-    fn name(&self) -> &'static str {
-        "velocity_field"
+    const NAME: &'static str = "velocity_field";
+    type Parameters = Parameters;
+    type Summary = Summary;
+
+    fn new(c: Parameters) -> Result<Self, ParamError> {
+        let grid = c.check()?;
+        Ok(VelocityField {
+            from: c.from,
+            to: c.to,
+            stride: c.stride,
+            map_every: c.map_every,
+            grid,
+            seen: 0,
+            failures: Vec::new(),
+            fields: None,
+            shear_rate: 0.0,
+            lag_strain: 0.0,
+            eulerian: None,
+        })
     }
 
     fn start(&mut self, run: &RunInfo) {
@@ -166,12 +167,12 @@ impl Analyzer for VelocityField {
         }
     }
 
-    fn summary(&self) -> Value {
-        let mut out = Emitter::new("velocity_field");
+    fn summary(&self) -> Summary {
+        let mut out = Emitter::new(Self::NAME);
         let fields = self.fields.as_ref().map(|f| f.emit("", &mut out, false));
         let field = |name: &str| fields.as_ref().and_then(|f| f.get(name));
         let eulerian = self.eulerian_curve();
-        to_object(&Summary {
+        Summary {
             window: [self.from, self.to],
             frames: self.fields.as_ref().map_or(0, |f| f.frames()),
             stride: self.stride,
@@ -185,7 +186,7 @@ impl Analyzer for VelocityField {
             fields,
             dgamma_star_eulerian: crossing(&eulerian),
             c_prime_vy_eulerian: eulerian,
-        })
+        }
     }
 
     fn coverage(&self) -> Option<Coverage> {

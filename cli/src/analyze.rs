@@ -39,5 +39,5 @@ pub fn run(args: &AnalyzeArgs) -> anyhow::Result<()> {
         crate::launch_file::Launch::load(path)?;
     }
     // The error keeps its type: `main` takes the exit status from it.
-    framework::run_from_args(reg.name, reg.build, &args.analyzer).map_err(anyhow::Error::from)
+    framework::run_from_args(reg, &args.analyzer).map_err(anyhow::Error::from)
 }

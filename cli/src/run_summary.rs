@@ -3,6 +3,7 @@
 //! where the results, plots and recording are.
 
 use crate::supervise::{Report, describe};
+use durian_analyzers::framework::{Analyzer, summary};
 use durian_sim::human::num;
 use std::path::Path;
 
@@ -15,22 +16,22 @@ fn with_error(value: f64, error: f64) -> String {
     }
 }
 
-/// Analyzer `name`'s summary in `run_dir`, if it ran (and its file reads).
-fn read<T: serde::de::DeserializeOwned>(run_dir: &Path, name: &str) -> Option<T> {
-    let path = run_dir.join(format!("{name}.json"));
-    durian_analyzers::framework::summary::read::<T>(&path)
-        .ok()
-        .map(|r| r.summary)
+/// Analyzer `A`'s summary in `run_dir`, if it ran (and its file reads).
+fn read<A: Analyzer>(run_dir: &Path) -> Option<A::Summary> {
+    Some(summary::read::<A>(run_dir).ok()??.summary)
 }
 
 /// The headline numbers of the summaries present in `run_dir`, one line
 /// each (none for an analyzer that did not run).
 pub fn headlines(run_dir: &Path) -> Vec<String> {
-    use durian_analyzers::{diffusion, dissipation, rheology, velocity_field};
+    use durian_analyzers::diffusion::Diffusion;
+    use durian_analyzers::dissipation::Dissipation;
+    use durian_analyzers::rheology::Rheology;
+    use durian_analyzers::velocity_field::VelocityField;
     let mut out = Vec::new();
     let window = |w: [f64; 2]| format!("steady window, strain {} .. {}", w[0], w[1]);
     // A run that ended before the steady window has nothing to average.
-    if let Some(r) = read::<rheology::Summary>(run_dir, "rheology") {
+    if let Some(r) = read::<Rheology>(run_dir) {
         let s = r.sigma_xy;
         out.push(if s.samples == 0 {
             format!("sigma_xy: no samples in the {}", window(r.window))
@@ -42,7 +43,7 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
             )
         });
     }
-    if let Some(d) = read::<dissipation::Summary>(run_dir, "dissipation")
+    if let Some(d) = read::<Dissipation>(run_dir)
         && d.gamma.samples > 0
     {
         let rule = if d.sum_rule_relative_difference.is_finite() {
@@ -58,14 +59,13 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
             with_error(d.gamma.mean, d.gamma.error)
         ));
     }
-    if let Some(xi) = read::<velocity_field::Summary>(run_dir, "velocity_field").and_then(|v| v.xi)
-    {
+    if let Some(xi) = read::<VelocityField>(run_dir).and_then(|v| v.xi) {
         out.push(format!(
             "xi = {} D_S (first minimum of C_vy along x)",
             num(xi)
         ));
     }
-    if let Some(d) = read::<diffusion::Summary>(run_dir, "diffusion")
+    if let Some(d) = read::<Diffusion>(run_dir)
         && d.d_e.is_finite()
     {
         out.push(format!(
@@ -146,15 +146,16 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // Summaries as the analyzers write them: the typed struct inside
         // the framework's envelope.
-        let write = |name: &str, summary: serde_json::Value| {
+        fn write<A: Analyzer>(dir: &Path, summary: A::Summary) {
             let mut v = serde_json::json!({
-                "analyzer": name, "run_id": "r", "complete": true, "units": {}
+                "analyzer": A::NAME, "run_id": "r", "complete": true, "units": {}
             });
+            let own = serde_json::to_value(summary).unwrap();
             v.as_object_mut()
                 .unwrap()
-                .extend(summary.as_object().unwrap().clone());
-            std::fs::write(dir.join(format!("{name}.json")), v.to_string()).unwrap();
-        };
+                .extend(own.as_object().unwrap().clone());
+            std::fs::write(summary::path::<A>(dir), v.to_string()).unwrap();
+        }
         let mean = |mean: f64, error: f64| durian_analyzers::stats::BlockMean {
             mean,
             error,
@@ -164,9 +165,9 @@ mod tests {
             samples: 64,
         };
         let nothing = mean(f64::NAN, f64::NAN);
-        write(
-            "rheology",
-            serde_json::to_value(durian_analyzers::rheology::Summary {
+        write::<durian_analyzers::rheology::Rheology>(
+            &dir,
+            durian_analyzers::rheology::Summary {
                 window: [0.5, 1.5],
                 shear_rate: 1e-3,
                 sigma_xy: mean(0.004123, 0.00005),
@@ -176,12 +177,11 @@ mod tests {
                 energy: nothing,
                 sigma_drag_xy: nothing,
                 sigma_total_xy: None,
-            })
-            .unwrap(),
+            },
         );
-        write(
-            "velocity_field",
-            serde_json::to_value(durian_analyzers::velocity_field::Summary {
+        write::<durian_analyzers::velocity_field::VelocityField>(
+            &dir,
+            durian_analyzers::velocity_field::Summary {
                 window: [0.5, 1.5],
                 frames: 10,
                 stride: 1,
@@ -199,8 +199,7 @@ mod tests {
                 grid_failures: Vec::new(),
                 c_prime_vy_eulerian: Vec::new(),
                 dgamma_star_eulerian: None,
-            })
-            .unwrap(),
+            },
         );
         let h = headlines(&dir);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -6,12 +6,13 @@
 //! `digest.json`: a study whose logs are gone (a new machine, or disk
 //! freed) still reports from its runs' digests.
 
-use durian_analyzers::framework::summary;
+use durian_analyzers::dissipation::{self, Dissipation};
+use durian_analyzers::framework::{Analyzer, result_path, results_log, summary};
 use durian_analyzers::power_law::PowerLaw;
+use durian_analyzers::velocity::{self, Velocity};
 use durian_analyzers::{diffusion, displacement_field, rheology, vacf, velocity_field};
 use durian_schema::choices::Drag;
 use durian_schema::mcap_log::LogReader;
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -221,13 +222,9 @@ pub const XI_U_WINDOW: f64 = 0.01;
 /// The summary `<name>.json` of `dir` as analyzer type `T`'s: None where
 /// the analyzer did not run; one that does not read is said on stderr and
 /// counts as absent.
-pub(crate) fn summary_of<T: DeserializeOwned>(dir: &Path, name: &str) -> Option<T> {
-    let path = dir.join(format!("{name}.json"));
-    if !path.exists() {
-        return None;
-    }
-    match summary::read::<T>(&path) {
-        Ok(r) => Some(r.summary),
+pub(crate) fn summary_of<A: Analyzer>(dir: &Path) -> Option<A::Summary> {
+    match summary::read::<A>(dir) {
+        Ok(r) => Some(r?.summary),
         Err(e) => {
             eprintln!("durian report: {e}: left out");
             None
@@ -381,14 +378,15 @@ pub fn digest(d: &Path) -> Result<RunSummary, String> {
     Ok(run)
 }
 
-/// The last histogram `path` in results log `d/<analyzer>.mcap`, as
+/// The last histogram `path` of analyzer `A`'s results log in `d`, as
 /// (geometric bin centre, value); empty without that log.
-fn last_histogram(d: &Path, analyzer: &str, path: &str) -> Vec<(f64, f64)> {
+fn last_histogram<A: Analyzer>(d: &Path, path: &str) -> Vec<(f64, f64)> {
     use durian_schema::mcap_log::LogMessage;
     use durian_schema::v1::result::Value as R;
-    let Ok(reader) = LogReader::open(d.join(format!("{analyzer}.mcap"))) else {
+    let Ok(reader) = LogReader::open(results_log::<A>(d)) else {
         return Vec::new();
     };
+    let path = result_path::<A>(path);
     let mut last = Vec::new();
     for e in reader.flatten() {
         if let LogMessage::Result(r) = e.message
@@ -446,11 +444,11 @@ fn window_curves(u: &displacement_field::Summary) -> Vec<WindowCurves> {
 fn read_files(d: &Path) -> Result<RunSummary, String> {
     let reader = LogReader::open(d.join("frames.mcap")).map_err(|e| e.to_string())?;
     let info = reader.run_info().map_err(|e| e.to_string())?.clone();
-    let rh = summary_of::<rheology::Summary>(d, "rheology");
-    let df = summary_of::<diffusion::Summary>(d, "diffusion");
-    let vf = summary_of::<velocity_field::Summary>(d, "velocity_field");
-    let uf = summary_of::<displacement_field::Summary>(d, "displacement_field");
-    let va = summary_of::<vacf::Summary>(d, "vacf");
+    let rh = summary_of::<rheology::Rheology>(d);
+    let df = summary_of::<diffusion::Diffusion>(d);
+    let vf = summary_of::<velocity_field::VelocityField>(d);
+    let uf = summary_of::<displacement_field::DisplacementField>(d);
+    let va = summary_of::<vacf::Vacf>(d);
     let xi = vf.as_ref().map(|v| v.xi.unwrap_or(f64::NAN));
     let xi_u = uf.as_ref().and_then(|v| {
         v.windows
@@ -462,7 +460,7 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
         .as_ref()
         .and_then(|v| v.fields.as_ref()?.get("vy").cloned());
     let curves = Curves {
-        p_gamma: last_histogram(d, "dissipation", "dissipation/p_gamma"),
+        p_gamma: last_histogram::<Dissipation>(d, dissipation::P_GAMMA),
         c_vy: vy
             .as_ref()
             .and_then(|f| f.correlation.as_ref())
@@ -478,8 +476,8 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
                 .map(|(&w, &m)| (w, m))
                 .collect()
         }),
-        p_dvy: last_histogram(d, "velocity", "velocity/p_dvy"),
-        p_dvy_scaled: last_histogram(d, "velocity", "velocity/p_dvy_scaled"),
+        p_dvy: last_histogram::<Velocity>(d, velocity::P_DVY),
+        p_dvy_scaled: last_histogram::<Velocity>(d, velocity::P_DVY_SCALED),
         c_prime_vy: va.as_ref().map_or_else(Vec::new, |v| {
             v.windows
                 .iter()

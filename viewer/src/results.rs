@@ -9,6 +9,9 @@
 //! result says so, fits with their exponents, maps with a colour bar. Tables
 //! become Markdown.
 
+use durian_analyzers::displacement_field::{self, DisplacementField};
+use durian_analyzers::framework::Analyzer;
+use durian_analyzers::velocity_field::{self, VelocityField};
 use durian_report::plots::{self, Map, Plot, Series};
 use durian_schema::v1::{self, result::Value};
 use std::collections::BTreeMap;
@@ -22,14 +25,9 @@ pub struct Selection {
 }
 
 /// The field analyzers and their headline results.
-const HEAVY: [&str; 2] = ["velocity_field/", "displacement_field/"];
-pub const HEADLINES: [&str; 6] = [
-    "velocity_field/vy/",
-    "velocity_field/eps/",
-    "velocity_field/tau_0/spectrum",
-    "displacement_field/dgamma_0.01/uy/",
-    "displacement_field/dgamma_0.01/eps/",
-    "displacement_field/dgamma_0.01/tau_0/spectrum",
+const HEAVY: [(&str, &[&str]); 2] = [
+    (VelocityField::NAME, &velocity_field::HEADLINES),
+    (DisplacementField::NAME, &displacement_field::HEADLINES),
 ];
 
 impl Selection {
@@ -37,7 +35,14 @@ impl Selection {
         if !self.show.is_empty() {
             return self.show.iter().any(|p| path.starts_with(p.as_str()));
         }
-        !HEAVY.iter().any(|h| path.starts_with(h)) || HEADLINES.iter().any(|h| path.starts_with(h))
+        let below = |name: &str| path.strip_prefix(name)?.strip_prefix('/');
+        match HEAVY
+            .iter()
+            .find_map(|(name, heads)| Some((below(name)?, heads)))
+        {
+            None => true,
+            Some((rest, heads)) => heads.iter().any(|h| rest.starts_with(h)),
+        }
     }
 }
 

@@ -1,10 +1,10 @@
 //! The command line of every analyzer: `durian analyze NAME` for a built-in
 //! one and a plug-in's own binary (`fn main() -> ExitCode {
-//! framework::main("contacts", build) }`) read the same flags, so that a
+//! framework::main::<Contacts>() }`) read the same flags, so that a
 //! launch file starts either the same way.
 
 use super::drive::{RunOptions, run};
-use super::{Analyzer, ParamError, Params};
+use super::{Analyzer, Params, Registration};
 use clap::{Args, CommandFactory, FromArgMatches, Parser};
 use durian_schema::source::{FrameSource, LiveSource, ReplaySource, Streams};
 use std::path::{Path, PathBuf};
@@ -133,11 +133,8 @@ fn params_in_launch_file(path: &Path, name: &str) -> Result<Params, CommandError
 
 /// Builds analyzer `name` from `args`' parameters and runs it over the run
 /// `args` name; `Ok` once the run was read to its end.
-pub fn run_from_args(
-    name: &str,
-    build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
-    args: &AnalyzerArgs,
-) -> Result<(), CommandError> {
+pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(), CommandError> {
+    let (name, build) = (analyzer.name, analyzer.build);
     let params = args.params(name)?;
     if let Some(n) = args.threads {
         // The global pool can be set once per process; a second analyzer
@@ -214,10 +211,8 @@ struct PlugIn {
 
 /// The whole `main` of a plug-in analyzer: its command line is that of
 /// `durian analyze NAME`, without the name.
-pub fn main(
-    name: &'static str,
-    build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
-) -> ExitCode {
+pub fn main<A: Analyzer>() -> ExitCode {
+    let name = A::NAME;
     let matches = PlugIn::command()
         .name(name)
         .about(format!(
@@ -228,7 +223,7 @@ pub fn main(
         Ok(cli) => cli,
         Err(e) => e.exit(),
     };
-    match run_from_args(name, build, &cli.args) {
+    match run_from_args(&Registration::of::<A>(""), &cli.args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{name}: {e}");

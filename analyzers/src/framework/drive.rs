@@ -2,8 +2,8 @@
 //! `<dir>/<name>.mcap` (and the bus, for viewers), its summary into
 //! `<dir>/<name>.json`.
 
-use super::summary::units_of;
-use super::{Analyzer, Emitter};
+use super::summary::Envelope;
+use super::{Driven, Emitter};
 use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
 use durian_schema::source::{FrameSource, Gap, Item, SourceError, Stream};
 use durian_schema::v1::RunEnd;
@@ -124,7 +124,7 @@ impl Default for RunOptions {
 /// Drives `analyzer` over `source`, recording into `dir` (and publishing on
 /// the bus). Reports every `report_strain` of strain and at the end.
 pub fn run(
-    analyzer: &mut dyn Analyzer,
+    analyzer: &mut dyn Driven,
     source: &mut dyn FrameSource,
     dir: &Path,
     options: &RunOptions,
@@ -212,24 +212,14 @@ pub fn run(
         bus.linger(std::time::Duration::from_millis(500));
     }
     let no_data = no_data(analyzer.coverage(), covered);
-    let mut summary = analyzer.summary();
-    if let serde_json::Value::Object(m) = &mut summary {
-        m.insert("analyzer".into(), name.into());
-        m.insert("run_id".into(), info.run_id.clone().into());
-        let complete = error.is_none() && end.is_some() && missed.is_empty();
-        m.insert("complete".into(), complete.into());
-        if !missed.is_empty() {
-            m.insert("missed".into(), super::summary::to_object(&missed));
-        }
-        if let Some(why) = &no_data {
-            m.insert("no_data".into(), why.clone().into());
-        }
-        if let Some(note) = source.note() {
-            m.insert("note".into(), note.into());
-        }
-        let units = units_of(m, analyzer.units());
-        m.insert("units".into(), units);
-    }
+    let complete = error.is_none() && end.is_some() && missed.is_empty();
+    let summary = analyzer.recorded(Envelope {
+        run_id: info.run_id.clone(),
+        complete,
+        note: source.note(),
+        missed: (!missed.is_empty()).then(|| missed.clone()),
+        no_data: no_data.clone(),
+    });
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     std::fs::write(&json_path, text + "\n").map_err(|error| AnalyzeError::Io {
         path: json_path.clone(),

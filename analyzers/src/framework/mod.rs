@@ -17,6 +17,8 @@ pub use params::{ParamError, Params};
 pub use summary::{SHARED_UNITS, Units};
 
 use durian_schema::v1::{self, Frame, Observables, RunInfo, result::Value};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 
 /// Collects the results an analyzer emits, stamped with where the stream is.
 pub struct Emitter {
@@ -124,18 +126,30 @@ impl Emitter {
     }
 }
 
-pub trait Analyzer {
-    /// The registered name (also the results' entity-path root).
-    fn name(&self) -> &'static str;
+/// An analyzer, and the contract of its output: the name it is registered
+/// and recorded under, the parameters it reads and the summary it writes.
+/// Readers name the analyzer by its type (`summary::read::<Rheology>(dir)`,
+/// `result_path::<Dissipation>(P_GAMMA)`), so that a rename is a compile
+/// error rather than a file not found.
+pub trait Analyzer: Sized + 'static {
+    /// The registered name: launch files' `name`, `<NAME>.json` and
+    /// `<NAME>.mcap`, and the root of its results' paths.
+    const NAME: &'static str;
+    /// Its `[[analyzer]]` keys (`#[serde(deny_unknown_fields, default)]`).
+    type Parameters: DeserializeOwned;
+    /// The keys of `<NAME>.json` it owns; the framework adds the envelope
+    /// ([`summary::Recorded`]).
+    type Summary: Serialize + DeserializeOwned;
+    /// The analyzer these parameters make, or the key that cannot be used.
+    fn new(p: Self::Parameters) -> Result<Self, ParamError>;
     fn start(&mut self, _run: &RunInfo) {}
     fn observables(&mut self, _o: &Observables, _out: &mut Emitter) {}
     fn frame(&mut self, _f: &Frame, _out: &mut Emitter) {}
     /// Results summarising the stream so far: emitted periodically while
     /// the run goes and once more at its end.
     fn report(&mut self, out: &mut Emitter);
-    /// The machine-readable summary, written to `<name>.json`: the
-    /// analyzer's `Summary` struct through [`summary::to_object`].
-    fn summary(&self) -> serde_json::Value;
+    /// The machine-readable summary, written into `<NAME>.json`.
+    fn summary(&self) -> Self::Summary;
     /// The unit or meaning of the summary's keys (a key inside an object by
     /// its own name), written with it as `"units"`; [`SHARED_UNITS`] holds
     /// the keys several summaries share.
@@ -146,6 +160,54 @@ pub trait Analyzer {
     /// fewer than [`MIN_SAMPLES`] samples is reported as holding no data.
     fn coverage(&self) -> Option<Coverage> {
         None
+    }
+}
+
+/// The path of result `path` of analyzer `A`, as its results carry it
+/// (`dissipation/p_gamma`).
+pub fn result_path<A: Analyzer>(path: &str) -> String {
+    format!("{}/{path}", A::NAME)
+}
+
+/// Analyzer `A`'s results log in run directory `dir`.
+pub fn results_log<A: Analyzer>(dir: &std::path::Path) -> std::path::PathBuf {
+    dir.join(format!("{}.mcap", A::NAME))
+}
+
+/// What the driver sees of an analyzer, whatever its types: the object-safe
+/// face of [`Analyzer`], for every type that implements it.
+pub trait Driven {
+    fn name(&self) -> &'static str;
+    fn start(&mut self, run: &RunInfo);
+    fn observables(&mut self, o: &Observables, out: &mut Emitter);
+    fn frame(&mut self, f: &Frame, out: &mut Emitter);
+    fn report(&mut self, out: &mut Emitter);
+    fn coverage(&self) -> Option<Coverage>;
+    /// The summary inside `envelope`, as `<NAME>.json` holds it.
+    fn recorded(&self, envelope: summary::Envelope) -> serde_json::Value;
+}
+
+impl<A: Analyzer> Driven for A {
+    fn name(&self) -> &'static str {
+        A::NAME
+    }
+    fn start(&mut self, run: &RunInfo) {
+        Analyzer::start(self, run);
+    }
+    fn observables(&mut self, o: &Observables, out: &mut Emitter) {
+        Analyzer::observables(self, o, out);
+    }
+    fn frame(&mut self, f: &Frame, out: &mut Emitter) {
+        Analyzer::frame(self, f, out);
+    }
+    fn report(&mut self, out: &mut Emitter) {
+        Analyzer::report(self, out);
+    }
+    fn coverage(&self) -> Option<Coverage> {
+        Analyzer::coverage(self)
+    }
+    fn recorded(&self, envelope: summary::Envelope) -> serde_json::Value {
+        summary::record(A::NAME, envelope, self.summary(), self.units())
     }
 }
 
@@ -166,7 +228,23 @@ pub const MIN_SAMPLES: usize = 16;
 pub struct Registration {
     pub name: &'static str,
     pub about: &'static str,
-    pub build: fn(&Params) -> Result<Box<dyn Analyzer>, ParamError>,
+    pub build: fn(&Params) -> Result<Box<dyn Driven>, ParamError>,
+}
+
+impl Registration {
+    /// The entry of analyzer `A`, under its own name.
+    pub const fn of<A: Analyzer>(about: &'static str) -> Self {
+        Self {
+            name: A::NAME,
+            about,
+            build: build::<A>,
+        }
+    }
+}
+
+/// Analyzer `A` from the TOML table of its parameters.
+fn build<A: Analyzer>(p: &Params) -> Result<Box<dyn Driven>, ParamError> {
+    Ok(Box::new(A::new(params::parse(p)?)?))
 }
 
 #[cfg(test)]

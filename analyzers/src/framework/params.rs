@@ -114,12 +114,11 @@ impl Default for HistogramWindow {
 }
 
 impl HistogramWindow {
-    /// `p` read and checked.
-    pub fn parse(p: &Params) -> Result<Self, ParamError> {
-        let h: Self = parse(p)?;
-        check_window(h.from, h.to)?;
-        check_bins_per_decade(h.bins_per_decade)?;
-        Ok(h)
+    /// The window and the bins, checked.
+    pub fn check(self) -> Result<Self, ParamError> {
+        check_window(self.from, self.to)?;
+        check_bins_per_decade(self.bins_per_decade)?;
+        Ok(self)
     }
 }
 

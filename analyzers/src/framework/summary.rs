@@ -5,10 +5,11 @@
 //! `serde_json::Value`), and a non-finite number is written as null and read
 //! back as NaN.
 
-use serde::de::{DeserializeOwned, Deserializer};
+use super::Analyzer;
+use serde::de::Deserializer;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// (key, unit or meaning) of a summary's entries.
 pub type Units = Vec<(&'static str, String)>;
@@ -36,13 +37,62 @@ pub struct Recorded<T> {
     pub summary: T,
 }
 
-/// The summary in `path`, as analyzer type `T`'s.
-pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Recorded<T>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+/// What the framework says of the stream beside an analyzer's summary.
+#[derive(Clone, Debug, Default)]
+pub struct Envelope {
+    pub run_id: String,
+    pub complete: bool,
+    pub note: Option<String>,
+    pub missed: Option<super::Missed>,
+    pub no_data: Option<String>,
 }
 
-/// A summary struct as the JSON object the framework completes.
+/// `summary` of analyzer `name` inside `envelope`, with the units of its
+/// keys: the JSON object `<name>.json` holds.
+pub(super) fn record<T: Serialize>(
+    name: &str,
+    envelope: Envelope,
+    summary: T,
+    own_units: Units,
+) -> serde_json::Value {
+    let mut recorded = Recorded {
+        analyzer: name.into(),
+        run_id: envelope.run_id,
+        complete: envelope.complete,
+        note: envelope.note,
+        missed: envelope.missed,
+        no_data: envelope.no_data,
+        units: BTreeMap::new(),
+        summary,
+    };
+    // The shared units are those of the keys the file has, the envelope's
+    // among them.
+    if let serde_json::Value::Object(keys) = to_object(&recorded) {
+        recorded.units = units_of(&keys, own_units);
+    }
+    to_object(&recorded)
+}
+
+/// The path of analyzer `A`'s summary in run directory `dir`.
+pub fn path<A: Analyzer>(dir: &Path) -> PathBuf {
+    dir.join(format!("{}.json", A::NAME))
+}
+
+/// Analyzer `A`'s summary in run directory `dir`; None if it did not run
+/// there, an error naming the file if the file is not `A`'s summary.
+pub fn read<A: Analyzer>(dir: &Path) -> Result<Option<Recorded<A::Summary>>, String> {
+    let path = path::<A>(dir);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(format!("{}: {e}", path.display())),
+    };
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A summary struct as a JSON object.
 pub fn to_object<T: Serialize>(summary: &T) -> serde_json::Value {
     serde_json::to_value(summary).expect("a summary serialises")
 }
@@ -101,20 +151,20 @@ pub const SHARED_UNITS: &[(&str, &str)] = &[
     ),
 ];
 
-/// The `"units"` object of `summary`: the shared entries for its keys, then
-/// the analyzer's own.
-pub(super) fn units_of(
-    summary: &serde_json::Map<String, serde_json::Value>,
+/// The units of `keys` (a summary's object): the shared entries for its
+/// keys, then the analyzer's own.
+fn units_of(
+    keys: &serde_json::Map<String, serde_json::Value>,
     own: Units,
-) -> serde_json::Value {
-    let mut units = serde_json::Map::new();
+) -> BTreeMap<String, String> {
+    let mut units = BTreeMap::new();
     for (key, text) in SHARED_UNITS {
-        if summary.contains_key(*key) {
+        if keys.contains_key(*key) {
             units.insert((*key).into(), (*text).into());
         }
     }
     for (key, text) in own {
-        units.insert(key.into(), text.into());
+        units.insert(key.into(), text);
     }
-    serde_json::Value::Object(units)
+    units
 }
