@@ -79,7 +79,7 @@ fn listening(addr: std::net::SocketAddr) -> bool {
 }
 
 /// The recording stream for the chosen mode, and the mode it came to.
-fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static str)> {
+fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, ViewerMode)> {
     use rerun::sink::{FileSink, GrpcSink, LogSink};
     let builder = || {
         // The run id names the recording in the viewer's list; setting an id
@@ -110,13 +110,13 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
         // Every mode saves the recording: one that cannot stream still does.
         Err(e) if args.rrd.is_some() && !args.check => {
             eprintln!("durian-viewer: WARNING: {e:#}; only saving the recording");
-            "save"
+            ViewerMode::Save
         }
         Err(e) => return Err(e),
     };
-    // Not empty: "save" comes only with --rrd.
+    // Not empty: Save comes only with --rrd.
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
-    if mode == "connect" {
+    if mode == ViewerMode::Connect {
         sinks.push(grpc()?);
     }
     if let Some(f) = file()? {
@@ -125,11 +125,11 @@ fn recording(args: &Args) -> anyhow::Result<(rerun::RecordingStream, &'static st
     Ok((builder().set_sinks(sinks)?, mode))
 }
 
-/// The mode that `--mode` comes to here: starts what it needs (a spawned
-/// viewer, a web server) unless `--check`.
-fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static str> {
+/// The mode that `--mode` comes to here, Connect or Save: starts what it
+/// needs (a spawned viewer, a web server) unless `--check`.
+fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<ViewerMode> {
     Ok(match args.mode {
-        ViewerMode::Auto if listening(addr) => "connect",
+        ViewerMode::Auto if listening(addr) => ViewerMode::Connect,
         ViewerMode::Auto
             if on_path("rerun")
                 && !args.check
@@ -141,9 +141,9 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
                 ..Default::default()
             };
             rerun::spawn(&opts).map_err(|e| anyhow!("spawning the rerun viewer: {e}"))?;
-            "connect"
+            ViewerMode::Connect
         }
-        ViewerMode::Auto | ViewerMode::Save if args.check || args.rrd.is_some() => "save",
+        ViewerMode::Auto | ViewerMode::Save if args.check || args.rrd.is_some() => ViewerMode::Save,
         ViewerMode::Auto | ViewerMode::Save => bail!("--mode save needs --rrd FILE"),
         ViewerMode::Connect => {
             if !listening(addr) {
@@ -152,7 +152,7 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
                     args.url
                 );
             }
-            "connect"
+            ViewerMode::Connect
         }
         ViewerMode::Off => bail!("--mode off: there is no recording to make"),
         ViewerMode::Serve => {
@@ -170,7 +170,7 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
                     .replace('+', "%2B")
             );
             if args.check {
-                return Ok("connect");
+                return Ok(ViewerMode::Connect);
             }
             if listening(addr) {
                 eprintln!(
@@ -208,7 +208,7 @@ fn mode_for(args: &Args, addr: std::net::SocketAddr) -> anyhow::Result<&'static 
                     server.id()
                 );
             }
-            "connect"
+            ViewerMode::Connect
         }
     })
 }
