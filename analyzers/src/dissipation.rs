@@ -143,3 +143,104 @@ impl Dissipation {
         (d.mean / v.mean, d.error / v.mean.abs())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::v1::{self, result::Value};
+
+    /// Gamma exponentially distributed with mean `mu` over strain 0 .. 2
+    /// (deterministic quantiles in a scrambled order), and a stress with
+    /// `L^2 sigma_xy = stress_factor * Gamma` record by record. Records
+    /// outside the window 0.5 .. 1.5 carry a Gamma of 1e3, which must not
+    /// count.
+    fn run(mu: f64, stress_factor: f64) -> (Summary, v1::Histogram) {
+        let mut a = Dissipation::new(Parameters::default()).unwrap();
+        let run = RunInfo {
+            lx: 20.0,
+            ly: 20.0,
+            ..Default::default()
+        };
+        Analyzer::start(&mut a, &run);
+        let area = 400.0;
+        let (n, records) = (40_000usize, 80_000usize);
+        let mut out = Emitter::new(Dissipation::NAME);
+        let mut k = 0;
+        for r in 0..=records {
+            let strain = 2.0 * r as f64 / records as f64;
+            let gamma = if (0.5..=1.5).contains(&strain) {
+                // 7919 is prime to n: every quantile once, in no order.
+                let q = (k * 7919 % n) as f64 + 0.5;
+                k += 1;
+                -mu * (1.0 - q / n as f64).ln()
+            } else {
+                1e3
+            };
+            let o = Observables {
+                strain,
+                gamma,
+                sigma_xy: stress_factor * gamma / area,
+                ..Default::default()
+            };
+            a.observables(&o, &mut out);
+        }
+        assert_eq!(k, records / 2 + 1, "records in the window");
+        out.last = true;
+        a.report(&mut out);
+        let h = out
+            .results
+            .iter()
+            .find_map(|r| match &r.value {
+                Some(Value::Histogram(h)) if r.path == format!("dissipation/{P_GAMMA}") => {
+                    Some(h.clone())
+                }
+                _ => None,
+            })
+            .expect("P(Gamma) reported");
+        (a.summary(), h)
+    }
+
+    #[test]
+    fn exponential_gamma_gives_its_moments_and_its_density() {
+        let mu = 2.0;
+        let (s, h) = run(mu, 1.0);
+        // The exponential's mean, variance and skewness: mu, mu^2, 2.
+        assert!((s.gamma.mean / mu - 1.0).abs() < 1e-3, "{:?}", s.gamma);
+        assert!(
+            (s.variance / (mu * mu) - 1.0).abs() < 0.01,
+            "{}",
+            s.variance
+        );
+        assert!((s.skewness / 2.0 - 1.0).abs() < 0.05, "{}", s.skewness);
+        // The density on log bins, at each bin's geometric centre, against
+        // the bin average of exp(-x/mu)/mu, for bins of mean count > 100.
+        let mut checked = 0;
+        for (w, &p) in h.edges.windows(2).zip(&h.counts) {
+            let (a, b) = (w[0], w[1]);
+            let want = ((-a / mu).exp() - (-b / mu).exp()) / (b - a);
+            if want * (b - a) * 20_000.0 > 100.0 {
+                assert!(
+                    (p / want - 1.0).abs() < 0.05,
+                    "P({a}..{b}) = {p}, want {want}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 15, "{checked} bins checked");
+        assert!(h.log_bins && h.density);
+    }
+
+    #[test]
+    fn the_sum_rule_holds_when_the_virial_is_gamma_and_misses_by_the_factor_otherwise() {
+        let (s, _) = run(2.0, 1.0);
+        assert!(s.sum_rule_relative_difference.abs() < 1e-12);
+        // L^2 sigma_xy = 1.25 Gamma: <Gamma> / <virial> - 1 = 1/1.25 - 1.
+        let (s, _) = run(2.0, 1.25);
+        assert!(
+            (s.sum_rule_relative_difference - (1.0 / 1.25 - 1.0)).abs() < 1e-9,
+            "{}",
+            s.sum_rule_relative_difference
+        );
+        assert!((s.virial.mean / (1.25 * s.gamma.mean) - 1.0).abs() < 1e-12);
+    }
+}

@@ -235,3 +235,39 @@ impl Analyzer for Vacf {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_exponential_curve_crosses_one_over_e_at_its_decay_strain() {
+        let c: Vec<(f64, f64)> = (0..200)
+            .map(|k| {
+                let g = k as f64 * 1e-3;
+                (g, (-g / 0.02).exp())
+            })
+            .collect();
+        let star = crossing(&c).unwrap();
+        // Linear interpolation between samples 1e-3 apart: off by < 1e-5.
+        assert!((star - 0.02).abs() < 1e-5, "{star}");
+        assert_eq!(crossing(&c[..15]), None, "no crossing before 0.015");
+    }
+
+    #[test]
+    fn the_autocorrelation_of_an_alternating_column_alternates_exactly() {
+        // v_t = (-1)^t (2, -3): C(lag) / C(0) = (-1)^lag at every lag.
+        let mut a = Autocorrelation::new(40);
+        for t in 0..200 {
+            let s = if t % 2 == 0 { 1.0 } else { -1.0 };
+            a.push(&[2.0 * s, -3.0 * s, f64::NAN]);
+        }
+        let curve = a.curve(1e-3);
+        assert!(curve.len() > 20, "{} lags", curve.len());
+        for &(dgamma, c) in &curve {
+            let lag = (dgamma / 1e-3).round() as i64;
+            let want = if lag % 2 == 0 { 1.0 } else { -1.0 };
+            assert!((c - want).abs() < 1e-12, "lag {lag}: {c}");
+        }
+    }
+}

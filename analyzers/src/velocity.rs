@@ -128,3 +128,91 @@ impl Analyzer for Velocity {
         u
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::rng::Rng;
+    use durian_schema::v1::{self, result::Value};
+
+    #[test]
+    fn laplace_velocities_give_their_mean_their_square_and_their_density() {
+        // dv_y Laplace with scale s: |dv_y| exponential of mean s, <dv_y^2>
+        // = 2 s^2; dv_x = 0. At gdot = 1e-3 the scaled variable is 100x.
+        let (s, gdot, n) = (0.03, 1e-3, 2000);
+        let mut a = Velocity::new(Parameters::default()).unwrap();
+        Analyzer::start(
+            &mut a,
+            &RunInfo {
+                shear_rate: gdot,
+                ..Default::default()
+            },
+        );
+        let mut rng = Rng::new(9);
+        let mut out = Emitter::new(Velocity::NAME);
+        for t in 0..=200 {
+            let strain = t as f64 * 0.01;
+            // Outside the window 0.5 .. 1.5 every particle moves at 10.
+            let inside = (0.5..=1.5).contains(&strain);
+            let vy: Vec<f64> = (0..n)
+                .map(|_| {
+                    let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                    if inside {
+                        -sign * s * rng.uniform().ln()
+                    } else {
+                        10.0
+                    }
+                })
+                .collect();
+            let f = Frame {
+                strain,
+                vx: vec![0.0; n],
+                vy,
+                ..Default::default()
+            };
+            a.frame(&f, &mut out);
+        }
+        out.last = true;
+        a.report(&mut out);
+        let summary = a.summary();
+        let samples = 101 * n as u64;
+        assert_eq!(summary.samples, samples);
+        // Standard errors: s / sqrt(2e5) and 2 s^2 sqrt(5 / 2e5).
+        assert!(
+            (summary.mean_abs_dvy / s - 1.0).abs() < 0.01,
+            "{}",
+            summary.mean_abs_dvy
+        );
+        assert!((summary.mean_abs_dvy_scaled / (s / gdot.powf(2.0 / 3.0)) - 1.0).abs() < 0.01);
+        let ms = summary.mean_square_velocity.mean;
+        assert!((ms / (2.0 * s * s) - 1.0).abs() < 0.03, "{ms}");
+        let histogram = |path: &str| -> v1::Histogram {
+            out.results
+                .iter()
+                .find_map(|r| match &r.value {
+                    Some(Value::Histogram(h)) if r.path == format!("velocity/{path}") => {
+                        Some(h.clone())
+                    }
+                    _ => None,
+                })
+                .expect("reported")
+        };
+        for (path, scale) in [(P_DVY, s), (P_DVY_SCALED, s / gdot.powf(2.0 / 3.0))] {
+            let h = histogram(path);
+            let mut checked = 0;
+            for (w, &p) in h.edges.windows(2).zip(&h.counts) {
+                let (lo, hi) = (w[0], w[1]);
+                let mass = (-lo / scale).exp() - (-hi / scale).exp();
+                if mass * samples as f64 > 400.0 {
+                    let want = mass / (hi - lo);
+                    assert!(
+                        (p / want - 1.0).abs() < 0.1,
+                        "{path} {lo}..{hi}: {p} against {want}"
+                    );
+                    checked += 1;
+                }
+            }
+            assert!(checked >= 10, "{path}: {checked} bins checked");
+        }
+    }
+}

@@ -212,3 +212,68 @@ impl Analyzer for VelocityField {
         u
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use durian_schema::rng::Rng;
+
+    /// Frames of the sheared cell (L = 24, tilt `tilt`) whose particles, at
+    /// fresh random places, move with v_y = cos(2 pi x / lambda).
+    fn xi_of(lambda: f64, tilt: f64) -> Option<f64> {
+        let (l, n) = (24.0, 3000);
+        let mut a = VelocityField::new(Parameters::default()).unwrap();
+        Analyzer::start(
+            &mut a,
+            &RunInfo {
+                shear_rate: 1e-3,
+                frame_strain: 1e-2,
+                lx: l,
+                ly: l,
+                ..Default::default()
+            },
+        );
+        let mut rng = Rng::new(21);
+        let mut out = Emitter::new(VelocityField::NAME);
+        for t in 0..8 {
+            let (x, y): (Vec<f64>, Vec<f64>) = (0..n)
+                .map(|_| {
+                    let y = (rng.uniform() - 0.5) * l;
+                    ((rng.uniform() - 0.5) * l + tilt * y / l, y)
+                })
+                .unzip();
+            let f = Frame {
+                step: t,
+                strain: 0.6 + 0.01 * t as f64,
+                lx: l,
+                tilt,
+                vy: x
+                    .iter()
+                    .map(|&x| (std::f64::consts::TAU * x / lambda).cos())
+                    .collect(),
+                vx: vec![0.0; n],
+                x,
+                y,
+                ..Default::default()
+            };
+            a.frame(&f, &mut out);
+        }
+        assert!(a.failures.is_empty(), "{:?}", a.failures);
+        a.summary().xi
+    }
+
+    #[test]
+    fn a_wave_along_x_in_the_sheared_cell_has_xi_at_half_its_wavelength() {
+        // The wave is periodic under Lees-Edwards when L and the tilt are
+        // whole wavelengths: L = 6 lambda, tilt = 2 lambda. C_vy(x) =
+        // cos(2 pi x / lambda) / 2, first minimum at lambda / 2.
+        for (lambda, tilt) in [(4.0, 8.0), (6.0, -6.0), (4.0, 0.0)] {
+            let xi = xi_of(lambda, tilt).expect("a minimum inside L/2");
+            assert!(
+                (xi - lambda / 2.0).abs() < 0.1,
+                "lambda {lambda}, tilt {tilt}: xi = {xi}, want {}",
+                lambda / 2.0
+            );
+        }
+    }
+}
