@@ -9,6 +9,7 @@ mod inspect;
 mod interop;
 mod launch;
 mod launch_file;
+mod python_contract;
 mod replay;
 mod run_summary;
 mod sim;
@@ -62,8 +63,13 @@ enum Command {
     /// readers in other languages, e.g. Python's protobuf message_factory).
     Schema {
         /// Output file (binary FileDescriptorSet).
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "contract")]
+        out: Option<PathBuf>,
+        /// Also (or only) write the constants the Python package shares
+        /// with durian (bus settings, log topics, summary envelope, exit
+        /// statuses) as JSON: python/src/durian/contract.json.
+        #[arg(long, value_name = "FILE")]
+        contract: Option<PathBuf>,
     },
     /// Bring another code's run in as a durian log (LAMMPS dumps).
     #[command(subcommand)]
@@ -128,8 +134,18 @@ fn main() -> ExitCode {
         Command::Import(cmd) => interop::run_import(&cmd),
         Command::Export(cmd) => interop::run_export(&cmd),
         Command::Analyze(args) => analyze::run(&args),
-        Command::Schema { out } => std::fs::write(&out, durian_schema::FILE_DESCRIPTOR_SET)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", out.display())),
+        Command::Schema { out, contract } => {
+            let write = |path: &PathBuf, bytes: &[u8]| {
+                std::fs::write(path, bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+            };
+            out.iter()
+                .try_for_each(|o| write(o, durian_schema::FILE_DESCRIPTOR_SET))
+                .and_then(|()| {
+                    contract
+                        .iter()
+                        .try_for_each(|c| write(c, python_contract::contract().as_bytes()))
+                })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -37,6 +37,13 @@ pub struct Recorded<T> {
     pub summary: T,
 }
 
+/// The keys the framework adds to every `<name>.json`, in the order of
+/// [`Recorded`] (those of [`Envelope`], which an analyzer's summary must
+/// not use for its own).
+pub const ENVELOPE: [&str; 7] = [
+    "analyzer", "run_id", "complete", "note", "missed", "no_data", "units",
+];
+
 /// What the framework says of the stream beside an analyzer's summary.
 #[derive(Clone, Debug, Default)]
 pub struct Envelope {
@@ -167,4 +174,28 @@ fn units_of(
         units.insert(key.into(), text);
     }
     units
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_envelope_keys_are_those_recorded_writes() {
+        #[derive(Serialize)]
+        struct Nothing {}
+        let envelope = Envelope {
+            run_id: "r".into(),
+            complete: false,
+            note: Some("n".into()),
+            missed: Some(Default::default()),
+            no_data: Some("d".into()),
+        };
+        let v = record("a", envelope, Nothing {}, Vec::new());
+        let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut want = ENVELOPE.to_vec();
+        keys.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(keys, want);
+    }
 }

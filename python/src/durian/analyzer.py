@@ -46,21 +46,16 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from . import schema as sch
+from .contract import EXIT, SUMMARY
 from .items import End, Frame, Gap, Observables
 from .live import Live, LiveError
 from .log import METADATA_RUN, TOPIC_END, TOPIC_RESULTS, TOPIC_RUN, Log, log_time
 
-EXIT_FAILED = 1
-EXIT_DEGRADED = 3
+EXIT_FAILED = EXIT["failed"]
+EXIT_DEGRADED = EXIT["degraded"]
 
 # Keys several summaries share, explained where a summary has them.
-SHARED_UNITS = {
-    "window": "strain interval [from, to] of the steady state the statistics are taken over",
-    "shear_rate": "the run's shear rate gdot, in 1/tau_D (tau_D = b/k)",
-    "complete": "true if the analyzer read the run to its end record without an error and missed none of it",
-    "note": "what the source said about the stream (e.g. a truncated log)",
-    "missed": "items of the live stream this analyzer never got (it fell behind past the simulator's wait limit); the results are then partial and complete is false",
-}
+SHARED_UNITS = SUMMARY["shared_units"]
 
 
 class Emitter:
@@ -346,6 +341,10 @@ class Analyzer:
             publisher.close(linger=0.5)
         gaps = bool(missed["gaps"])
         summary = dict(self.summary())
+        taken = sorted(set(summary) & set(SUMMARY["envelope"]))
+        if taken:
+            print(f"durian: {name}: warning: the summary's keys {taken} are the framework's own; "
+                  "the framework's values are written", file=sys.stderr)
         summary["analyzer"] = name
         summary["run_id"] = source.run.run_id
         summary["complete"] = error is None and end is not None and not gaps

@@ -18,12 +18,14 @@ import ctypes
 
 import iceoryx2 as iox2
 
-FRAME_BUFFER = 8
-OBSERVABLE_BUFFER = 512
-MAX_SUBSCRIBERS = 16
-RESULTS_BUFFER = 256
-RESULTS_HISTORY = 32
-MAX_NAME = 64
+from .contract import BUS
+
+FRAME_BUFFER = BUS["frame_buffer"]
+OBSERVABLE_BUFFER = BUS["observable_buffer"]
+MAX_SUBSCRIBERS = BUS["max_subscribers"]
+RESULTS_BUFFER = BUS["results_buffer"]
+RESULTS_HISTORY = BUS["results_history"]
+MAX_NAME = BUS["max_name"]
 
 
 class Name(ctypes.Structure):

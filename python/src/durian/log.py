@@ -26,16 +26,17 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from . import schema as sch
+from .contract import LOG
 from .items import End, Frame, Observables, RunInfo
 from .results import Results
 
 MAGIC = b"\x89MCAP0\r\n"
-TOPIC_RUN = "/durian/run"
-TOPIC_OBSERVABLES = "/durian/observables"
-TOPIC_FRAMES = "/durian/frames"
-TOPIC_END = "/durian/end"
-TOPIC_RESULTS = "/durian/results/"
-METADATA_RUN = "durian.run"
+TOPIC_RUN = LOG["topic_run"]
+TOPIC_OBSERVABLES = LOG["topic_observables"]
+TOPIC_FRAMES = LOG["topic_frames"]
+TOPIC_END = LOG["topic_end"]
+TOPIC_RESULTS = LOG["topic_results"]
+METADATA_RUN = LOG["metadata_run"]
 
 # MCAP opcodes (the specification's numbers).
 _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _METADATA, _DATA_END = 2, 3, 4, 5, 6, 12, 15

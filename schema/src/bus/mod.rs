@@ -35,7 +35,8 @@ pub use publisher::{
     Awaited, BusPublisher, END_LINGER, END_WAIT_LIMIT, PublishOptions, PublishStats,
 };
 pub use results::{
-    RESULTS_HISTORY, ResultsPublisher, ResultsSubscriber, check as check_result, results_service,
+    RESULTS_BUFFER, RESULTS_HISTORY, ResultsPublisher, ResultsSubscriber, check as check_result,
+    results_service,
 };
 pub(crate) use services::{
     BytesService, EventService, FrameService, ObsService, bytes_service, frame_service,

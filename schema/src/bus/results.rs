@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 /// The results a subscriber that joins late still gets (the last ones: an
 /// analyzer that finishes just as a viewer finds it is not missed).
 pub const RESULTS_HISTORY: usize = 32;
+/// Results a subscriber holds before the oldest are dropped.
+pub const RESULTS_BUFFER: usize = 256;
 
 /// The service an analyzer's results go to: `durian/<run_id>/results/<analyzer>`.
 /// Lossy (a viewer that falls behind loses the oldest), so an analyzer never
@@ -25,7 +27,7 @@ pub fn results_service(
         .publish_subscribe::<[u8]>()
         .enable_safe_overflow(true)
         .history_size(RESULTS_HISTORY)
-        .subscriber_max_buffer_size(256)
+        .subscriber_max_buffer_size(RESULTS_BUFFER)
         .max_publishers(1)
         .max_subscribers(MAX_SUBSCRIBERS)
         .open_or_create()
