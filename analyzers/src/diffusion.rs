@@ -7,8 +7,8 @@
 //! gradient is the whole displacement: no affine part to remove.
 
 use crate::framework::params::STEADY_FROM;
-use crate::framework::summary::{nan_if_null, nans_if_null};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
+use crate::nan_as_null::{nan_if_null, nans_if_null};
 use crate::stats::LogBins;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};

@@ -4,8 +4,8 @@
 //! (`sigma_tot = sigma_xy + sigma_drag_xy`; the drag part is zero for mean drag).
 
 use crate::framework::params::HistogramWindow;
-use crate::framework::summary::nan_if_null;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
+use crate::nan_as_null::nan_if_null;
 use crate::stats::{BlockMean, block_mean, log_histogram};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};

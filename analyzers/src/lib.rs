@@ -13,6 +13,7 @@ pub mod field_stats;
 pub mod field_summary;
 pub mod framework;
 pub mod gradients;
+pub mod nan_as_null;
 pub mod oblique_grid;
 pub mod power_law;
 pub mod rectangular;

@@ -4,7 +4,7 @@
 //! and the report's exponents against the shear rate (weighted by the
 //! points' errors, the error from those).
 
-use crate::framework::summary::nan_if_null;
+use crate::nan_as_null::nan_if_null;
 
 /// `ln y = intercept + slope ln x` through `(ln x, ln y, weight)`.
 struct Line {

@@ -1,7 +1,7 @@
 //! Statistics the analyzers share: means with block-averaged errors, and
 //! histograms on logarithmic bins.
 
-use crate::framework::summary::nan_if_null;
+use crate::nan_as_null::nan_if_null;
 
 /// A mean with the standard error of correlated samples.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -23,7 +23,7 @@ impl BlockMean {
     /// What each field of a block-averaged mean is, for a summary's
     /// `"units"`: `sample` says what one sample is (an observables record or
     /// a frame).
-    pub fn units(sample: &str) -> crate::framework::Units {
+    pub fn units(sample: &str) -> Vec<(&'static str, String)> {
         vec![
             (
                 "mean",

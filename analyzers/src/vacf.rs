@@ -7,8 +7,8 @@
 //! with the same [`Autocorrelation`].
 
 use crate::framework::params::STEADY_FROM;
-use crate::framework::summary::nans_if_null;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
+use crate::nan_as_null::nans_if_null;
 use crate::windows::MultiTau;
 use durian_schema::v1::{Curve, Frame, RunInfo};
 use serde::{Deserialize, Serialize};

@@ -4,8 +4,8 @@
 //! the mean square non-affine velocity, over the steady-state window.
 
 use crate::framework::params::HistogramWindow;
-use crate::framework::summary::nan_if_null;
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
+use crate::nan_as_null::nan_if_null;
 use crate::stats::{BlockMean, LogBins, block_mean};
 use durian_schema::v1::{Frame, RunInfo};
 use serde::{Deserialize, Serialize};

@@ -3,6 +3,7 @@
 
 mod analyze;
 mod bus;
+mod consumers;
 #[cfg(test)]
 mod fuzz_tests;
 mod inspect;

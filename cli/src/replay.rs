@@ -3,9 +3,10 @@
 //! publishes the log on the bus and the analyzers subscribe to it, exactly
 //! as they subscribe to a simulator.
 
-use crate::launch::{run_id, spawn_consumers};
+use crate::consumers::{run_id, spawn_consumers};
 use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode};
-use crate::supervise::{Pipeline, Role, conclude};
+use crate::run_summary::conclude;
+use crate::supervise::{Pipeline, Role};
 use anyhow::{Context, bail};
 use clap::Args;
 use std::path::PathBuf;
@@ -79,7 +80,7 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         Some(m) => *m,
         None => ViewerMode::Off,
     };
-    crate::launch::check_viewer(&launch.viewer)?;
+    crate::consumers::check_viewer(&launch.viewer)?;
     let run = run_id(&format!("replay-{}", launch.run.name));
     let out = args.out.clone().unwrap_or_else(|| folder.join(&run));
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
@@ -95,11 +96,11 @@ pub fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     );
     let mut pipeline = Pipeline::new(&out.join("logs"));
     let viewer = spawn_consumers(&mut pipeline, &launch, &config, &run, &out, &args.log)?;
-    let mut play = crate::launch::durian();
+    let mut play = crate::consumers::durian();
     play.args(["bus", "play"])
         .arg(&args.log)
         .args(["--run-id", &run])
-        .args(crate::launch::wait_args(&launch, viewer))
+        .args(crate::consumers::wait_args(&launch, viewer))
         .args(["--preview-every", &launch.viewer.preview_every.to_string()]);
     if let Some(rate) = args.rate {
         play.args(["--rate", &rate.to_string()]);

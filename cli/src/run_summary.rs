@@ -2,7 +2,8 @@
 //! the run's headline numbers read back from the analyzers' summaries, and
 //! where the results, plots and recording are.
 
-use crate::supervise::{Report, describe};
+use crate::supervise::{Degraded, Report, describe};
+use anyhow::anyhow;
 use durian_analyzers::framework::{Analyzer, summary};
 use durian_sim::human::num;
 use std::path::Path;
@@ -81,6 +82,37 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
         ));
     }
     out
+}
+
+/// The end-of-run summary; an error if any process failed.
+pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
+    print(reports, run_dir);
+    let names = |keep: fn(&Report) -> bool| -> Vec<&str> {
+        reports
+            .iter()
+            .filter(|r| keep(r))
+            .map(|r| r.name.as_str())
+            .collect()
+    };
+    let failed = names(|r| !r.ok() && !r.degraded());
+    let degraded = names(Report::degraded);
+    eprintln!("durian: run directory {}", run_dir.display());
+    if failed.is_empty() && !degraded.is_empty() {
+        return Err(Degraded {
+            names: degraded.join(", "),
+            logs: run_dir.join("logs").display().to_string(),
+        }
+        .into());
+    }
+    if failed.is_empty() {
+        return Ok(());
+    }
+    Err(anyhow!(
+        "{} process(es) failed: {} (their output is in {})",
+        failed.len(),
+        failed.join(", "),
+        run_dir.join("logs").display()
+    ))
 }
 
 /// Prints the end-of-run summary.

@@ -14,7 +14,7 @@ mod output;
 mod parent_death;
 
 use crate::status_line::{self, StatusLine};
-use anyhow::{Context, anyhow};
+use anyhow::Context;
 use output::Follower;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -386,35 +386,4 @@ impl Pipeline {
         }
         parts.join(" | ")
     }
-}
-
-/// The end-of-run summary; an error if any process failed.
-pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
-    crate::run_summary::print(reports, run_dir);
-    let names = |keep: fn(&Report) -> bool| -> Vec<&str> {
-        reports
-            .iter()
-            .filter(|r| keep(r))
-            .map(|r| r.name.as_str())
-            .collect()
-    };
-    let failed = names(|r| !r.ok() && !r.degraded());
-    let degraded = names(Report::degraded);
-    eprintln!("durian: run directory {}", run_dir.display());
-    if failed.is_empty() && !degraded.is_empty() {
-        return Err(Degraded {
-            names: degraded.join(", "),
-            logs: run_dir.join("logs").display().to_string(),
-        }
-        .into());
-    }
-    if failed.is_empty() {
-        return Ok(());
-    }
-    Err(anyhow!(
-        "{} process(es) failed: {} (their output is in {})",
-        failed.len(),
-        failed.join(", "),
-        run_dir.join("logs").display()
-    ))
 }

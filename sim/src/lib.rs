@@ -17,11 +17,13 @@
 // than zipped iterators in numerical kernels.
 #![allow(clippy::needless_range_loop)]
 
+pub mod blocks;
 pub mod checkpoint;
 pub mod contact_laplacian;
 pub mod contacts;
 pub mod dissection;
 pub mod drag;
+pub mod evaluation;
 pub mod forces;
 pub mod human;
 pub mod lees_edwards;
@@ -30,6 +32,7 @@ pub mod neighbors;
 pub mod packing;
 pub mod pair_drag;
 pub mod params;
+pub mod power_iteration;
 pub mod rkc;
 pub mod run;
 pub mod run_dir;

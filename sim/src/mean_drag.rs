@@ -4,13 +4,13 @@
 //! first-order predictor-corrector, second-order accurate) at a fixed step,
 //! or by [`crate::rkc`] with a step under error control.
 
-use crate::drag::{
-    DragLaw, Evaluation, Instability, Particles, euler_step, move_block, move_outcome,
-    particle_chunks,
-};
-use crate::forces::{self, BLOCK};
+use crate::blocks::BLOCK;
+use crate::blocks::team_for;
+use crate::drag::{DragLaw, Particles, euler_step, move_block, move_outcome, particle_chunks};
+use crate::evaluation::{Evaluation, Instability};
+use crate::forces;
 use crate::rkc::{Rkc, StepStats, Velocities};
-use crate::system::{System, team_for};
+use crate::system::System;
 use durian_schema::choices::Drag;
 
 // Mean drag's integrators were defined here before pair drag's joined them.
@@ -41,7 +41,7 @@ impl Velocities for Drift {
         let n = sys.n();
         let (x0, y0, ux0, uy0) = (sys.x.clone(), sys.y.clone(), sys.ux.clone(), sys.uy.clone());
         let (f0x, f0y) = (sys.fx.clone(), sys.fy.clone());
-        let (lambda, v) = crate::stability::power_iteration(start, iterations, |v| {
+        let (lambda, v) = crate::power_iteration::power_iteration(start, iterations, |v| {
             let vmax = v.iter().map(|a| a[0].hypot(a[1])).fold(0.0, f64::max);
             let h = 1e-7 / vmax.max(1e-300);
             for i in 0..n {

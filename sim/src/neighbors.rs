@@ -34,7 +34,7 @@ pub struct Neighbors {
     /// [`Neighbors::transpose`]).
     transposed: bool,
     /// Entries whose higher member j lies in a later block of
-    /// [`crate::forces::BLOCK`] particles than i ("cross" entries): the
+    /// [`crate::blocks::BLOCK`] particles than i ("cross" entries): the
     /// one-pass force loop cannot add their force to j inside i's block.
     /// They are numbered row by row; those of block b are the slots
     /// `cross_start[b]..cross_start[b + 1]`.
@@ -87,7 +87,7 @@ impl Neighbors {
     /// per particle of a full block, then one per cross slot.
     #[inline(always)]
     pub fn scratch(&self, b: usize) -> std::ops::Range<usize> {
-        use crate::forces::BLOCK;
+        use crate::blocks::BLOCK;
         b * BLOCK + self.cross_start[b] as usize..(b + 1) * BLOCK + self.cross_start[b + 1] as usize
     }
 
@@ -222,7 +222,7 @@ impl Neighbors {
     }
 
     fn index_cross_entries(&mut self, n: usize) {
-        use crate::forces::BLOCK;
+        use crate::blocks::BLOCK;
         self.cross_start.clear();
         self.target.clear();
         self.target.resize(self.list.len(), 0);

@@ -1,8 +1,9 @@
 //! Initial packings: bidisperse disks placed at random from a seed, then
 //! relaxed by FIRE to a mechanically stable state before the shear starts.
 
+use crate::blocks::ordered_sum;
 use crate::lees_edwards::Cell;
-use crate::system::{Model, System, ordered_sum};
+use crate::system::{Model, System};
 use durian_schema::rng::Rng;
 
 /// Radii of `n` particles: the first `round(n * fraction_large)` large, the

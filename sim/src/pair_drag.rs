@@ -28,7 +28,8 @@
 //! stage ([`PairDrag::adaptive`]).
 
 use crate::contact_laplacian::{Network, Solver};
-use crate::drag::{DragLaw, Evaluation, Instability, euler_step};
+use crate::drag::{DragLaw, euler_step};
+use crate::evaluation::{Evaluation, Instability};
 use crate::forces::Totals;
 use crate::rkc::{Rkc, StepStats, Velocities};
 use crate::system::System;
@@ -335,7 +336,7 @@ impl Velocities for PairDrag {
         let (fx, fy) = (sys.fx.clone(), sys.fy.clone());
         self.take_network(sys);
         stats.force_evaluations += 1;
-        let out = crate::stability::power_iteration(start, iterations, |v| {
+        let out = crate::power_iteration::power_iteration(start, iterations, |v| {
             let hv = self.hessian_times(sys, v);
             stats.velocity_solves += 1;
             self.mobility(sys, &hv)

@@ -1,6 +1,7 @@
 //! The state of a packing: positions, radii, the cell, and what every drag
 //! law needs around them.
 
+use crate::blocks::team_for;
 use crate::contacts::ContactLaw;
 use crate::forces::{self, Config, Totals};
 use crate::lees_edwards::Cell;
@@ -141,7 +142,7 @@ impl System {
 
     /// Elastic forces into `fx`, `fy` and mean drag's velocities `F / b`
     /// into `vx`, `vy`, in the same passes; returns the totals and the sum
-    /// of `v^2` (as [`ordered_sum`] adds it).
+    /// of `v^2` (as [`crate::blocks::ordered_sum`] adds it).
     pub fn forces_and_velocities(&mut self) -> (Totals, f64) {
         self.refresh_neighbors();
         let (mut fx, mut fy) = (std::mem::take(&mut self.fx), std::mem::take(&mut self.fy));
@@ -184,38 +185,4 @@ impl System {
             .sum();
         a / self.cell.area()
     }
-}
-
-/// Sum in a fixed order (blocks of `forces::BLOCK`, then the blocks), so
-/// scalar reductions do not depend on the thread count.
-pub fn ordered_sum(n: usize, term: impl Fn(usize) -> f64) -> f64 {
-    (0..n)
-        .step_by(forces::BLOCK)
-        .map(|start| block_sum(start..(start + forces::BLOCK).min(n), &term))
-        .fold(0.0, |total, s| total + s)
-}
-
-/// The sum of one block in [`ordered_sum`]'s order: four lanes, particle i
-/// in lane `(i - start) % 4`, so that the compiler can vectorise it.
-#[inline(always)]
-pub fn block_sum(r: std::ops::Range<usize>, term: impl Fn(usize) -> f64) -> f64 {
-    let mut lanes = [0.0; 4];
-    let whole = r.start + r.len() / 4 * 4;
-    for q in (r.start..whole).step_by(4) {
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            *lane += term(q + l);
-        }
-    }
-    for (l, i) in (whole..r.end).enumerate() {
-        lanes[l] += term(i);
-    }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
-}
-
-/// The team, where there is one and `n` particles make more than one block.
-pub fn team_for(
-    team: &Option<std::sync::Arc<crate::team::Team>>,
-    n: usize,
-) -> Option<&crate::team::Team> {
-    team.as_deref().filter(|_| n > forces::BLOCK)
 }

@@ -3,10 +3,9 @@
 //! analyzer, which run, whether the stream was read to its end, the units of
 //! the keys). The file's keys are sorted (it is written through a
 //! `serde_json::Value`), and a non-finite number is written as null and read
-//! back as NaN.
+//! back as NaN ([`crate::nan_as_null`]).
 
 use super::Analyzer;
-use serde::de::Deserializer;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -102,20 +101,6 @@ pub fn read<A: Analyzer>(dir: &Path) -> Result<Option<Recorded<A::Summary>>, Str
 /// A summary struct as a JSON object.
 pub fn to_object<T: Serialize>(summary: &T) -> serde_json::Value {
     serde_json::to_value(summary).expect("a summary serialises")
-}
-
-/// For `#[serde(deserialize_with)]` on an `f64` that may have been written
-/// as null (NaN or infinite).
-pub fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-/// For `Vec<f64>` whose entries may have been written as null.
-pub fn nans_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-    Ok(Vec::<Option<f64>>::deserialize(d)?
-        .into_iter()
-        .map(|v| v.unwrap_or(f64::NAN))
-        .collect())
 }
 
 /// Units of keys several summaries share, written where a summary has the

@@ -64,7 +64,7 @@ pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     }
     std::fs::create_dir_all(&sweep.dir).with_context(|| sweep.dir.display().to_string())?;
     std::fs::write(&launch, &run.launch).with_context(|| launch.display().to_string())?;
-    let mut command = crate::launch::durian();
+    let mut command = crate::consumers::durian();
     command.arg("launch").arg(&launch).arg("--run-dir").arg(&rd);
     if resumable {
         command.arg("--resume");

@@ -44,7 +44,7 @@ pub fn write_and_submit(sweep: &Sweep, submit: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let exe = abs(&crate::launch::durian_exe());
+    let exe = abs(&crate::consumers::durian_exe());
     let file = abs(&sweep.file);
     let dir = abs(&sweep.dir);
     let cwd = std::env::current_dir()?;

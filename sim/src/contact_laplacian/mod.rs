@@ -29,8 +29,8 @@
 //! then builds and factorises at the same step as the run that wrote it, and
 //! goes on bit for bit.
 
+use crate::blocks::ordered_sum;
 use crate::neighbors::Neighbors;
-use crate::system::ordered_sum;
 
 mod factor;
 

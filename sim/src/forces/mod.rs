@@ -10,18 +10,14 @@
 //! has an order fixed by the particle indices, so the result is the same bit
 //! for bit on any number of threads and whatever else the list holds.
 
+use crate::blocks::{BLOCK, block_sum};
 use crate::contacts::ContactLaw;
 use crate::lees_edwards::Cell;
 use crate::neighbors::Neighbors;
-use crate::system::block_sum;
 use crate::team::Team;
 
 mod block_pairs;
 use block_pairs::{block_pairs, block_pairs_avx2};
-
-/// Particles per block of the parallel loops: the unit of work and of the
-/// fixed summation order.
-pub const BLOCK: usize = 256;
 
 /// Sums over contacts (each pair once).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -344,7 +340,7 @@ pub struct Velocities<'a> {
 
 /// [`compute`] without the contact geometry, also setting `v.vx`, `v.vy` to
 /// `F / b`; returns the totals and the sum of `v^2` (in the order of
-/// [`crate::system::ordered_sum`]).
+/// [`crate::blocks::ordered_sum`]).
 pub fn compute_with_velocities(
     c: &Config,
     buffers: &mut PairBuffers,

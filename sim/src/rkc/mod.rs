@@ -44,7 +44,7 @@ mod step_stats;
 
 pub use step_stats::{DT_BINS, StepStats, dt_bin_edge};
 
-use crate::drag::{Evaluation, Instability};
+use crate::evaluation::{Evaluation, Instability};
 use crate::system::System;
 use coefficients::{Coefficients, longest_step, stages_for};
 
@@ -521,7 +521,7 @@ impl Rkc {
         let (start, iterations) = if self.eigenvector.len() == n {
             (std::mem::take(&mut self.eigenvector), 8)
         } else {
-            (crate::stability::power_start(n), 40)
+            (crate::power_iteration::power_start(n), 40)
         };
         let (lambda, v) = rate.stiffest_rate(sys, start, iterations, &mut self.stats);
         self.eigenvector = v;

@@ -49,7 +49,7 @@ pub struct StepStats {
 
 impl StepStats {
     /// Counts the velocity solve of an evaluation (none for mean drag).
-    pub fn count_solve(&mut self, e: &crate::drag::Evaluation) {
+    pub fn count_solve(&mut self, e: &crate::evaluation::Evaluation) {
         self.velocity_solves += u64::from(e.solves);
         self.solver_iterations += u64::from(e.iterations);
         self.factorizations += u64::from(e.factorized);

@@ -13,7 +13,8 @@ mod sinks;
 pub use sinks::{BusSink, Discard, LogSink, Sink, SinkError, Tee, copy_frame};
 
 use crate::checkpoint;
-use crate::drag::{DragLaw, Evaluation, Instability};
+use crate::drag::DragLaw;
+use crate::evaluation::{Evaluation, Instability};
 use crate::params::Resolved;
 use crate::rkc::StepStats;
 use crate::system::System;

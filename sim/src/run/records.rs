@@ -2,7 +2,8 @@
 //! observables and frames of a step, and `RunEnd`.
 
 use super::Simulation;
-use crate::drag::{DragLaw, Evaluation};
+use crate::drag::DragLaw;
+use crate::evaluation::Evaluation;
 use crate::lees_edwards::Cell;
 use crate::params::Resolved;
 use crate::rkc::{DT_BINS, dt_bin_edge};
