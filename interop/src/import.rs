@@ -24,6 +24,7 @@
 
 use crate::lammps_dump::{DumpError, DumpFrame, DumpReader};
 use crate::lammps_thermo::{self, StressRow, TableError};
+use crate::model_observables;
 use crate::nonaffine;
 use durian_schema::choices::Drag;
 use durian_schema::mcap_log::{LogError, LogMessage, LogWriter, WriterOptions};
@@ -548,30 +549,7 @@ impl State {
             (None, _) => (vec![0.0; n], vec![0.0; n]),
         };
         let mut sys = System::new(cell, x.clone(), y.clone(), self.radius.clone(), self.model);
-        let area = l * l;
-        let b = self.model.b;
-        let (totals, dissipation, drag_virial) = match (self.drag, &f.v) {
-            (Drag::Mean, Some(_)) => {
-                let q = b * vx.iter().chain(&vy).map(|v| v * v).sum::<f64>();
-                (sys.forces(), q, [0.0; 3])
-            }
-            // Massless mean drag: v = F / b.
-            (Drag::Mean, None) => {
-                let totals = sys.forces();
-                let q = sys.fx.iter().chain(&sys.fy).map(|f| f * f).sum::<f64>() / b;
-                (totals, q, [0.0; 3])
-            }
-            // Pair drag: over the contacts, from the dumped velocities.
-            (_, Some(_)) => {
-                let totals = self.pair_drag.take_network(&mut sys);
-                let (q, virial) = self
-                    .pair_drag
-                    .contact_drag(b, self.gdot, |i| [vx[i], vy[i]]);
-                (totals, q, virial)
-            }
-            // Pair drag's velocities solve the contacts' drag: not without them.
-            (_, None) => (sys.forces(), f64::NAN, [f64::NAN; 3]),
-        };
+        let velocities = f.v.as_ref().map(|_| (&vx[..], &vy[..]));
         let oblique: Vec<(f64, f64)> = (0..n).map(|i| cell.to_oblique(x[i], y[i])).collect();
         let step = f.timestep - self.ts0;
         let obs = Observables {
@@ -579,19 +557,15 @@ impl State {
             time: step as f64 * self.dt,
             strain,
             tilt: cell.tilt,
-            sigma_xx: totals.virial_xx / area,
-            sigma_xy: totals.virial_xy / area,
-            sigma_yy: totals.virial_yy / area,
-            energy: totals.energy,
-            dissipation,
-            gamma: dissipation / self.gdot,
-            sigma_drag_xx: drag_virial[0] / area,
-            sigma_drag_xy: drag_virial[1] / area,
-            sigma_drag_yy: drag_virial[2] / area,
-            contacts: totals.contacts,
-            max_overlap: totals.max_overlap,
-            ..Default::default()
+            ..model_observables::at(
+                &mut sys,
+                self.drag,
+                self.gdot,
+                &mut self.pair_drag,
+                velocities,
+            )
         };
+        let dissipation = obs.dissipation;
         let frame = Frame {
             run_id: run_id.into(),
             step,
