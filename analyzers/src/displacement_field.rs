@@ -17,9 +17,9 @@
 //! Lees-Edwards, affine part by the mid-point rule (appendix A), summed over
 //! the short frame intervals so no window's displacement wraps.
 
-use crate::field_stats::{
-    FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
-};
+use crate::fields::accumulators::{FieldSet, TAU_ANGLES, strain_family};
+use crate::fields::parameters::{FieldParameters, GridOptions};
+use crate::fields::summary::{Fields, field_units};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::gradients::spectral_eps;
 use crate::oblique_grid::ObliqueGrid;

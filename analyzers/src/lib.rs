@@ -8,9 +8,7 @@
 pub mod diffusion;
 pub mod displacement_field;
 pub mod dissipation;
-pub mod field_options;
-pub mod field_stats;
-pub mod field_summary;
+pub mod fields;
 pub mod framework;
 pub mod gradients;
 pub mod nan_as_null;
@@ -21,7 +19,7 @@ pub mod rheology;
 pub mod spectra;
 pub mod stats;
 pub mod vacf;
-pub mod velocity;
+pub mod velocity_distribution;
 pub mod velocity_field;
 pub mod windows;
 
@@ -31,7 +29,7 @@ use framework::Registration;
 pub static REGISTRY: &[Registration] = &[
     Registration::of::<rheology::Rheology>("stress against strain; steady-state means with block errors"),
     Registration::of::<dissipation::Dissipation>("P(Gamma) on log bins, moments, the dissipation sum rule"),
-    Registration::of::<velocity::Velocity>("P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>"),
+    Registration::of::<velocity_distribution::Velocity>("P(|dv_y|) on log bins, raw and scaled by gdot^(2/3); <|dv|^2>"),
     Registration::of::<vacf::Vacf>("C'_vy against dt and dgamma, and dgamma* where it falls to 1/e"),
     Registration::of::<diffusion::Diffusion>("<dy^2>/(2 dgamma), alpha, P(|dy|) over multi-origin strain windows; D_e"),
     Registration::of::<velocity_field::VelocityField>("v on the oblique grid: maps, C_vy and xi, spectra, strain-rate fields, tau'(theta)"),

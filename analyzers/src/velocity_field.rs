@@ -9,9 +9,9 @@
 //! over points `r` fixed in space (every other grid node), with the strain
 //! `dgamma*` where it falls to 1/e (vacf has the particles' form).
 
-use crate::field_stats::{
-    FieldParameters, FieldSet, Fields, GridOptions, TAU_ANGLES, field_units, strain_family,
-};
+use crate::fields::accumulators::{FieldSet, TAU_ANGLES, strain_family};
+use crate::fields::parameters::{FieldParameters, GridOptions};
+use crate::fields::summary::{Fields, field_units};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::rectangular::lab_nodes;
 use crate::stats::PowerLaw;
@@ -68,6 +68,12 @@ pub struct VelocityField {
     lag_strain: f64,
     eulerian: Option<Autocorrelation>,
 }
+
+/// The vy field's correlation map and its spectrum along kx, as
+/// [`crate::fields::accumulators`] names them (the viewer's default layout
+/// shows them).
+pub const VY_CORRELATION: &str = "vy/correlation";
+pub const VY_SPECTRUM_KX: &str = "vy/spectrum_kx";
 
 /// The results a viewer shows unless asked for more (each field has maps,
 /// correlations, spectra and fits: hundreds of entities in all).

@@ -6,7 +6,7 @@ use clap::Subcommand;
 use durian_schema::bus;
 use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
 use durian_schema::source::{FrameSource, Item, LiveSource, Streams};
-use durian_sim::human::{num, rate, strain};
+use durian_sim::terminal_numbers::{num, rate, strain};
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -1,7 +1,7 @@
 //! `durian inspect FILE`.
 
 use durian_schema::mcap_log;
-use durian_sim::human::{num, rate, strain};
+use durian_sim::terminal_numbers::{num, rate, strain};
 use std::path::Path;
 
 pub fn run(file: &Path, json: bool) -> anyhow::Result<()> {

@@ -4,12 +4,12 @@
 //! has subscribed before it shears; supervises them until the run ends.
 
 use crate::consumers::{check_viewer, durian, run_id, spawn_consumers, wait_args};
+use crate::end_of_run::conclude;
 use crate::launch_file::{Launch, ViewerMode};
-use crate::run_summary::conclude;
 use crate::supervise::{Pipeline, Role};
 use anyhow::Context;
 use clap::Args;
-use durian_sim::human::{num, rate};
+use durian_sim::terminal_numbers::{num, rate};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]

@@ -4,6 +4,7 @@
 mod analyze;
 mod bus;
 mod consumers;
+mod end_of_run;
 #[cfg(test)]
 mod fuzz_tests;
 mod inspect;
@@ -12,7 +13,6 @@ mod launch;
 mod launch_file;
 mod python_contract;
 mod replay;
-mod run_summary;
 mod sim;
 mod sim_status;
 mod status_line;
@@ -126,8 +126,8 @@ fn main() -> ExitCode {
             fit_rates,
         } => {
             let out = out.unwrap_or_else(|| dir.clone());
-            let options = durian_report::report::Options { fit_rates };
-            durian_report::report::report_with(&dir, &out, &options)
+            let options = durian_report::document::Options { fit_rates };
+            durian_report::document::report_with(&dir, &out, &options)
                 .map(|_| eprintln!("durian: report in {}", out.join("report.md").display()))
                 .map_err(|e| anyhow::anyhow!(e))
         }

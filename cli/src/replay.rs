@@ -4,8 +4,8 @@
 //! as they subscribe to a simulator.
 
 use crate::consumers::{run_id, spawn_consumers};
+use crate::end_of_run::conclude;
 use crate::launch_file::{AnalyzerEntry, AnalyzerKind, Launch, ViewerMode};
-use crate::run_summary::conclude;
 use crate::supervise::{Pipeline, Role};
 use anyhow::{Context, bail};
 use clap::Args;

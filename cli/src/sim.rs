@@ -9,9 +9,9 @@ use durian_schema::choices::{Drag, Integrator};
 use durian_schema::mcap_log::Compression;
 use durian_schema::v1::EndReason;
 use durian_sim::contacts::ContactLaw;
-use durian_sim::human::{num, rate, strain};
 use durian_sim::params::Resolved;
 use durian_sim::run::{BusSink, Control};
+use durian_sim::terminal_numbers::{num, rate, strain};
 use durian_sim::{SimParams, Simulation, run_dir};
 use std::path::{Path, PathBuf};
 

@@ -5,8 +5,8 @@
 use crate::status_line::{self, StatusLine};
 use durian_schema::choices::Integrator;
 use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
-use durian_sim::human::num;
 use durian_sim::run::{Sink, SinkError};
+use durian_sim::terminal_numbers::num;
 use std::time::Instant;
 
 pub struct SimStatus {

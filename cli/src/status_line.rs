@@ -10,7 +10,7 @@
 //!   ended by the next `\r`, which the supervisor takes for the child's
 //!   status (see `supervise`), whatever the stderr is.
 
-use durian_sim::human::{num, strain};
+use durian_sim::terminal_numbers::{num, strain};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 

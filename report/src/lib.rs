@@ -6,10 +6,10 @@
 
 pub mod colormap;
 pub mod cost;
+pub mod document;
 pub mod effective_temperature;
 pub mod herschel_bulkley;
 pub mod plots;
-pub mod report;
 pub mod runs;
 pub mod spectral_window;
 pub mod yield_stress;

@@ -32,7 +32,7 @@ fn each_committed_report_is_what_its_digests_give() {
             continue;
         }
         let out = scratch.join(Path::new(committed).file_name().unwrap());
-        durian_report::report::report(Path::new(runs), &out)
+        durian_report::document::report(Path::new(runs), &out)
             .unwrap_or_else(|e| panic!("{runs}: {e}"));
         for file in ["report.md", "report.json"] {
             let (a, b) = (

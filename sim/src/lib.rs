@@ -10,7 +10,7 @@
 //! [`packing`] (set-up), [`params`] (checked once into what a run is made
 //! of) with the named choices of `durian_schema::choices`, [`run`] (the loop,
 //! its set-up and its sinks), [`checkpoint`];
-//! [`team`] runs the step's block loops on several threads; [`human`]
+//! [`team`] runs the step's block loops on several threads; [`terminal_numbers`]
 //! formats numbers for terminal lines.
 
 // Index loops over several parallel columns (x, y, vx, ...) read better
@@ -25,7 +25,6 @@ pub mod dissection;
 pub mod drag;
 pub mod evaluation;
 pub mod forces;
-pub mod human;
 pub mod lees_edwards;
 pub mod mean_drag;
 pub mod neighbors;
@@ -39,6 +38,7 @@ pub mod run_dir;
 pub mod stability;
 pub mod system;
 pub mod team;
+pub mod terminal_numbers;
 
 pub use params::SimParams;
 pub use run::{Control, LogSink, Outcome, Simulation, Sink};

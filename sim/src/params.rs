@@ -326,7 +326,7 @@ impl SimParams {
             let (shown, from) = match p.l {
                 Some(l) => (l.to_string(), ""),
                 None => (
-                    crate::human::num(l),
+                    crate::terminal_numbers::num(l),
                     " (l follows from n and phi: more particles)",
                 ),
             };

@@ -4,6 +4,9 @@
 //! the transverse velocity spectrum as rendered plots. Every other entity
 //! stays reachable from the blueprint panel.
 
+use durian_analyzers::dissipation::{self, Dissipation};
+use durian_analyzers::framework::result_path;
+use durian_analyzers::velocity_field::{self, VelocityField};
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
     TextDocumentView, TimePanel, TimeSeriesView, Vertical,
@@ -15,7 +18,11 @@ pub fn default_blueprint() -> Blueprint {
         .with_contents(["/particles", "/cell"]);
     let legend = TextDocumentView::new("legend").with_origin("/legend");
     let series = |name: &str, path: &str| TimeSeriesView::new(name).with_origin(path).into();
-    let plot = |name: &str, path: &str| Spatial2DView::new(name).with_origin(path).into();
+    let plot = |name: &str, path: String| {
+        Spatial2DView::new(name)
+            .with_origin(format!("/results/{path}"))
+            .into()
+    };
     Blueprint::new(
         Horizontal::new([
             Vertical::new([particles.into(), legend.into()])
@@ -29,9 +36,15 @@ pub fn default_blueprint() -> Blueprint {
             ])
             .into(),
             Vertical::new([
-                plot("P(Gamma)", "/results/dissipation/p_gamma"),
-                plot("C_vy(x, y)", "/results/velocity_field/vy/correlation"),
-                plot("S_vy along kx", "/results/velocity_field/vy/spectrum_kx"),
+                plot("P(Gamma)", result_path::<Dissipation>(dissipation::P_GAMMA)),
+                plot(
+                    "C_vy(x, y)",
+                    result_path::<VelocityField>(velocity_field::VY_CORRELATION),
+                ),
+                plot(
+                    "S_vy along kx",
+                    result_path::<VelocityField>(velocity_field::VY_SPECTRUM_KX),
+                ),
             ])
             .into(),
         ])

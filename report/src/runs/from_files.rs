@@ -8,7 +8,7 @@ use super::digest_file::{
 };
 use durian_analyzers::dissipation::{self, Dissipation};
 use durian_analyzers::framework::{Analyzer, result_path, results_log, summary};
-use durian_analyzers::velocity::{self, Velocity};
+use durian_analyzers::velocity_distribution::{self as velocity, Velocity};
 use durian_analyzers::{diffusion, displacement_field, rheology, vacf, velocity_field};
 use durian_schema::mcap_log::LogReader;
 use std::path::Path;
@@ -74,7 +74,7 @@ fn last_histogram<A: Analyzer>(d: &Path, path: &str) -> Vec<(f64, f64)> {
 }
 
 /// A summary's curve without its missing points.
-fn measured(points: &durian_analyzers::field_stats::Pairs) -> Vec<(f64, f64)> {
+fn measured(points: &durian_analyzers::fields::summary::Pairs) -> Vec<(f64, f64)> {
     points
         .iter()
         .filter_map(|&(x, y)| Some((x, y?)))

@@ -7,13 +7,13 @@
 use super::{RunError, Simulation, records};
 use crate::checkpoint::{self, Checkpoint};
 use crate::drag::DragLaw;
-use crate::human;
 use crate::lees_edwards::Cell;
 use crate::mean_drag::MeanDrag;
 use crate::packing;
 use crate::pair_drag::PairDrag;
 use crate::params::{Resolved, SimParams};
 use crate::system::System;
+use crate::terminal_numbers;
 use durian_schema::choices::Drag;
 use durian_schema::mcap_log::{LogMessage, LogReader};
 use durian_schema::v1::{Frame, RunInfo};
@@ -51,7 +51,7 @@ impl Simulation {
                     p.seed,
                     relax.max_force,
                     relax.iterations,
-                    human::num(relax.energy)
+                    terminal_numbers::num(relax.energy)
                 );
                 (sys, 0.0, note)
             }
@@ -89,7 +89,7 @@ impl Simulation {
         if strain_per_step > 1e-4 && !res.adaptive() {
             eprintln!(
                 "durian: warning: {} strain per step; the thesis kept gdot dt <= 1e-4 (dt = 0.1 up to gdot = 1e-3, smaller above)",
-                human::num(strain_per_step)
+                terminal_numbers::num(strain_per_step)
             );
         }
         let law = drag_law(&res);
@@ -185,16 +185,16 @@ fn check_time_step(res: &Resolved, sys: &System) -> Result<(), RunError> {
     if res.dt > bound {
         return Err(RunError::Setup(format!(
             "sim.dt = {}: above the stable bound {formula} = {} of this packing for {law} (use dt <= {})",
-            human::num(res.dt),
-            human::num(bound),
-            human::num(0.8 * bound)
+            terminal_numbers::num(res.dt),
+            terminal_numbers::num(bound),
+            terminal_numbers::num(0.8 * bound)
         )));
     }
     if res.dt > 0.8 * bound {
         eprintln!(
             "durian: warning: dt = {} is within 20% of the stable bound {} of this packing; contacts stiffen under shear",
-            human::num(res.dt),
-            human::num(bound)
+            terminal_numbers::num(res.dt),
+            terminal_numbers::num(bound)
         );
     }
     Ok(())
@@ -228,7 +228,7 @@ fn load_packing(path: &Path, p: &SimParams) -> Result<(System, f64, String), Run
     let cell = Cell::new(f.lx, f.ly, f.strain);
     let note = format!(
         "frame at strain {} (step {}) of {}",
-        human::strain(f.strain),
+        terminal_numbers::strain(f.strain),
         f.step,
         path.display()
     );

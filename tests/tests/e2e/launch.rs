@@ -194,7 +194,7 @@ fn launch_runs_every_process_and_replay_reproduces_them() {
         .unwrap();
     for line in [
         "durian: sim ok, rheology ok, dissipation ok, velocity_field ok, contacts ok, stress_stats ok, viewer ok".to_string(),
-        format!("sigma_xy = {} ± ", durian_sim::human::num(sigma)),
+        format!("sigma_xy = {} ± ", durian_sim::terminal_numbers::num(sigma)),
         "<Gamma> = ".into(),
         "sum rule <Gamma>/(L^2 <sigma_xy>) - 1 = ".into(),
         "xi = ".into(),

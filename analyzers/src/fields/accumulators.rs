@@ -4,8 +4,7 @@
 //! correlation length and power-law exponents, as generic results (so a
 //! viewer shows them as images and plots with no special code).
 
-pub use crate::field_options::{FieldParameters, GRID_DEFAULTS, GridOptions};
-pub use crate::field_summary::{Correlation, FieldSummary, Fields, Pairs, field_units};
+use super::summary::{Correlation, FieldSummary, Fields, Pairs};
 
 use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;

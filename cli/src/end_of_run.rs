@@ -5,7 +5,7 @@
 use crate::supervise::{Degraded, Report, describe};
 use anyhow::anyhow;
 use durian_analyzers::framework::{Analyzer, summary};
-use durian_sim::human::num;
+use durian_sim::terminal_numbers::num;
 use std::path::Path;
 
 /// `value ± error`, each as people read it.
@@ -218,7 +218,7 @@ mod tests {
                 frames: 10,
                 stride: 1,
                 shear_rate: 1e-3,
-                grid: durian_analyzers::field_options::GridOptions {
+                grid: durian_analyzers::fields::parameters::GridOptions {
                     spacing: 1.0,
                     margin: 0.1,
                     fit_k: (0.1, 1.0),
