@@ -10,9 +10,9 @@
 //! at the default tolerance (or `tol=`), sampling every 1e-4 strain. The
 //! window is chosen so that Heun takes about 1e5 steps of 1240 disks.
 
+use durian_schema::choices::Drag;
 use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
 use durian_sim::system::System;
 
 mod common;

@@ -7,9 +7,9 @@
 //!
 //!     cargo bench --profile release -p durian-sim --bench damping [-- N ...]
 
+use durian_schema::choices::Drag;
 use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
 use durian_sim::stability::pair_drag_modes;
 
 mod common;

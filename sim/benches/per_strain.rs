@@ -14,9 +14,9 @@
 //! default), and mean drag's default (Heun, dt = 0.1 likewise scaled);
 //! `mean-rkc` adds mean drag under RKC.
 
+use durian_schema::choices::Drag;
 use durian_sim::SimParams;
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
 use durian_sim::system::System;
 
 mod common;

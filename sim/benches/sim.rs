@@ -14,9 +14,9 @@
 //! log (frames every 1e-3 strain at gdot = 1e-3) and without. Each packing is
 //! made once (FIRE) and every configuration starts from it.
 
+use durian_schema::choices::Drag;
 use durian_schema::mcap_log::{LogWriter, WriterOptions};
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
 use durian_sim::run::{Control, Discard, LogSink};
 use durian_sim::system::System;
 use durian_sim::{SimParams, Simulation};

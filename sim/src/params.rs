@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 // The drag law was defined here before the run's other choices joined it.
-pub use durian_schema::choices::Drag;
+use durian_schema::choices::Drag;
 
 /// Everything a user can set. Units as in PHYSICS.md (lengths in small
 /// diameters, times in tau_D = b/k).

@@ -3,13 +3,13 @@
 //! advection, relaxation, the dissipation sum rule, pair-drag force balance,
 //! determinism.
 
+use durian_schema::choices::Drag;
 use durian_schema::v1::{Frame, Observables, RunEnd, RunInfo};
 use durian_sim::contacts::ContactLaw;
 use durian_sim::drag::DragLaw;
 use durian_sim::lees_edwards::Cell;
 use durian_sim::mean_drag::{Integrator, MeanDrag};
 use durian_sim::pair_drag::PairDrag;
-use durian_sim::params::Drag;
 use durian_sim::run::{Control, Sink, SinkError};
 use durian_sim::system::{Model, System};
 use durian_sim::{SimParams, Simulation, packing};

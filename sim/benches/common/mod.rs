@@ -1,9 +1,9 @@
 //! What the benches share: the relaxed packing they start from.
 
+use durian_schema::choices::Drag;
 use durian_sim::checkpoint::{self, Header};
 use durian_sim::lees_edwards::Cell;
 use durian_sim::mean_drag::Integrator;
-use durian_sim::params::Drag;
 use durian_sim::run::{Control, Discard, Outcome};
 use durian_sim::system::System;
 use durian_sim::{SimParams, Simulation, packing};
