@@ -157,6 +157,14 @@ pub fn spawn_consumers(
         .arg(run_dir.join("view.rrd"))
         .arg("--plots")
         .arg(run_dir.join("plots"));
+    // The built-in analyzers publish their results: the viewer follows
+    // them before it joins the run (which waits for it), so that a short
+    // run's final results, more than a service's history, are not missed.
+    for a in &launch.analyzers {
+        if matches!(a.kind, AnalyzerKind::Builtin) {
+            c.args(["--results-of", &a.name]);
+        }
+    }
     for s in &viewer.show {
         c.args(["--show", s]);
     }

@@ -56,6 +56,13 @@ struct Args {
     /// Also write the last rendering of every plot here as PNG, at the end.
     #[arg(long)]
     plots: Option<PathBuf>,
+    /// An analyzer whose results to follow before joining the run
+    /// (repeatable): the run waits for the viewer, so none of that
+    /// analyzer's results is missed, even a short run's final burst, which
+    /// can be longer than a results service's history. Given up on 30 s
+    /// after the run appears.
+    #[arg(long = "results-of", value_name = "ANALYZER")]
+    results_of: Vec<String>,
     /// Only check that the mode can work here (e.g. `rerun` for serve, a
     /// listening viewer for connect) and exit: 0 if so, else 1 with why.
     #[arg(long)]
@@ -252,6 +259,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     // subscriber that joins late misses earlier ones.
     let done = Arc::new(AtomicBool::new(false));
     let shown = Arc::new(AtomicU64::new(0));
+    let following = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
     let join_results = {
         let (rec, done, shown, run) = (rec.clone(), done.clone(), shown.clone(), args.live.clone());
         let selection = results::Selection {
@@ -261,7 +269,9 @@ fn run(args: Args) -> anyhow::Result<()> {
         // One thread follows the bus, another draws: rendering a burst of
         // plots must not keep the poller from a new analyzer's service.
         let (tx, rx) = std::sync::mpsc::channel();
-        let poller = std::thread::spawn(move || poll_results(&run, &selection, &done, tx));
+        let following = following.clone();
+        let poller =
+            std::thread::spawn(move || poll_results(&run, &selection, &done, &following, tx));
         let drawer = std::thread::spawn(move || {
             let logger = draw_results(&rec, rx, &shown);
             if let Some(dir) = plots
@@ -281,6 +291,12 @@ fn run(args: Args) -> anyhow::Result<()> {
         observables: false,
         preview: true,
     };
+    wait_for_results(
+        &args.live,
+        &args.results_of,
+        &following,
+        Duration::from_secs_f64(args.wait),
+    );
     let mut source = LiveSource::connect(&args.live, streams, Duration::from_secs_f64(args.wait))?;
     let info = source.run_info().clone();
     rec.log_static(
@@ -372,6 +388,50 @@ fn draw_results(
     logger
 }
 
+/// How long the analyzers named by --results-of have, once the run is on
+/// the bus, to make their results services.
+const RESULTS_WAIT: Duration = Duration::from_secs(30);
+
+/// Waits until the poller follows the results of every analyzer in `names`
+/// of run `run`: they make their services once the run is on the bus
+/// (after its packing is relaxed, which `wait` bounds), then within
+/// [`RESULTS_WAIT`]; past either, says which it does not follow yet.
+fn wait_for_results(
+    run: &str,
+    names: &[String],
+    following: &std::sync::Mutex<Vec<String>>,
+    wait: Duration,
+) {
+    if names.is_empty() {
+        return;
+    }
+    let on_bus = || {
+        bus::runs().is_ok_and(|runs| runs.get(run).is_some_and(|s| s.iter().any(|s| s == "run")))
+    };
+    let until = Instant::now() + wait;
+    while !on_bus() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let until = Instant::now() + RESULTS_WAIT;
+    loop {
+        let missing: Vec<&String> = {
+            let f = following.lock().expect("poller alive");
+            names.iter().filter(|n| !f.contains(n)).collect()
+        };
+        if missing.is_empty() {
+            return;
+        }
+        if Instant::now() > until {
+            eprintln!(
+                "durian-viewer: WARNING: no results service of {missing:?} {:.0} s after the run appeared: joining the run without them",
+                RESULTS_WAIT.as_secs_f64()
+            );
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// Polls every analyzer's results service until the run is over and every
 /// analyzer has gone (they publish their final results after the run's
 /// end), passing on the selected results.
@@ -379,6 +439,7 @@ fn poll_results(
     run: &str,
     selection: &results::Selection,
     done: &AtomicBool,
+    following: &std::sync::Mutex<Vec<String>>,
     tx: std::sync::mpsc::Sender<v1::Result>,
 ) {
     let node = match bus::node("durian-viewer") {
@@ -416,6 +477,7 @@ fn poll_results(
                             "durian-viewer: following results/{name} ({:.2} s)",
                             started().elapsed().as_secs_f64()
                         );
+                        following.lock().expect("viewer alive").push(name.clone());
                         subs.insert(name, s);
                     }
                     Err(e) => eprintln!("durian-viewer: results/{name} not ready: {e}"),
