@@ -18,7 +18,10 @@ enum State {
 
 /// A finished run has the sweep's `done` marker, or (for a run made by
 /// `durian launch`) summaries that all say complete and a log whose shear
-/// reached its target.
+/// reached its target. A sweep's run (its launch file `<dir>.toml` beside
+/// it) is finished only with `done`: a resumed one has complete summaries
+/// of its last sitting and a complete log while its analyses are being
+/// redone by replay.
 fn state(d: &Path) -> State {
     /// Of any summary (a plug-in's too) only whether it is complete.
     #[derive(serde::Deserialize)]
@@ -35,10 +38,12 @@ fn state(d: &Path) -> State {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .filter_map(|p| serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok())
         .collect();
+    let in_sweep = d.with_extension("toml").is_file();
     if d.join("degraded").exists() || summaries.iter().any(|s| s.missed.is_some()) {
         State::Degraded
     } else if d.join("done").exists()
-        || (!summaries.is_empty()
+        || (!in_sweep
+            && !summaries.is_empty()
             && summaries.iter().all(|s| s.complete)
             // An interrupted run ends too, and its analyzers read it to
             // that end: complete summaries of a shear that stopped short.
@@ -129,5 +134,40 @@ fn digest_or_read(d: &Path, old: &mut Vec<PathBuf>) -> Result<RunSummary, String
         }
         Some(Err(e)) if !has_files => Err(e),
         _ => digest(d),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{State, state};
+
+    #[test]
+    fn a_sweep_run_is_finished_only_with_its_done_marker() {
+        let sweep = std::env::temp_dir().join(format!("durian-sweep-dir-{}", std::process::id()));
+        let run = sweep.join("mean-n300-g1e-2-s1");
+        std::fs::create_dir_all(&run).unwrap();
+        std::fs::write(sweep.join("mean-n300-g1e-2-s1.toml"), "").unwrap();
+        // A shear that reached its end, and its last sitting's summaries,
+        // complete, while its analyses are being redone: what a launch
+        // run counts as finished.
+        use durian_schema::mcap_log::{LogMessage, LogWriter, WriterOptions};
+        use durian_schema::v1::{EndReason, RunEnd, RunInfo};
+        let mut log = LogWriter::create(run.join("frames.mcap"), WriterOptions::default()).unwrap();
+        log.send(LogMessage::Run(RunInfo::default())).unwrap();
+        log.send(LogMessage::End(RunEnd {
+            reason: EndReason::Completed.as_str().into(),
+            reason_code: EndReason::Completed as i32,
+            ..Default::default()
+        }))
+        .unwrap();
+        log.finish().unwrap();
+        std::fs::write(run.join("rheology.json"), r#"{"complete": true}"#).unwrap();
+        let looks_done = durian_schema::mcap_log::inspect(run.join("frames.mcap")).unwrap();
+        assert!(looks_done.shear_completed());
+        let before = state(&run);
+        std::fs::write(run.join("done"), "").unwrap();
+        let after = state(&run);
+        std::fs::remove_dir_all(&sweep).unwrap();
+        assert_eq!((before, after), (State::Unfinished, State::Finished));
     }
 }
