@@ -61,7 +61,7 @@ pub(super) fn record<T: Serialize>(
     summary: T,
     own_units: Units,
 ) -> serde_json::Value {
-    let mut recorded = Recorded {
+    let recorded = Recorded {
         analyzer: name.into(),
         run_id: envelope.run_id,
         complete: envelope.complete,
@@ -71,12 +71,14 @@ pub(super) fn record<T: Serialize>(
         units: BTreeMap::new(),
         summary,
     };
+    let mut object = to_object(&recorded);
     // The shared units are those of the keys the file has, the envelope's
     // among them.
-    if let serde_json::Value::Object(keys) = to_object(&recorded) {
-        recorded.units = units_of(&keys, own_units);
+    if let serde_json::Value::Object(keys) = &mut object {
+        let units = units_of(keys, own_units);
+        keys.insert("units".into(), to_object(&units));
     }
-    to_object(&recorded)
+    object
 }
 
 /// The path of analyzer `A`'s summary in run directory `dir`.

@@ -8,7 +8,7 @@ use super::digest_file::{
 };
 use durian_analyzers::dissipation::{self, Dissipation};
 use durian_analyzers::framework::{Analyzer, result_path, results_log, summary};
-use durian_analyzers::velocity_distribution::{self as velocity, Velocity};
+use durian_analyzers::velocity_distribution::{self, Velocity};
 use durian_analyzers::{diffusion, displacement_field, rheology, vacf, velocity_field};
 use durian_schema::mcap_log::LogReader;
 use std::path::Path;
@@ -144,8 +144,8 @@ fn read_files(d: &Path) -> Result<RunSummary, String> {
                 .map(|(&w, &m)| (w, m))
                 .collect()
         }),
-        p_dvy: last_histogram::<Velocity>(d, velocity::P_DVY),
-        p_dvy_scaled: last_histogram::<Velocity>(d, velocity::P_DVY_SCALED),
+        p_dvy: last_histogram::<Velocity>(d, velocity_distribution::P_DVY),
+        p_dvy_scaled: last_histogram::<Velocity>(d, velocity_distribution::P_DVY_SCALED),
         c_prime_vy: va.as_ref().map_or_else(Vec::new, |v| {
             v.windows
                 .iter()
