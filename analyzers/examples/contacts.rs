@@ -14,14 +14,14 @@
 //!
 //! Run it by hand: `contacts --log runs/X/frames.mcap --out /tmp/f`.
 
-use durian_analyzers::framework::params::STEADY_FROM;
+use durian_analyzers::framework::params::{Documented, FROM, Key, STEADY_FROM};
 use durian_analyzers::framework::{self, Analyzer, Emitter, ParamError};
 use durian_analyzers::stats::{BlockMean, block_mean};
 use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
 
 /// Its parameters (`--param from=0.5`, or keys of its `[[analyzer]]` entry).
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct Parameters {
     /// Records from this strain on make the steady-state means.
@@ -37,6 +37,19 @@ impl Default for Parameters {
             every: 10,
         }
     }
+}
+
+/// What each key means. `FROM` is the framework's window start: left out,
+/// it follows the run (a third into it), as the built-in analyzers' does.
+impl Documented for Parameters {
+    const KEYS: &'static [Key] = &[
+        FROM,
+        Key::new(
+            "every",
+            "",
+            "one series point per this many observables records",
+        ),
+    ];
 }
 
 /// contacts.json (beside the framework's keys).

@@ -32,7 +32,7 @@ pub struct Diffusion {
 }
 
 /// diffusion's parameters.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Parameters {
     /// Frames from this strain on are used (time origins and ends).
@@ -57,6 +57,28 @@ impl Default for Parameters {
             windows: vec![0.01, 0.1, 1.0],
         }
     }
+}
+
+impl crate::framework::params::Documented for Parameters {
+    const KEYS: &'static [crate::framework::params::Key] = &[
+        crate::framework::params::FROM,
+        crate::framework::params::TO_OPEN,
+        crate::framework::params::Key::new(
+            "plateau_from",
+            "strain",
+            "windows dgamma from this one on make the plateau of <dy^2>/(2 dgamma), D_e",
+        ),
+        crate::framework::params::Key::new(
+            "max_window",
+            "strain",
+            "the longest strain window dgamma measured",
+        ),
+        crate::framework::params::Key::new(
+            "windows",
+            "strain",
+            "the windows dgamma whose displacement distribution P(|dy|) is kept",
+        ),
+    ];
 }
 
 /// diffusion.json.

@@ -20,6 +20,7 @@
 use crate::fields::accumulators::{FieldSet, TAU_ANGLES, strain_family};
 use crate::fields::parameters::{FieldParameters, GridOptions};
 use crate::fields::summary::{Fields, field_units};
+use crate::framework::params::{Documented, Key};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::gradients::spectral_eps;
 use crate::oblique_grid::ObliqueGrid;
@@ -70,7 +71,7 @@ pub struct DisplacementField {
 
 /// displacement_field's parameters: those of every field analyzer and
 /// the strain windows.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Parameters {
     pub from: f64,
@@ -100,6 +101,31 @@ impl Default for Parameters {
             windows: WINDOWS.to_vec(),
         }
     }
+}
+
+impl Documented for Parameters {
+    const KEYS: &'static [Key] = &{
+        let f = crate::fields::parameters::KEYS;
+        [
+            f[0],
+            f[1],
+            Key::new(
+                "stride",
+                "",
+                "every stride-th frame of the window is a time origin",
+            ),
+            f[3],
+            f[4],
+            f[5],
+            f[6],
+            f[7],
+            Key::new(
+                "windows",
+                "strain",
+                "the strain windows dgamma over which displacements are taken",
+            ),
+        ]
+    };
 }
 
 /// displacement_field.json.

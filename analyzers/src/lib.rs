@@ -1,5 +1,5 @@
 //! Analyzers: processes that read a run (live or from its log) through a
-//! `FrameSource` and compute the measurements of PHYSICS.md.
+//! `FrameSource` and compute the measurements of docs/src/analyzers/.
 //!
 //! A new analyzer is one file with a type implementing
 //! [`framework::Analyzer`] (its name, parameters and summary are associated
@@ -39,4 +39,34 @@ pub static REGISTRY: &[Registration] = &[
 /// The registration of analyzer `name`.
 pub fn find(name: &str) -> Option<&'static Registration> {
     REGISTRY.iter().find(|r| r.name == name)
+}
+
+#[cfg(test)]
+mod tests {
+    /// The guide's parameter tables are made from each analyzer's `KEYS`:
+    /// a key added to a `Parameters` struct without its line there (or a
+    /// line left after its key went) would make them lie.
+    #[test]
+    fn every_analyzer_documents_exactly_the_keys_of_its_parameters() {
+        for r in super::REGISTRY {
+            let mut documented: Vec<&str> = (r.parameters)().iter().map(|(k, _)| k.name).collect();
+            let mut actual = (r.default_keys)();
+            documented.sort_unstable();
+            actual.sort_unstable();
+            assert_eq!(
+                documented, actual,
+                "{}: Documented::KEYS against the struct's keys",
+                r.name
+            );
+            for (key, default) in (r.parameters)() {
+                assert!(
+                    !key.about.is_empty(),
+                    "{}.{} says nothing",
+                    r.name,
+                    key.name
+                );
+                assert_ne!(default, "(none)", "{}.{} has no default", r.name, key.name);
+            }
+        }
+    }
 }

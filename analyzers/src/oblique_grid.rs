@@ -14,7 +14,7 @@
 use delaunator::{Point, triangulate};
 use durian_schema::v1::Field2D;
 
-/// The default grid spacing, in the units of the radii (PHYSICS.md: `Ng = L / 0.5`).
+/// The default grid spacing, in the units of the radii (docs/src/analyzers/field-numerics.md: `Ng = L / 0.5`).
 pub const SPACING: f64 = 0.5;
 
 /// A particle or one of its periodic images: `r + n1 d1 + n2 d2`.

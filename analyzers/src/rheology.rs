@@ -11,7 +11,7 @@ use durian_schema::v1::{Observables, RunInfo};
 use serde::{Deserialize, Serialize};
 
 /// rheology's parameters.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Parameters {
     /// The steady-state window, in strain.
@@ -29,6 +29,18 @@ impl Default for Parameters {
             every: 10,
         }
     }
+}
+
+impl crate::framework::params::Documented for Parameters {
+    const KEYS: &'static [crate::framework::params::Key] = &[
+        crate::framework::params::FROM,
+        crate::framework::params::TO,
+        crate::framework::params::Key::new(
+            "every",
+            "",
+            "one point of the stress series per this many observables records",
+        ),
+    ];
 }
 
 /// rheology.json.

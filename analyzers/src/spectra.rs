@@ -104,7 +104,7 @@ pub struct SpectralPoint {
     pub s: f64,
 }
 
-/// The power spectrum with the normalisation of PHYSICS.md, every FFT
+/// The power spectrum with the normalisation of docs/src/analyzers/field-numerics.md, every FFT
 /// index mapped to its physical wave vector for this tilt.
 pub fn power_spectrum(values: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<SpectralPoint> {
     let f = fft2(values, ng);

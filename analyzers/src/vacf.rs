@@ -102,7 +102,7 @@ pub fn crossing(curve: &[(f64, f64)]) -> Option<f64> {
 }
 
 /// vacf's parameters.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Parameters {
     /// Frames from this strain on are used.
@@ -121,6 +121,18 @@ impl Default for Parameters {
             max_window: 0.5,
         }
     }
+}
+
+impl crate::framework::params::Documented for Parameters {
+    const KEYS: &'static [crate::framework::params::Key] = &[
+        crate::framework::params::FROM,
+        crate::framework::params::TO_OPEN,
+        crate::framework::params::Key::new(
+            "max_window",
+            "strain",
+            "the longest strain window dgamma of C'_vy",
+        ),
+    ];
 }
 
 /// vacf.json.

@@ -6,6 +6,7 @@
 //! line and key.
 
 use anyhow::{Context, anyhow, bail};
+use durian_analyzers::framework::params;
 use durian_schema::viewer_options::ColorBy;
 pub use durian_schema::viewer_options::ViewerMode;
 use durian_sim::params::{Resolved, SimParams};
@@ -401,8 +402,17 @@ impl Launch {
                         known.join(", ")
                     )
                 })?;
-                // Building it checks the parameters now, not mid-run.
-                if let Err(e) = (reg.build)(&table) {
+                // Building it checks the parameters now, not mid-run, with
+                // the window the run will give it. A run continued from a
+                // packing starts at that packing's strain, known only later.
+                let fitted = match (sim.params.packing.is_none(), sim.params.steps.is_none()) {
+                    (true, true) if sim.params.shear_rate > 0.0 => {
+                        let end = sim.params.strain;
+                        params::fit_to_run(&table, reg.keys, 0.0, end)
+                    }
+                    _ => Ok(table.clone()),
+                };
+                if let Err(e) = fitted.and_then(|fitted| (reg.build)(&fitted).map(drop)) {
                     let place = e
                         .key
                         .as_deref()
@@ -532,6 +542,35 @@ mod tests {
             "[[analyzer]]\nname = \"dissipation\"\n\n[[analyzer]]\nname = \"velocity\"\nbins_per_decade = 0\n",
         );
         assert!(e.starts_with("t.toml:6: "), "{e}");
+    }
+
+    /// The first thing a newcomer tries, the default launch with its strain
+    /// shortened, must start (the windows follow the run), and a window the
+    /// run never reaches must be refused before it starts, at its line.
+    #[test]
+    fn analysis_windows_are_checked_against_the_run_s_strain() {
+        let default = include_str!("../../launch.toml");
+        let short = default.replace("strain = 1.5", "strain = 0.3");
+        assert_ne!(short, default, "the default launch sets strain = 1.5");
+        parse(&short).expect("the default launch at strain 0.3 starts");
+        let e = parse("[sim]\nstrain = 0.3\n\n[[analyzer]]\nname = \"rheology\"\nfrom = 0.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(
+                "t.toml:6: analyzer \"rheology\" (key from): from = 0.5: the run ends at strain 0.3"
+            ),
+            "{e}"
+        );
+        assert!(e.contains("leave the window's keys out"), "{e}");
+        // An explicit end before the default start is an empty window.
+        let e = parse("[sim]\nstrain = 0.3\n\n[[analyzer]]\nname = \"dissipation\"\nto = 0.05\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t.toml:6: analyzer \"dissipation\" (key to): to = 0.05: the window's start follows the run, from = 0.1"),
+            "{e}"
+        );
     }
 
     #[test]

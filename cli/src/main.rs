@@ -12,6 +12,7 @@ mod interop;
 mod launch;
 mod launch_file;
 mod python_contract;
+mod reference;
 mod replay;
 mod sim;
 mod sim_status;
@@ -71,6 +72,12 @@ enum Command {
         /// statuses) as JSON: python/src/durian/contract.json.
         #[arg(long, value_name = "FILE")]
         contract: Option<PathBuf>,
+    },
+    /// Write the guide's generated pages (the command reference and the
+    /// analyzers' parameter tables) into DIR, e.g. docs/src/reference.
+    Reference {
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Bring another code's run in as a durian log (LAMMPS dumps).
     #[command(subcommand)]
@@ -135,6 +142,7 @@ fn main() -> ExitCode {
         Command::Import(cmd) => interop::run_import(&cmd),
         Command::Export(cmd) => interop::run_export(&cmd),
         Command::Analyze(args) => analyze::run(&args),
+        Command::Reference { out } => reference::write(&out),
         Command::Schema { out, contract } => {
             let write = |path: &PathBuf, bytes: &[u8]| {
                 std::fs::write(path, bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))

@@ -1,5 +1,5 @@
 //! What a sweep over shear rate is reduced to: the flow curve's
-//! Herschel-Bulkley fit and the power laws of the thesis (PHYSICS.md, last
+//! Herschel-Bulkley fit and the power laws of the thesis (docs/src/model.md, last
 //! table), from the run directories' summaries, and the plotting code that
 //! draws them (also used by the viewer, which shows curves and maps as
 //! rendered plots with real axes).

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// The drag law (PHYSICS.md).
+/// The drag law (docs/src/model.md).
 #[derive(
     Clone,
     Copy,

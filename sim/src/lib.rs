@@ -1,6 +1,6 @@
 //! Durian's bubble model: soft bidisperse disks with harmonic (or Hertzian)
 //! repulsion and viscous drag (mean or pair), sheared through Lees-Edwards
-//! boundaries. See `PHYSICS.md` at the repository root for the model and conventions.
+//! boundaries. See `docs/src/model.md` (the guide's chapter on the model) for the model and conventions.
 //!
 //! Reading order: [`lees_edwards`] (the sheared cell), [`contacts`] (pair
 //! laws), [`neighbors`] (Verlet lists), [`forces`] (forces, energy, virial),

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 // The drag law was defined here before the run's other choices joined it.
 use durian_schema::choices::Drag;
 
-/// Everything a user can set. Units as in PHYSICS.md (lengths in small
+/// Everything a user can set. Units as in docs/src/model.md (lengths in small
 /// diameters, times in tau_D = b/k).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -259,7 +259,7 @@ impl SimParams {
             Drag::Mean => p.integrator.unwrap_or(Integrator::Heun),
             Drag::Pair if p.mass > 0.0 => Integrator::SemiImplicit,
             // Faster than the fixed step at equal fidelity in all but one
-            // cell of bench/pair_drag (PHYSICS.md, "Adaptive steps").
+            // cell of bench/pair_drag (docs/src/model.md, "Adaptive steps").
             Drag::Pair => p.integrator.unwrap_or(Integrator::Rkc),
         };
         let adaptive = integrator.is_adaptive();

@@ -228,6 +228,12 @@ fn started() -> Instant {
 
 fn main() -> std::process::ExitCode {
     started();
+    // The guide's page of this command line (`durian reference` asks for it).
+    if std::env::args().nth(1).as_deref() == Some("--markdown-help") {
+        let options = clap_markdown::MarkdownOptions::new().show_footer(false);
+        print!("{}", clap_markdown::help_markdown_custom::<Args>(&options));
+        return std::process::ExitCode::SUCCESS;
+    }
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

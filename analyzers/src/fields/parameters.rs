@@ -3,6 +3,7 @@
 //! oblique grid with the k range of its power-law fits.
 
 use crate::framework::ParamError;
+use crate::framework::params::{Documented, FROM, Key, STRIDE, TO};
 use crate::oblique_grid::ObliqueGrid;
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +20,7 @@ pub struct GridOptions {
 }
 
 /// The parameters of a field analyzer over the steady-state window.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FieldParameters {
     /// The steady-state window, in strain.
@@ -56,6 +57,42 @@ impl Default for FieldParameters {
             map_every: MAP_EVERY,
         }
     }
+}
+
+/// The keys every field analyzer has.
+pub const KEYS: [Key; 8] = [
+    FROM,
+    TO,
+    STRIDE,
+    Key::new(
+        "spacing",
+        "small diameter",
+        "grid spacing: the grid has Ng = L / spacing nodes a side",
+    ),
+    Key::new(
+        "margin",
+        "fraction of the cell",
+        "periodic images added on each side before particles are put on the grid",
+    ),
+    Key::new(
+        "fit_kmin",
+        "1/small diameter",
+        "the power-law fits of the spectra start at this k",
+    ),
+    Key::new(
+        "fit_kmax",
+        "1/small diameter",
+        "the power-law fits of the spectra end at this k",
+    ),
+    Key::new(
+        "map_every",
+        "",
+        "maps at every map_every-th report and at the end; 0: at the end only",
+    ),
+];
+
+impl Documented for FieldParameters {
+    const KEYS: &'static [Key] = &KEYS;
 }
 
 impl FieldParameters {

@@ -134,7 +134,7 @@ fn params_in_launch_file(path: &Path, name: &str) -> Result<Params, CommandError
 /// Builds analyzer `name` from `args`' parameters and runs it over the run
 /// `args` name; `Ok` once the run was read to its end.
 pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(), CommandError> {
-    let (name, build) = (analyzer.name, analyzer.build);
+    let (name, build, analyzer_keys) = (analyzer.name, analyzer.build, analyzer.keys);
     let params = args.params(name)?;
     if let Some(n) = args.threads {
         // The global pool can be set once per process; a second analyzer
@@ -166,6 +166,18 @@ pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(),
         }
         _ => return Err(CommandError::failed("give --log FILE or --live RUN_ID")),
     };
+    // The window keys the parameters leave out follow the run, and a
+    // window it never reaches is named now rather than after the whole log.
+    let info = source.run_info();
+    super::params::fit_to_run(
+        &params,
+        analyzer_keys,
+        info.initial_strain,
+        info.target_strain,
+    )
+    .and_then(|fitted| build(&fitted))
+    .map(|built| analyzer = built)
+    .map_err(|e| CommandError::failed(format!("analyzer {name}: {e}")))?;
     let options = RunOptions {
         report_strain: args.report_strain,
         publish: !args.no_publish,
@@ -209,16 +221,18 @@ struct PlugIn {
     args: AnalyzerArgs,
 }
 
+/// The command line of plug-in analyzer `name`.
+pub fn plug_in_command(name: &'static str) -> clap::Command {
+    PlugIn::command().name(name).about(format!(
+        "The {name} analyzer over a durian run, live or from its log"
+    ))
+}
+
 /// The whole `main` of a plug-in analyzer: its command line is that of
 /// `durian analyze NAME`, without the name.
 pub fn main<A: Analyzer>() -> ExitCode {
     let name = A::NAME;
-    let matches = PlugIn::command()
-        .name(name)
-        .about(format!(
-            "The {name} analyzer over a durian run, live or from its log"
-        ))
-        .get_matches();
+    let matches = plug_in_command(name).get_matches();
     let cli = match PlugIn::from_arg_matches(&matches) {
         Ok(cli) => cli,
         Err(e) => e.exit(),

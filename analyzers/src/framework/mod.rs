@@ -10,7 +10,7 @@ pub mod params;
 pub mod summary;
 
 pub use command_line::{
-    AnalyzerArgs, CommandError, EXIT_DEGRADED, EXIT_NO_DATA, main, run_from_args,
+    AnalyzerArgs, CommandError, EXIT_DEGRADED, EXIT_NO_DATA, main, plug_in_command, run_from_args,
 };
 pub use drive::{AnalyzeError, Missed, Outcome, RunOptions, run};
 pub use params::{ParamError, Params};
@@ -136,7 +136,7 @@ pub trait Analyzer: Sized + 'static {
     /// `<NAME>.mcap`, and the root of its results' paths.
     const NAME: &'static str;
     /// Its `[[analyzer]]` keys (`#[serde(deny_unknown_fields, default)]`).
-    type Parameters: DeserializeOwned;
+    type Parameters: DeserializeOwned + params::Documented;
     /// The keys of `<NAME>.json` it owns; the framework adds the envelope
     /// ([`summary::Recorded`]).
     type Summary: Serialize + DeserializeOwned;
@@ -229,6 +229,13 @@ pub struct Registration {
     pub name: &'static str,
     pub about: &'static str,
     pub build: fn(&Params) -> Result<Box<dyn Driven>, ParamError>,
+    /// Its parameters' keys.
+    pub keys: &'static [params::Key],
+    /// Its parameters' keys with their defaults, for the guide's tables.
+    pub parameters: fn() -> Vec<(params::Key, String)>,
+    /// The keys of its serialised default parameters (checked against
+    /// `parameters` by a test).
+    pub default_keys: fn() -> Vec<String>,
 }
 
 impl Registration {
@@ -238,6 +245,9 @@ impl Registration {
             name: A::NAME,
             about,
             build: build::<A>,
+            keys: <A::Parameters as params::Documented>::KEYS,
+            parameters: params::defaults::<A::Parameters>,
+            default_keys: params::default_keys::<A::Parameters>,
         }
     }
 }

@@ -4,6 +4,7 @@
 //! defaults. Every error names the key it is about, so that a launch file
 //! can point at the key's line.
 
+use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 /// An analyzer's parameters as given: a TOML table.
@@ -51,6 +52,186 @@ pub fn parse<T: DeserializeOwned>(p: &Params) -> Result<T, ParamError> {
     })
 }
 
+/// One key of an analyzer's parameters as the guide's tables show it: its
+/// default comes from the type (`Default`), its unit and meaning from here.
+#[derive(Clone, Copy, Debug)]
+pub struct Key {
+    pub name: &'static str,
+    /// The unit of the value ("strain", "1/small diameter"), or "" for a
+    /// count or a switch.
+    pub unit: &'static str,
+    pub about: &'static str,
+    /// Where the key's default lies in the run analysed, for the window
+    /// keys whose default follows the run; None: the type's `Default`.
+    pub from_run: Option<FromRun>,
+}
+
+impl Key {
+    pub const fn new(name: &'static str, unit: &'static str, about: &'static str) -> Self {
+        Self {
+            name,
+            unit,
+            about,
+            from_run: None,
+        }
+    }
+
+    const fn following(self, at: FromRun) -> Self {
+        Self {
+            from_run: Some(at),
+            ..self
+        }
+    }
+}
+
+/// The default of a window key in a run sheared from strain `initial` to
+/// `target`: its last two thirds, which is the thesis's steady state 0.5 ..
+/// 1.5 for the default shear to 1.5, and still a window with frames in it
+/// for a shortened run (the first thing a newcomer tries).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FromRun {
+    /// A third of the way through the shear.
+    Third,
+    /// The run's end.
+    End,
+}
+
+impl FromRun {
+    pub fn strain(self, initial: f64, target: f64) -> f64 {
+        let at = match self {
+            Self::Third => initial + (target - initial) / 3.0,
+            Self::End => target,
+        };
+        // A run's target is steps x dt x gdot (0.30000000000000004 for 0.3):
+        // twelve digits keep the window's bounds as a user would write them.
+        format!("{at:.11e}").parse().unwrap_or(at)
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            Self::Third => "a third into the run (0.5 of a shear to 1.5)",
+            Self::End => "the run's end (1.5 of a shear to 1.5)",
+        }
+    }
+}
+
+/// `p` with each window key it leaves out set from the run sheared from
+/// `initial` to `target` ([`FromRun`]); a run whose end is not known
+/// (`target <= initial`, e.g. some imports) keeps the types' defaults. A
+/// window the run cannot fill is an error naming the key given: a start at
+/// or past the run's end, or an end before the start the run gives.
+pub fn fit_to_run(
+    p: &Params,
+    keys: &[Key],
+    initial: f64,
+    target: f64,
+) -> Result<Params, ParamError> {
+    let mut fitted = p.clone();
+    if !(target.is_finite() && initial.is_finite() && target > initial) {
+        return Ok(fitted);
+    }
+    let given = |name: &str| match p.get(name) {
+        Some(toml::Value::Float(v)) => Some(*v),
+        Some(toml::Value::Integer(v)) => Some(*v as f64),
+        _ => None,
+    };
+    let leave_out = "or leave the window's keys out: it then follows the run (its last two thirds)";
+    for key in keys {
+        let Some(at) = key.from_run else { continue };
+        match given(key.name) {
+            Some(value) if at == FromRun::Third && value >= target => {
+                return Err(ParamError::new(
+                    key.name,
+                    format!(
+                        "{} = {value}: the run ends at strain {target}, so this window holds no frame; \
+                         give {} below {target}, {leave_out}",
+                        key.name, key.name
+                    ),
+                ));
+            }
+            Some(_) => {}
+            None => {
+                fitted.insert(
+                    key.name.into(),
+                    toml::Value::Float(at.strain(initial, target)),
+                );
+            }
+        }
+    }
+    // An end given without a start, before the start the run gives.
+    let start = keys.iter().find(|k| k.from_run == Some(FromRun::Third));
+    let end = keys.iter().find(|k| k.from_run == Some(FromRun::End));
+    if let (Some(start), Some(end)) = (start, end) {
+        if let (None, Some(to)) = (given(start.name), given(end.name)) {
+            let from = FromRun::Third.strain(initial, target);
+            if to <= from {
+                return Err(ParamError::new(
+                    end.name,
+                    format!(
+                        "{} = {to}: the window's start follows the run, {} = {from} (a third into it), \
+                         so this window is empty; give {} too, {leave_out}",
+                        end.name, start.name, start.name
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(fitted)
+}
+
+/// Parameters that say what their keys mean. `KEYS` lists every key of the
+/// struct in its order (a test holds them equal to the serialised
+/// default's), so that the guide's parameter tables, generated from these,
+/// cannot drift from the code.
+pub trait Documented: Default + Serialize {
+    const KEYS: &'static [Key];
+}
+
+/// Every key of `P` with its default as TOML writes it.
+pub fn defaults<P: Documented>() -> Vec<(Key, String)> {
+    let table = toml::Table::try_from(P::default()).expect("parameters serialise as a TOML table");
+    P::KEYS
+        .iter()
+        .map(|key| {
+            let value = match key.from_run {
+                Some(at) => at.describe().to_owned(),
+                None => table
+                    .get(key.name)
+                    .map_or_else(|| "(none)".to_owned(), |v| format!("`{v}`")),
+            };
+            (*key, value)
+        })
+        .collect()
+}
+
+/// The names of the keys of `P`'s serialised default, in its order.
+pub fn default_keys<P: Documented>() -> Vec<String> {
+    let table = toml::Table::try_from(P::default()).expect("parameters serialise as a TOML table");
+    table.keys().cloned().collect()
+}
+
+/// The keys of the steady-state window.
+pub const FROM: Key = Key::new(
+    "from",
+    "strain",
+    "the window analysed starts at this strain",
+)
+.following(FromRun::Third);
+pub const TO: Key =
+    Key::new("to", "strain", "the window analysed ends at this strain").following(FromRun::End);
+/// `to` of the analyzers whose default is the rest of the run.
+pub const TO_OPEN: Key = Key::new(
+    "to",
+    "strain",
+    "frames after this strain are not used (inf: to the end of the run)",
+);
+pub const STRIDE: Key = Key::new("stride", "", "use every stride-th frame of the window");
+pub const BINS_PER_DECADE: Key = Key::new(
+    "bins_per_decade",
+    "",
+    "logarithmic histogram bins per decade",
+);
+
 /// The steady-state window of the thesis (strain 0.5 to 1.5), the default of
 /// every analyzer that averages over one.
 pub const STEADY_FROM: f64 = 0.5;
@@ -93,7 +274,7 @@ pub fn check_bins_per_decade(bins: usize) -> Result<(), ParamError> {
 
 /// The parameters of an analyzer that histograms a quantity over the
 /// steady-state window (dissipation, velocity).
-#[derive(Clone, Debug, serde::Deserialize)]
+#[derive(Clone, Debug, serde::Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HistogramWindow {
     /// The steady-state window, in strain.
@@ -111,6 +292,10 @@ impl Default for HistogramWindow {
             bins_per_decade: 10,
         }
     }
+}
+
+impl Documented for HistogramWindow {
+    const KEYS: &'static [Key] = &[FROM, TO, BINS_PER_DECADE];
 }
 
 impl HistogramWindow {

@@ -107,7 +107,7 @@ pub fn to_object<T: Serialize>(summary: &T) -> serde_json::Value {
 
 /// Units of keys several summaries share, written where a summary has the
 /// key (an analyzer's own entry for it wins). Lengths are in small
-/// diameters, times in tau_D = b/k, energies in k (PHYSICS.md).
+/// diameters, times in tau_D = b/k, energies in k (docs/src/model.md).
 pub const SHARED_UNITS: &[(&str, &str)] = &[
     (
         "window",

@@ -2,7 +2,7 @@
 
 A stream (`Log.items()`, `durian.live(...)`) yields `Observables`, `Frame`,
 `Gap` (live only: items this reader missed) and, last, `End`. Field names
-are those of the `.proto` messages (see the repository's PHYSICS.md for
+are those of the `.proto` messages (see the guide's model chapter, docs/src/model.md, for
 their meaning and units).
 """
 

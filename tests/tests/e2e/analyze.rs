@@ -275,8 +275,8 @@ fn displacements_rebuilt_from_positions_match_the_cumulative_ones() {
 }
 
 #[test]
-fn a_window_beyond_the_run_is_refused_naming_it_and_the_runs_strain() {
-    // As a new user would: the default window 0.5..1.5 on a run to 0.3.
+fn the_default_window_follows_a_shortened_run_and_one_beyond_it_is_refused() {
+    // As a new user would: the default analyses on a run to 0.3.
     let dir = scratch("analyze-empty-window");
     ok(Command::new(durian_bin())
         .args([
@@ -286,36 +286,49 @@ fn a_window_beyond_the_run_is_refused_naming_it_and_the_runs_strain() {
         .arg(&dir)
         .output()
         .unwrap());
-    let out = Command::new(durian_bin())
-        .args(["analyze", "dissipation", "--no-publish", "--log"])
-        .arg(dir.join("frames.mcap"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(4), "{err}");
+    let analyze = |params: &[&str]| {
+        let mut c = Command::new(durian_bin());
+        c.args(["analyze", "dissipation", "--no-publish", "--log"])
+            .arg(dir.join("frames.mcap"));
+        for p in params {
+            c.args(["--param", p]);
+        }
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        (out.status.code(), err)
+    };
+    // Left out, the window is the run's last two thirds.
+    let (code, err) = analyze(&[]);
+    assert_eq!(code, Some(0), "{err}");
+    let summary = json(&dir.join("dissipation.json"));
+    assert_eq!(
+        summary["window"],
+        serde_json::json!([0.1, 0.3]),
+        "{summary}"
+    );
+    assert!(summary.get("no_data").is_none(), "{summary}");
+    // A start the run never reaches: refused before the log is read, with
+    // the key, the run's end and what to do.
+    std::fs::remove_file(dir.join("dissipation.json")).unwrap();
+    let (code, err) = analyze(&["from=0.5", "to=1.5"]);
+    assert_eq!(code, Some(1), "{err}");
     assert!(
-        err.contains("0.5..1.5")
-            && err.contains("0 observables records")
-            && err.contains("0.0000..0.3000"),
+        err.contains("from = 0.5: the run ends at strain 0.3")
+            && err.contains("leave the window's keys out"),
+        "{err}"
+    );
+    assert!(!dir.join("dissipation.json").exists(), "nothing analysed");
+    // A window inside the run that holds too few records: no data (status 4),
+    // naming the window and what the run covers.
+    let (code, err) = analyze(&["from=0.2999", "to=0.3"]);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("0.2999..0.3") && err.contains("0.0000..0.3000"),
         "{err}"
     );
     let summary = json(&dir.join("dissipation.json"));
     assert!(
-        summary["no_data"].as_str().unwrap().contains("0.5..1.5"),
+        summary["no_data"].as_str().unwrap().contains("0.2999..0.3"),
         "{summary}"
     );
-    // A window inside the run is fine.
-    ok(Command::new(durian_bin())
-        .args([
-            "analyze",
-            "dissipation",
-            "--no-publish",
-            "--param",
-            "from=0.1",
-            "--log",
-        ])
-        .arg(dir.join("frames.mcap"))
-        .output()
-        .unwrap());
-    assert!(json(&dir.join("dissipation.json")).get("no_data").is_none());
 }

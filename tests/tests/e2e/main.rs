@@ -7,6 +7,7 @@
 
 mod analyze;
 mod bus;
+mod guide;
 mod lammps_interop;
 mod launch;
 mod python_package;
