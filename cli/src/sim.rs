@@ -184,6 +184,52 @@ impl SimArgs {
     }
 }
 
+/// `dir` made (if need be) and written to once, or an error that says so
+/// before anything runs.
+fn check_writable(dir: &Path) -> anyhow::Result<()> {
+    let cannot = |e: std::io::Error| {
+        anyhow::anyhow!(
+            "{}: cannot write the run there ({e}); nothing was run: give --out a folder you can write",
+            dir.display()
+        )
+    };
+    std::fs::create_dir_all(dir).map_err(cannot)?;
+    let probe = dir.join(format!(".durian-write-check-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(cannot)?;
+    std::fs::remove_file(&probe).map_err(cannot)
+}
+
+/// A run that could not write its output (a full disk, a file size limit)
+/// with what is kept and what to do: its log is complete up to its last
+/// closed chunk, and its checkpoint continues the run.
+fn output_failed(e: durian_sim::run::RunError, dir: &Path) -> anyhow::Error {
+    use durian_sim::run::RunError;
+    if !matches!(
+        e,
+        RunError::Sink(_) | RunError::Log(_) | RunError::Checkpoint(_)
+    ) {
+        return e.into();
+    }
+    let checkpoint = dir.join(run_dir::CHECKPOINT);
+    let todo = if checkpoint.is_file() {
+        format!(
+            "the log is kept up to its last complete chunk and {} holds the latest checkpoint: \
+             once there is room, `durian sim --resume {}` continues the run from it \
+             (a launched run: `durian launch --resume --run-dir {}`)",
+            checkpoint.display(),
+            dir.display(),
+            dir.display()
+        )
+    } else {
+        format!(
+            "no checkpoint was written yet (the first comes at checkpoint_strain): \
+             once there is room, run it again (the log in {} is kept up to its last complete chunk)",
+            dir.display()
+        )
+    };
+    anyhow::anyhow!("{e}; {todo}")
+}
+
 pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let stop = || iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let mut control = Control {
@@ -222,12 +268,17 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             .chain(sink.iter_mut().map(|s| s as &mut dyn durian_sim::Sink))
             .collect();
         (
-            run_dir::resume(dir, &mut control, &mut extra)?,
+            run_dir::resume(dir, &mut control, &mut extra).map_err(|e| output_failed(e, dir))?,
             Some(dir.clone()),
         )
     } else {
         let resolved = args.resolve()?;
         let params = &resolved.params;
+        // A folder that cannot be written is found now, not after minutes
+        // of relaxing a large packing.
+        if !args.no_log {
+            check_writable(args.out.as_deref().unwrap_or(Path::new("runs")))?;
+        }
         if !args.quiet {
             // With adaptive steps the loop's step is a sample, not a step.
             let (step, steps) = if resolved.adaptive() {
@@ -284,7 +335,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             };
             sim.run(&mut tee, &control)?
         } else {
-            run_dir::start(&mut sim, &dir, &mut control, &mut extra)?
+            run_dir::start(&mut sim, &dir, &mut control, &mut extra)
+                .map_err(|e| output_failed(e, &dir))?
         };
         (outcome, (!args.no_log).then_some(dir))
     };

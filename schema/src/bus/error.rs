@@ -14,6 +14,11 @@ pub enum BusError {
         "the publisher of run {run_id:?} vanished (killed?) without an end of stream; {received} frames were received"
     )]
     PublisherGone { run_id: String, received: u64 },
+    #[error(
+        "run id {run_id:?} is already live on the bus{}: give this run another one with --run-id ID, or stop that run first (`durian bus ls` lists the live runs)",
+        holders_text(holders)
+    )]
+    RunIdInUse { run_id: String, holders: Vec<u32> },
     #[error("malformed {what} on the bus: {error}")]
     Malformed { what: &'static str, error: String },
     #[error("interrupted by a signal")]
@@ -25,5 +30,19 @@ pub(crate) fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E)
     move |e| BusError::Iceoryx {
         what,
         error: format!("{e:?}"),
+    }
+}
+
+fn holders_text(pids: &[u32]) -> String {
+    match pids {
+        [] => String::new(),
+        [pid] => format!(" (published by process {pid})"),
+        _ => format!(
+            " (published by processes {})",
+            pids.iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     }
 }

@@ -7,6 +7,7 @@ use super::{
 };
 use crate::shm::{FrameHeader, ObservablesRecord, Particle, header_of, particle};
 use crate::v1::{Frame, Observables, RunEnd, RunInfo};
+use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::notifier::Notifier;
@@ -106,9 +107,33 @@ pub struct BusPublisher {
     ),
 }
 
+/// The processes of the other simulator nodes on `service`: those that
+/// publish a run under the same id.
+/// The name of a publishing node (`durian sim --publish`, `durian bus play`).
+const SIMULATOR_NODE: &str = "durian-sim";
+
+fn publishing_processes(service: &FrameService, ours: &Node<Ipc>) -> Vec<u32> {
+    let mut pids = Vec::new();
+    let _ = service.nodes(|state| {
+        if let NodeState::Alive(view) = state {
+            let simulator = view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == SIMULATOR_NODE);
+            if simulator && view.id() != ours.id() {
+                if let Ok(pid) = view.id().pid::<Ipc>() {
+                    pids.push(pid.value() as u32);
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    pids
+}
+
 impl BusPublisher {
     pub fn new(run_id: &str, particles: usize, options: PublishOptions) -> Result<Self, BusError> {
-        let node = node("durian-sim")?;
+        let node = node(SIMULATOR_NODE)?;
         let gave_up = Arc::new(AtomicU64::new(0));
         let frames_service = frame_service(&node, run_id, false)?;
         let preview_service = frame_service(&node, run_id, true)?;
@@ -150,7 +175,17 @@ impl BusPublisher {
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(bounded(options.wait_limit, gave_up.clone()))
             .create()
-            .map_err(ice("frames publisher"))?;
+            .map_err(|e| match e {
+                // A frames service takes one publisher: another live run
+                // holds this id.
+                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    BusError::RunIdInUse {
+                        run_id: run_id.to_owned(),
+                        holders: publishing_processes(&frames_service, &node),
+                    }
+                }
+                other => ice("frames publisher")(other),
+            })?;
         let preview = preview_service
             .publisher_builder()
             .initial_max_slice_len(particles)

@@ -206,7 +206,9 @@ pub enum LogError {
         strain: f64,
         why: String,
     },
-    #[error("{path}: MCAP error: {error}")]
+    // The OS's own words ("No space left on device") are the I/O error's,
+    // one level below the MCAP error's.
+    #[error("{path}: MCAP error: {}", with_causes(error))]
     Mcap {
         path: PathBuf,
         error: mcap::McapError,
@@ -257,3 +259,14 @@ pub fn run_metadata(run: &RunInfo) -> std::collections::BTreeMap<String, String>
 
 #[cfg(test)]
 mod tests;
+
+/// `e` and every error below it, as "outer: inner: innermost".
+pub fn with_causes(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text += &format!(": {c}");
+        cause = c.source();
+    }
+    text
+}

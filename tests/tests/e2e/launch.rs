@@ -503,3 +503,55 @@ fn an_analyzer_left_behind_makes_the_run_degraded_not_failed() {
         assert!(s.get("missed").is_none(), "{name}");
     }
 }
+
+/// The first thing a newcomer tries: the default launch with its strain
+/// shortened to 0.3. Its analyzers' windows follow the run (0.1 .. 0.3), so
+/// every one of them gives results, and the launch succeeds.
+#[test]
+fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
+    let dir = scratch("launch-default-short");
+    let default = std::fs::read_to_string(repo().join("launch.toml")).unwrap();
+    let short = default
+        .replace("strain = 1.5", "strain = 0.3")
+        .replace("mode = \"auto\"", "mode = \"off\"")
+        .replace(
+            "output_dir = \"runs\"",
+            &format!("output_dir = \"{}\"", dir.join("runs").display()),
+        );
+    assert_ne!(short, default);
+    let file = dir.join("launch.toml");
+    std::fs::write(&file, short).unwrap();
+    let out = Command::new(durian_bin())
+        .arg("launch")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let run = run_dir(&dir);
+    let mut analyzers = 0;
+    for entry in std::fs::read_dir(&run).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            assert!(
+                summary.get("no_data").is_none(),
+                "{}: {summary}",
+                path.display()
+            );
+            assert_eq!(summary["complete"], true, "{}", path.display());
+            analyzers += 1;
+        }
+    }
+    assert_eq!(
+        analyzers, 7,
+        "every analyzer of the default launch wrote its summary"
+    );
+    let rheology: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("rheology.json")).unwrap()).unwrap();
+    assert_eq!(
+        rheology["window"],
+        serde_json::json!([0.1, 0.3]),
+        "{rheology}"
+    );
+}

@@ -430,3 +430,129 @@ fn a_log_names_the_revision_of_the_binary_that_wrote_it() {
         format!("durian {recorded}")
     );
 }
+
+/// A disk that fills mid-run (here a file size limit, which fails writes as
+/// a full disk does): the OS's own words, what is kept, and the command that
+/// continues the run, which then completes it.
+#[test]
+fn a_full_disk_names_the_os_error_and_the_resume_that_completes_the_run() {
+    let dir = scratch("sim-full-disk");
+    let run = dir.join("run");
+    // 3000 blocks of 1 KiB: past the first checkpoint (strain 0.1), short of
+    // the whole run. SIGXFSZ ignored, the write fails with EFBIG instead.
+    let script = format!(
+        "trap '' XFSZ; ulimit -f 3000; exec {} sim --quiet --n 300 --shear-rate 1e-2 --strain 0.5 --seed 4 --out {}",
+        durian_bin().display(),
+        run.display()
+    );
+    let out = Command::new("bash").args(["-c", &script]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("File too large (os error 27)"), "{err}");
+    assert!(
+        err.contains(&format!("`durian sim --resume {}`", run.display())),
+        "{err}"
+    );
+    // The resume the message names completes the run.
+    let out = Command::new(durian_bin())
+        .args(["sim", "--quiet", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let summary = inspect(&run.join("frames.mcap"));
+    assert_eq!(summary["complete"], true, "{summary}");
+    assert_eq!(summary["end_reason"], "completed", "{summary}");
+}
+
+/// An output folder that cannot be written is refused before the packing is
+/// relaxed (a minute at N = 19840): a read-only tmpfs where this machine
+/// lets the test mount one, else a folder under a regular file.
+#[test]
+fn an_output_folder_that_cannot_be_written_is_refused_before_the_packing() {
+    let dir = scratch("sim-read-only");
+    let ro = dir.join("read-only");
+    std::fs::create_dir_all(&ro).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "ro,size=1m", "durian-test"])
+        .arg(&ro)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let out_dir = if mounted {
+        ro.join("run")
+    } else {
+        eprintln!("no read-only tmpfs here (mount refused): a folder under a file instead");
+        std::fs::write(dir.join("a-file"), b"").unwrap();
+        dir.join("a-file/run")
+    };
+    let start = Instant::now();
+    let out = Command::new(durian_bin())
+        .args(["sim", "--n", "19840", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let took = start.elapsed();
+    if mounted {
+        let _ = Command::new("umount").arg(&ro).status();
+    }
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "{}: cannot write the run there (",
+            out_dir.display()
+        )) && err.contains("nothing was run"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("relaxing"),
+        "refused after the packing began: {err}"
+    );
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+}
+
+/// A second live run under a run id already on the bus: the id, the process
+/// that holds it, and `--run-id`.
+#[test]
+fn a_second_live_run_under_a_live_run_id_names_the_holder_and_run_id() {
+    let dir = scratch("sim-same-run-id");
+    let run_id = format!("dup-{}", std::process::id());
+    let mut first = long_run(&dir.join("first"), &run_id)
+        .arg("--publish")
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Its services exist once `bus ls` lists the run.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let ls = Command::new(durian_bin())
+            .args(["bus", "ls"])
+            .output()
+            .unwrap();
+        if String::from_utf8_lossy(&ls.stdout).contains(&run_id) {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the first run never appeared on the bus"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let out = long_run(&dir.join("second"), &run_id)
+        .arg("--publish")
+        .output()
+        .unwrap();
+    let _ = Command::new("kill")
+        .args(["-INT", &first.id().to_string()])
+        .status();
+    let _ = first.wait();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "run id {run_id:?} is already live on the bus (published by process {})",
+            first.id()
+        )) && err.contains("--run-id ID"),
+        "{err}"
+    );
+}
