@@ -385,7 +385,21 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             ),
             None => bail!("interrupted at step {} (no log was written)", end.step),
         },
-        _ => bail!("the run failed: {}", end.message),
+        _ => {
+            let log = match &dir {
+                Some(dir) => format!(
+                    "its log {} is complete up to step {} and its end record says why",
+                    dir.join(run_dir::LOG).display(),
+                    end.step
+                ),
+                None => "no log was written".to_owned(),
+            };
+            bail!(
+                "the run failed: {}; {log}. A smaller --dt avoids an instability, or \
+                 --integrator rkc, which chooses its steps under an error bound",
+                end.message
+            )
+        }
     }
 }
 

@@ -79,7 +79,7 @@ pub fn resume(
     let info = old.run_info()?.clone();
     if info.run_id != ck.header.run_id {
         return Err(RunError::Setup(format!(
-            "{} belongs to run {} but {} to run {}",
+            "{} belongs to run {} but {} to run {}: the folder mixes two runs, and a run resumes from its own log and checkpoint",
             ck_path.display(),
             ck.header.run_id,
             old_path.display(),

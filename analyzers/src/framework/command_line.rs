@@ -159,7 +159,7 @@ pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(),
             let dir = args
                 .out
                 .clone()
-                .ok_or_else(|| CommandError::failed("--live needs --out DIR"))?;
+                .ok_or_else(|| CommandError::failed("--live needs --out DIR: a live run has no log folder to put the results beside"))?;
             let live = LiveSource::connect(run_id, Streams::default(), wait_for(args.wait)?)
                 .map_err(|e| fail(&e))?;
             (Box::new(live), dir)

@@ -223,7 +223,9 @@ fn an_unstable_run_stops_with_a_clear_message_and_a_valid_log() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("the run failed") && err.contains("Verlet skin"),
+        err.contains("the run failed")
+            && err.contains("Verlet skin")
+            && err.contains("A smaller --dt"),
         "{err}"
     );
     let v = inspect(&dir.join("frames.mcap"));
@@ -553,6 +555,58 @@ fn a_second_live_run_under_a_live_run_id_names_the_holder_and_run_id() {
             "run id {run_id:?} is already live on the bus (published by process {})",
             first.id()
         )) && err.contains("--run-id ID"),
+        "{err}"
+    );
+}
+
+/// The other mistakes of `sim`, `launch` and `analyze` that a user makes
+/// first: each message says what is wrong and what to give instead.
+#[test]
+fn mistakes_of_sim_launch_and_analyze_say_what_to_do() {
+    let dir = scratch("sim-mistakes");
+    let status = |args: &[&str], code: i32| {
+        let out = Command::new(durian_bin())
+            .args(args)
+            .current_dir(&*dir)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(code), "{args:?}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let durian = |args: &[&str]| status(args, 1);
+    // A flag that needs another: clap's usage error (status 2) names it.
+    let err = status(&["launch", "--resume"], 2);
+    assert!(err.contains("--run-dir <RUN_DIR>"), "{err}");
+    let err = durian(&["analyze", "rheology", "--live", "some-run"]);
+    assert!(
+        err.contains("--live needs --out DIR: a live run has no log folder"),
+        "{err}"
+    );
+    // A folder whose checkpoint is another run's.
+    for seed in ["1", "2"] {
+        let out = Command::new(durian_bin())
+            .args([
+                "sim",
+                "--quiet",
+                "--n",
+                "300",
+                "--shear-rate",
+                "1e-2",
+                "--strain",
+                "0.15",
+            ])
+            .args(["--seed", seed, "--out", seed])
+            .current_dir(&*dir)
+            .output()
+            .unwrap();
+        assert_success(&out);
+    }
+    std::fs::copy(dir.join("2/checkpoint.bin"), dir.join("1/checkpoint.bin")).unwrap();
+    let err = durian(&["sim", "--resume", "1"]);
+    assert!(
+        err.contains(
+            "the folder mixes two runs, and a run resumes from its own log and checkpoint"
+        ),
         "{err}"
     );
 }
