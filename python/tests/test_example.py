@@ -1,4 +1,4 @@
-"""The README's Python example is python/examples/plot_run.py, and it runs."""
+"""The guide's Python example (docs/src/python.md) is python/examples/plot_run.py, and it runs."""
 
 import re
 import subprocess
@@ -9,10 +9,10 @@ from conftest import REPO
 EXAMPLE = REPO / "python" / "examples" / "plot_run.py"
 
 
-def test_the_readme_shows_the_example_as_it_is():
-    readme = (REPO / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
-    assert EXAMPLE.read_text() in blocks, "README.md's example differs from python/examples/plot_run.py"
+def test_the_guide_shows_the_example_as_it_is():
+    chapter = (REPO / "docs" / "src" / "python.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", chapter, flags=re.S)
+    assert EXAMPLE.read_text() in blocks, "docs/src/python.md's example differs from python/examples/plot_run.py"
 
 
 def test_the_example_plots_a_run(run_dir, tmp_path):

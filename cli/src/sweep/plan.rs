@@ -137,7 +137,7 @@ struct SweepFile {
 /// The cores of each of `jobs` runs at once on `cores` cores: the cores
 /// shared out, so that a sweep never puts more busy simulator threads on
 /// the machine than it has cores (two runs of two threads on two cores
-/// each did 0.55 of their work alone; README, "The thesis's study"). A run takes as
+/// each did 0.55 of their work alone; docs/src/study.md). A run takes as
 /// many simulator threads as its size pays for within its share
 /// ([`durian_sim::params::default_threads`]), and its analyzers the share.
 pub fn threads_per_run(cores: usize, jobs: usize) -> usize {
