@@ -161,19 +161,19 @@ pub fn fit_to_run(
     // An end given without a start, before the start the run gives.
     let start = keys.iter().find(|k| k.from_run == Some(FromRun::Third));
     let end = keys.iter().find(|k| k.from_run == Some(FromRun::End));
-    if let (Some(start), Some(end)) = (start, end) {
-        if let (None, Some(to)) = (given(start.name), given(end.name)) {
-            let from = FromRun::Third.strain(initial, target);
-            if to <= from {
-                return Err(ParamError::new(
-                    end.name,
-                    format!(
-                        "{} = {to}: the window's start follows the run, {} = {from} (a third into it), \
-                         so this window is empty; give {} too, {leave_out}",
-                        end.name, start.name, start.name
-                    ),
-                ));
-            }
+    if let (Some(start), Some(end)) = (start, end)
+        && let (None, Some(to)) = (given(start.name), given(end.name))
+    {
+        let from = FromRun::Third.strain(initial, target);
+        if to <= from {
+            return Err(ParamError::new(
+                end.name,
+                format!(
+                    "{} = {to}: the window's start follows the run, {} = {from} (a third into it), \
+                     so this window is empty; give {} too, {leave_out}",
+                    end.name, start.name, start.name
+                ),
+            ));
         }
     }
     Ok(fitted)

@@ -120,10 +120,11 @@ fn publishing_processes(service: &FrameService, ours: &Node<Ipc>) -> Vec<u32> {
                 .details()
                 .as_ref()
                 .is_some_and(|d| d.name().as_str() == SIMULATOR_NODE);
-            if simulator && view.id() != ours.id() {
-                if let Ok(pid) = view.id().pid::<Ipc>() {
-                    pids.push(pid.value() as u32);
-                }
+            if simulator
+                && view.id() != ours.id()
+                && let Ok(pid) = view.id().pid::<Ipc>()
+            {
+                pids.push(pid.value() as u32);
             }
         }
         CallbackProgression::Continue
