@@ -30,7 +30,13 @@ pub fn headlines(run_dir: &Path) -> Vec<String> {
     use durian_analyzers::rheology::Rheology;
     use durian_analyzers::velocity_field::VelocityField;
     let mut out = Vec::new();
-    let window = |w: [f64; 2]| format!("steady window, strain {} .. {}", w[0], w[1]);
+    let window = |w: [f64; 2]| {
+        let (from, to) = (
+            durian_sim::terminal_numbers::strain(w[0]),
+            durian_sim::terminal_numbers::strain(w[1]),
+        );
+        format!("steady window, strain {from} .. {to}")
+    };
     // A run that ended before the steady window has nothing to average.
     if let Some(r) = read::<Rheology>(run_dir) {
         let s = r.sigma_xy;
@@ -238,7 +244,8 @@ mod tests {
         assert_eq!(
             h,
             vec![
-                "sigma_xy = 4.123e-3 ± 5e-5 k/D_S^2 (steady window, strain 0.5 .. 1.5)".to_string(),
+                "sigma_xy = 4.123e-3 ± 5e-5 k/D_S^2 (steady window, strain 0.5000 .. 1.5000)"
+                    .to_string(),
                 "xi = 5.25 D_S (first minimum of C_vy along x)".to_string(),
             ]
         );

@@ -98,13 +98,18 @@ pub enum FromRun {
 
 impl FromRun {
     pub fn strain(self, initial: f64, target: f64) -> f64 {
-        let at = match self {
-            Self::Third => initial + (target - initial) / 3.0,
+        match self {
+            // Twelve digits keep the start as a user would write it (0.1 of
+            // a run to 0.3, not 0.09999999999999999).
+            Self::Third => {
+                let at = initial + (target - initial) / 3.0;
+                format!("{at:.11e}").parse().unwrap_or(at)
+            }
+            // The end exactly: the target is the strain of the run's last
+            // record (initial + gdot dt steps, 0.30000000000000004 for 0.3),
+            // which a rounded end would leave out.
             Self::End => target,
-        };
-        // A run's target is steps x dt x gdot (0.30000000000000004 for 0.3):
-        // twelve digits keep the window's bounds as a user would write them.
-        format!("{at:.11e}").parse().unwrap_or(at)
+        }
     }
 
     fn describe(self) -> &'static str {

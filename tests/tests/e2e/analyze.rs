@@ -301,11 +301,9 @@ fn the_default_window_follows_a_shortened_run_and_one_beyond_it_is_refused() {
     let (code, err) = analyze(&[]);
     assert_eq!(code, Some(0), "{err}");
     let summary = json(&dir.join("dissipation.json"));
-    assert_eq!(
-        summary["window"],
-        serde_json::json!([0.1, 0.3]),
-        "{summary}"
-    );
+    let window = summary["window"].as_array().unwrap();
+    let (from, to) = (window[0].as_f64().unwrap(), window[1].as_f64().unwrap());
+    assert!(from == 0.1 && (to - 0.3).abs() < 1e-12, "{summary}");
     assert!(summary.get("no_data").is_none(), "{summary}");
     // A start the run never reaches: refused before the log is read, with
     // the key, the run's end and what to do.

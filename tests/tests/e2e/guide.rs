@@ -284,3 +284,25 @@ fn the_guide_s_runnable_blocks_run() {
     // the marker changed and nothing is tested.
     assert!(ran >= 5, "only {ran} runnable blocks found in docs/src");
 }
+
+/// The sweep file the README's tour runs is the one the guide's chapter on
+/// sweeps shows (and runs): one cannot change without the other.
+#[test]
+fn the_quick_sweep_of_the_tour_is_the_guide_s() {
+    let file = std::fs::read_to_string(repo().join("studies/quick.toml")).unwrap();
+    let without_comments: String = file
+        .lines()
+        .skip_while(|l| l.starts_with('#') || l.is_empty())
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let chapter = std::fs::read_to_string(repo().join("docs/src/sweeps.md")).unwrap();
+    let shown = chapter
+        .split_once("cat > quick.toml <<'EOF'\n")
+        .and_then(|(_, rest)| rest.split_once("EOF\n"))
+        .map(|(body, _)| body)
+        .expect("docs/src/sweeps.md shows quick.toml");
+    assert_eq!(
+        shown, without_comments,
+        "studies/quick.toml against docs/src/sweeps.md"
+    );
+}

@@ -440,7 +440,7 @@ fn ctrl_c_stops_everything_in_order_with_every_file_complete() {
 #[test]
 fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
     let dir = scratch("launch-serve");
-    let file = launch_file(&dir, 0.05, BUILTIN, "mode = \"serve\"");
+    let file = launch_file(&dir, 0.1, BUILTIN, "mode = \"serve\"");
     // A PATH without `rerun` (the tests' venv has one).
     let stderr = launch_fails(&file, &[("PATH", "/usr/bin:/bin")]);
     assert!(
@@ -451,7 +451,7 @@ fn a_viewer_mode_that_cannot_work_is_refused_before_the_run_starts() {
     // Connect with nothing listening: refused the same way.
     let file = launch_file(
         &dir,
-        0.05,
+        0.1,
         BUILTIN,
         "mode = \"connect\"\nurl = \"rerun+http://127.0.0.1:9/proxy\"",
     );
@@ -549,9 +549,7 @@ fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
     );
     let rheology: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("rheology.json")).unwrap()).unwrap();
-    assert_eq!(
-        rheology["window"],
-        serde_json::json!([0.1, 0.3]),
-        "{rheology}"
-    );
+    let window = rheology["window"].as_array().unwrap();
+    let (from, to) = (window[0].as_f64().unwrap(), window[1].as_f64().unwrap());
+    assert!(from == 0.1 && (to - 0.3).abs() < 1e-12, "{rheology}");
 }
