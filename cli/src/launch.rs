@@ -52,7 +52,14 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         .run_dir
         .clone()
         .unwrap_or_else(|| launch.run.output_dir.join(&run));
-    std::fs::create_dir_all(&run_dir).with_context(|| run_dir.display().to_string())?;
+    std::fs::create_dir_all(&run_dir).with_context(|| {
+        format!(
+            "{}: cannot make the run directory there; nothing was run: give [run] output_dir \
+             in {} (or --run-dir) a folder you can write",
+            run_dir.display(),
+            args.file.display()
+        )
+    })?;
     let config = run_dir.join("launch.toml");
     std::fs::write(&config, &launch.text).with_context(|| config.display().to_string())?;
     let log = run_dir.join("frames.mcap");

@@ -553,3 +553,28 @@ fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
     let (from, to) = (window[0].as_f64().unwrap(), window[1].as_f64().unwrap());
     assert!(from == 0.1 && (to - 0.3).abs() < 1e-12, "{rheology}");
 }
+
+/// A launch whose output folder cannot be written stops before anything
+/// starts, and says which key to change.
+#[test]
+fn a_launch_into_a_folder_that_cannot_be_written_says_which_key_to_change() {
+    let dir = scratch("launch-read-only");
+    // A folder under a regular file cannot be made, whoever runs the test.
+    std::fs::write(dir.join("a-file"), b"").unwrap();
+    let file = dir.join("launch.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[run]\nname = \"ro\"\noutput_dir = \"{}\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrain = 0.1\n\n[viewer]\nmode = \"off\"\n",
+            dir.join("a-file/runs").display()
+        ),
+    )
+    .unwrap();
+    let stderr = launch_fails(&file, &[]);
+    assert!(
+        stderr.contains(
+            "cannot make the run directory there; nothing was run: give [run] output_dir"
+        ),
+        "{stderr}"
+    );
+}
