@@ -17,6 +17,15 @@ pub struct Fft2 {
     inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
 }
 
+/// `to[i * ng + j] = from[j * ng + i]`.
+fn transpose(from: &[Complex<f64>], to: &mut [Complex<f64>], ng: usize) {
+    for (j, row) in from.chunks_exact(ng).enumerate() {
+        for (i, v) in row.iter().enumerate() {
+            to[i * ng + j] = *v;
+        }
+    }
+}
+
 impl Fft2 {
     pub fn new(ng: usize) -> Self {
         let mut planner = FftPlanner::new();
@@ -42,20 +51,18 @@ impl Fft2 {
 
     fn transform(&self, data: &mut [Complex<f64>], fft: &dyn rustfft::Fft<f64>) {
         let ng = self.ng;
-        // Rows (along i), then columns (along j).
-        for row in data.chunks_mut(ng) {
-            fft.process(row);
-        }
-        let mut column = vec![Complex::new(0.0, 0.0); ng];
-        for i in 0..ng {
-            for j in 0..ng {
-                column[j] = data[j * ng + i];
-            }
-            fft.process(&mut column);
-            for j in 0..ng {
-                data[j * ng + i] = column[j];
-            }
-        }
+        // One scratch for the whole transform: `process` would allocate one
+        // for each of the 2 ng lines. A batch runs the same line transform
+        // on each line in turn, so the result is the same to the bit.
+        let zero = Complex::new(0.0, 0.0);
+        let mut scratch = vec![zero; fft.get_inplace_scratch_len()];
+        // Rows (along i), then columns (along j), the columns as rows of
+        // the transpose.
+        fft.process_with_scratch(data, &mut scratch);
+        let mut columns = vec![zero; ng * ng];
+        transpose(data, &mut columns, ng);
+        fft.process_with_scratch(&mut columns, &mut scratch);
+        transpose(&columns, data, ng);
     }
 }
 
