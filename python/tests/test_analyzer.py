@@ -129,3 +129,20 @@ def test_a_truncated_log_gives_an_incomplete_summary_with_a_note(run_dir, tmp_pa
     summary = json.loads((tmp_path / "frame_count.json").read_text())
     assert summary["complete"] is False and "truncated" in summary["note"]
     assert 0 < summary["frames"] < 601
+
+
+def test_a_python_analyzers_window_follows_the_run_as_durians_do(run_dir, tmp_path):
+    # The run goes to strain 0.6: left out, `from` is a third into it, 0.2,
+    # the window rheology was given explicitly, so the two agree to the bit.
+    done = stress_stats("--log", str(run_dir / "frames.mcap"), "--out", str(tmp_path), "--no-publish")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "stress_stats.json").read_text())
+    rheology = json.loads((run_dir / "rheology.json").read_text())
+    assert summary["window"] == [0.2, None]
+    assert summary["sigma_xy"]["mean"] == rheology["sigma_xy"]["mean"]
+    # A start the run never reaches is refused before anything is read.
+    refused = stress_stats("--log", str(run_dir / "frames.mcap"), "--out", str(tmp_path / "late"),
+                           "--param", "from=0.7", "--no-publish")
+    assert refused.returncode == 1
+    assert "from = 0.7: the run ends at strain 0.6" in refused.stderr, refused.stderr
+    assert not (tmp_path / "late" / "stress_stats.json").exists()

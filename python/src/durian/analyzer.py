@@ -138,6 +138,30 @@ class Analyzer:
 
     def __init__(self, params=None):
         self.params = self.check_params(params or {})
+        # The window keys left out follow the run (`fit_to_run`).
+        self._given = set(params or {})
+
+    def fit_to_run(self, run):
+        """The window keys `from` and `to` left out, set from the run as
+        durian's own analyzers set theirs: a run sheared from S0 to S is
+        analysed over its last two thirds, S0 + (S - S0)/3 .. S (0.5 .. 1.5
+        for the default shear to 1.5). A `to` whose default is infinite
+        (the rest of the run) stays so. A `from` at or past the run's end
+        is refused (ValueError)."""
+        s0, s = run.initial_strain, run.target_strain
+        if not (math.isfinite(s0) and math.isfinite(s) and s > s0):
+            return
+        if "from" in self.defaults:
+            if "from" not in self._given:
+                self.params["from"] = float(f"{s0 + (s - s0) / 3:.11e}")
+            elif self.params["from"] >= s:
+                raise ValueError(
+                    f"from = {self.params['from']}: the run ends at strain {s}, so this window holds no frame; "
+                    f"give from below {s}, or leave the window's keys out: it then follows the run "
+                    "(its last two thirds)")
+        default_to = self.defaults.get("to")
+        if isinstance(default_to, (int, float)) and math.isfinite(default_to) and "to" not in self._given:
+            self.params["to"] = s
 
     @classmethod
     def check_params(cls, given: dict) -> dict:
@@ -258,6 +282,7 @@ class Analyzer:
                 messages = source.messages
                 items = source
                 bus_id = live
+            self.fit_to_run(source.run)
         except (OSError, LiveError, ValueError) as e:
             print(f"{name}: {e}", file=sys.stderr)
             return EXIT_FAILED
