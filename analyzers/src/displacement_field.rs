@@ -22,7 +22,7 @@ use crate::fields::parameters::{FieldParameters, GridOptions};
 use crate::fields::summary::{Fields, field_units};
 use crate::framework::params::{Documented, Key};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
-use crate::gradients::spectral_eps;
+use crate::gradients::spectral_eps_of;
 use crate::oblique_grid::ObliqueGrid;
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
@@ -390,11 +390,17 @@ impl Analyzer for DisplacementField {
             let fields = w.fields.get_or_insert_with(|| {
                 FieldSet::new(grid.ng, grid.l, &NAMES, &CORRELATED, 2.0, fit_k)
             });
-            let spectral = spectral_eps(fields.fft(), &gx, &gy, grid.ng, grid.l, grid.tilt);
-            let mut items = strain_family(&gx, &gy, &grid);
-            items.push(("eps_spectral", spectral));
-            items.extend([("ux", gx), ("uy", gy)]);
-            fields.add(items, &grid);
+            // The transforms of ux and uy serve eps by spectral derivatives
+            // and their own spectra.
+            let (fx, fy) = (fields.fft().forward(&gx), fields.fft().forward(&gy));
+            let spectral = spectral_eps_of(fields.fft(), &fx, &fy, grid.ng, grid.l, grid.tilt);
+            let mut items: Vec<_> = strain_family(&gx, &gy, &grid)
+                .into_iter()
+                .map(|(name, values)| (name, values, None))
+                .collect();
+            items.push(("eps_spectral", spectral, None));
+            items.extend([("ux", gx, Some(fx)), ("uy", gy, Some(fy))]);
+            fields.add_transformed(items, &grid);
             w.origins += 1;
         }
     }

@@ -51,9 +51,21 @@ pub fn spectral_eps(
     l: f64,
     tilt: f64,
 ) -> Vec<f64> {
+    spectral_eps_of(fft, &fft.forward(ux), &fft.forward(uy), ng, l, tilt)
+}
+
+/// [`spectral_eps`] from the transforms `fx`, `fy` of `ux`, `uy` (which the
+/// displacement's own spectra need too).
+pub fn spectral_eps_of(
+    fft: &crate::spectra::Fft2,
+    fx: &[rustfft::num_complex::Complex<f64>],
+    fy: &[rustfft::num_complex::Complex<f64>],
+    ng: usize,
+    l: f64,
+    tilt: f64,
+) -> Vec<f64> {
     use crate::spectra::{signed, wavevector};
     use rustfft::num_complex::Complex;
-    let (fx, fy) = (fft.forward(ux), fft.forward(uy));
     let nyquist = |k: usize| ng.is_multiple_of(2) && k == ng / 2;
     let mut e = vec![Complex::new(0.0, 0.0); ng * ng];
     for q in 0..ng {

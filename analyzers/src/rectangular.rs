@@ -211,11 +211,23 @@ pub fn correlation_and_spectrum(
     tilt: f64,
     correlate: bool,
 ) -> (Option<Vec<f64>>, Vec<f64>, f64) {
-    let f = fft.forward(values);
+    correlation_and_spectrum_of(fft, &fft.forward(values), values, ng, l, tilt, correlate)
+}
+
+/// [`correlation_and_spectrum`] of a field whose transform `f` is made.
+pub fn correlation_and_spectrum_of(
+    fft: &Fft2,
+    f: &[Complex<f64>],
+    values: &[f64],
+    ng: usize,
+    l: f64,
+    tilt: f64,
+    correlate: bool,
+) -> (Option<Vec<f64>>, Vec<f64>, f64) {
     let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
     let c =
-        correlate.then(|| correlation_map(&crate::spectra::correlation_of(fft, &f), ng, l, tilt));
-    (c, spectrum_map(&f, mean_square, ng, l, tilt), mean_square)
+        correlate.then(|| correlation_map(&crate::spectra::correlation_of(fft, f), ng, l, tilt));
+    (c, spectrum_map(f, mean_square, ng, l, tilt), mean_square)
 }
 
 #[cfg(test)]

@@ -8,10 +8,11 @@ use super::summary::{Correlation, FieldSummary, Fields, Pairs};
 
 use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;
-use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
+use crate::rectangular::{MapMean, correlation_and_spectrum_of, half, ray};
 use crate::spectra::Fft2;
 use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
+use rustfft::num_complex::Complex;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8};
 
 /// The rotated-shear angles of the thesis (Figs 3.12-3.13, 4.15-4.16).
@@ -41,6 +42,10 @@ struct Field {
 /// One field of a frame after its transforms: index, values, correlation
 /// map (if wanted), spectrum map, the field's mean square.
 type Transformed = (usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>, f64);
+
+/// One field of a frame to add: its name, its values on the grid and, if
+/// made already, its transform.
+pub type Item<'a> = (&'a str, Vec<f64>, Option<Vec<Complex<f64>>>);
 
 /// A named family of fields on the grid of one run (fixed `L` and `ng`).
 pub struct FieldSet {
@@ -102,6 +107,16 @@ impl FieldSet {
     /// transforms run in parallel; they are added in order, so the result
     /// does not depend on the thread count.
     pub fn add(&mut self, items: Vec<(&str, Vec<f64>)>, grid: &ObliqueGrid) {
+        let items = items
+            .into_iter()
+            .map(|(name, values)| (name, values, None))
+            .collect();
+        self.add_transformed(items, grid);
+    }
+
+    /// [`FieldSet::add`] with the transforms already made for some fields
+    /// (`Some(transform)`): the same transform is not made twice.
+    pub fn add_transformed(&mut self, items: Vec<Item<'_>>, grid: &ObliqueGrid) {
         use rayon::prelude::*;
         assert_eq!(grid.ng, self.ng, "one grid size per run");
         let (fft, ng, l) = (&self.fft, self.ng, self.l);
@@ -114,10 +129,18 @@ impl FieldSet {
         };
         let done: Vec<Transformed> = items
             .into_par_iter()
-            .map(|(name, values)| {
+            .map(|(name, values, transform)| {
                 let k = index(name);
-                let (c, s, ms) =
-                    correlation_and_spectrum(fft, &values, ng, l, grid.tilt, fields[k].correlate);
+                let f = transform.unwrap_or_else(|| fft.forward(&values));
+                let (c, s, ms) = correlation_and_spectrum_of(
+                    fft,
+                    &f,
+                    &values,
+                    ng,
+                    l,
+                    grid.tilt,
+                    fields[k].correlate,
+                );
                 (k, values, c, s, ms)
             })
             .collect();
@@ -465,7 +488,14 @@ mod tests {
                 .find(|f| f.0 == "eps")
                 .unwrap()
                 .1;
-            let (c, _, _) = correlation_and_spectrum(&Fft2::new(48), eps, 48, l, tilt, true);
+            let (c, _, _) = crate::rectangular::correlation_and_spectrum(
+                &Fft2::new(48),
+                eps,
+                48,
+                l,
+                tilt,
+                true,
+            );
             let c = c.unwrap();
             // C_eps on a ring of radius 12 grid steps (6 length units, past the core).
             let at = |theta: f64| ray(&c, 48, theta, 12)[0].1;
