@@ -7,6 +7,7 @@
 //! gradient is the whole displacement: no affine part to remove.
 
 use crate::framework::params::STEADY_FROM;
+use crate::framework::params::{Documented, FROM, Key, TO_OPEN};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::nan_as_null::{nan_if_null, nans_if_null};
 use crate::stats::LogBins;
@@ -59,21 +60,21 @@ impl Default for Parameters {
     }
 }
 
-impl crate::framework::params::Documented for Parameters {
-    const KEYS: &'static [crate::framework::params::Key] = &[
-        crate::framework::params::FROM,
-        crate::framework::params::TO_OPEN,
-        crate::framework::params::Key::new(
+impl Documented for Parameters {
+    const KEYS: &'static [Key] = &[
+        FROM,
+        TO_OPEN,
+        Key::new(
             "plateau_from",
             "strain",
             "windows dgamma from this one on make the plateau of <dy^2>/(2 dgamma), D_e",
         ),
-        crate::framework::params::Key::new(
+        Key::new(
             "max_window",
             "strain",
             "the longest strain window dgamma measured",
         ),
-        crate::framework::params::Key::new(
+        Key::new(
             "windows",
             "strain",
             "the windows dgamma whose displacement distribution P(|dy|) is kept",

@@ -18,11 +18,11 @@
 //! the short frame intervals so no window's displacement wraps.
 
 use crate::fields::accumulators::{FieldSet, TAU_ANGLES, strain_family};
-use crate::fields::parameters::{FieldParameters, GridOptions};
+use crate::fields::parameters::{FieldParameters, GridOptions, keys};
 use crate::fields::summary::{Fields, field_units};
-use crate::framework::params::{Documented, Key};
+use crate::framework::params::{Documented, FROM, Key, TO};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
-use crate::gradients::spectral_eps_of;
+use crate::gradients::spectral_eps;
 use crate::oblique_grid::ObliqueGrid;
 use crate::stats::PowerLaw;
 use durian_schema::v1::{Frame, RunInfo};
@@ -104,28 +104,25 @@ impl Default for Parameters {
 }
 
 impl Documented for Parameters {
-    const KEYS: &'static [Key] = &{
-        let f = crate::fields::parameters::KEYS;
-        [
-            f[0],
-            f[1],
-            Key::new(
-                "stride",
-                "",
-                "every stride-th frame of the window is a time origin",
-            ),
-            f[3],
-            f[4],
-            f[5],
-            f[6],
-            f[7],
-            Key::new(
-                "windows",
-                "strain",
-                "the strain windows dgamma over which displacements are taken",
-            ),
-        ]
-    };
+    const KEYS: &'static [Key] = &[
+        FROM,
+        TO,
+        Key::new(
+            "stride",
+            "",
+            "every stride-th frame of the window is a time origin",
+        ),
+        keys::SPACING,
+        keys::MARGIN,
+        keys::FIT_KMIN,
+        keys::FIT_KMAX,
+        keys::MAP_EVERY,
+        Key::new(
+            "windows",
+            "strain",
+            "the strain windows dgamma over which displacements are taken",
+        ),
+    ];
 }
 
 /// displacement_field.json.
@@ -393,7 +390,7 @@ impl Analyzer for DisplacementField {
             // The transforms of ux and uy serve eps by spectral derivatives
             // and their own spectra.
             let (fx, fy) = (fields.fft().forward(&gx), fields.fft().forward(&gy));
-            let spectral = spectral_eps_of(fields.fft(), &fx, &fy, grid.ng, grid.l, grid.tilt);
+            let spectral = spectral_eps(fields.fft(), &fx, &fy, grid.ng, grid.l, grid.tilt);
             let mut items: Vec<_> = strain_family(&gx, &gy, &grid)
                 .into_iter()
                 .map(|(name, values)| (name, values, None))

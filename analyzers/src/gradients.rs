@@ -43,20 +43,9 @@ pub fn strain_fields(ux: &[f64], uy: &[f64], ng: usize, l: f64, tilt: f64) -> [V
 /// differences of [`strain_fields`] multiply each derivative by
 /// `sin(k.a) / (k.a)` along the grid step `a`, which steepens S_eps by
 /// about -0.3 in slope over 0.5 <= k <= 2.5 at the default spacing.
+/// From the transforms `fx`, `fy` of `ux`, `uy` (`fft.forward`), which the
+/// displacement's own spectra need too.
 pub fn spectral_eps(
-    fft: &crate::spectra::Fft2,
-    ux: &[f64],
-    uy: &[f64],
-    ng: usize,
-    l: f64,
-    tilt: f64,
-) -> Vec<f64> {
-    spectral_eps_of(fft, &fft.forward(ux), &fft.forward(uy), ng, l, tilt)
-}
-
-/// [`spectral_eps`] from the transforms `fx`, `fy` of `ux`, `uy` (which the
-/// displacement's own spectra need too).
-pub fn spectral_eps_of(
     fft: &crate::spectra::Fft2,
     fx: &[rustfft::num_complex::Complex<f64>],
     fy: &[rustfft::num_complex::Complex<f64>],
@@ -149,7 +138,7 @@ mod tests {
             let want = sample(ng, l, tilt, |x, y| {
                 0.5 * (a.1 * (a.0 * x + a.1 * y).cos() - 0.5 * b.0 * (b.0 * x + b.1 * y).sin())
             });
-            let eps = spectral_eps(&fft, &ux, &uy, ng, l, tilt);
+            let eps = spectral_eps(&fft, &fft.forward(&ux), &fft.forward(&uy), ng, l, tilt);
             let worst = eps
                 .iter()
                 .zip(&want)
@@ -166,7 +155,14 @@ mod tests {
             let ux = vec![0.0; ng * ng];
             let power = |f: &[f64]| f.iter().map(|v| v * v).sum::<f64>();
             let fd = power(&strain_fields(&ux, &uy, ng, l, 0.0)[0]);
-            let exact = power(&spectral_eps(&fft, &ux, &uy, ng, l, 0.0));
+            let exact = power(&spectral_eps(
+                &fft,
+                &fft.forward(&ux),
+                &fft.forward(&uy),
+                ng,
+                l,
+                0.0,
+            ));
             let filter = ((kx * h).sin() / (kx * h)).powi(2);
             assert!(
                 (fd / exact - filter).abs() < 1e-9,

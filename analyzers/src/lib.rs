@@ -49,8 +49,9 @@ mod tests {
     #[test]
     fn every_analyzer_documents_exactly_the_keys_of_its_parameters() {
         for r in super::REGISTRY {
-            let mut documented: Vec<&str> = (r.parameters)().iter().map(|(k, _)| k.name).collect();
-            let mut actual = (r.default_keys)();
+            let mut documented: Vec<&str> = r.keys.iter().map(|k| k.name).collect();
+            let defaults = (r.defaults)();
+            let mut actual: Vec<&str> = defaults.keys().map(String::as_str).collect();
             documented.sort_unstable();
             actual.sort_unstable();
             assert_eq!(
@@ -58,7 +59,7 @@ mod tests {
                 "{}: Documented::KEYS against the struct's keys",
                 r.name
             );
-            for (key, default) in (r.parameters)() {
+            for (key, default) in r.parameters() {
                 assert!(
                     !key.about.is_empty(),
                     "{}.{} says nothing",

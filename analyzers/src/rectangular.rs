@@ -201,21 +201,10 @@ fn snap(v: f64) -> f64 {
 }
 
 /// One frame's spectrum of a field, and its correlation if `correlate`,
-/// from one forward FFT, with the field's mean square `<f.f>` that
+/// from its transform `f` (`fft.forward(values)`, made by the caller, which
+/// may need it for more), with the field's mean square `<f.f>` that
 /// normalises the spectrum.
 pub fn correlation_and_spectrum(
-    fft: &Fft2,
-    values: &[f64],
-    ng: usize,
-    l: f64,
-    tilt: f64,
-    correlate: bool,
-) -> (Option<Vec<f64>>, Vec<f64>, f64) {
-    correlation_and_spectrum_of(fft, &fft.forward(values), values, ng, l, tilt, correlate)
-}
-
-/// [`correlation_and_spectrum`] of a field whose transform `f` is made.
-pub fn correlation_and_spectrum_of(
     fft: &Fft2,
     f: &[Complex<f64>],
     values: &[f64],
@@ -283,7 +272,8 @@ mod tests {
         let mut mean = MapMean::new(ng * ng);
         for tilt in [0.0, 0.25 * l, -0.5 * l] {
             let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-            let (_, s, _) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
+            let (_, s, _) =
+                correlation_and_spectrum(&fft, &fft.forward(&field), &field, ng, l, tilt, false);
             mean.add(&s);
         }
         let s = mean.mean();
@@ -307,7 +297,8 @@ mod tests {
         let (kx, ky) = wavevector(1, 2, l, tilt);
         let fft = Fft2::new(ng);
         let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-        let (_, s, _) = correlation_and_spectrum(&fft, &field, ng, l, tilt, false);
+        let (_, s, _) =
+            correlation_and_spectrum(&fft, &fft.forward(&field), &field, ng, l, tilt, false);
         let h = half(ng);
         let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
         // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.

@@ -4,6 +4,7 @@
 //! against strain; the mean of each over the steady-state window (default
 //! strain 0.5 to 1.5, the thesis's) with a block-averaged standard error.
 
+use crate::framework::params::{Documented, FROM, Key, TO};
 use crate::framework::params::{STEADY_FROM, STEADY_TO, check_window};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::stats::{BlockMean, block_mean};
@@ -31,11 +32,11 @@ impl Default for Parameters {
     }
 }
 
-impl crate::framework::params::Documented for Parameters {
-    const KEYS: &'static [crate::framework::params::Key] = &[
-        crate::framework::params::FROM,
-        crate::framework::params::TO,
-        crate::framework::params::Key::new(
+impl Documented for Parameters {
+    const KEYS: &'static [Key] = &[
+        FROM,
+        TO,
+        Key::new(
             "every",
             "",
             "one point of the stress series per this many observables records",

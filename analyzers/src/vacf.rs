@@ -7,6 +7,7 @@
 //! with the same [`Autocorrelation`].
 
 use crate::framework::params::STEADY_FROM;
+use crate::framework::params::{Documented, FROM, Key, TO_OPEN};
 use crate::framework::{Analyzer, Coverage, Emitter, ParamError, Units};
 use crate::nan_as_null::nans_if_null;
 use crate::windows::MultiTau;
@@ -123,11 +124,11 @@ impl Default for Parameters {
     }
 }
 
-impl crate::framework::params::Documented for Parameters {
-    const KEYS: &'static [crate::framework::params::Key] = &[
-        crate::framework::params::FROM,
-        crate::framework::params::TO_OPEN,
-        crate::framework::params::Key::new(
+impl Documented for Parameters {
+    const KEYS: &'static [Key] = &[
+        FROM,
+        TO_OPEN,
+        Key::new(
             "max_window",
             "strain",
             "the longest strain window dgamma of C'_vy",

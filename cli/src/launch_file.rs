@@ -405,12 +405,11 @@ impl Launch {
                 // Building it checks the parameters now, not mid-run, with
                 // the window the run will give it. A run continued from a
                 // packing starts at that packing's strain, known only later.
-                let fitted = match (sim.params.packing.is_none(), sim.params.steps.is_none()) {
-                    (true, true) if sim.params.shear_rate > 0.0 => {
-                        let end = sim.params.strain;
-                        params::fit_to_run(&table, reg.keys, 0.0, end)
-                    }
-                    _ => Ok(table.clone()),
+                let p = &sim.params;
+                let fitted = if p.packing.is_none() && p.steps.is_none() && p.shear_rate > 0.0 {
+                    params::fit_to_run(&table, reg.keys, 0.0, p.strain)
+                } else {
+                    Ok(table.clone())
                 };
                 if let Err(e) = fitted.and_then(|fitted| (reg.build)(&fitted).map(drop)) {
                     let place = e

@@ -122,7 +122,7 @@ fn parameters_page() -> String {
 /// One analyzer's parameters as a Markdown table.
 fn table(r: &Registration) -> String {
     let mut t = String::from("| key | default | unit | meaning |\n| --- | --- | --- | --- |\n");
-    for (key, default) in (r.parameters)() {
+    for (key, default) in r.parameters() {
         let unit = if key.unit.is_empty() { "-" } else { key.unit };
         // A bar inside a cell would end it.
         let about = key.about.replace('|', "\\|");

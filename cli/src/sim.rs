@@ -199,15 +199,28 @@ fn check_writable(dir: &Path) -> anyhow::Result<()> {
     std::fs::remove_file(&probe).map_err(cannot)
 }
 
-/// A run that could not write its output (a full disk, a file size limit)
-/// with what is kept and what to do: its log is complete up to its last
-/// closed chunk, and its checkpoint continues the run.
-fn output_failed(e: durian_sim::run::RunError, dir: &Path) -> anyhow::Error {
+/// Whether `e` is the OS's "no room" (a full disk, a quota, a file size
+/// limit) in writing the log or a checkpoint: then a resume, once there is
+/// room, completes the run. Other errors (a damaged log or checkpoint read
+/// on resume) are not helped by room.
+fn no_room(e: &durian_sim::run::RunError) -> bool {
+    use durian_schema::mcap_log::LogError;
     use durian_sim::run::RunError;
-    if !matches!(
-        e,
-        RunError::Sink(_) | RunError::Log(_) | RunError::Checkpoint(_)
-    ) {
+    use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, StorageFull};
+    let kind = match e {
+        RunError::Sink(s) => s.downcast_ref::<LogError>().and_then(LogError::io_kind),
+        RunError::Log(l) => l.io_kind(),
+        RunError::Checkpoint(c) => c.io_kind(),
+        _ => None,
+    };
+    matches!(kind, Some(StorageFull | FileTooLarge | QuotaExceeded))
+}
+
+/// A run that had no room for its output, with what is kept and what to
+/// do: its log is complete up to its last closed chunk, and its checkpoint
+/// continues the run.
+fn output_failed(e: durian_sim::run::RunError, dir: &Path) -> anyhow::Error {
+    if !no_room(&e) {
         return e.into();
     }
     let checkpoint = dir.join(run_dir::CHECKPOINT);

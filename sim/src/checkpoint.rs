@@ -49,6 +49,16 @@ pub enum CheckpointError {
     Format { path: PathBuf, why: String },
 }
 
+impl CheckpointError {
+    /// The kind of the OS's error below this one, if it is one.
+    pub fn io_kind(&self) -> Option<std::io::ErrorKind> {
+        match self {
+            Self::Io { error, .. } => Some(error.kind()),
+            Self::Format { .. } => None,
+        }
+    }
+}
+
 pub fn write(path: &Path, header: &Header, sys: &System) -> Result<(), CheckpointError> {
     let io = |error| CheckpointError::Io {
         path: path.to_path_buf(),

@@ -192,12 +192,17 @@ pub fn assert_success(out: &std::process::Output) {
     );
 }
 
-/// The `durian` Python package (`python/` of the repository).
-pub fn python_package_dir() -> PathBuf {
+/// The repository's root.
+pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .expect("the repository")
-        .join("python")
+        .to_owned()
+}
+
+/// The `durian` Python package (`python/` of the repository).
+pub fn python_package_dir() -> PathBuf {
+    repo().join("python")
 }
 
 /// The folder of the Python helpers (`tests/python`).

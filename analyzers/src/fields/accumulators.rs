@@ -8,7 +8,7 @@ use super::summary::{Correlation, FieldSummary, Fields, Pairs};
 
 use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;
-use crate::rectangular::{MapMean, correlation_and_spectrum_of, half, ray};
+use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
 use crate::spectra::Fft2;
 use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
@@ -132,7 +132,7 @@ impl FieldSet {
             .map(|(name, values, transform)| {
                 let k = index(name);
                 let f = transform.unwrap_or_else(|| fft.forward(&values));
-                let (c, s, ms) = correlation_and_spectrum_of(
+                let (c, s, ms) = correlation_and_spectrum(
                     fft,
                     &f,
                     &values,
@@ -488,8 +488,10 @@ mod tests {
                 .find(|f| f.0 == "eps")
                 .unwrap()
                 .1;
+            let fft = Fft2::new(48);
             let (c, _, _) = crate::rectangular::correlation_and_spectrum(
-                &Fft2::new(48),
+                &fft,
+                &fft.forward(eps),
                 eps,
                 48,
                 l,

@@ -59,40 +59,48 @@ impl Default for FieldParameters {
     }
 }
 
-/// The keys every field analyzer has.
-pub const KEYS: [Key; 8] = [
-    FROM,
-    TO,
-    STRIDE,
-    Key::new(
+/// The grid keys every field analyzer has.
+pub mod keys {
+    use crate::framework::params::Key;
+
+    pub const SPACING: Key = Key::new(
         "spacing",
         "small diameter",
         "grid spacing: the grid has Ng = L / spacing nodes a side",
-    ),
-    Key::new(
+    );
+    pub const MARGIN: Key = Key::new(
         "margin",
         "fraction of the cell",
         "periodic images added on each side before particles are put on the grid",
-    ),
-    Key::new(
+    );
+    pub const FIT_KMIN: Key = Key::new(
         "fit_kmin",
         "1/small diameter",
         "the power-law fits of the spectra start at this k",
-    ),
-    Key::new(
+    );
+    pub const FIT_KMAX: Key = Key::new(
         "fit_kmax",
         "1/small diameter",
         "the power-law fits of the spectra end at this k",
-    ),
-    Key::new(
+    );
+    pub const MAP_EVERY: Key = Key::new(
         "map_every",
         "",
         "maps at every map_every-th report and at the end; 0: at the end only",
-    ),
-];
+    );
+}
 
 impl Documented for FieldParameters {
-    const KEYS: &'static [Key] = &KEYS;
+    const KEYS: &'static [Key] = &[
+        FROM,
+        TO,
+        STRIDE,
+        keys::SPACING,
+        keys::MARGIN,
+        keys::FIT_KMIN,
+        keys::FIT_KMAX,
+        keys::MAP_EVERY,
+    ];
 }
 
 impl FieldParameters {

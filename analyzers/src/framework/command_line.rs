@@ -4,7 +4,7 @@
 //! launch file starts either the same way.
 
 use super::drive::{RunOptions, run};
-use super::{Analyzer, Params, Registration};
+use super::{Analyzer, ParamError, Params, Registration};
 use clap::{Args, CommandFactory, FromArgMatches, Parser};
 use durian_schema::source::{FrameSource, LiveSource, ReplaySource, Streams};
 use std::path::{Path, PathBuf};
@@ -134,7 +134,7 @@ fn params_in_launch_file(path: &Path, name: &str) -> Result<Params, CommandError
 /// Builds analyzer `name` from `args`' parameters and runs it over the run
 /// `args` name; `Ok` once the run was read to its end.
 pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(), CommandError> {
-    let (name, build, analyzer_keys) = (analyzer.name, analyzer.build, analyzer.keys);
+    let (name, build) = (analyzer.name, analyzer.build);
     let params = args.params(name)?;
     if let Some(n) = args.threads {
         // The global pool can be set once per process; a second analyzer
@@ -143,8 +143,9 @@ pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(),
             .num_threads(n.into())
             .build_global();
     }
-    let mut analyzer =
-        build(&params).map_err(|e| CommandError::failed(format!("analyzer {name}: {e}")))?;
+    let refused = |e: ParamError| CommandError::failed(format!("analyzer {name}: {e}"));
+    // Checked before a live run is waited for; built once the run is known.
+    build(&params).map_err(refused)?;
     let fail = |e: &dyn std::fmt::Display| CommandError::failed(e.to_string());
     let (mut source, dir): (Box<dyn FrameSource>, PathBuf) = match (&args.log, &args.live) {
         (Some(log), None) => {
@@ -169,15 +170,14 @@ pub fn run_from_args(analyzer: &Registration, args: &AnalyzerArgs) -> Result<(),
     // The window keys the parameters leave out follow the run, and a
     // window it never reaches is named now rather than after the whole log.
     let info = source.run_info();
-    super::params::fit_to_run(
+    let mut analyzer = super::params::fit_to_run(
         &params,
-        analyzer_keys,
+        analyzer.keys,
         info.initial_strain,
         info.target_strain,
     )
     .and_then(|fitted| build(&fitted))
-    .map(|built| analyzer = built)
-    .map_err(|e| CommandError::failed(format!("analyzer {name}: {e}")))?;
+    .map_err(refused)?;
     let options = RunOptions {
         report_strain: args.report_strain,
         publish: !args.no_publish,

@@ -229,13 +229,10 @@ pub struct Registration {
     pub name: &'static str,
     pub about: &'static str,
     pub build: fn(&Params) -> Result<Box<dyn Driven>, ParamError>,
-    /// Its parameters' keys.
+    /// Its parameters' keys, with their units and meanings.
     pub keys: &'static [params::Key],
-    /// Its parameters' keys with their defaults, for the guide's tables.
-    pub parameters: fn() -> Vec<(params::Key, String)>,
-    /// The keys of its serialised default parameters (checked against
-    /// `parameters` by a test).
-    pub default_keys: fn() -> Vec<String>,
+    /// Its default parameters.
+    pub defaults: fn() -> Params,
 }
 
 impl Registration {
@@ -246,9 +243,13 @@ impl Registration {
             about,
             build: build::<A>,
             keys: <A::Parameters as params::Documented>::KEYS,
-            parameters: params::defaults::<A::Parameters>,
-            default_keys: params::default_keys::<A::Parameters>,
+            defaults: params::default_table::<A::Parameters>,
         }
+    }
+
+    /// Each parameter with its default, as the guide's tables show them.
+    pub fn parameters(&self) -> Vec<(params::Key, String)> {
+        params::documented(self.keys, &(self.defaults)())
     }
 }
 

@@ -192,27 +192,26 @@ pub trait Documented: Default + Serialize {
     const KEYS: &'static [Key];
 }
 
-/// Every key of `P` with its default as TOML writes it.
-pub fn defaults<P: Documented>() -> Vec<(Key, String)> {
-    let table = toml::Table::try_from(P::default()).expect("parameters serialise as a TOML table");
-    P::KEYS
-        .iter()
+/// `P`'s defaults as a TOML table.
+pub fn default_table<P: Documented>() -> Params {
+    Params::try_from(P::default()).expect("parameters serialise as a TOML table")
+}
+
+/// Each of `keys` with its default as the guide shows it: where it follows
+/// the run, what it follows; else its value in `defaults` (`(none)` if
+/// that has none).
+pub fn documented(keys: &[Key], defaults: &Params) -> Vec<(Key, String)> {
+    keys.iter()
         .map(|key| {
             let value = match key.from_run {
                 Some(at) => at.describe().to_owned(),
-                None => table
+                None => defaults
                     .get(key.name)
                     .map_or_else(|| "(none)".to_owned(), |v| format!("`{v}`")),
             };
             (*key, value)
         })
         .collect()
-}
-
-/// The names of the keys of `P`'s serialised default, in its order.
-pub fn default_keys<P: Documented>() -> Vec<String> {
-    let table = toml::Table::try_from(P::default()).expect("parameters serialise as a TOML table");
-    table.keys().cloned().collect()
 }
 
 /// The keys of the steady-state window.

@@ -107,11 +107,11 @@ pub struct BusPublisher {
     ),
 }
 
-/// The processes of the other simulator nodes on `service`: those that
-/// publish a run under the same id.
 /// The name of a publishing node (`durian sim --publish`, `durian bus play`).
 const SIMULATOR_NODE: &str = "durian-sim";
 
+/// The processes of the other simulator nodes on `service`: those that
+/// publish a run under the same id.
 fn publishing_processes(service: &FrameService, ours: &Node<Ipc>) -> Vec<u32> {
     let mut pids = Vec::new();
     let _ = service.nodes(|state| {

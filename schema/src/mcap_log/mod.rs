@@ -220,6 +220,20 @@ pub enum LogError {
     Incomplete { path: PathBuf, why: String },
 }
 
+impl LogError {
+    /// The kind of the OS's error below this one, if it is one.
+    pub fn io_kind(&self) -> Option<std::io::ErrorKind> {
+        match self {
+            Self::Io { error, .. }
+            | Self::Mcap {
+                error: mcap::McapError::Io(error),
+                ..
+            } => Some(error.kind()),
+            _ => None,
+        }
+    }
+}
+
 /// The `RunInfo`'s scalar fields as MCAP metadata (string to string), for tools
 /// that list metadata without decoding protobuf.
 pub fn run_metadata(run: &RunInfo) -> std::collections::BTreeMap<String, String> {

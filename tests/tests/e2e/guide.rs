@@ -6,15 +6,11 @@
 //! where `.ci/run` installs it, or on PATH); without it the build test says
 //! so and is skipped, unless DURIAN_REQUIRE_MDBOOK=1 (CI sets it).
 
-use durian_tests::{assert_success, durian_bin, scratch};
+use durian_tests::{assert_success, durian_bin, repo, scratch};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 fn mdbook() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("DURIAN_MDBOOK") {
@@ -44,13 +40,16 @@ fn attributes<'a>(html: &'a str, attr: &str) -> Vec<&'a str> {
 /// Links of a page that lead nowhere: a file that does not exist, or an
 /// anchor that the target page does not have.
 fn broken_links(book: &Path) -> Vec<String> {
-    let mut pages = BTreeMap::new();
-    for entry in walk(book) {
-        if entry.extension().is_some_and(|e| e == "html") {
-            let text = std::fs::read_to_string(&entry).unwrap();
-            pages.insert(entry, text);
-        }
-    }
+    let book = book.canonicalize().unwrap();
+    // Pages by their canonical path, as links are resolved to.
+    let pages: BTreeMap<PathBuf, String> = walk(&book)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "html"))
+        .map(|p| {
+            let text = std::fs::read_to_string(&p).unwrap();
+            (p.canonicalize().unwrap(), text)
+        })
+        .collect();
     let ids: BTreeMap<&PathBuf, BTreeSet<&str>> = pages
         .iter()
         .map(|(p, t)| (p, attributes(t, "id").into_iter().collect()))
@@ -79,18 +78,12 @@ fn broken_links(book: &Path) -> Vec<String> {
                 broken.push(format!("{}: {href} (no such file)", page.display()));
                 continue;
             };
-            if !target.starts_with(book.canonicalize().unwrap()) {
+            if !target.starts_with(&book) {
                 broken.push(format!("{}: {href} (outside the book)", page.display()));
                 continue;
             }
-            if !anchor.is_empty() {
-                let found = ids
-                    .iter()
-                    .find(|(p, _)| p.canonicalize().ok().as_ref() == Some(&target))
-                    .is_some_and(|(_, ids)| ids.contains(anchor));
-                if !found {
-                    broken.push(format!("{}: {href} (no such anchor)", page.display()));
-                }
+            if !anchor.is_empty() && !ids.get(&target).is_some_and(|ids| ids.contains(anchor)) {
+                broken.push(format!("{}: {href} (no such anchor)", page.display()));
             }
         }
     }
@@ -183,19 +176,25 @@ fn every_link_of_the_readme_resolves() {
     );
 }
 
+/// The viewer's page of the command reference, which the CLI's unit test
+/// cannot make (it needs the viewer's binary): what `durian reference`
+/// writes with this build's viewer beside it.
 #[test]
 fn the_viewer_s_reference_page_is_this_build_s() {
-    let viewer = durian_bin().with_file_name("durian-viewer");
-    let out = Command::new(&viewer)
-        .arg("--markdown-help")
+    let dir = scratch("guide-reference");
+    let out = Command::new(durian_bin())
+        .arg("reference")
+        .arg("--out")
+        .arg(&*dir)
         .output()
         .unwrap();
     assert_success(&out);
     let page = repo().join("docs/src/reference/viewer.md");
     let checked_in = std::fs::read_to_string(&page).unwrap_or_default();
+    let written = std::fs::read_to_string(dir.join("viewer.md")).unwrap();
     assert!(
-        checked_in.ends_with(&*String::from_utf8_lossy(&out.stdout)),
-        "{} differs from `durian-viewer --markdown-help`: run \
+        checked_in == written,
+        "{} differs from what `durian reference` writes: run \
          `target/release/durian reference --out docs/src/reference` and commit it",
         page.display()
     );
@@ -256,7 +255,6 @@ fn the_guide_s_runnable_blocks_run() {
                 .args(["-euo", "pipefail", "-c", &block])
                 .current_dir(&dir)
                 .env("PATH", &path)
-                .env("DURIAN_REPO", repo())
                 .stdout(std::process::Stdio::piped())
                 .stderr(std::process::Stdio::piped())
                 .spawn()

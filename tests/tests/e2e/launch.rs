@@ -3,14 +3,10 @@
 //! analyzers in Rust and Python.
 
 use durian_schema::mcap_log::LogReader;
-use durian_tests::{assert_success, durian_bin, python, scratch};
+use durian_tests::{assert_success, durian_bin, python, repo, scratch};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 /// The `rerun` CLI of the test environment (PyPI rerun-sdk, next to its python).
 fn rerun_cli() -> PathBuf {
@@ -532,8 +528,7 @@ fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
     for entry in std::fs::read_dir(&run).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "json") {
-            let summary: serde_json::Value =
-                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            let summary = json(&path);
             assert!(
                 summary.get("no_data").is_none(),
                 "{}: {summary}",
@@ -547,8 +542,7 @@ fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
         analyzers, 7,
         "every analyzer of the default launch wrote its summary"
     );
-    let rheology: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("rheology.json")).unwrap()).unwrap();
+    let rheology = json(&run.join("rheology.json"));
     let window = rheology["window"].as_array().unwrap();
     let (from, to) = (window[0].as_f64().unwrap(), window[1].as_f64().unwrap());
     assert!(from == 0.1 && (to - 0.3).abs() < 1e-12, "{rheology}");
@@ -559,17 +553,10 @@ fn the_default_launch_shortened_to_strain_0_3_gives_every_result() {
 #[test]
 fn a_launch_into_a_folder_that_cannot_be_written_says_which_key_to_change() {
     let dir = scratch("launch-read-only");
-    // A folder under a regular file cannot be made, whoever runs the test.
-    std::fs::write(dir.join("a-file"), b"").unwrap();
-    let file = dir.join("launch.toml");
-    std::fs::write(
-        &file,
-        format!(
-            "[run]\nname = \"ro\"\noutput_dir = \"{}\"\n\n[sim]\nn = 300\nshear_rate = 1e-2\nstrain = 0.1\n\n[viewer]\nmode = \"off\"\n",
-            dir.join("a-file/runs").display()
-        ),
-    )
-    .unwrap();
+    // The launch's output folder, runs/, is a regular file: no folder can
+    // be made under it, whoever runs the test.
+    std::fs::write(dir.join("runs"), b"").unwrap();
+    let file = launch_file(&dir, 0.1, "", "mode = \"off\"");
     let stderr = launch_fails(&file, &[]);
     assert!(
         stderr.contains(

@@ -10,7 +10,7 @@
 //! taken from DURIAN_NODE_MODULES); without them it says so and is skipped,
 //! unless DURIAN_TEST_SCREENSHOT=1 (CI sets it) makes a missing piece fail.
 
-use durian_tests::{assert_success, durian_bin, python, scratch, target_tmp};
+use durian_tests::{assert_success, durian_bin, python, repo, scratch, target_tmp};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -95,10 +95,6 @@ const BROWSER_BOUND: Duration = Duration::from_secs(240 + 120);
 /// The `rerun` CLI of the test environment (PyPI rerun-sdk, next to its python).
 fn rerun_cli() -> PathBuf {
     python().parent().expect("venv bin").join("rerun")
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
 /// A process in its own process group, stopped with its whole group when
