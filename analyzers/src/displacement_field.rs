@@ -37,6 +37,8 @@ struct Window {
     /// As asked for, and as measured (a whole number of frame intervals).
     asked: f64,
     lag: usize,
+    /// Frames between successive time origins.
+    spacing: u64,
     origins: u64,
     fields: Option<FieldSet>,
 }
@@ -58,6 +60,7 @@ pub struct DisplacementField {
     from: f64,
     to: f64,
     stride: u64,
+    overlap: f64,
     map_every: u64,
     grid: GridOptions,
     windows: Vec<Window>,
@@ -84,7 +87,17 @@ pub struct Parameters {
     pub map_every: u64,
     /// The strain windows dgamma.
     pub windows: Vec<f64>,
+    /// The largest fraction of a window that the next time origin's
+    /// window shares with it.
+    pub overlap: f64,
 }
+
+/// The default of `overlap`: successive windows share at most half their
+/// strain. On the default launch's log, the 2% window's exponents and xi
+/// moved by at most 0.01 and 0.3% from those of a new origin every frame
+/// (the fits' errors are about 0.1) on a tenth of its origins; over the
+/// five default windows, about half the origins are left.
+pub const OVERLAP: f64 = 0.5;
 
 impl Default for Parameters {
     fn default() -> Self {
@@ -99,6 +112,7 @@ impl Default for Parameters {
             fit_kmax: f.fit_kmax,
             map_every: f.map_every,
             windows: WINDOWS.to_vec(),
+            overlap: OVERLAP,
         }
     }
 }
@@ -110,7 +124,7 @@ impl Documented for Parameters {
         Key::new(
             "stride",
             "",
-            "every stride-th frame of the window is a time origin",
+            "time origins lie on every stride-th frame of the steady state (further apart if overlap says so)",
         ),
         keys::SPACING,
         keys::MARGIN,
@@ -121,6 +135,11 @@ impl Documented for Parameters {
             "windows",
             "strain",
             "the strain windows dgamma over which displacements are taken",
+        ),
+        Key::new(
+            "overlap",
+            "fraction of a window",
+            "successive time origins of a window are ceil((1 - overlap) lag) frames apart (and a multiple of stride): 1 takes every frame, 0 windows that do not overlap",
         ),
     ];
 }
@@ -147,6 +166,8 @@ pub struct WindowSummary {
     pub window: f64,
     pub measured_window: f64,
     pub lag_frames: usize,
+    /// Frames between successive time origins.
+    pub origin_spacing: u64,
     pub origins: u64,
     /// xi of uy (None without a minimum of C_uy inside the box).
     pub xi: Option<f64>,
@@ -195,6 +216,15 @@ pub fn nonaffine_step(
     (dx - l * (dx / l).round(), y1 - p0.1)
 }
 
+/// The frames between a window's successive time origins: the fewest
+/// that keep two windows of `lag` frames from sharing more than `overlap`
+/// of it, rounded up to a multiple of `stride`.
+pub fn origin_spacing(lag: usize, overlap: f64, stride: u64) -> u64 {
+    // The tolerance keeps e.g. (1 - 0.9) * 10 from rounding up to 2.
+    let apart = (((1.0 - overlap) * lag as f64) - 1e-9).ceil().max(1.0) as u64;
+    apart.div_ceil(stride) * stride
+}
+
 impl DisplacementField {
     fn window_name(w: f64) -> String {
         format!("dgamma_{w}/")
@@ -214,6 +244,7 @@ impl DisplacementField {
                     window: w.asked,
                     measured_window: w.lag as f64 * self.frame_strain,
                     lag_frames: w.lag,
+                    origin_spacing: w.spacing,
                     origins: w.origins,
                     xi: field("uy").and_then(|f| f.correlation.as_ref()?.xi),
                     transverse_exponent_uy_kx: field("uy").and_then(|f| f.exponent_kx),
@@ -243,6 +274,15 @@ impl Analyzer for DisplacementField {
             map_every: c.map_every,
         }
         .check()?;
+        if !(0.0..=1.0).contains(&c.overlap) {
+            return Err(ParamError::new(
+                "overlap",
+                format!(
+                    "overlap = {}: expected a fraction of a window, 0 to 1",
+                    c.overlap
+                ),
+            ));
+        }
         if c.windows.is_empty() || !c.windows.iter().all(|&w| w > 0.0) {
             return Err(ParamError::new(
                 "windows",
@@ -256,6 +296,7 @@ impl Analyzer for DisplacementField {
             from: c.from,
             to: c.to,
             stride: c.stride,
+            overlap: c.overlap,
             map_every: c.map_every,
             grid,
             windows: c
@@ -264,6 +305,7 @@ impl Analyzer for DisplacementField {
                 .map(|asked| Window {
                     asked,
                     lag: 0,
+                    spacing: 0,
                     origins: 0,
                     fields: None,
                 })
@@ -284,6 +326,7 @@ impl Analyzer for DisplacementField {
             } else {
                 0
             };
+            w.spacing = origin_spacing(w.lag, self.overlap, self.stride);
             if w.lag == 0 {
                 self.notes.push(format!(
                     "window {} is shorter than the frame interval {}: skipped",
@@ -359,7 +402,7 @@ impl Analyzer for DisplacementField {
             // A gap in the frames (a lossy feed) must not pass for the window.
             if o.strain < self.from
                 || (f.strain - o.strain - expected).abs() > 0.25 * self.frame_strain
-                || !(o.index - 1).is_multiple_of(self.stride)
+                || !(o.index - 1).is_multiple_of(self.windows[wi].spacing)
             {
                 continue;
             }
@@ -387,17 +430,19 @@ impl Analyzer for DisplacementField {
             let fields = w.fields.get_or_insert_with(|| {
                 FieldSet::new(grid.ng, grid.l, &NAMES, &CORRELATED, 2.0, fit_k)
             });
-            // The transforms of ux and uy serve eps by spectral derivatives
-            // and their own spectra.
-            let (fx, fy) = (fields.fft().forward(&gx), fields.fft().forward(&gy));
-            let spectral = spectral_eps(fields.fft(), &fx, &fy, grid.ng, grid.l, grid.tilt);
-            let mut items: Vec<_> = strain_family(&gx, &gy, &grid)
-                .into_iter()
-                .map(|(name, values)| (name, values, None))
-                .collect();
-            items.push(("eps_spectral", spectral, None));
-            items.extend([("ux", gx, Some(fx)), ("uy", gy, Some(fy))]);
-            fields.add_transformed(items, &grid);
+            // The transforms of ux and uy (one FFT for both) serve eps by
+            // spectral derivatives and their own spectra; eps by spectral
+            // derivatives is made from its transform.
+            let fft = fields.fft();
+            let (fx, fy) = fft.forward_pair(&gx, &gy);
+            let (spectral, fs) = spectral_eps(fft, &fx, &fy, grid.ng, grid.l, grid.tilt);
+            let mut items = strain_family(&gx, &gy, &grid, fft);
+            items.extend([
+                ("eps_spectral", spectral, Some(fs)),
+                ("ux", gx, Some(fx)),
+                ("uy", gy, Some(fy)),
+            ]);
+            fields.add(items, &grid);
             w.origins += 1;
         }
     }
@@ -445,6 +490,7 @@ impl Analyzer for DisplacementField {
             ("window", "the strain window dgamma asked for".into()),
             ("measured_window", "the strain window measured: lag_frames frame intervals".into()),
             ("lag_frames", "the window in frames".into()),
+            ("origin_spacing", "frames between successive time origins of the window (from overlap and stride)".into()),
             ("origins", "time origins (frames of the steady state) averaged".into()),
             ("xi", "xi of uy: the first minimum of C_uy(x), in small diameters (null if none); inside fields: each field's".into()),
             ("transverse_exponent_uy_kx", "the fit S_uy(kx) ~ kx^exponent: as exponent_kx".into()),
@@ -469,6 +515,32 @@ mod tests {
         let (x, y) = (x - n2 * tilt, y - n2 * l);
         let s1 = (x - y / l * tilt) / l;
         (x - s1.round() * l, y)
+    }
+
+    #[test]
+    fn origins_are_spaced_so_that_windows_share_at_most_the_overlap() {
+        // The default windows at frames of 0.001: lags 1, 2, 5, 10, 20.
+        let spacing = |lag, overlap, stride| origin_spacing(lag, overlap, stride);
+        let half: Vec<u64> = [1, 2, 5, 10, 20].map(|lag| spacing(lag, 0.5, 1)).to_vec();
+        assert_eq!(half, [1, 1, 3, 5, 10]);
+        for lag in [1usize, 2, 5, 10, 20, 37] {
+            for overlap in [0.0, 0.1, 0.5, 0.9, 1.0] {
+                let apart = spacing(lag, overlap, 1) as f64;
+                // Shared: lag - apart frames of lag; one frame fewer apart
+                // would share more than the overlap.
+                let shared = |apart: f64| (lag as f64 - apart).max(0.0) / lag as f64;
+                assert!(shared(apart) <= overlap + 1e-12, "{lag} {overlap}");
+                assert!(
+                    apart == 1.0 || shared(apart - 1.0) > overlap,
+                    "{lag} {overlap}"
+                );
+            }
+        }
+        // Every frame at overlap 1, whole windows apart at 0; a multiple of stride.
+        assert_eq!(spacing(20, 1.0, 1), 1);
+        assert_eq!(spacing(20, 0.0, 1), 20);
+        assert_eq!(spacing(5, 0.5, 2), 4);
+        assert_eq!(spacing(1, 0.5, 3), 3);
     }
 
     #[test]

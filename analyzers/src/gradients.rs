@@ -10,13 +10,20 @@
 pub fn gradient(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<f64>) {
     assert_eq!(values.len(), ng * ng, "an ng x ng field");
     let h = 2.0 / ng as f64; // the central-difference span in s
-    let at = |i: usize, j: usize| values[(j % ng) * ng + (i % ng)];
+    // The periodic neighbours of each index, made once.
+    let next = |i: usize| if i + 1 == ng { 0 } else { i + 1 };
+    let prev = |i: usize| if i == 0 { ng - 1 } else { i - 1 };
     let mut dx = vec![0.0; ng * ng];
     let mut dy = vec![0.0; ng * ng];
     for j in 0..ng {
+        let (row, up, down) = (
+            &values[j * ng..][..ng],
+            &values[next(j) * ng..][..ng],
+            &values[prev(j) * ng..][..ng],
+        );
         for i in 0..ng {
-            let ds1 = (at(i + 1, j) - at(i + ng - 1, j)) / h;
-            let ds2 = (at(i, j + 1) - at(i, j + ng - 1)) / h;
+            let ds1 = (row[next(i)] - row[prev(i)]) / h;
+            let ds2 = (up[i] - down[i]) / h;
             let fx = ds1 / l;
             dx[j * ng + i] = fx;
             dy[j * ng + i] = (ds2 - tilt * fx) / l;
@@ -44,7 +51,7 @@ pub fn strain_fields(ux: &[f64], uy: &[f64], ng: usize, l: f64, tilt: f64) -> [V
 /// `sin(k.a) / (k.a)` along the grid step `a`, which steepens S_eps by
 /// about -0.3 in slope over 0.5 <= k <= 2.5 at the default spacing.
 /// From the transforms `fx`, `fy` of `ux`, `uy` (`fft.forward`), which the
-/// displacement's own spectra need too.
+/// displacement's own spectra need too. Returns eps and its transform.
 pub fn spectral_eps(
     fft: &crate::spectra::Fft2,
     fx: &[rustfft::num_complex::Complex<f64>],
@@ -52,7 +59,7 @@ pub fn spectral_eps(
     ng: usize,
     l: f64,
     tilt: f64,
-) -> Vec<f64> {
+) -> (Vec<f64>, Vec<rustfft::num_complex::Complex<f64>>) {
     use crate::spectra::{signed, wavevector};
     use rustfft::num_complex::Complex;
     let nyquist = |k: usize| ng.is_multiple_of(2) && k == ng / 2;
@@ -67,15 +74,23 @@ pub fn spectral_eps(
             e[k] = Complex::new(0.0, 0.5) * (fy[k] * kx + fx[k] * ky);
         }
     }
+    let transform = e.clone();
     fft.inverse(&mut e);
     let n = (ng * ng) as f64;
-    e.iter().map(|c| c.re / n).collect()
+    (e.iter().map(|c| c.re / n).collect(), transform)
 }
 
-/// The rotated shear `tau(theta) = -psi sin 2 theta + eps cos 2 theta`.
-pub fn rotated_shear(eps: &[f64], psi: &[f64], theta: f64) -> Vec<f64> {
+/// The rotated shear `tau(theta) = -psi sin 2 theta + eps cos 2 theta`, of
+/// the fields or (it is linear) of their transforms.
+pub fn rotated_shear<T>(eps: &[T], psi: &[T], theta: f64) -> Vec<T>
+where
+    T: Copy
+        + std::ops::Neg<Output = T>
+        + std::ops::Mul<f64, Output = T>
+        + std::ops::Add<Output = T>,
+{
     let (s, c) = (2.0 * theta).sin_cos();
-    eps.iter().zip(psi).map(|(e, p)| -p * s + e * c).collect()
+    eps.iter().zip(psi).map(|(&e, &p)| -p * s + e * c).collect()
 }
 
 #[cfg(test)]
@@ -138,7 +153,7 @@ mod tests {
             let want = sample(ng, l, tilt, |x, y| {
                 0.5 * (a.1 * (a.0 * x + a.1 * y).cos() - 0.5 * b.0 * (b.0 * x + b.1 * y).sin())
             });
-            let eps = spectral_eps(&fft, &fft.forward(&ux), &fft.forward(&uy), ng, l, tilt);
+            let (eps, _) = spectral_eps(&fft, &fft.forward(&ux), &fft.forward(&uy), ng, l, tilt);
             let worst = eps
                 .iter()
                 .zip(&want)
@@ -155,14 +170,8 @@ mod tests {
             let ux = vec![0.0; ng * ng];
             let power = |f: &[f64]| f.iter().map(|v| v * v).sum::<f64>();
             let fd = power(&strain_fields(&ux, &uy, ng, l, 0.0)[0]);
-            let exact = power(&spectral_eps(
-                &fft,
-                &fft.forward(&ux),
-                &fft.forward(&uy),
-                ng,
-                l,
-                0.0,
-            ));
+            let exact =
+                power(&spectral_eps(&fft, &fft.forward(&ux), &fft.forward(&uy), ng, l, 0.0).0);
             let filter = ((kx * h).sin() / (kx * h)).powi(2);
             assert!(
                 (fd / exact - filter).abs() < 1e-9,

@@ -14,8 +14,13 @@
 //! Layout: centred, `values[(my + h) * ng + (mx + h)]` with `h = ng / 2`
 //! and `mx, my` in `-h .. ng - h`; a node no frame covered is NaN.
 
-use crate::spectra::Fft2;
 use rustfft::num_complex::Complex;
+
+/// The mean square `<f.f>` of a field on the grid, which normalises its
+/// spectrum.
+pub fn mean_square(values: &[f64]) -> f64 {
+    values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64
+}
 
 /// The centring offset of a grid of `ng` nodes per side.
 pub fn half(ng: usize) -> i64 {
@@ -39,10 +44,13 @@ pub fn correlation_map(c: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<f64> {
         let shift = -(my as f64) * tilt / l;
         let (off, w) = (shift.floor() as i64, shift - shift.floor());
         let dst = &mut out[((my + h) as usize) * ng..][..ng];
-        for (mx, d) in (-h..ng as i64 - h).zip(dst) {
-            let a0 = wrap(mx + off, ng);
+        // a0 runs on from the row's first node, wrapping by hand: a
+        // remainder per node cost more than the interpolation.
+        let mut a0 = wrap(-h + off, ng);
+        for d in dst {
             let a1 = if a0 + 1 == ng { 0 } else { a0 + 1 };
             *d = (1.0 - w) * row[a0] + w * row[a1];
+            a0 = a1;
         }
     }
     out
@@ -59,38 +67,107 @@ pub fn spectrum_map(
     l: f64,
     tilt: f64,
 ) -> Vec<f64> {
+    let mut out = vec![f64::NAN; ng * ng];
+    spectrum_nodes(f, mean_square, ng, l, tilt, |node, s| out[node] = s);
+    out
+}
+
+/// [`spectrum_map`] node by node: `visit(node, S)` for each node the frame
+/// covers, so that an average takes the frame in without a map made first.
+fn spectrum_nodes(
+    f: &[Complex<f64>],
+    mean_square: f64,
+    ng: usize,
+    l: f64,
+    tilt: f64,
+    mut visit: impl FnMut(usize, f64),
+) {
     let h = half(ng);
     let (lo, hi) = (-h, ng as i64 - 1 - h);
     let norm = (ng * ng) as f64 * mean_square;
-    // S in centred order, transposed: column p as a contiguous run over q.
-    let mut s = vec![0.0; ng * ng];
-    for q in lo..=hi {
-        let src = &f[wrap(q, ng) * ng..][..ng];
-        for p in lo..=hi {
-            s[((p + h) as usize) * ng + (q + h) as usize] = src[wrap(p, ng)].norm_sqr() / norm;
-        }
-    }
-    let mut out = vec![f64::NAN; ng * ng];
-    for p in lo..=hi {
-        let column = &s[((p + h) as usize) * ng..][..ng];
-        // Node my reads q = my + p tilt / L: one offset and weight per column.
-        let shift = p as f64 * tilt / l;
-        let (off, w) = (shift.floor() as i64, shift - shift.floor());
-        for my in lo..=hi {
+    // S in the FFT's order, in one contiguous pass.
+    let s: Vec<f64> = f.iter().map(|c| c.norm_sqr() / norm).collect();
+    // Column p reads q = my + p tilt / L: one offset and weight per column,
+    // and the column's FFT index.
+    let columns: Vec<(i64, f64, usize)> = (lo..=hi)
+        .map(|p| {
+            let shift = p as f64 * tilt / l;
+            let off = shift.floor();
+            (off as i64, shift - off, wrap(p, ng))
+        })
+        .collect();
+    // q stays within lo..=hi here, so its FFT index is q or q + ng.
+    let row = |q: i64| (if q < 0 { q + ng as i64 } else { q }) as usize * ng;
+    for my in lo..=hi {
+        let start = ((my + h) as usize) * ng;
+        for (column, &(off, w, p)) in columns.iter().enumerate() {
             let q0 = my + off;
-            let value = if q0 < lo || q0 > hi {
+            if q0 < lo || q0 > hi {
                 continue;
-            } else if w == 0.0 {
-                column[(q0 + h) as usize]
+            }
+            let s0 = s[row(q0) + p];
+            let value = if w == 0.0 {
+                s0
             } else if q0 + 1 > hi {
                 continue;
             } else {
-                (1.0 - w) * column[(q0 + h) as usize] + w * column[(q0 + 1 + h) as usize]
+                (1.0 - w) * s0 + w * s[row(q0 + 1) + p]
             };
-            out[((my + h) as usize) * ng + (p + h) as usize] = value;
+            visit(start + column, value);
         }
     }
-    out
+}
+
+/// The mean over frames of spectrum maps, node by node over the frames
+/// that cover it, and beside it the mean of the power `S <f.f>` (which
+/// covers the same nodes).
+#[derive(Clone, Debug)]
+pub struct SpectrumMean {
+    sum: Vec<f64>,
+    power: Vec<f64>,
+    count: Vec<u32>,
+    pub frames: u64,
+}
+
+impl SpectrumMean {
+    pub fn new(len: usize) -> Self {
+        Self {
+            sum: vec![0.0; len],
+            power: vec![0.0; len],
+            count: vec![0; len],
+            frames: 0,
+        }
+    }
+
+    /// Adds the frame of transform `f` and mean square `<f.f>` (as
+    /// [`spectrum_map`] maps it, without making the map).
+    pub fn add(&mut self, f: &[Complex<f64>], mean_square: f64, ng: usize, l: f64, tilt: f64) {
+        assert_eq!(self.sum.len(), ng * ng, "one grid size");
+        let (sum, power, count) = (&mut self.sum, &mut self.power, &mut self.count);
+        spectrum_nodes(f, mean_square, ng, l, tilt, |node, s| {
+            sum[node] += s;
+            power[node] += s * mean_square;
+            count[node] += 1;
+        });
+        self.frames += 1;
+    }
+
+    /// The mean spectrum (NaN where no frame covered the node).
+    pub fn mean(&self) -> Vec<f64> {
+        mean_of(&self.sum, &self.count)
+    }
+
+    /// The mean power `S <f.f>`.
+    pub fn power(&self) -> Vec<f64> {
+        mean_of(&self.power, &self.count)
+    }
+}
+
+fn mean_of(sum: &[f64], count: &[u32]) -> Vec<f64> {
+    sum.iter()
+        .zip(count)
+        .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
+        .collect()
 }
 
 /// A field on the oblique grid read at nodes fixed in the lab, every
@@ -133,22 +210,19 @@ impl MapMean {
         }
     }
 
+    /// Branch-free: a NaN node adds +0, which leaves every sum as it was
+    /// to the bit (a sum that starts at +0 is never -0).
     pub fn add(&mut self, map: &[f64]) {
-        for ((s, c), v) in self.sum.iter_mut().zip(&mut self.count).zip(map) {
-            if !v.is_nan() {
-                *s += v;
-                *c += 1;
-            }
+        for ((s, c), &v) in self.sum.iter_mut().zip(&mut self.count).zip(map) {
+            let covered = !v.is_nan();
+            *s += if covered { v } else { 0.0 };
+            *c += covered as u32;
         }
         self.frames += 1;
     }
 
     pub fn mean(&self) -> Vec<f64> {
-        self.sum
-            .iter()
-            .zip(&self.count)
-            .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
-            .collect()
+        mean_of(&self.sum, &self.count)
     }
 }
 
@@ -200,29 +274,10 @@ fn snap(v: f64) -> f64 {
     if (v - r).abs() < 1e-9 { r } else { v }
 }
 
-/// One frame's spectrum of a field, and its correlation if `correlate`,
-/// from its transform `f` (`fft.forward(values)`, made by the caller, which
-/// may need it for more), with the field's mean square `<f.f>` that
-/// normalises the spectrum.
-pub fn correlation_and_spectrum(
-    fft: &Fft2,
-    f: &[Complex<f64>],
-    values: &[f64],
-    ng: usize,
-    l: f64,
-    tilt: f64,
-    correlate: bool,
-) -> (Option<Vec<f64>>, Vec<f64>, f64) {
-    let mean_square = values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64;
-    let c =
-        correlate.then(|| correlation_map(&crate::spectra::correlation_of(fft, f), ng, l, tilt));
-    (c, spectrum_map(f, mean_square, ng, l, tilt), mean_square)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spectra::{correlation, sample, wavevector};
+    use crate::spectra::{Fft2, correlation, sample, wavevector};
 
     #[test]
     fn lab_nodes_read_the_same_points_of_space_at_every_tilt() {
@@ -269,12 +324,10 @@ mod tests {
         let (ng, l) = (32, 16.0);
         let (kx, ky) = wavevector(4, 3, l, 0.0);
         let fft = Fft2::new(ng);
-        let mut mean = MapMean::new(ng * ng);
+        let mut mean = SpectrumMean::new(ng * ng);
         for tilt in [0.0, 0.25 * l, -0.5 * l] {
             let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-            let (_, s, _) =
-                correlation_and_spectrum(&fft, &fft.forward(&field), &field, ng, l, tilt, false);
-            mean.add(&s);
+            mean.add(&fft.forward(&field), mean_square(&field), ng, l, tilt);
         }
         let s = mean.mean();
         let h = half(ng);
@@ -297,8 +350,7 @@ mod tests {
         let (kx, ky) = wavevector(1, 2, l, tilt);
         let fft = Fft2::new(ng);
         let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-        let (_, s, _) =
-            correlation_and_spectrum(&fft, &fft.forward(&field), &field, ng, l, tilt, false);
+        let s = spectrum_map(&fft.forward(&field), mean_square(&field), ng, l, tilt);
         let h = half(ng);
         let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
         // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.

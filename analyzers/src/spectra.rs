@@ -44,6 +44,47 @@ impl Fft2 {
         data
     }
 
+    /// The transforms of two real fields by one complex FFT, as
+    /// [`Fft2::forward`] of each: with `z = a + i b`, `A(k) = (Z(k) +
+    /// conj Z(-k)) / 2` and `B(k) = (Z(k) - conj Z(-k)) / 2i`. Equal to the
+    /// single transforms up to rounding (a few ulp of the largest `|F|`).
+    pub fn forward_pair(&self, a: &[f64], b: &[f64]) -> (Vec<Complex<f64>>, Vec<Complex<f64>>) {
+        let ng = self.ng;
+        assert!(
+            a.len() == ng * ng && b.len() == ng * ng,
+            "two ng x ng fields"
+        );
+        let mut z: Vec<Complex<f64>> = a.iter().zip(b).map(|(&x, &y)| Complex::new(x, y)).collect();
+        self.transform(&mut z, &*self.forward);
+        let minus = |i: usize| if i == 0 { 0 } else { ng - i };
+        let half_over_i = Complex::new(0.0, -0.5);
+        let mut fa = Vec::with_capacity(ng * ng);
+        let mut fb = Vec::with_capacity(ng * ng);
+        for q in 0..ng {
+            let mirror = &z[minus(q) * ng..][..ng];
+            for (p, &zk) in z[q * ng..][..ng].iter().enumerate() {
+                let zm = mirror[minus(p)].conj();
+                fa.push((zk + zm) * 0.5);
+                fb.push((zk - zm) * half_over_i);
+            }
+        }
+        (fa, fb)
+    }
+
+    /// The inverses (unnormalised, as [`Fft2::inverse`]) of two transforms
+    /// of real fields (`X(-k) = conj X(k)`) by one complex FFT: the inverse
+    /// of `X + i Y` is `x + i y` with `x`, `y` real.
+    pub fn inverse_real_pair(
+        &self,
+        x: &[Complex<f64>],
+        y: &[Complex<f64>],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let i = Complex::new(0.0, 1.0);
+        let mut z: Vec<Complex<f64>> = x.iter().zip(y).map(|(&a, &b)| a + i * b).collect();
+        self.inverse(&mut z);
+        z.iter().map(|c| (c.re, c.im)).unzip()
+    }
+
     /// The unnormalised inverse of [`Fft2::forward`].
     pub fn inverse(&self, data: &mut [Complex<f64>]) {
         self.transform(data, &*self.inverse);
@@ -101,6 +142,25 @@ pub fn correlation_of(fft: &Fft2, f: &[Complex<f64>]) -> Vec<f64> {
     fft.inverse(&mut power);
     let norm = (ng * ng * ng * ng) as f64;
     power.iter().map(|c| c.re / norm).collect()
+}
+
+/// [`correlation_of`] two fields at once, by one inverse FFT (their
+/// powers are real and even, so their inverses are real).
+pub fn correlation_pair_of(
+    fft: &Fft2,
+    f1: &[Complex<f64>],
+    f2: &[Complex<f64>],
+) -> (Vec<f64>, Vec<f64>) {
+    let ng = fft.ng;
+    let power = |f: &[Complex<f64>]| -> Vec<Complex<f64>> {
+        f.iter().map(|c| Complex::new(c.norm_sqr(), 0.0)).collect()
+    };
+    let (c1, c2) = fft.inverse_real_pair(&power(f1), &power(f2));
+    let norm = (ng * ng * ng * ng) as f64;
+    (
+        c1.iter().map(|c| c / norm).collect(),
+        c2.iter().map(|c| c / norm).collect(),
+    )
 }
 
 /// One point of a spectrum: the wave vector and `S = |f~|^2 / (ng^2 <f.f>)`.
@@ -177,6 +237,35 @@ mod tests {
             let total: f64 = spectrum.iter().map(|p| p.s).sum();
             assert!((sorted[0].s + sorted[1].s - total).abs() < 1e-12 * total);
         }
+    }
+
+    #[test]
+    fn paired_transforms_and_correlations_equal_the_single_ones() {
+        let ng = 20;
+        let field = |seed: usize| -> Vec<f64> {
+            (0..ng * ng)
+                .map(|k| (((k * 37 + seed * 11) % 23) as f64 - 11.0) * 0.3)
+                .collect()
+        };
+        let (a, b) = (field(1), field(2));
+        let fft = Fft2::new(ng);
+        let (fa, fb) = fft.forward_pair(&a, &b);
+        let (sa, sb) = (fft.forward(&a), fft.forward(&b));
+        let scale = sa.iter().chain(&sb).map(|c| c.norm()).fold(0.0, f64::max);
+        for (pair, single) in [(&fa, &sa), (&fb, &sb)] {
+            for (x, y) in pair.iter().zip(single) {
+                assert!((x - y).norm() < 1e-13 * scale, "{x} vs {y}");
+            }
+        }
+        let (ca, cb) = correlation_pair_of(&fft, &sa, &sb);
+        for (pair, single) in [(&ca, correlation(&a, ng)), (&cb, correlation(&b, ng))] {
+            let scale = single[0].abs();
+            for (x, y) in pair.iter().zip(&single) {
+                assert!((x - y).abs() < 1e-13 * scale, "{x} vs {y}");
+            }
+        }
+        // Not the same field twice: b's correlation is not a's.
+        assert!((ca[0] - cb[0]).abs() > 1e-3 * ca[0]);
     }
 
     #[test]

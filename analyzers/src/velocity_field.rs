@@ -154,8 +154,8 @@ impl Analyzer for VelocityField {
         if let Some(e) = &mut self.eulerian {
             e.push(&lab_nodes(&vy, grid.ng, f.lx, f.tilt, EULERIAN_EVERY));
         }
-        let mut items = strain_family(&vx, &vy, &grid);
-        items.extend([("vx", vx), ("vy", vy)]);
+        let mut items = strain_family(&vx, &vy, &grid, fields.fft());
+        items.extend([("vx", vx, None), ("vy", vy, None)]);
         fields.add(items, &grid);
     }
 

@@ -8,8 +8,8 @@ use super::summary::{Correlation, FieldSummary, Fields, Pairs};
 
 use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;
-use crate::rectangular::{MapMean, correlation_and_spectrum, half, ray};
-use crate::spectra::Fft2;
+use crate::rectangular::{MapMean, SpectrumMean, correlation_map, half, mean_square, ray};
+use crate::spectra::{Fft2, correlation_of, correlation_pair_of};
 use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
 use rustfft::num_complex::Complex;
@@ -31,17 +31,13 @@ struct Field {
     correlate: bool,
     latest: Option<Field2D>,
     correlation: MapMean,
-    spectrum: MapMean,
-    /// `|F|^2 / ng^2` averaged and the sum over frames of `<f.f>`: the
-    /// thesis's spectrum (appendix C, eqs. C.10-C.11) averages the power
-    /// first and normalises once, where `spectrum` normalises each frame.
-    power: MapMean,
+    /// The spectrum normalised frame by frame and, beside it, the power
+    /// `|F|^2 / ng^2` averaged; with the sum over frames of `<f.f>` the
+    /// latter gives the thesis's spectrum (appendix C, eqs. C.10-C.11),
+    /// which averages the power first and normalises once.
+    spectrum: SpectrumMean,
     mean_square: f64,
 }
-
-/// One field of a frame after its transforms: index, values, correlation
-/// map (if wanted), spectrum map, the field's mean square.
-type Transformed = (usize, Vec<f64>, Option<Vec<f64>>, Vec<f64>, f64);
 
 /// One field of a frame to add: its name, its values on the grid and, if
 /// made already, its transform.
@@ -75,8 +71,7 @@ impl FieldSet {
                 correlate: correlated.contains(n),
                 latest: None,
                 correlation: MapMean::new(ng * ng),
-                spectrum: MapMean::new(ng * ng),
-                power: MapMean::new(ng * ng),
+                spectrum: SpectrumMean::new(ng * ng),
                 mean_square: 0.0,
             })
             .collect();
@@ -103,20 +98,12 @@ impl FieldSet {
         self.fields.first().map_or(0, |f| f.spectrum.frames)
     }
 
-    /// Adds one frame's fields `(name, values on grid)`. The fields'
-    /// transforms run in parallel; they are added in order, so the result
-    /// does not depend on the thread count.
-    pub fn add(&mut self, items: Vec<(&str, Vec<f64>)>, grid: &ObliqueGrid) {
-        let items = items
-            .into_iter()
-            .map(|(name, values)| (name, values, None))
-            .collect();
-        self.add_transformed(items, grid);
-    }
-
-    /// [`FieldSet::add`] with the transforms already made for some fields
-    /// (`Some(transform)`): the same transform is not made twice.
-    pub fn add_transformed(&mut self, items: Vec<Item<'_>>, grid: &ObliqueGrid) {
+    /// Adds one frame's fields `(name, values on grid, transform if made
+    /// already)`: the same transform is not made twice. The transforms
+    /// still missing and the correlations are made two fields per complex
+    /// FFT (the fields are real), and the fields take theirs in in
+    /// parallel; the result does not depend on the thread count.
+    pub fn add(&mut self, items: Vec<Item<'_>>, grid: &ObliqueGrid) {
         use rayon::prelude::*;
         assert_eq!(grid.ng, self.ng, "one grid size per run");
         let (fft, ng, l) = (&self.fft, self.ng, self.l);
@@ -127,34 +114,71 @@ impl FieldSet {
                 .position(|f| f.name == name)
                 .unwrap_or_else(|| panic!("field {name} not declared"))
         };
-        let done: Vec<Transformed> = items
-            .into_par_iter()
-            .map(|(name, values, transform)| {
-                let k = index(name);
-                let f = transform.unwrap_or_else(|| fft.forward(&values));
-                let (c, s, ms) = correlation_and_spectrum(
-                    fft,
-                    &f,
-                    &values,
-                    ng,
-                    l,
-                    grid.tilt,
-                    fields[k].correlate,
-                );
-                (k, values, c, s, ms)
+        let ks: Vec<usize> = items.iter().map(|item| index(item.0)).collect();
+        let (values, mut transforms): (Vec<Vec<f64>>, Vec<_>) =
+            items.into_iter().map(|(_, v, t)| (v, t)).unzip();
+        let missing: Vec<usize> = (0..ks.len()).filter(|&i| transforms[i].is_none()).collect();
+        let made: Vec<(usize, Vec<Complex<f64>>)> = missing
+            .par_chunks(2)
+            .flat_map_iter(|pair| match *pair {
+                [a, b] => {
+                    let (fa, fb) = fft.forward_pair(&values[a], &values[b]);
+                    vec![(a, fa), (b, fb)]
+                }
+                _ => vec![(pair[0], fft.forward(&values[pair[0]]))],
             })
             .collect();
-        for (k, values, c, s, ms) in done {
-            let field = &mut self.fields[k];
-            if let Some(c) = c {
-                field.correlation.add(&c);
-            }
-            field.spectrum.add(&s);
-            let power: Vec<f64> = s.iter().map(|v| v * ms).collect();
-            field.power.add(&power);
-            field.mean_square += ms;
-            field.latest = Some(grid.field2d(values, &field.name));
+        for (i, f) in made {
+            transforms[i] = Some(f);
         }
+        let transforms: Vec<Vec<Complex<f64>>> = transforms
+            .into_iter()
+            .map(|t| t.expect("every transform made"))
+            .collect();
+        let correlated: Vec<usize> = (0..ks.len()).filter(|&i| fields[ks[i]].correlate).collect();
+        let mut correlations: Vec<Option<Vec<f64>>> = vec![None; ks.len()];
+        let made: Vec<(usize, Vec<f64>)> = correlated
+            .par_chunks(2)
+            .flat_map_iter(|pair| match *pair {
+                [a, b] => {
+                    let (ca, cb) = correlation_pair_of(fft, &transforms[a], &transforms[b]);
+                    vec![(a, ca), (b, cb)]
+                }
+                _ => vec![(pair[0], correlation_of(fft, &transforms[pair[0]]))],
+            })
+            .collect();
+        for (i, c) in made {
+            correlations[i] = Some(c);
+        }
+        // Each field takes its item in, in parallel (a field has one item
+        // per frame).
+        let mut work: Vec<Option<_>> = (0..fields.len()).map(|_| None).collect();
+        for (((k, values), transform), c) in
+            ks.into_iter().zip(values).zip(transforms).zip(correlations)
+        {
+            assert!(
+                work[k].is_none(),
+                "field {} twice in one frame",
+                fields[k].name
+            );
+            work[k] = Some((values, transform, c));
+        }
+        let tilt = grid.tilt;
+        self.fields
+            .par_iter_mut()
+            .zip(work)
+            .for_each(|(field, work)| {
+                let Some((values, transform, c)) = work else {
+                    return;
+                };
+                if let Some(c) = c {
+                    field.correlation.add(&correlation_map(&c, ng, l, tilt));
+                }
+                let ms = mean_square(&values);
+                field.spectrum.add(&transform, ms, ng, l, tilt);
+                field.mean_square += ms;
+                field.latest = Some(grid.field2d(values, &field.name));
+            });
     }
 
     /// Emits every field's results under `prefix/<field>/` (the 2D maps
@@ -278,7 +302,7 @@ impl FieldSet {
                 cuts.push((fit, pairs(&points)));
             }
             let mean_square = f.mean_square / f.spectrum.frames as f64;
-            let pooled: Vec<f64> = f.power.mean().iter().map(|p| p / mean_square).collect();
+            let pooled: Vec<f64> = f.spectrum.power().iter().map(|p| p / mean_square).collect();
             let spectrum_kx_pooled = pairs(
                 &ray(&pooled, ng, 0.0, 1)
                     .into_iter()
@@ -357,14 +381,29 @@ fn rect_field(
 }
 
 /// The strain(-rate) family of a vector field on the grid: `eps, psi,
-/// omega` and the rotated shear at [`TAU_ANGLES`], by name.
-pub fn strain_family(ux: &[f64], uy: &[f64], grid: &ObliqueGrid) -> Vec<(&'static str, Vec<f64>)> {
+/// omega` and the rotated shear at [`TAU_ANGLES`], by name, as items of
+/// [`FieldSet::add`]: eps and psi with their transforms (made
+/// by one FFT), tau's made from them (tau is linear in eps and psi), omega
+/// without (the set makes it).
+pub fn strain_family<'a>(ux: &[f64], uy: &[f64], grid: &ObliqueGrid, fft: &Fft2) -> Vec<Item<'a>> {
+    use crate::gradients::rotated_shear;
     let [eps, psi, omega] = crate::gradients::strain_fields(ux, uy, grid.ng, grid.l, grid.tilt);
-    let mut out: Vec<(&'static str, Vec<f64>)> = TAU_ANGLES
+    let (fe, fp) = fft.forward_pair(&eps, &psi);
+    let mut out: Vec<Item> = TAU_ANGLES
         .iter()
-        .map(|&(name, theta)| (name, crate::gradients::rotated_shear(&eps, &psi, theta)))
+        .map(|&(name, theta)| {
+            (
+                name,
+                rotated_shear(&eps, &psi, theta),
+                Some(rotated_shear(&fe, &fp, theta)),
+            )
+        })
         .collect();
-    out.extend([("eps", eps), ("psi", psi), ("omega", omega)]);
+    out.extend([
+        ("eps", eps, Some(fe)),
+        ("psi", psi, Some(fp)),
+        ("omega", omega, None),
+    ]);
     out
 }
 
@@ -417,7 +456,7 @@ mod tests {
             (std::f64::consts::TAU * xi / lambda).cos()
         });
         let mut set = FieldSet::new(ng, l, &["uy"], &["uy"], 2.0, (0.5, 2.5));
-        set.add(vec![("uy", uy)], &grid);
+        set.add(vec![("uy", uy, None)], &grid);
         let mut out = Emitter::new("test");
         let summary = set.emit("", &mut out, false);
         let uy = summary["uy"].correlation.as_ref().unwrap();
@@ -449,8 +488,8 @@ mod tests {
             })
         };
         let mut set = FieldSet::new(ng, l, &["uy"], &[], 2.0, (0.5, 2.5));
-        set.add(vec![("uy", wave(3.0, 1.0))], &grid);
-        set.add(vec![("uy", wave(5.0, 3.0))], &grid);
+        set.add(vec![("uy", wave(3.0, 1.0), None)], &grid);
+        set.add(vec![("uy", wave(5.0, 3.0), None)], &grid);
         let summary = set.emit("", &mut Emitter::new("test"), false);
         let uy = &summary["uy"];
         let at = |c: &Pairs, p: usize| c[p - 1].1.unwrap();
@@ -483,22 +522,13 @@ mod tests {
                 .unzip();
             let grid = ObliqueGrid::new(&x, &y, l, tilt, 48, 0.1).unwrap();
             let (gx, gy) = (grid.interpolate(&ux), grid.interpolate(&uy));
-            let eps = &strain_family(&gx, &gy, &grid)
+            let fft = Fft2::new(48);
+            let eps = &strain_family(&gx, &gy, &grid, &fft)
                 .into_iter()
                 .find(|f| f.0 == "eps")
                 .unwrap()
                 .1;
-            let fft = Fft2::new(48);
-            let (c, _, _) = crate::rectangular::correlation_and_spectrum(
-                &fft,
-                &fft.forward(eps),
-                eps,
-                48,
-                l,
-                tilt,
-                true,
-            );
-            let c = c.unwrap();
+            let c = correlation_map(&correlation_of(&fft, &fft.forward(eps)), 48, l, tilt);
             // C_eps on a ring of radius 12 grid steps (6 length units, past the core).
             let at = |theta: f64| ray(&c, 48, theta, 12)[0].1;
             let angles: Vec<f64> = (0..=16).map(|k| k as f64 * FRAC_PI_2 / 16.0).collect();

@@ -258,10 +258,28 @@ fn displacements_rebuilt_from_positions_match_the_cumulative_ones() {
         rebuilt["displacements"],
         "rebuilt from positions (mid-point rule)"
     );
+    // Origins a window apart by half its frames (the default overlap 0.5),
+    // from the frames the shortest window's origins span.
+    let window = |w: usize, key: &str| exact["windows"][w][key].as_u64().unwrap();
+    let lag = |w| window(w, "lag_frames");
+    assert_eq!(window(0, "origin_spacing"), lag(0).div_ceil(2));
+    assert_eq!(window(1, "origin_spacing"), lag(1).div_ceil(2));
+    assert!(
+        lag(1) >= 4,
+        "a window of {} frames shows no spacing",
+        lag(1)
+    );
+    let span = (window(0, "origins") - 1) * window(0, "origin_spacing") + lag(0);
+    let expected = (span - lag(1)) / window(1, "origin_spacing") + 1;
+    assert!(
+        window(1, "origins").abs_diff(expected) <= 1,
+        "{} origins, expected {expected}",
+        window(1, "origins")
+    );
     for w in 0..2 {
         let (a, b) = (&exact["windows"][w], &rebuilt["windows"][w]);
         assert_eq!(a["origins"], b["origins"]);
-        assert!(a["origins"].as_u64().unwrap() > 50);
+        assert!(a["origins"].as_u64().unwrap() > [50, 10][w]);
         let (xa, xb) = (a["xi"].as_f64().unwrap(), b["xi"].as_f64().unwrap());
         assert!((xa / xb - 1.0).abs() < 1e-3, "xi {xa} vs {xb}");
         for key in ["transverse_exponent_uy_kx", "eps_exponent_kx"] {
