@@ -146,3 +146,24 @@ def test_a_python_analyzers_window_follows_the_run_as_durians_do(run_dir, tmp_pa
     assert refused.returncode == 1
     assert "from = 0.7: the run ends at strain 0.6" in refused.stderr, refused.stderr
     assert not (tmp_path / "late" / "stress_stats.json").exists()
+
+
+def test_an_end_before_the_start_the_run_gives_is_refused():
+    # As durian's own analyzers do: on a run to 0.6 the start left out is
+    # 0.2, so `to = 0.1` alone is an empty window; with `from` given it is
+    # the caller's window.
+    class Window(durian.Analyzer):
+        name = "window"
+        defaults = {"from": 0.5, "to": 1.5}
+
+    class Run:
+        initial_strain, target_strain = 0.0, 0.6
+
+    with pytest.raises(ValueError, match="to = 0.1: the window's start follows the run, from = 0.2"):
+        Window({"to": 0.1}).fit_to_run(Run())
+    given = Window({"from": 0.05, "to": 0.1})
+    given.fit_to_run(Run())
+    assert (given.params["from"], given.params["to"]) == (0.05, 0.1)
+    late = Window({"to": 0.4})
+    late.fit_to_run(Run())
+    assert (late.params["from"], late.params["to"]) == (0.2, 0.4)

@@ -147,7 +147,8 @@ class Analyzer:
         analysed over its last two thirds, S0 + (S - S0)/3 .. S (0.5 .. 1.5
         for the default shear to 1.5). A `to` whose default is infinite
         (the rest of the run) stays so. A `from` at or past the run's end
-        is refused (ValueError)."""
+        is refused (ValueError), and so is a `to` given without `from` at
+        or before the start the run gives."""
         s0, s = run.initial_strain, run.target_strain
         if not (math.isfinite(s0) and math.isfinite(s) and s > s0):
             return
@@ -160,8 +161,16 @@ class Analyzer:
                     f"give from below {s}, or leave the window's keys out: it then follows the run "
                     "(its last two thirds)")
         default_to = self.defaults.get("to")
-        if isinstance(default_to, (int, float)) and math.isfinite(default_to) and "to" not in self._given:
+        follows_end = isinstance(default_to, (int, float)) and math.isfinite(default_to)
+        if follows_end and "to" not in self._given:
             self.params["to"] = s
+        if follows_end and "from" in self.defaults and "from" not in self._given and "to" in self._given:
+            start = self.params["from"]
+            if self.params["to"] <= start:
+                raise ValueError(
+                    f"to = {self.params['to']}: the window's start follows the run, from = {start} "
+                    "(a third into it), so this window is empty; give from too, or leave the window's "
+                    "keys out: it then follows the run (its last two thirds)")
 
     @classmethod
     def check_params(cls, given: dict) -> dict:

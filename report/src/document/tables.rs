@@ -33,10 +33,10 @@ pub(super) fn header(
     };
     let _ = writeln!(
         md,
-        "# durian report: {}\n\n{} runs in {} families.{}{}\n",
+        "# durian report: {}\n\n{} in {}.{}{}\n",
         dir.display(),
-        runs,
-        families,
+        counted(runs, "run", "runs"),
+        counted(families, "family", "families"),
         left_out("unfinished", unfinished),
         left_out(
             "degraded (an analyzer missed items of the live stream: see its summary's `missed`)",
@@ -332,4 +332,9 @@ mod tests {
         assert!(!rows[0].contains("6.80e-4"), "{md}");
         assert!(rows[1].contains("| 1.09e-2 +- 1.0e-5 |"), "{md}");
     }
+}
+
+/// `1 run`, `3 runs`.
+fn counted(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
 }

@@ -186,7 +186,7 @@ fn an_interrupted_sweep_finishes_only_the_rest() {
         md.contains("| 1e-2 | 1 |")
             && md.contains("| 4e-3 | 1 |")
             && md.contains("Herschel-Bulkley")
-            && md.contains("3 runs in 1 families. Left out, unfinished: mean-n300-g2e-3-s1.")
+            && md.contains("3 runs in 1 family. Left out, unfinished: mean-n300-g2e-3-s1.")
             && md.contains("## What the runs cost")
             && md.contains("3 of 3 runs recorded their wall time"),
         "{md}"
