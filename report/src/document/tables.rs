@@ -287,6 +287,11 @@ pub(super) fn family(
     spectra(md, drag, points);
 }
 
+/// `1 run`, `3 runs`.
+fn counted(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 #[cfg(test)]
 mod tests {
     use super::spectra;
@@ -332,9 +337,4 @@ mod tests {
         assert!(!rows[0].contains("6.80e-4"), "{md}");
         assert!(rows[1].contains("| 1.09e-2 +- 1.0e-5 |"), "{md}");
     }
-}
-
-/// `1 run`, `3 runs`.
-fn counted(n: usize, one: &str, many: &str) -> String {
-    format!("{n} {}", if n == 1 { one } else { many })
 }
