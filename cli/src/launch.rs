@@ -6,10 +6,11 @@
 use crate::consumers::{check_viewer, durian, run_id, spawn_consumers, wait_args};
 use crate::end_of_run::conclude;
 use crate::launch_file::{Launch, ViewerMode};
-use crate::supervise::{Pipeline, Role};
+use crate::supervise::{Pipeline, Process, Role};
 use anyhow::Context;
 use clap::Args;
 use durian_sim::terminal_numbers::{num, rate};
+use iceoryx2_bb_posix::signal::SignalHandler;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -110,15 +111,41 @@ fn resume(args: &LaunchArgs) -> anyhow::Result<()> {
             "{}: no checkpoint to resume from (the run stopped before its first): start it again without --resume",
             checkpoint.display()
         );
-        let status = durian()
-            .args(["sim", "--resume"])
-            .arg(run_dir)
-            .status()
-            .context("durian sim --resume")?;
+        let mut command = durian();
+        command.args(["sim", "--resume"]).arg(run_dir);
+        // Supervised as a launch's simulator is: told of this process's
+        // death (SIGTERM), and sent on the stop request a sweep makes of
+        // this process alone, so that no simulator shears on unsupervised
+        // (a second --resume would then write the same run beside it).
+        let mut sim = Process::spawn(
+            "sim-resume",
+            Role::Source,
+            command,
+            &run_dir.join("logs"),
+            &["durian:"],
+        )?;
+        let _ = SignalHandler::termination_requested();
+        let status = loop {
+            if let Some(status) = sim.poll() {
+                break status;
+            }
+            if SignalHandler::termination_requested() {
+                sim.signal(libc::SIGINT);
+                let status = sim.wait()?;
+                anyhow::bail!(
+                    "interrupted: the simulator stopped ({status}) with its log and checkpoint in {}; \
+                     `durian launch --resume --run-dir {}` continues the run",
+                    run_dir.display(),
+                    run_dir.display()
+                );
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        };
         anyhow::ensure!(
             status.success(),
-            "durian sim --resume {}: {status}",
-            run_dir.display()
+            "durian sim --resume {}: {status} (its output: {})",
+            run_dir.display(),
+            run_dir.join("logs/sim-resume.log").display()
         );
     }
     crate::replay::run(&crate::replay::ReplayArgs {

@@ -571,6 +571,116 @@ fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries
     }
 }
 
+/// The processes whose command line holds every one of `words`.
+fn processes_with(words: &[&str]) -> Vec<String> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let line = String::from_utf8_lossy(&raw).replace('\0', " ");
+        if words.iter().all(|w| line.contains(w)) {
+            found.push(line);
+        }
+    }
+    found
+}
+
+#[test]
+fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
+    // A sweep stops its runs with a SIGINT to each `durian launch`; a
+    // launch resuming a run passes it on to its `durian sim --resume`,
+    // which would otherwise shear on unsupervised.
+    let dir = scratch("sweep-stop-resume");
+    let file = dir.join("stop.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[sweep]\nname = \"stop\"\noutput_dir = \"{}\"\nrates = [1e-4]\nsizes = [600]\njobs = 1\n\n\
+             [sim]\nstrain = 2.0\nframe_strain = 2e-3\ncheckpoint_strain = 0.02\n\n\
+             [[analyzer]]\nname = \"rheology\"\nfrom = 0.05\n",
+            dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    let run = dir.join("runs/stop/mean-n600-g1e-4-s1");
+    let sweep = || {
+        Command::new(durian_bin())
+            .arg("sweep")
+            .arg(&file)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let wait_for = |what: &str, until: &dyn Fn() -> bool, child: &mut std::process::Child| {
+        let t = Instant::now();
+        while !until() {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the sweep ended before {what}"
+            );
+            assert!(t.elapsed() < Duration::from_secs(120), "no {what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    // First sitting: every process killed with -9 after the first checkpoint.
+    let mut first = sweep();
+    wait_for(
+        "a checkpoint",
+        &|| run.join("checkpoint.bin").exists(),
+        &mut first,
+    );
+    Command::new("pkill")
+        .args(["-9", "-f"])
+        .arg(dir.display().to_string())
+        .status()
+        .unwrap();
+    let _ = first.wait();
+    // Second sitting: stopped as a user stops a sweep, once the run resumes.
+    let mut second = sweep();
+    let resuming = run.join(durian_sim::run_dir::RESUMING_LOG);
+    wait_for("the resumed shear", &|| resuming.exists(), &mut second);
+    std::thread::sleep(Duration::from_millis(500));
+    let sim = ["sim", "--resume", run.to_str().unwrap()];
+    assert!(
+        !processes_with(&sim).is_empty(),
+        "no simulator resuming the run"
+    );
+    Command::new("kill")
+        .args(["-INT", &second.id().to_string()])
+        .status()
+        .unwrap();
+    let stopped = Instant::now();
+    let _ = second.wait();
+    // The simulator has stopped with the sweep (a moment for its exit; left
+    // alone it would shear on for about 15 s more).
+    while !processes_with(&sim).is_empty() {
+        assert!(
+            stopped.elapsed() < Duration::from_secs(3),
+            "a simulator shears on after the sweep stopped: {:?}",
+            processes_with(&sim)
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !run.join("done").exists(),
+        "the run finished before the stop"
+    );
+    // Third sitting: the run goes on from its checkpoint to the end.
+    let out = Command::new(durian_bin())
+        .arg("sweep")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_success(&out);
+    assert!(run.join("done").exists());
+    assert!(
+        durian_schema::mcap_log::inspect(run.join("frames.mcap"))
+            .unwrap()
+            .shear_completed()
+    );
+}
+
 #[test]
 fn a_sweep_without_frames_keeps_the_rest_of_each_log_and_still_reports() {
     let dir = scratch("sweep-thin");
