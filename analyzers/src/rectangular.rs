@@ -57,23 +57,11 @@ pub fn correlation_map(c: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<f64> {
 }
 
 /// The spectrum `S = |F|^2 / (ng^2 <f.f>)` of one frame on the rectangular
-/// k grid of spacing `2 pi / l`, from its transform `f[q * ng + p]`. The
-/// spectrum is not periodic in `q` (aliases are other wave vectors), so
-/// nodes whose `q` falls outside the FFT's range are NaN.
-pub fn spectrum_map(
-    f: &[Complex<f64>],
-    mean_square: f64,
-    ng: usize,
-    l: f64,
-    tilt: f64,
-) -> Vec<f64> {
-    let mut out = vec![f64::NAN; ng * ng];
-    spectrum_nodes(f, mean_square, ng, l, tilt, |node, s| out[node] = s);
-    out
-}
-
-/// [`spectrum_map`] node by node: `visit(node, S)` for each node the frame
-/// covers, so that an average takes the frame in without a map made first.
+/// k grid of spacing `2 pi / l`, from its transform `f[q * ng + p]`, node
+/// by node: `visit(node, S)` for each node the frame covers, so that an
+/// average takes the frame in without a map made first. The spectrum is
+/// not periodic in `q` (aliases are other wave vectors), so nodes whose
+/// `q` falls outside the FFT's range are not visited.
 fn spectrum_nodes(
     f: &[Complex<f64>],
     mean_square: f64,
@@ -120,54 +108,48 @@ fn spectrum_nodes(
 
 /// The mean over frames of spectrum maps, node by node over the frames
 /// that cover it, and beside it the mean of the power `S <f.f>` (which
-/// covers the same nodes).
+/// covers the same nodes, so it shares the counts).
 #[derive(Clone, Debug)]
 pub struct SpectrumMean {
-    sum: Vec<f64>,
+    spectrum: MapMean,
     power: Vec<f64>,
-    count: Vec<u32>,
-    pub frames: u64,
 }
 
 impl SpectrumMean {
     pub fn new(len: usize) -> Self {
         Self {
-            sum: vec![0.0; len],
+            spectrum: MapMean::new(len),
             power: vec![0.0; len],
-            count: vec![0; len],
-            frames: 0,
         }
     }
 
-    /// Adds the frame of transform `f` and mean square `<f.f>` (as
-    /// [`spectrum_map`] maps it, without making the map).
+    /// Adds the frame of transform `f` and mean square `<f.f>`.
     pub fn add(&mut self, f: &[Complex<f64>], mean_square: f64, ng: usize, l: f64, tilt: f64) {
-        assert_eq!(self.sum.len(), ng * ng, "one grid size");
-        let (sum, power, count) = (&mut self.sum, &mut self.power, &mut self.count);
+        let m = &mut self.spectrum;
+        assert_eq!(m.sum.len(), ng * ng, "one grid size");
+        let power = &mut self.power;
         spectrum_nodes(f, mean_square, ng, l, tilt, |node, s| {
-            sum[node] += s;
+            m.sum[node] += s;
+            m.count[node] += 1;
             power[node] += s * mean_square;
-            count[node] += 1;
         });
-        self.frames += 1;
+        m.frames += 1;
+    }
+
+    /// The frames added.
+    pub fn frames(&self) -> u64 {
+        self.spectrum.frames
     }
 
     /// The mean spectrum (NaN where no frame covered the node).
     pub fn mean(&self) -> Vec<f64> {
-        mean_of(&self.sum, &self.count)
+        self.spectrum.mean()
     }
 
     /// The mean power `S <f.f>`.
     pub fn power(&self) -> Vec<f64> {
-        mean_of(&self.power, &self.count)
+        mean_of(&self.power, &self.spectrum.count)
     }
-}
-
-fn mean_of(sum: &[f64], count: &[u32]) -> Vec<f64> {
-    sum.iter()
-        .zip(count)
-        .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
-        .collect()
 }
 
 /// A field on the oblique grid read at nodes fixed in the lab, every
@@ -224,6 +206,14 @@ impl MapMean {
     pub fn mean(&self) -> Vec<f64> {
         mean_of(&self.sum, &self.count)
     }
+}
+
+/// `sum / count` node by node, NaN where nothing was counted.
+fn mean_of(sum: &[f64], count: &[u32]) -> Vec<f64> {
+    sum.iter()
+        .zip(count)
+        .map(|(s, &c)| if c > 0 { s / c as f64 } else { f64::NAN })
+        .collect()
 }
 
 /// A centred rectangular map sampled along a ray from the origin at angle
@@ -350,7 +340,9 @@ mod tests {
         let (kx, ky) = wavevector(1, 2, l, tilt);
         let fft = Fft2::new(ng);
         let field = sample(ng, l, tilt, |x, y| (kx * x + ky * y).cos());
-        let s = spectrum_map(&fft.forward(&field), mean_square(&field), ng, l, tilt);
+        let mut one = SpectrumMean::new(ng * ng);
+        one.add(&fft.forward(&field), mean_square(&field), ng, l, tilt);
+        let s = one.mean();
         let h = half(ng);
         let at = |mx: i64, my: i64| s[((my + h) as usize) * ng + (mx + h) as usize];
         // ky L / 2 pi = 2 - 1/4: weights 3/4 and 1/4 of the peak's ng^2 / 2.

@@ -137,10 +137,9 @@ pub fn correlation(values: &[f64], ng: usize) -> Vec<f64> {
 
 /// [`correlation`] from the field's transform `f` (shared with its spectrum).
 pub fn correlation_of(fft: &Fft2, f: &[Complex<f64>]) -> Vec<f64> {
-    let ng = fft.ng;
-    let mut power: Vec<Complex<f64>> = f.iter().map(|c| Complex::new(c.norm_sqr(), 0.0)).collect();
+    let mut power = power_of(f);
     fft.inverse(&mut power);
-    let norm = (ng * ng * ng * ng) as f64;
+    let norm = correlation_norm(fft.ng);
     power.iter().map(|c| c.re / norm).collect()
 }
 
@@ -151,16 +150,23 @@ pub fn correlation_pair_of(
     f1: &[Complex<f64>],
     f2: &[Complex<f64>],
 ) -> (Vec<f64>, Vec<f64>) {
-    let ng = fft.ng;
-    let power = |f: &[Complex<f64>]| -> Vec<Complex<f64>> {
-        f.iter().map(|c| Complex::new(c.norm_sqr(), 0.0)).collect()
-    };
-    let (c1, c2) = fft.inverse_real_pair(&power(f1), &power(f2));
-    let norm = (ng * ng * ng * ng) as f64;
+    let (c1, c2) = fft.inverse_real_pair(&power_of(f1), &power_of(f2));
+    let norm = correlation_norm(fft.ng);
     (
         c1.iter().map(|c| c / norm).collect(),
         c2.iter().map(|c| c / norm).collect(),
     )
+}
+
+/// `|f|^2`, as a transform to invert.
+fn power_of(f: &[Complex<f64>]) -> Vec<Complex<f64>> {
+    f.iter().map(|c| Complex::new(c.norm_sqr(), 0.0)).collect()
+}
+
+/// What turns the inverse of `|F|^2` into the mean `<f(r + R) f(r)>`: `ng^2`
+/// for the unnormalised inverse, `ng^2` for the mean over the grid.
+fn correlation_norm(ng: usize) -> f64 {
+    (ng * ng * ng * ng) as f64
 }
 
 /// One point of a spectrum: the wave vector and `S = |f~|^2 / (ng^2 <f.f>)`.

@@ -6,11 +6,10 @@
 use crate::consumers::{check_viewer, durian, run_id, spawn_consumers, wait_args};
 use crate::end_of_run::conclude;
 use crate::launch_file::{Launch, ViewerMode};
-use crate::supervise::{Pipeline, Process, Role};
+use crate::supervise::{Pipeline, Role, describe};
 use anyhow::Context;
 use clap::Args;
 use durian_sim::terminal_numbers::{num, rate};
-use iceoryx2_bb_posix::signal::SignalHandler;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -111,42 +110,25 @@ fn resume(args: &LaunchArgs) -> anyhow::Result<()> {
             "{}: no checkpoint to resume from (the run stopped before its first): start it again without --resume",
             checkpoint.display()
         );
-        let mut command = durian();
-        command.args(["sim", "--resume"]).arg(run_dir);
-        // Supervised as a launch's simulator is: told of this process's
-        // death (SIGTERM), and sent on the stop request a sweep makes of
-        // this process alone, so that no simulator shears on unsupervised
-        // (a second --resume would then write the same run beside it).
-        let mut sim = Process::spawn(
-            "sim-resume",
-            Role::Source,
-            command,
-            &run_dir.join("logs"),
-            &["durian:"],
-        )?;
-        let _ = SignalHandler::termination_requested();
-        let status = loop {
-            if let Some(status) = sim.poll() {
-                break status;
-            }
-            if SignalHandler::termination_requested() {
-                sim.signal(libc::SIGINT);
-                let status = sim.wait()?;
-                anyhow::bail!(
-                    "interrupted: the simulator stopped ({status}) with its log and checkpoint in {}; \
-                     `durian launch --resume --run-dir {}` continues the run",
-                    run_dir.display(),
-                    run_dir.display()
-                );
-            }
-            std::thread::sleep(std::time::Duration::from_millis(50));
-        };
-        anyhow::ensure!(
-            status.success(),
-            "durian sim --resume {}: {status} (its output: {})",
-            run_dir.display(),
-            run_dir.join("logs/sim-resume.log").display()
-        );
+        // Supervised as a launch's simulator is (a pipeline of one source):
+        // told of this process's death, and stopped in order on the stop a
+        // sweep makes of this process alone, so that no simulator shears on
+        // unsupervised (a second --resume would write the same run beside it).
+        let mut sim = durian();
+        sim.args(["sim", "--resume"]).arg(run_dir);
+        let mut pipeline = Pipeline::new(&run_dir.join("logs"));
+        pipeline.spawn_with_notices("sim-resume", Role::Source, sim, &["durian:"])?;
+        let reports = pipeline.supervise();
+        if let Some(failed) = reports.iter().find(|r| !r.ok()) {
+            anyhow::bail!(
+                "durian sim --resume {}: {} (its output: {}); its log and checkpoint are kept: \
+                 `durian launch --resume --run-dir {}` continues the run",
+                run_dir.display(),
+                failed.status.as_ref().map_or("no status".into(), describe),
+                run_dir.join("logs/sim-resume.log").display(),
+                run_dir.display()
+            );
+        }
     }
     crate::replay::run(&crate::replay::ReplayArgs {
         log,

@@ -95,7 +95,7 @@ impl FieldSet {
     }
 
     pub fn frames(&self) -> u64 {
-        self.fields.first().map_or(0, |f| f.spectrum.frames)
+        self.fields.first().map_or(0, |f| f.spectrum.frames())
     }
 
     /// Adds one frame's fields `(name, values on grid, transform if made
@@ -118,16 +118,11 @@ impl FieldSet {
         let (values, mut transforms): (Vec<Vec<f64>>, Vec<_>) =
             items.into_iter().map(|(_, v, t)| (v, t)).unzip();
         let missing: Vec<usize> = (0..ks.len()).filter(|&i| transforms[i].is_none()).collect();
-        let made: Vec<(usize, Vec<Complex<f64>>)> = missing
-            .par_chunks(2)
-            .flat_map_iter(|pair| match *pair {
-                [a, b] => {
-                    let (fa, fb) = fft.forward_pair(&values[a], &values[b]);
-                    vec![(a, fa), (b, fb)]
-                }
-                _ => vec![(pair[0], fft.forward(&values[pair[0]]))],
-            })
-            .collect();
+        let made = in_pairs(
+            &missing,
+            |a, b| fft.forward_pair(&values[a], &values[b]),
+            |a| fft.forward(&values[a]),
+        );
         for (i, f) in made {
             transforms[i] = Some(f);
         }
@@ -137,16 +132,11 @@ impl FieldSet {
             .collect();
         let correlated: Vec<usize> = (0..ks.len()).filter(|&i| fields[ks[i]].correlate).collect();
         let mut correlations: Vec<Option<Vec<f64>>> = vec![None; ks.len()];
-        let made: Vec<(usize, Vec<f64>)> = correlated
-            .par_chunks(2)
-            .flat_map_iter(|pair| match *pair {
-                [a, b] => {
-                    let (ca, cb) = correlation_pair_of(fft, &transforms[a], &transforms[b]);
-                    vec![(a, ca), (b, cb)]
-                }
-                _ => vec![(pair[0], correlation_of(fft, &transforms[pair[0]]))],
-            })
-            .collect();
+        let made = in_pairs(
+            &correlated,
+            |a, b| correlation_pair_of(fft, &transforms[a], &transforms[b]),
+            |a| correlation_of(fft, &transforms[a]),
+        );
         for (i, c) in made {
             correlations[i] = Some(c);
         }
@@ -190,7 +180,7 @@ impl FieldSet {
         let d = self.l / ng as f64;
         let dk = std::f64::consts::TAU / self.l;
         for f in &self.fields {
-            if f.spectrum.frames == 0 {
+            if f.spectrum.frames() == 0 {
                 continue;
             }
             let path = |what: &str| format!("{prefix}{}/{what}", f.name);
@@ -301,7 +291,7 @@ impl FieldSet {
                 }
                 cuts.push((fit, pairs(&points)));
             }
-            let mean_square = f.mean_square / f.spectrum.frames as f64;
+            let mean_square = f.mean_square / f.spectrum.frames() as f64;
             let pooled: Vec<f64> = f.spectrum.power().iter().map(|p| p / mean_square).collect();
             let spectrum_kx_pooled = pairs(
                 &ray(&pooled, ng, 0.0, 1)
@@ -325,12 +315,33 @@ impl FieldSet {
                     spectrum_diagonal,
                     spectrum_ky,
                     spectrum_kx_pooled,
-                    frames: f.spectrum.frames,
+                    frames: f.spectrum.frames(),
                 },
             );
         }
         summary
     }
+}
+
+/// `two(a, b)` for the items of `indices` two by two (one FFT makes two
+/// fields' transforms or correlations), `one` for an odd one left over, in
+/// parallel: `(index, result)` in the order of `indices`.
+fn in_pairs<T: Send>(
+    indices: &[usize],
+    two: impl Fn(usize, usize) -> (T, T) + Sync,
+    one: impl Fn(usize) -> T + Sync,
+) -> Vec<(usize, T)> {
+    use rayon::prelude::*;
+    indices
+        .par_chunks(2)
+        .flat_map_iter(|pair| match *pair {
+            [a, b] => {
+                let (ta, tb) = two(a, b);
+                vec![(a, ta), (b, tb)]
+            }
+            _ => vec![(pair[0], one(pair[0]))],
+        })
+        .collect()
 }
 
 /// `[[x, y], ...]`, with non-finite values as null.

@@ -494,32 +494,12 @@ fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries
     // the shear, after a checkpoint.
     let killed = dir.join("killed");
     let file = one_run_sweep(&killed);
-    let mut sweep = Command::new(durian_bin())
-        .arg("sweep")
-        .arg(&file)
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
     let killed_run = killed.join("runs/kill").join(run);
     let log = killed_run.join("frames.mcap");
-    let t = Instant::now();
-    while !(killed_run.join("checkpoint.bin").exists()
-        && std::fs::metadata(&log).is_ok_and(|m| m.len() > whole_bytes / 2))
-    {
-        assert!(
-            sweep.try_wait().unwrap().is_none(),
-            "the sweep ended before the kill"
-        );
-        assert!(t.elapsed() < Duration::from_secs(120), "no shear");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    // The sweep, its launch, the simulator and the analyzers at once.
-    Command::new("pkill")
-        .args(["-9", "-f"])
-        .arg(killed.display().to_string())
-        .status()
-        .unwrap();
-    let _ = sweep.wait();
+    kill_sweep_when(&file, &killed, "half the shear", || {
+        killed_run.join("checkpoint.bin").exists()
+            && std::fs::metadata(&log).is_ok_and(|m| m.len() > whole_bytes / 2)
+    });
     assert!(!killed_run.join("done").exists(), "killed after the end");
     assert!(
         !durian_schema::mcap_log::inspect(&log).unwrap().complete,
@@ -571,6 +551,47 @@ fn a_sweep_killed_mid_run_resumes_it_to_the_uninterrupted_runs_log_and_summaries
     }
 }
 
+/// `durian sweep FILE`, started.
+fn start_sweep(file: &Path) -> std::process::Child {
+    Command::new(durian_bin())
+        .arg("sweep")
+        .arg(file)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until `until()` holds, with `child` running all the while (two
+/// minutes at most); `what` names what is awaited.
+fn wait_while_running(child: &mut std::process::Child, what: &str, until: impl Fn() -> bool) {
+    let t = Instant::now();
+    while !until() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the sweep ended before {what}"
+        );
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "{what}: not within 2 min"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The sweep of `file` started and, once `until()` holds, every process
+/// whose command line names `dir` (the sweep, its launch, the simulator
+/// and the analyzers) killed with -9 at once.
+fn kill_sweep_when(file: &Path, dir: &Path, what: &str, until: impl Fn() -> bool) {
+    let mut sweep = start_sweep(file);
+    wait_while_running(&mut sweep, what, until);
+    Command::new("pkill")
+        .args(["-9", "-f"])
+        .arg(dir.display().to_string())
+        .status()
+        .unwrap();
+    let _ = sweep.wait();
+}
+
 /// The processes whose command line holds every one of `words`.
 fn processes_with(words: &[&str]) -> Vec<String> {
     let mut found = Vec::new();
@@ -604,42 +625,14 @@ fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
     )
     .unwrap();
     let run = dir.join("runs/stop/mean-n600-g1e-4-s1");
-    let sweep = || {
-        Command::new(durian_bin())
-            .arg("sweep")
-            .arg(&file)
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap()
-    };
-    let wait_for = |what: &str, until: &dyn Fn() -> bool, child: &mut std::process::Child| {
-        let t = Instant::now();
-        while !until() {
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "the sweep ended before {what}"
-            );
-            assert!(t.elapsed() < Duration::from_secs(120), "no {what}");
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    };
     // First sitting: every process killed with -9 after the first checkpoint.
-    let mut first = sweep();
-    wait_for(
-        "a checkpoint",
-        &|| run.join("checkpoint.bin").exists(),
-        &mut first,
-    );
-    Command::new("pkill")
-        .args(["-9", "-f"])
-        .arg(dir.display().to_string())
-        .status()
-        .unwrap();
-    let _ = first.wait();
+    kill_sweep_when(&file, &dir, "a checkpoint", || {
+        run.join("checkpoint.bin").exists()
+    });
     // Second sitting: stopped as a user stops a sweep, once the run resumes.
-    let mut second = sweep();
+    let mut second = start_sweep(&file);
     let resuming = run.join(durian_sim::run_dir::RESUMING_LOG);
-    wait_for("the resumed shear", &|| resuming.exists(), &mut second);
+    wait_while_running(&mut second, "the resumed shear", || resuming.exists());
     std::thread::sleep(Duration::from_millis(500));
     let sim = ["sim", "--resume", run.to_str().unwrap()];
     assert!(
