@@ -69,6 +69,7 @@ const KEYS: &[&str] = &[
     "dt",
     "integrator",
     "step_tolerance",
+    "step_norm",
     "shear_rate",
     "strain",
     "steps",

@@ -10,6 +10,7 @@ use durian_schema::mcap_log::Compression;
 use durian_schema::v1::EndReason;
 use durian_sim::contacts::ContactLaw;
 use durian_sim::params::Resolved;
+use durian_sim::rkc::ErrorNorm;
 use durian_sim::run::{BusSink, Control};
 use durian_sim::terminal_numbers::{num, rate, strain};
 use durian_sim::{SimParams, Simulation, run_dir};
@@ -58,6 +59,9 @@ pub struct SimArgs {
     /// rkc: largest local error of one step in any particle's non-affine displacement (diameters) [default: 1e-3]
     #[arg(long)]
     pub step_tolerance: Option<f64>,
+    /// rkc: how the particles' errors are held to the step tolerance: the largest, or their root mean square [default: max]
+    #[arg(long)]
+    pub step_norm: Option<ErrorNorm>,
     /// Pair drag: disk mass, in units of b tau_D (0: massless) [default: 0]
     #[arg(long)]
     pub mass: Option<f64>,
@@ -165,6 +169,7 @@ impl SimArgs {
             observable_interval,
             checkpoint_strain,
             step_tolerance,
+            step_norm,
             compression
         );
         set_opt!(dt, integrator, threads, steps, run_id, packing);

@@ -102,10 +102,10 @@ impl MeanDrag {
         self.rkc.as_mut()
     }
 
-    /// RKC with steps under the local error `tolerance` (a length).
-    pub fn adaptive(tolerance: f64) -> Self {
+    /// Under the adaptive integrator `rkc` (its tolerance and norm).
+    pub fn adaptive(rkc: Rkc) -> Self {
         let mut m = Self::new(Integrator::Rkc);
-        m.rkc = Some(Rkc::new(tolerance));
+        m.rkc = Some(rkc);
         m
     }
 }

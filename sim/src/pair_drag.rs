@@ -73,12 +73,12 @@ impl PairDrag {
         }
     }
 
-    /// Massless pair drag under [`Rkc`] with steps under the local error
-    /// `step_tolerance` (a length); `dt` is then the interval between
-    /// samples and enters no equation.
-    pub fn adaptive(regularization: f64, tolerance: f64, step_tolerance: f64) -> Self {
+    /// Massless pair drag under the adaptive integrator `rkc` (its step
+    /// tolerance and norm); `dt` is then the interval between samples and
+    /// enters no equation.
+    pub fn adaptive(regularization: f64, tolerance: f64, rkc: Rkc) -> Self {
         let mut law = Self::new(0.0, 1.0, regularization, tolerance);
-        law.rkc = Some(Rkc::new(step_tolerance));
+        law.rkc = Some(rkc);
         law
     }
 

@@ -2,6 +2,7 @@
 //! of `durian sim`, checked and resolved into what the run loop needs.
 
 use crate::contacts::ContactLaw;
+use crate::rkc::ErrorNorm;
 use durian_schema::choices::Integrator;
 use durian_schema::mcap_log::Compression;
 use serde::{Deserialize, Serialize};
@@ -38,8 +39,12 @@ pub struct SimParams {
     /// (fixed step, a solve each); with mass its own semi-implicit scheme.
     pub integrator: Option<Integrator>,
     /// Adaptive integrator: the largest local error of one step in any
-    /// particle's non-affine displacement (length units).
+    /// particle's non-affine displacement (length units), as `step_norm`
+    /// measures it.
     pub step_tolerance: f64,
+    /// Adaptive integrator: the norm of the particles' errors held to
+    /// `step_tolerance`, "max" (default) or "rms".
+    pub step_norm: ErrorNorm,
     pub shear_rate: f64,
     /// Target total strain.
     pub strain: f64,
@@ -92,6 +97,7 @@ impl Default for SimParams {
             dt: None,
             integrator: None,
             step_tolerance: DEFAULT_STEP_TOLERANCE,
+            step_norm: ErrorNorm::Max,
             shear_rate: 1e-3,
             strain: 1.5,
             steps: None,

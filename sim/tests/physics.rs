@@ -10,6 +10,7 @@ use durian_sim::drag::DragLaw;
 use durian_sim::lees_edwards::Cell;
 use durian_sim::mean_drag::{Integrator, MeanDrag};
 use durian_sim::pair_drag::PairDrag;
+use durian_sim::rkc::{ErrorNorm, Rkc};
 use durian_sim::run::{Control, Sink, SinkError};
 use durian_sim::system::{Model, System};
 use durian_sim::{SimParams, Simulation, packing};
@@ -328,7 +329,7 @@ fn the_displacement_integrated_is_the_appendix_a_rule_step_by_step() {
     let mut start = dense(200, 0.45, ContactLaw::Harmonic, 29);
     packing::relax(&mut start, 1e-8, 100_000, false);
     let rkc = || {
-        let mut law = MeanDrag::adaptive(1e-3);
+        let mut law = MeanDrag::adaptive(Rkc::new(1e-3));
         law.rkc_mut().unwrap().fixed_step = Some(0.1);
         law
     };
@@ -546,11 +547,25 @@ fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// RKC on either law at the local error `tol`.
+/// The root mean square difference of two displacement vectors, per
+/// particle (x and y interleaved).
+fn rms_difference(a: &[f64], b: &[f64]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(a, b)| (a - b) * (a - b)).sum();
+    (2.0 * sum / a.len() as f64).sqrt()
+}
+
+/// RKC on either law at the local error `tol` (the largest over particles).
 fn adaptive(drag: Drag, tol: f64) -> Box<dyn DragLaw> {
+    adaptive_in(drag, tol, ErrorNorm::Max)
+}
+
+/// RKC on either law at the local error `tol` in the norm `norm`.
+fn adaptive_in(drag: Drag, tol: f64, norm: ErrorNorm) -> Box<dyn DragLaw> {
+    let mut rkc = Rkc::new(tol);
+    rkc.norm = norm;
     match drag {
-        Drag::Mean => Box::new(MeanDrag::adaptive(tol)),
-        Drag::Pair => Box::new(PairDrag::adaptive(1e-4, 1e-12, tol)),
+        Drag::Mean => Box::new(MeanDrag::adaptive(rkc)),
+        Drag::Pair => Box::new(PairDrag::adaptive(1e-4, 1e-12, rkc)),
     }
 }
 
@@ -558,12 +573,12 @@ fn adaptive(drag: Drag, tol: f64) -> Box<dyn DragLaw> {
 fn fixed_rkc(drag: Drag, tau: f64) -> Box<dyn DragLaw> {
     match drag {
         Drag::Mean => {
-            let mut law = MeanDrag::adaptive(1e-3);
+            let mut law = MeanDrag::adaptive(Rkc::new(1e-3));
             law.rkc_mut().unwrap().fixed_step = Some(tau);
             Box::new(law)
         }
         Drag::Pair => {
-            let mut law = PairDrag::adaptive(1e-4, 1e-12, 1e-3);
+            let mut law = PairDrag::adaptive(1e-4, 1e-12, Rkc::new(1e-3));
             law.rkc_mut().unwrap().fixed_step = Some(tau);
             Box::new(law)
         }
@@ -576,6 +591,27 @@ fn rkc_is_second_order_and_its_error_falls_with_the_tolerance() {
     packing::relax(&mut start, 1e-12, 1_000_000, false);
     for drag in [Drag::Mean, Drag::Pair] {
         rkc_order_and_tolerance(&start, drag);
+    }
+}
+
+/// The RMS norm holds the particles' RMS error, not the largest, to the
+/// tolerance: that falls with the tolerance as the largest does under the
+/// max norm, within the same bound, in fewer steps than the max norm takes
+/// (a rearrangement somewhere is diluted by the quieter rest of the box).
+#[test]
+fn under_the_rms_norm_the_rms_error_falls_with_the_tolerance() {
+    let mut start = dense(200, 0.0, ContactLaw::Harmonic, 23);
+    packing::relax(&mut start, 1e-12, 1_000_000, false);
+    let rms = error_with_tolerance(&start, Drag::Mean, ErrorNorm::Rms);
+    let max = error_with_tolerance(&start, Drag::Mean, ErrorNorm::Max);
+    for (r, m) in rms.iter().zip(&max) {
+        assert!(
+            r.taken < m.taken,
+            "tol {:e}: {} steps under the rms norm, {} under the max norm",
+            r.tol,
+            r.taken,
+            m.taken
+        );
     }
 }
 
@@ -618,6 +654,18 @@ fn rkc_order_and_tolerance(start: &System, drag: Drag) {
         (1.8..2.3).contains(&order),
         "{drag}: fixed-step errors {e1:e}, {e2:e}: order {order}"
     );
+    error_with_tolerance(start, drag, ErrorNorm::Max);
+}
+
+/// One run under error control: its tolerance and steps.
+struct Controlled {
+    tol: f64,
+    taken: u64,
+}
+
+/// Under error control, sheared, at tolerances 1e-3 .. 1e-6 in `norm`: the
+/// error in that norm falls with the tolerance in more steps.
+fn error_with_tolerance(start: &System, drag: Drag, norm: ErrorNorm) -> Vec<Controlled> {
     // Under error control, sheared (contacts open and close): the error
     // falls with the tolerance, in more steps. A second-order method held
     // at an error tol per step takes steps ~ tol^(1/3) and ends between tol
@@ -638,13 +686,24 @@ fn rkc_order_and_tolerance(start: &System, drag: Drag) {
         Drag::Pair => displacement_after(start, adaptive(drag, 1e-8).as_mut(), gdot, span, span),
     };
     let mut last: Option<(f64, u64)> = None;
+    let mut runs = Vec::new();
     for tol in [1e-3, 1e-4, 1e-5, 1e-6] {
-        let mut law = adaptive(drag, tol);
+        let mut law = adaptive_in(drag, tol, norm);
         let u = displacement_after(start, law.as_mut(), gdot, span, span);
-        let err = largest_difference(&u, &reference);
+        let (rms, largest) = (
+            rms_difference(&u, &reference),
+            largest_difference(&u, &reference),
+        );
+        let err = match norm {
+            ErrorNorm::Max => largest,
+            ErrorNorm::Rms => rms,
+        };
         let st = law.step_stats().unwrap();
         let taken = st.taken;
-        eprintln!("{drag}: tol {tol:e}: error {err:e} in {taken} steps");
+        eprintln!(
+            "{drag}, {norm} norm: tol {tol:e}: error {err:e} (rms {rms:e}, largest {largest:e}) in {taken} steps"
+        );
+        runs.push(Controlled { tol, taken });
         if drag == Drag::Pair {
             // A solve per stage, and one per iteration of each estimate of
             // the spectral radius.
@@ -663,6 +722,7 @@ fn rkc_order_and_tolerance(start: &System, drag: Drag) {
         assert!(err < 30.0 * tol, "{drag}: tol {tol:e}: error {err:e}");
         last = Some((err, taken));
     }
+    runs
 }
 
 /// The mean of `value` over the observables from `from` on, and its

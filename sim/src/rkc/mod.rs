@@ -26,9 +26,9 @@
 //!
 //! Error control: the embedded estimate of RKC,
 //! `E = 0.8 (u_n - u_{n+1}) + 0.4 tau (v_n + v_{n+1})`, on every particle's
-//! non-affine displacement; a step is accepted when the largest `|E_i|` is at
-//! most the tolerance (a length), and the next step follows from the last
-//! two errors (RKC's controller). A step whose largest non-affine move would
+//! non-affine displacement; a step is accepted when the [`ErrorNorm`] of the
+//! `|E_i|` (by default the largest) is at most the tolerance (a length), and
+//! the next step follows from the last two errors (RKC's controller). A step whose largest non-affine move would
 //! exceed a quarter of the Verlet skin is refused too, so that no pair can
 //! pass through another between two force evaluations.
 //!
@@ -47,6 +47,7 @@ pub use step_stats::{DT_BINS, StepStats, dt_bin_edge};
 use crate::evaluation::{Evaluation, Instability};
 use crate::system::System;
 use coefficients::{Coefficients, longest_step, stages_for};
+use serde::{Deserialize, Serialize};
 
 /// The right-hand side that RKC integrates: the non-affine velocities of a
 /// massless drag law at the state in `sys`.
@@ -115,6 +116,53 @@ fn largest_distance2((ax, ay): (&[f64], &[f64]), b: Option<(&[f64], &[f64])>) ->
     m
 }
 
+/// How one step's errors `|E_i|` over particles are measured against the
+/// tolerance.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorNorm {
+    /// The largest |E_i|: every particle's error within the tolerance
+    #[default]
+    Max,
+    /// The root mean square of |E_i| (RKC's own norm): does not grow with N at fixed physics
+    Rms,
+}
+
+impl ErrorNorm {
+    /// As in the `[sim]` table and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorNorm::Max => "max",
+            ErrorNorm::Rms => "rms",
+        }
+    }
+}
+
+impl std::fmt::Display for ErrorNorm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The mean of `|a|^2` over particles of the 2-vector `a`. A NaN stays
+/// NaN, which the caller refuses.
+fn mean_length2((ax, ay): (&[f64], &[f64])) -> f64 {
+    let n = ax.len();
+    let ay = &ay[..n];
+    let mut lanes = [0.0f64; 4];
+    let whole = n / 4 * 4;
+    for c in (0..whole).step_by(4) {
+        for l in 0..4 {
+            lanes[l] += ax[c + l] * ax[c + l] + ay[c + l] * ay[c + l];
+        }
+    }
+    let mut sum: f64 = lanes.iter().sum();
+    for i in whole..n {
+        sum += ax[i] * ax[i] + ay[i] * ay[i];
+    }
+    sum / n.max(1) as f64
+}
+
 /// A displacement of every particle from the start of the step: x (with
 /// the affine flow), y, and the non-affine x (the non-affine y is y's).
 #[derive(Clone, Default)]
@@ -142,8 +190,10 @@ impl Displacement {
 }
 
 pub struct Rkc {
-    /// Largest error of a step in any particle's non-affine displacement.
+    /// Largest error of a step in the particles' non-affine displacements,
+    /// as `norm` measures it.
     pub tolerance: f64,
+    pub norm: ErrorNorm,
     /// Steps of exactly this length, every one accepted (no error
     /// control): for measuring the method's order.
     pub fixed_step: Option<f64>,
@@ -180,6 +230,7 @@ impl Rkc {
     pub fn new(tolerance: f64) -> Self {
         Rkc {
             tolerance,
+            norm: ErrorNorm::Max,
             fixed_step: None,
             stats: StepStats::default(),
             proposal: None,
@@ -357,7 +408,6 @@ impl Rkc {
         }
         let mut end = None;
         let mut failed = false;
-        let mut moved2 = 0.0f64;
         for j in 2..=s {
             // F at Y_{j-1}, at its time; then Y_j, placed for the next.
             sys.cell.set_strain(strain_at(k.c[j - 1]));
@@ -390,9 +440,8 @@ impl Rkc {
                 ux[i] = ux0[i] + qux[i];
                 uy[i] = uy0[i] + qy[i];
             }
-            // The largest move of the step so far, and the largest since
-            // the list was built (so the list needs no pass of its own).
-            moved2 = largest_distance2((qux, qy), None);
+            // The largest move since the list was built (so the list needs
+            // no pass of its own).
             let (rx, ry) = sys.neighbors.reference(n);
             let r2 = largest_distance2((ux, uy), Some((rx, ry)));
             sys.neighbors.note_moved(r2);
@@ -412,7 +461,9 @@ impl Rkc {
                 x[i] = x0[i] + (gdot * tau * (y0[i] + 0.5 * cy[i]) + cux[i]);
             }
         }
-        // The largest non-affine move, and the error from F at the end.
+        // The step's largest non-affine move (of its last stage, the end),
+        // and the error from F at the end.
+        let moved2 = largest_distance2((&self.cur.ux[..n], &self.cur.y[..n]), None);
         let moved = moved2.sqrt();
         let mut err = f64::INFINITY;
         if !failed && moved.is_finite() && moved <= 0.25 * sys.neighbors.skin {
@@ -429,7 +480,11 @@ impl Rkc {
                 ex[i] = -0.8 * cux[i] + 0.4 * tau * (v0x[i] + vx[i]);
                 ey[i] = -0.8 * cy[i] + 0.4 * tau * (v0y[i] + vy[i]);
             }
-            err = largest_distance2((ex, ey), None).sqrt() / self.tolerance;
+            let e2 = match self.norm {
+                ErrorNorm::Max => largest_distance2((ex, ey), None),
+                ErrorNorm::Rms => mean_length2((ex, ey)),
+            };
+            err = e2.sqrt() / self.tolerance;
         }
         // A position gone NaN leaves the maxima above alone (NaN never
         // wins a comparison) but not the energy; a failed solve refuses the
@@ -535,6 +590,29 @@ impl Rkc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both norms over every length (whole lanes of four and the rest),
+    /// against the plain sums; a NaN makes the mean NaN (refused) and is
+    /// passed over by the maximum (the energy catches it).
+    #[test]
+    fn the_norms_take_every_particle() {
+        for n in 0..11 {
+            let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+            let y: Vec<f64> = (0..n).map(|i| (i as f64 * 1.3).cos()).collect();
+            let d2 = |i: usize| x[i] * x[i] + y[i] * y[i];
+            let mean = (0..n).map(d2).sum::<f64>() / n.max(1) as f64;
+            let max = (0..n).map(d2).fold(0.0, f64::max);
+            assert!(
+                (mean_length2((&x, &y)) - mean).abs() <= 1e-15 * mean.max(1.0),
+                "n {n}"
+            );
+            assert_eq!(largest_distance2((&x, &y), None), max, "n {n}");
+        }
+        let mut x = vec![0.1; 7];
+        x[6] = f64::NAN;
+        assert!(mean_length2((&x, &[0.0; 7])).is_nan());
+        assert_eq!(largest_distance2((&x, &[0.0; 7]), None), 0.1 * 0.1);
+    }
 
     #[test]
     fn the_stage_coefficients_integrate_a_constant_and_a_linear_rate_exactly() {

@@ -12,6 +12,7 @@ use crate::mean_drag::MeanDrag;
 use crate::packing;
 use crate::pair_drag::PairDrag;
 use crate::params::{Resolved, SimParams};
+use crate::rkc::Rkc;
 use crate::system::System;
 use crate::terminal_numbers;
 use durian_schema::choices::Drag;
@@ -149,14 +150,17 @@ impl Simulation {
 
 fn drag_law(res: &Resolved) -> Box<dyn DragLaw> {
     let p = &res.params;
+    let rkc = || {
+        let mut rkc = Rkc::new(p.step_tolerance);
+        rkc.norm = p.step_norm;
+        rkc
+    };
     match p.drag {
-        Drag::Mean if res.adaptive() => Box::new(MeanDrag::adaptive(p.step_tolerance)),
+        Drag::Mean if res.adaptive() => Box::new(MeanDrag::adaptive(rkc())),
         Drag::Mean => Box::new(MeanDrag::new(res.integrator)),
-        Drag::Pair if res.adaptive() => Box::new(PairDrag::adaptive(
-            p.regularization,
-            p.tolerance,
-            p.step_tolerance,
-        )),
+        Drag::Pair if res.adaptive() => {
+            Box::new(PairDrag::adaptive(p.regularization, p.tolerance, rkc()))
+        }
         Drag::Pair => Box::new(PairDrag::new(p.mass, res.dt, p.regularization, p.tolerance)),
     }
 }
