@@ -520,12 +520,13 @@ mod tests {
     #[test]
     fn origins_are_spaced_so_that_windows_share_at_most_the_overlap() {
         // The default windows at frames of 0.001: lags 1, 2, 5, 10, 20.
-        let spacing = |lag, overlap, stride| origin_spacing(lag, overlap, stride);
-        let half: Vec<u64> = [1, 2, 5, 10, 20].map(|lag| spacing(lag, 0.5, 1)).to_vec();
+        let half: Vec<u64> = [1, 2, 5, 10, 20]
+            .map(|lag| origin_spacing(lag, 0.5, 1))
+            .to_vec();
         assert_eq!(half, [1, 1, 3, 5, 10]);
         for lag in [1usize, 2, 5, 10, 20, 37] {
             for overlap in [0.0, 0.1, 0.5, 0.9, 1.0] {
-                let apart = spacing(lag, overlap, 1) as f64;
+                let apart = origin_spacing(lag, overlap, 1) as f64;
                 // Shared: lag - apart frames of lag; one frame fewer apart
                 // would share more than the overlap.
                 let shared = |apart: f64| (lag as f64 - apart).max(0.0) / lag as f64;
@@ -537,10 +538,10 @@ mod tests {
             }
         }
         // Every frame at overlap 1, whole windows apart at 0; a multiple of stride.
-        assert_eq!(spacing(20, 1.0, 1), 1);
-        assert_eq!(spacing(20, 0.0, 1), 20);
-        assert_eq!(spacing(5, 0.5, 2), 4);
-        assert_eq!(spacing(1, 0.5, 3), 3);
+        assert_eq!(origin_spacing(20, 1.0, 1), 1);
+        assert_eq!(origin_spacing(20, 0.0, 1), 20);
+        assert_eq!(origin_spacing(5, 0.5, 2), 4);
+        assert_eq!(origin_spacing(1, 0.5, 3), 3);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use crate::blocks::team_for;
 use crate::drag::{DragLaw, Particles, euler_step, move_block, move_outcome, particle_chunks};
 use crate::evaluation::{Evaluation, Instability};
 use crate::forces;
-use crate::rkc::{Rkc, StepStats, Velocities};
+use crate::rkc::{ErrorNorm, Rkc, StepStats, Velocities};
 use crate::system::System;
 use durian_schema::choices::Drag;
 
@@ -86,7 +86,7 @@ impl MeanDrag {
         );
         Self {
             rkc: (integrator == Integrator::Rkc)
-                .then(|| Rkc::new(crate::params::DEFAULT_STEP_TOLERANCE)),
+                .then(|| Rkc::new(crate::params::DEFAULT_STEP_TOLERANCE, ErrorNorm::Max)),
             integrator,
             xp: Vec::new(),
             yp: Vec::new(),

@@ -329,7 +329,7 @@ fn the_displacement_integrated_is_the_appendix_a_rule_step_by_step() {
     let mut start = dense(200, 0.45, ContactLaw::Harmonic, 29);
     packing::relax(&mut start, 1e-8, 100_000, false);
     let rkc = || {
-        let mut law = MeanDrag::adaptive(Rkc::new(1e-3));
+        let mut law = MeanDrag::adaptive(Rkc::new(1e-3, ErrorNorm::Max));
         law.rkc_mut().unwrap().fixed_step = Some(0.1);
         law
     };
@@ -561,8 +561,7 @@ fn adaptive(drag: Drag, tol: f64) -> Box<dyn DragLaw> {
 
 /// RKC on either law at the local error `tol` in the norm `norm`.
 fn adaptive_in(drag: Drag, tol: f64, norm: ErrorNorm) -> Box<dyn DragLaw> {
-    let mut rkc = Rkc::new(tol);
-    rkc.norm = norm;
+    let rkc = Rkc::new(tol, norm);
     match drag {
         Drag::Mean => Box::new(MeanDrag::adaptive(rkc)),
         Drag::Pair => Box::new(PairDrag::adaptive(1e-4, 1e-12, rkc)),
@@ -573,12 +572,12 @@ fn adaptive_in(drag: Drag, tol: f64, norm: ErrorNorm) -> Box<dyn DragLaw> {
 fn fixed_rkc(drag: Drag, tau: f64) -> Box<dyn DragLaw> {
     match drag {
         Drag::Mean => {
-            let mut law = MeanDrag::adaptive(Rkc::new(1e-3));
+            let mut law = MeanDrag::adaptive(Rkc::new(1e-3, ErrorNorm::Max));
             law.rkc_mut().unwrap().fixed_step = Some(tau);
             Box::new(law)
         }
         Drag::Pair => {
-            let mut law = PairDrag::adaptive(1e-4, 1e-12, Rkc::new(1e-3));
+            let mut law = PairDrag::adaptive(1e-4, 1e-12, Rkc::new(1e-3, ErrorNorm::Max));
             law.rkc_mut().unwrap().fixed_step = Some(tau);
             Box::new(law)
         }

@@ -28,9 +28,10 @@
 //! `E = 0.8 (u_n - u_{n+1}) + 0.4 tau (v_n + v_{n+1})`, on every particle's
 //! non-affine displacement; a step is accepted when the [`ErrorNorm`] of the
 //! `|E_i|` (by default the largest) is at most the tolerance (a length), and
-//! the next step follows from the last two errors (RKC's controller). A step whose largest non-affine move would
-//! exceed a quarter of the Verlet skin is refused too, so that no pair can
-//! pass through another between two force evaluations.
+//! the next step follows from the last two errors (RKC's controller). A step
+//! whose largest non-affine move would exceed a quarter of the Verlet skin
+//! is refused too, so that no pair can pass through another between two
+//! force evaluations.
 //!
 //! The spectral radius `rho = lambda_max(H)/b` sets the number of stages.
 //! It comes from power iteration on finite differences of the forces (each
@@ -83,37 +84,48 @@ const SAFETY: f64 = 1.1;
 /// time units here, beyond what any sampling interval asks for.
 pub const MAX_STAGES: usize = 200;
 
-/// The largest `|a - b|^2` over particles of the 2-vectors `a` and `b`
-/// (`b` = 0 when none), in four lanes so that it vectorises. NaN never wins
-/// a comparison, so it is not seen here (the caller checks the energy).
-fn largest_distance2((ax, ay): (&[f64], &[f64]), b: Option<(&[f64], &[f64])>) -> f64 {
+/// `combine` folded over particles of `|a_i - b_i|^2` (`b` = 0 when none),
+/// from 0, in four lanes so that it vectorises (the lanes folded in order,
+/// then the rest).
+fn fold_distance2(
+    (ax, ay): (&[f64], &[f64]),
+    b: Option<(&[f64], &[f64])>,
+    combine: impl Fn(f64, f64) -> f64,
+) -> f64 {
     let n = ax.len();
     let (ay, (bx, by)) = (
         &ay[..n],
         b.map_or((&[][..], &[][..]), |(x, y)| (&x[..n], &y[..n])),
     );
-    let at = |i: usize| match b {
-        Some(_) => (ax[i] - bx[i], ay[i] - by[i]),
-        None => (ax[i], ay[i]),
+    let d2 = |i: usize| {
+        let (dx, dy) = match b {
+            Some(_) => (ax[i] - bx[i], ay[i] - by[i]),
+            None => (ax[i], ay[i]),
+        };
+        dx * dx + dy * dy
     };
     let mut lanes = [0.0f64; 4];
     let whole = n / 4 * 4;
     for c in (0..whole).step_by(4) {
         for l in 0..4 {
-            let (dx, dy) = at(c + l);
-            let d2 = dx * dx + dy * dy;
-            lanes[l] = if d2 > lanes[l] { d2 } else { lanes[l] };
+            lanes[l] = combine(lanes[l], d2(c + l));
         }
     }
-    let mut m = lanes
-        .into_iter()
-        .fold(0.0, |m: f64, v| if v > m { v } else { m });
-    for i in whole..n {
-        let (dx, dy) = at(i);
-        let d2 = dx * dx + dy * dy;
-        m = if d2 > m { d2 } else { m };
-    }
-    m
+    let lanes = lanes.into_iter().fold(0.0, &combine);
+    (whole..n).fold(lanes, |m, i| combine(m, d2(i)))
+}
+
+/// The largest `|a - b|^2` over particles of the 2-vectors `a` and `b`
+/// (`b` = 0 when none). NaN never wins a comparison, so it is not seen here
+/// (the caller checks the energy).
+fn largest_distance2(a: (&[f64], &[f64]), b: Option<(&[f64], &[f64])>) -> f64 {
+    fold_distance2(a, b, |m, d2| if d2 > m { d2 } else { m })
+}
+
+/// The mean of `|a|^2` over particles of the 2-vector `a`. A NaN stays
+/// NaN, which the caller refuses.
+fn mean_length2(a: (&[f64], &[f64])) -> f64 {
+    fold_distance2(a, None, |s, d2| s + d2) / a.0.len().max(1) as f64
 }
 
 /// How one step's errors `|E_i|` over particles are measured against the
@@ -142,25 +154,6 @@ impl std::fmt::Display for ErrorNorm {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())
     }
-}
-
-/// The mean of `|a|^2` over particles of the 2-vector `a`. A NaN stays
-/// NaN, which the caller refuses.
-fn mean_length2((ax, ay): (&[f64], &[f64])) -> f64 {
-    let n = ax.len();
-    let ay = &ay[..n];
-    let mut lanes = [0.0f64; 4];
-    let whole = n / 4 * 4;
-    for c in (0..whole).step_by(4) {
-        for l in 0..4 {
-            lanes[l] += ax[c + l] * ax[c + l] + ay[c + l] * ay[c + l];
-        }
-    }
-    let mut sum: f64 = lanes.iter().sum();
-    for i in whole..n {
-        sum += ax[i] * ax[i] + ay[i] * ay[i];
-    }
-    sum / n.max(1) as f64
 }
 
 /// A displacement of every particle from the start of the step: x (with
@@ -227,10 +220,10 @@ pub struct Rkc {
 /// The state an RKC step starts from must have been evaluated (forces and
 /// velocities in `sys`): the run loop's evaluation does it.
 impl Rkc {
-    pub fn new(tolerance: f64) -> Self {
+    pub fn new(tolerance: f64, norm: ErrorNorm) -> Self {
         Rkc {
             tolerance,
-            norm: ErrorNorm::Max,
+            norm,
             fixed_step: None,
             stats: StepStats::default(),
             proposal: None,

@@ -150,11 +150,7 @@ impl Simulation {
 
 fn drag_law(res: &Resolved) -> Box<dyn DragLaw> {
     let p = &res.params;
-    let rkc = || {
-        let mut rkc = Rkc::new(p.step_tolerance);
-        rkc.norm = p.step_norm;
-        rkc
-    };
+    let rkc = || Rkc::new(p.step_tolerance, p.step_norm);
     match p.drag {
         Drag::Mean if res.adaptive() => Box::new(MeanDrag::adaptive(rkc())),
         Drag::Mean => Box::new(MeanDrag::new(res.integrator)),

@@ -3,6 +3,7 @@
 //! the same sweep submitted to a real Slurm (`.ci/slurm-localhost` starts a
 //! one-node cluster; CI sets DURIAN_TEST_SLURM=1 so that a missing one fails).
 
+use durian_tests::leftovers::processes_naming;
 use durian_tests::{assert_success, durian_bin, scratch};
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -592,21 +593,6 @@ fn kill_sweep_when(file: &Path, dir: &Path, what: &str, until: impl Fn() -> bool
     let _ = sweep.wait();
 }
 
-/// The processes whose command line holds every one of `words`.
-fn processes_with(words: &[&str]) -> Vec<String> {
-    let mut found = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let line = String::from_utf8_lossy(&raw).replace('\0', " ");
-        if words.iter().all(|w| line.contains(w)) {
-            found.push(line);
-        }
-    }
-    found
-}
-
 #[test]
 fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
     // A sweep stops its runs with a SIGINT to each `durian launch`; a
@@ -634,11 +620,9 @@ fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
     let resuming = run.join(durian_sim::run_dir::RESUMING_LOG);
     wait_while_running(&mut second, "the resumed shear", || resuming.exists());
     std::thread::sleep(Duration::from_millis(500));
-    let sim = ["sim", "--resume", run.to_str().unwrap()];
-    assert!(
-        !processes_with(&sim).is_empty(),
-        "no simulator resuming the run"
-    );
+    let sim = format!("sim --resume {}", run.display());
+    let resumed = || processes_naming(&[&sim]);
+    assert!(!resumed().is_empty(), "no simulator resuming the run");
     Command::new("kill")
         .args(["-INT", &second.id().to_string()])
         .status()
@@ -647,11 +631,11 @@ fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
     let _ = second.wait();
     // The simulator has stopped with the sweep (a moment for its exit; left
     // alone it would shear on for about 15 s more).
-    while !processes_with(&sim).is_empty() {
+    while !resumed().is_empty() {
         assert!(
             stopped.elapsed() < Duration::from_secs(3),
             "a simulator shears on after the sweep stopped: {:?}",
-            processes_with(&sim)
+            resumed()
         );
         std::thread::sleep(Duration::from_millis(20));
     }
