@@ -8,9 +8,30 @@
 
 /// `(df/dx, df/dy)` at every node.
 pub fn gradient(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<f64>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { gradient_avx2(values, ng, l, tilt) };
+    }
+    gradient_in(values, ng, l, tilt)
+}
+
+/// [`gradient`] compiled for AVX2: the same operations in the same order,
+/// so the same bits, four nodes at a time.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gradient_avx2(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<f64>) {
+    gradient_in(values, ng, l, tilt)
+}
+
+#[inline(always)]
+fn gradient_in(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<f64>) {
     assert_eq!(values.len(), ng * ng, "an ng x ng field");
+    assert!(ng >= 2, "a grid of 2 x 2 or more");
     let h = 2.0 / ng as f64; // the central-difference span in s
-    // The periodic neighbours of each index, made once.
     let next = |i: usize| if i + 1 == ng { 0 } else { i + 1 };
     let prev = |i: usize| if i == 0 { ng - 1 } else { i - 1 };
     let mut dx = vec![0.0; ng * ng];
@@ -21,12 +42,27 @@ pub fn gradient(values: &[f64], ng: usize, l: f64, tilt: f64) -> (Vec<f64>, Vec<
             &values[next(j) * ng..][..ng],
             &values[prev(j) * ng..][..ng],
         );
-        for i in 0..ng {
-            let ds1 = (row[next(i)] - row[prev(i)]) / h;
-            let ds2 = (up[i] - down[i]) / h;
+        let (dx, dy) = (&mut dx[j * ng..][..ng], &mut dy[j * ng..][..ng]);
+        let node = |right: f64, left: f64, up: f64, down: f64| {
+            let ds1 = (right - left) / h;
+            let ds2 = (up - down) / h;
             let fx = ds1 / l;
-            dx[j * ng + i] = fx;
-            dy[j * ng + i] = (ds2 - tilt * fx) / l;
+            (fx, (ds2 - tilt * fx) / l)
+        };
+        // The row's inner nodes have both neighbours in the row (a loop that
+        // vectorises); its two ends wrap around.
+        for i in [0, ng - 1] {
+            (dx[i], dy[i]) = node(row[next(i)], row[prev(i)], up[i], down[i]);
+        }
+        let inner = 1..ng - 1;
+        for ((((x, y), w), (u, d)), e) in dx[inner.clone()]
+            .iter_mut()
+            .zip(&mut dy[inner.clone()])
+            .zip(&row[..ng - 2])
+            .zip(up[inner.clone()].iter().zip(&down[inner]))
+            .zip(&row[2..])
+        {
+            (*x, *y) = node(*e, *w, *u, *d);
         }
     }
     (dx, dy)

@@ -98,14 +98,12 @@ impl ObliqueGrid {
             let s1 = (p.x - s2 * tilt) / l;
             ((s1 + 0.5) * ng as f64, (s2 + 0.5) * ng as f64)
         };
+        // Each point is a corner of about six triangles: converted once.
+        let corners: Vec<(f64, f64)> = points.iter().map(to_grid).collect();
         let mut nodes = vec![([u32::MAX; 3], [0.0; 3]); ng * ng];
         let mut covered = vec![false; ng * ng];
         for t in triangulation.triangles.chunks_exact(3) {
-            let v = [
-                to_grid(&points[t[0]]),
-                to_grid(&points[t[1]]),
-                to_grid(&points[t[2]]),
-            ];
+            let v = [corners[t[0]], corners[t[1]], corners[t[2]]];
             let det = (v[1].0 - v[0].0) * (v[2].1 - v[0].1) - (v[2].0 - v[0].0) * (v[1].1 - v[0].1);
             if det.abs() < 1e-300 {
                 continue;

@@ -36,119 +36,186 @@ fn wrap(v: i64, ng: usize) -> usize {
 /// the oblique-grid correlation `c[b * ng + a]` of a cell with `tilt`.
 /// The correlation is periodic along `d1`, so every node is covered.
 pub fn correlation_map(c: &[f64], ng: usize, l: f64, tilt: f64) -> Vec<f64> {
-    let h = half(ng);
     let mut out = vec![0.0; ng * ng];
+    correlation_rows(c, ng, l, tilt, |start, row| {
+        out[start..start + row.len()].copy_from_slice(row)
+    });
+    out
+}
+
+/// [`correlation_map`] row by row: `put(first node, C of the row's nodes)`
+/// for each row in turn, so that an average takes a frame in without a map
+/// made first.
+fn correlation_rows(c: &[f64], ng: usize, l: f64, tilt: f64, mut put: impl FnMut(usize, &[f64])) {
+    let h = half(ng);
+    // The row from node a0 on, wrapped, and its first node again at the end:
+    // node mx then reads ext[mx] and ext[mx + 1], and the loop vectorises.
+    let mut ext = vec![0.0; ng + 1];
+    let mut out = vec![0.0; ng];
     for my in -h..ng as i64 - h {
         let row = &c[wrap(my, ng) * ng..][..ng];
         // Node mx reads a = mx - my tilt / L: one offset and weight per row.
         let shift = -(my as f64) * tilt / l;
         let (off, w) = (shift.floor() as i64, shift - shift.floor());
-        let dst = &mut out[((my + h) as usize) * ng..][..ng];
-        // a0 runs on from the row's first node, wrapping by hand: a
-        // remainder per node cost more than the interpolation.
-        let mut a0 = wrap(-h + off, ng);
-        for d in dst {
-            let a1 = if a0 + 1 == ng { 0 } else { a0 + 1 };
-            *d = (1.0 - w) * row[a0] + w * row[a1];
-            a0 = a1;
+        let a0 = wrap(-h + off, ng);
+        ext[..ng - a0].copy_from_slice(&row[a0..]);
+        ext[ng - a0..ng].copy_from_slice(&row[..a0]);
+        ext[ng] = ext[0];
+        for (d, pair) in out.iter_mut().zip(ext.windows(2)) {
+            *d = (1.0 - w) * pair[0] + w * pair[1];
         }
-    }
-    out
-}
-
-/// The spectrum `S = |F|^2 / (ng^2 <f.f>)` of one frame on the rectangular
-/// k grid of spacing `2 pi / l`, from its transform `f[q * ng + p]`, node
-/// by node: `visit(node, S)` for each node the frame covers, so that an
-/// average takes the frame in without a map made first. The spectrum is
-/// not periodic in `q` (aliases are other wave vectors), so nodes whose
-/// `q` falls outside the FFT's range are not visited.
-fn spectrum_nodes(
-    f: &[Complex<f64>],
-    mean_square: f64,
-    ng: usize,
-    l: f64,
-    tilt: f64,
-    mut visit: impl FnMut(usize, f64),
-) {
-    let h = half(ng);
-    let (lo, hi) = (-h, ng as i64 - 1 - h);
-    let norm = (ng * ng) as f64 * mean_square;
-    // S in the FFT's order, in one contiguous pass.
-    let s: Vec<f64> = f.iter().map(|c| c.norm_sqr() / norm).collect();
-    // Column p reads q = my + p tilt / L: one offset and weight per column,
-    // and the column's FFT index.
-    let columns: Vec<(i64, f64, usize)> = (lo..=hi)
-        .map(|p| {
-            let shift = p as f64 * tilt / l;
-            let off = shift.floor();
-            (off as i64, shift - off, wrap(p, ng))
-        })
-        .collect();
-    // q stays within lo..=hi here, so its FFT index is q or q + ng.
-    let row = |q: i64| (if q < 0 { q + ng as i64 } else { q }) as usize * ng;
-    for my in lo..=hi {
-        let start = ((my + h) as usize) * ng;
-        for (column, &(off, w, p)) in columns.iter().enumerate() {
-            let q0 = my + off;
-            if q0 < lo || q0 > hi {
-                continue;
-            }
-            let s0 = s[row(q0) + p];
-            let value = if w == 0.0 {
-                s0
-            } else if q0 + 1 > hi {
-                continue;
-            } else {
-                (1.0 - w) * s0 + w * s[row(q0 + 1) + p]
-            };
-            visit(start + column, value);
-        }
+        put(((my + h) as usize) * ng, &out);
     }
 }
 
-/// The mean over frames of spectrum maps, node by node over the frames
-/// that cover it, and beside it the mean of the power `S <f.f>` (which
-/// covers the same nodes, so it shares the counts).
+/// The mean over frames of spectrum maps `S = |F|^2 / (ng^2 <f.f>)` on
+/// the rectangular k grid of spacing `2 pi / l`, node by node over the
+/// frames that cover it, and beside it the mean of the power `S <f.f>`
+/// (which covers the same nodes, so it shares the counts).
+///
+/// The spectrum is not periodic in `q` (aliases are other wave vectors),
+/// so a node whose `q` falls outside the FFT's range is not covered by that
+/// frame. Column `p` of the map reads `q = my + p tilt / L`: one offset and
+/// weight per column, so each column's covered nodes are one contiguous
+/// run. The sums are kept column by column (transposed) so that this run
+/// is contiguous in memory as well; `mean` and `power` give the centred
+/// row-major layout of the module.
 #[derive(Clone, Debug)]
 pub struct SpectrumMean {
-    spectrum: MapMean,
+    ng: usize,
+    /// `[(mx + h) * ng + (my + h)]`: transposed.
+    sum: Vec<f64>,
     power: Vec<f64>,
+    count: Vec<u32>,
+    frames: u64,
 }
 
 impl SpectrumMean {
     pub fn new(len: usize) -> Self {
+        let ng = len.isqrt();
+        assert_eq!(ng * ng, len, "a square grid");
         Self {
-            spectrum: MapMean::new(len),
+            ng,
+            sum: vec![0.0; len],
             power: vec![0.0; len],
+            count: vec![0; len],
+            frames: 0,
         }
     }
 
-    /// Adds the frame of transform `f` and mean square `<f.f>`.
+    /// Adds the frame of transform `f[q * ng + p]` and mean square `<f.f>`.
     pub fn add(&mut self, f: &[Complex<f64>], mean_square: f64, ng: usize, l: f64, tilt: f64) {
-        let m = &mut self.spectrum;
-        assert_eq!(m.sum.len(), ng * ng, "one grid size");
-        let power = &mut self.power;
-        spectrum_nodes(f, mean_square, ng, l, tilt, |node, s| {
-            m.sum[node] += s;
-            m.count[node] += 1;
-            power[node] += s * mean_square;
-        });
-        m.frames += 1;
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.add_avx2(f, mean_square, ng, l, tilt) };
+        }
+        self.add_in(f, mean_square, ng, l, tilt)
+    }
+
+    /// [`Self::add`] compiled for AVX2: the same operations in the same
+    /// order (Rust fuses no multiply-add unasked), so the same bits, with
+    /// twice the lanes for the division and the sums.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_avx2(&mut self, f: &[Complex<f64>], ms: f64, ng: usize, l: f64, tilt: f64) {
+        self.add_in(f, ms, ng, l, tilt)
+    }
+
+    #[inline(always)]
+    fn add_in(&mut self, f: &[Complex<f64>], mean_square: f64, ng: usize, l: f64, tilt: f64) {
+        assert_eq!(self.ng, ng, "one grid size");
+        assert_eq!(f.len(), ng * ng, "an ng x ng transform");
+        let h = half(ng);
+        let norm = (ng * ng) as f64 * mean_square;
+        // S in the FFT's order in one contiguous pass (it vectorises), then
+        // transposed and centred: column c holds p = c - h, and its q = -h ..
+        // ng - h are the FFT's rows ng - h .. ng, then 0 .. ng - h.
+        // (Scratch made per frame: the allocator hands back memory still in
+        // the cache, where buffers kept per field would not be.)
+        let fft_order: Vec<f64> = f.iter().map(|c| c.norm_sqr() / norm).collect();
+        let mut st = vec![0.0; ng * ng];
+        let split = (ng as i64 - h) as usize;
+        for (c, column) in st.chunks_exact_mut(ng).enumerate() {
+            let p = wrap(c as i64 - h, ng);
+            let (top, bottom) = column.split_at_mut(ng - split);
+            for (s, q) in top.iter_mut().zip(split..ng) {
+                *s = fft_order[q * ng + p];
+            }
+            for (s, q) in bottom.iter_mut().zip(0..split) {
+                *s = fft_order[q * ng + p];
+            }
+        }
+        for (c, column) in st.chunks_exact(ng).enumerate() {
+            let shift = (c as i64 - h) as f64 * tilt / l;
+            let off = shift.floor();
+            let w = shift - off;
+            let off = off as i64;
+            // Node my reads q0 = my + off (and q0 + 1 if w > 0), which must
+            // lie in the FFT's range: a contiguous run of my.
+            let reach = if w == 0.0 { 0 } else { 1 };
+            let first = (-off).max(0);
+            let last = (ng as i64 - 1 - off - reach).min(ng as i64 - 1);
+            if first > last {
+                continue;
+            }
+            let (first, last) = (first as usize, last as usize);
+            let src = &column[(first as i64 + off) as usize..][..last - first + 1 + reach as usize];
+            let at = c * ng + first..c * ng + last + 1;
+            let sum = &mut self.sum[at.clone()];
+            let power = &mut self.power[at.clone()];
+            let count = &mut self.count[at];
+            if w == 0.0 {
+                for (((s, p), n), &v) in sum
+                    .iter_mut()
+                    .zip(power.iter_mut())
+                    .zip(count.iter_mut())
+                    .zip(src)
+                {
+                    *s += v;
+                    *n += 1;
+                    *p += v * mean_square;
+                }
+            } else {
+                for (((s, p), n), pair) in sum
+                    .iter_mut()
+                    .zip(power.iter_mut())
+                    .zip(count.iter_mut())
+                    .zip(src.windows(2))
+                {
+                    let v = (1.0 - w) * pair[0] + w * pair[1];
+                    *s += v;
+                    *n += 1;
+                    *p += v * mean_square;
+                }
+            }
+        }
+        self.frames += 1;
     }
 
     /// The frames added.
     pub fn frames(&self) -> u64 {
-        self.spectrum.frames
+        self.frames
     }
 
     /// The mean spectrum (NaN where no frame covered the node).
     pub fn mean(&self) -> Vec<f64> {
-        self.spectrum.mean()
+        self.row_major(mean_of(&self.sum, &self.count))
     }
 
     /// The mean power `S <f.f>`.
     pub fn power(&self) -> Vec<f64> {
-        mean_of(&self.power, &self.spectrum.count)
+        self.row_major(mean_of(&self.power, &self.count))
+    }
+
+    fn row_major(&self, transposed: Vec<f64>) -> Vec<f64> {
+        let ng = self.ng;
+        (0..ng * ng)
+            .map(|k| transposed[(k % ng) * ng + k / ng])
+            .collect()
     }
 }
 
@@ -200,6 +267,22 @@ impl MapMean {
             *s += if covered { v } else { 0.0 };
             *c += covered as u32;
         }
+        self.frames += 1;
+    }
+
+    /// Adds one frame's correlation `c` on the oblique grid (see
+    /// [`correlation_map`]): the same sums as adding its map.
+    pub fn add_correlation(&mut self, c: &[f64], ng: usize, l: f64, tilt: f64) {
+        assert_eq!(self.sum.len(), ng * ng, "one grid size");
+        let (sum, count) = (&mut self.sum, &mut self.count);
+        correlation_rows(c, ng, l, tilt, |start, row| {
+            let at = start..start + row.len();
+            for ((s, n), &v) in sum[at.clone()].iter_mut().zip(&mut count[at]).zip(row) {
+                let covered = !v.is_nan();
+                *s += if covered { v } else { 0.0 };
+                *n += covered as u32;
+            }
+        });
         self.frames += 1;
     }
 
@@ -306,6 +389,90 @@ mod tests {
                 assert!(worst < 1e-12, "{worst}");
             }
         }
+    }
+
+    /// A field of noise on the grid, for sums that must match to the bit.
+    fn noise(ng: usize, seed: u64) -> Vec<f64> {
+        let mut rng = durian_schema::rng::Rng::new(seed);
+        (0..ng * ng).map(|_| rng.uniform() - 0.5).collect()
+    }
+
+    #[test]
+    fn the_spectrum_mean_is_the_node_by_node_definition_to_the_bit() {
+        // The definition, row by row: node (mx, my) reads q0 = my + off(p)
+        // of column p, and q0 + 1 too if the column's weight is not 0; it
+        // is covered if they lie in the FFT's range.
+        let reference = |frames: &[(Vec<Complex<f64>>, f64, f64)], ng: usize, l: f64| {
+            let h = half(ng);
+            let (lo, hi) = (-h, ng as i64 - 1 - h);
+            let (mut sum, mut power, mut count) =
+                (vec![0.0; ng * ng], vec![0.0; ng * ng], vec![0u32; ng * ng]);
+            for (f, ms, tilt) in frames {
+                let norm = (ng * ng) as f64 * ms;
+                let s = |q: i64, p: i64| f[wrap(q, ng) * ng + wrap(p, ng)].norm_sqr() / norm;
+                for my in lo..=hi {
+                    for p in lo..=hi {
+                        let shift = p as f64 * tilt / l;
+                        let (off, w) = (shift.floor() as i64, shift - shift.floor());
+                        let q0 = my + off;
+                        if q0 < lo || q0 > hi || (w != 0.0 && q0 + 1 > hi) {
+                            continue;
+                        }
+                        let v = if w == 0.0 {
+                            s(q0, p)
+                        } else {
+                            (1.0 - w) * s(q0, p) + w * s(q0 + 1, p)
+                        };
+                        let node = ((my + h) as usize) * ng + (p + h) as usize;
+                        sum[node] += v;
+                        power[node] += v * ms;
+                        count[node] += 1;
+                    }
+                }
+            }
+            (mean_of(&sum, &count), mean_of(&power, &count))
+        };
+        for ng in [16, 15] {
+            let l = 8.0;
+            let fft = Fft2::new(ng);
+            // Whole-node, fractional, negative and beyond-half tilts.
+            let frames: Vec<_> = [0.0, 0.3 * l, -0.5 * l, 0.5 * l, l, -0.77 * l]
+                .iter()
+                .enumerate()
+                .map(|(k, &tilt)| {
+                    let field = noise(ng, k as u64 + 1);
+                    (fft.forward(&field), mean_square(&field), tilt)
+                })
+                .collect();
+            let mut mean = SpectrumMean::new(ng * ng);
+            for (f, ms, tilt) in &frames {
+                mean.add(f, *ms, ng, l, *tilt);
+            }
+            let (want_mean, want_power) = reference(&frames, ng, l);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&mean.mean()), bits(&want_mean), "ng {ng}: mean");
+            assert_eq!(bits(&mean.power()), bits(&want_power), "ng {ng}: power");
+            // The tilted frames leave nodes out, the edge columns' top
+            // nodes among them.
+            assert!(mean.count.iter().any(|&c| u64::from(c) < mean.frames));
+        }
+    }
+
+    #[test]
+    fn a_correlation_added_in_place_sums_as_its_map_does() {
+        let (ng, l) = (12, 6.0);
+        let (mut direct, mut in_place) = (MapMean::new(ng * ng), MapMean::new(ng * ng));
+        for (k, tilt) in [0.0, 0.41 * l, -0.5 * l].into_iter().enumerate() {
+            let mut c = noise(ng, 10 + k as u64);
+            if k == 1 {
+                c[5] = f64::NAN;
+            }
+            direct.add(&correlation_map(&c, ng, l, tilt));
+            in_place.add_correlation(&c, ng, l, tilt);
+        }
+        let bits = |m: &MapMean| m.mean().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&direct), bits(&in_place));
+        assert_eq!(direct.count, in_place.count);
     }
 
     #[test]

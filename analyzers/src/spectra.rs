@@ -19,9 +19,16 @@ pub struct Fft2 {
 
 /// `to[i * ng + j] = from[j * ng + i]`.
 fn transpose(from: &[Complex<f64>], to: &mut [Complex<f64>], ng: usize) {
-    for (j, row) in from.chunks_exact(ng).enumerate() {
-        for (i, v) in row.iter().enumerate() {
-            to[i * ng + j] = *v;
+    // In tiles, so that the strided side stays in the cache.
+    const TILE: usize = 16;
+    for j0 in (0..ng).step_by(TILE) {
+        for i0 in (0..ng).step_by(TILE) {
+            for j in j0..(j0 + TILE).min(ng) {
+                let row = &from[j * ng..][..ng];
+                for i in i0..(i0 + TILE).min(ng) {
+                    to[i * ng + j] = row[i];
+                }
+            }
         }
     }
 }

@@ -8,7 +8,7 @@ use super::summary::{Correlation, FieldSummary, Fields, Pairs};
 
 use crate::framework::Emitter;
 use crate::oblique_grid::ObliqueGrid;
-use crate::rectangular::{MapMean, SpectrumMean, correlation_map, half, mean_square, ray};
+use crate::rectangular::{MapMean, SpectrumMean, half, mean_square, ray};
 use crate::spectra::{Fft2, correlation_of, correlation_pair_of};
 use crate::stats::{first_minimum, interpolate, power_law_fit};
 use durian_schema::v1::{self, Curve, Field2D};
@@ -22,6 +22,13 @@ pub const TAU_ANGLES: [(&str, f64); 3] = [
     ("tau_pi4", FRAC_PI_4),
 ];
 
+/// The rotated shear at theta = 0 is eps itself: `-psi * 0 + eps * 1`
+/// is `eps` for every finite float, to the bit but for the sign of a zero
+/// (eps = -0 with a negative psi gives +0, which no spectrum, correlation or fit
+/// can tell apart). So a set holding both gives tau_0 eps's accumulators
+/// under its own name instead of making them again.
+const SAME_AS: [(&str, &str); 1] = [("tau_0", "eps")];
+
 /// The spectral cuts every field gets: along kx, the diagonal and ky.
 const CUTS: [(&str, f64); 3] = [("kx", 0.0), ("diagonal", FRAC_PI_4), ("ky", FRAC_PI_2)];
 
@@ -29,6 +36,8 @@ const CUTS: [(&str, f64); 3] = [("kx", 0.0), ("diagonal", FRAC_PI_4), ("ky", FRA
 struct Field {
     name: String,
     correlate: bool,
+    /// The field whose accumulators are this one's (see [`SAME_AS`]).
+    same_as: Option<usize>,
     latest: Option<Field2D>,
     correlation: MapMean,
     /// The spectrum normalised frame by frame and, beside it, the power
@@ -64,11 +73,16 @@ impl FieldSet {
         norm_at: f64,
         fit_k: (f64, f64),
     ) -> Self {
+        let same_as = |n: &str| {
+            let (_, source) = SAME_AS.iter().find(|(alias, _)| *alias == n)?;
+            names.iter().position(|m| m == source)
+        };
         let fields = names
             .iter()
             .map(|n| Field {
                 name: n.to_string(),
                 correlate: correlated.contains(n),
+                same_as: same_as(n),
                 latest: None,
                 correlation: MapMean::new(ng * ng),
                 spectrum: SpectrumMean::new(ng * ng),
@@ -102,7 +116,8 @@ impl FieldSet {
     /// already)`: the same transform is not made twice. The transforms
     /// still missing and the correlations are made two fields per complex
     /// FFT (the fields are real), and the fields take theirs in in
-    /// parallel; the result does not depend on the thread count.
+    /// parallel; the result does not depend on the thread count. A field
+    /// that is another's (tau_0, eps) takes no item: its item is dropped.
     pub fn add(&mut self, items: Vec<Item<'_>>, grid: &ObliqueGrid) {
         use rayon::prelude::*;
         assert_eq!(grid.ng, self.ng, "one grid size per run");
@@ -114,6 +129,10 @@ impl FieldSet {
                 .position(|f| f.name == name)
                 .unwrap_or_else(|| panic!("field {name} not declared"))
         };
+        let items: Vec<Item<'_>> = items
+            .into_iter()
+            .filter(|item| fields[index(item.0)].same_as.is_none())
+            .collect();
         let ks: Vec<usize> = items.iter().map(|item| index(item.0)).collect();
         let (values, mut transforms): (Vec<Vec<f64>>, Vec<_>) =
             items.into_iter().map(|(_, v, t)| (v, t)).unzip();
@@ -162,7 +181,7 @@ impl FieldSet {
                     return;
                 };
                 if let Some(c) = c {
-                    field.correlation.add(&correlation_map(&c, ng, l, tilt));
+                    field.correlation.add_correlation(&c, ng, l, tilt);
                 }
                 let ms = mean_square(&values);
                 field.spectrum.add(&transform, ms, ng, l, tilt);
@@ -179,17 +198,26 @@ impl FieldSet {
         let ng = self.ng;
         let d = self.l / ng as f64;
         let dk = std::f64::consts::TAU / self.l;
-        for f in &self.fields {
+        for named in &self.fields {
+            // `f` holds the numbers, `named` the name and what to report.
+            let f = named.same_as.map_or(named, |k| &self.fields[k]);
             if f.spectrum.frames() == 0 {
                 continue;
             }
-            let path = |what: &str| format!("{prefix}{}/{what}", f.name);
+            let name = &named.name;
+            let path = |what: &str| format!("{prefix}{name}/{what}");
             let mut correlation = None;
             let mut cuts: Vec<(Option<crate::stats::PowerLaw>, Pairs)> = Vec::new();
             if let Some(map) = f.latest.as_ref().filter(|_| maps) {
-                out.field(&path("map"), map.clone());
+                out.field(
+                    &path("map"),
+                    Field2D {
+                        label: name.clone(),
+                        ..map.clone()
+                    },
+                );
             }
-            if f.correlate {
+            if named.correlate {
                 let c = f.correlation.mean();
                 if maps {
                     out.field(
@@ -199,7 +227,7 @@ impl FieldSet {
                             ng,
                             d,
                             "rectangular",
-                            &format!("C_{}", f.name),
+                            &format!("C_{}", name),
                             ("x [D_S]", "y [D_S]"),
                         ),
                     );
@@ -224,7 +252,7 @@ impl FieldSet {
                         curve(
                             &scaled,
                             &format!("{axis} [D_S]"),
-                            &format!("C_{0}({axis})/C_{0}({norm_at})", f.name),
+                            &format!("C_{0}({axis})/C_{0}({norm_at})", name),
                             false,
                         ),
                     );
@@ -252,7 +280,7 @@ impl FieldSet {
                         ng,
                         dk,
                         "reciprocal",
-                        &format!("S_{}", f.name),
+                        &format!("S_{}", name),
                         ("k_x [1/D_S]", "k_y [1/D_S]"),
                     ),
                 );
@@ -276,7 +304,7 @@ impl FieldSet {
                         ..curve(
                             &points,
                             "k [1/D_S]",
-                            &format!("S_{}(k) along {cut}", f.name),
+                            &format!("S_{}(k) along {cut}", name),
                             true,
                         )
                     },
@@ -286,7 +314,7 @@ impl FieldSet {
                         &path(&format!("exponent_{cut}")),
                         fit.exponent,
                         fit.error,
-                        &format!("S_{} ~ k^a along {cut}", f.name),
+                        &format!("S_{} ~ k^a along {cut}", name),
                     );
                 }
                 cuts.push((fit, pairs(&points)));
@@ -305,7 +333,7 @@ impl FieldSet {
                 (exponent_ky, spectrum_ky),
             ]: [_; 3] = cuts.try_into().expect("one entry per cut");
             summary.insert(
-                f.name.clone(),
+                name.clone(),
                 FieldSummary {
                     correlation,
                     exponent_kx,
@@ -392,7 +420,8 @@ fn rect_field(
 }
 
 /// The strain(-rate) family of a vector field on the grid: `eps, psi,
-/// omega` and the rotated shear at [`TAU_ANGLES`], by name, as items of
+/// omega` and the rotated shear at [`TAU_ANGLES`] but 0 (tau_0, which is
+/// eps: see [`SAME_AS`]), by name, as items of
 /// [`FieldSet::add`]: eps and psi with their transforms (made
 /// by one FFT), tau's made from them (tau is linear in eps and psi), omega
 /// without (the set makes it).
@@ -402,6 +431,8 @@ pub fn strain_family<'a>(ux: &[f64], uy: &[f64], grid: &ObliqueGrid, fft: &Fft2)
     let (fe, fp) = fft.forward_pair(&eps, &psi);
     let mut out: Vec<Item> = TAU_ANGLES
         .iter()
+        // The set reports eps's numbers for tau_0.
+        .filter(|(name, _)| !SAME_AS.iter().any(|(alias, _)| alias == name))
         .map(|&(name, theta)| {
             (
                 name,
@@ -421,6 +452,7 @@ pub fn strain_family<'a>(ux: &[f64], uy: &[f64], grid: &ObliqueGrid, fft: &Fft2)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rectangular::correlation_map;
     use crate::spectra::wavevector;
     use durian_schema::rng::Rng;
 
@@ -443,6 +475,58 @@ mod tests {
             }
         }
         (ux, uy)
+    }
+
+    #[test]
+    fn tau_0_is_eps_to_the_bit_so_it_reports_eps_numbers_under_its_own_name() {
+        use crate::gradients::rotated_shear;
+        // The identity SAME_AS rests on, over signs, zeros and magnitudes.
+        let values = [0.0, -0.0, 1e-310, -3.5, 2.0e300, f64::MIN_POSITIVE, 7.25];
+        let (eps, psi): (Vec<f64>, Vec<f64>) = values
+            .iter()
+            .flat_map(|&e| values.iter().map(move |&p| (e, p)))
+            .unzip();
+        let tau = rotated_shear(&eps, &psi, TAU_ANGLES[0].1);
+        for ((t, e), p) in tau.iter().zip(&eps).zip(&psi) {
+            let signed_zero = *e == 0.0 && e.is_sign_negative() && p.is_sign_negative();
+            assert!(
+                t.to_bits() == e.to_bits() || signed_zero && *t == 0.0,
+                "{t} {e} {p}"
+            );
+        }
+        // A set that declares tau_0 reports for it what a set of eps alone does.
+        let (l, ng) = (16.0, 32);
+        let mut rng = Rng::new(9);
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..800)
+            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
+            .unzip();
+        let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
+        let fft = Fft2::new(ng);
+        let ux: Vec<f64> = (0..x.len()).map(|_| rng.uniform()).collect();
+        let uy: Vec<f64> = (0..x.len()).map(|_| rng.uniform()).collect();
+        let (gx, gy) = (grid.interpolate(&ux), grid.interpolate(&uy));
+        let eps = || {
+            strain_family(&gx, &gy, &grid, &fft)
+                .into_iter()
+                .filter(|i| i.0 == "eps")
+                .collect::<Vec<_>>()
+        };
+        let mut both = FieldSet::new(ng, l, &["eps", "tau_0"], &["eps"], 2.0, (0.5, 2.5));
+        let mut alone = FieldSet::new(ng, l, &["eps"], &[], 2.0, (0.5, 2.5));
+        both.add(eps(), &grid);
+        alone.add(eps(), &grid);
+        let mut out = Emitter::new("test");
+        let (both, alone) = (
+            both.emit("", &mut out, true),
+            alone.emit("", &mut out, true),
+        );
+        let json = |f: &FieldSummary| serde_json::to_string(f).unwrap();
+        assert!(
+            both["tau_0"].correlation.is_none(),
+            "tau_0 is not correlated"
+        );
+        assert_eq!(json(&both["tau_0"]), json(&alone["eps"]));
+        assert_eq!(both["tau_0"].frames, 1);
     }
 
     #[test]
