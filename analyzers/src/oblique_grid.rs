@@ -63,6 +63,42 @@ impl ObliqueGrid {
                 ng,
             });
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { Self::build_avx2(x, y, l, tilt, ng, margin) };
+        }
+        Self::build(x, y, l, tilt, ng, margin)
+    }
+
+    /// [`ObliqueGrid::new`] compiled for AVX2: the same operations in the
+    /// same order, so the same grid to the bit, with the roundings (`floor`,
+    /// `ceil`) as instructions rather than calls.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn build_avx2(
+        x: &[f64],
+        y: &[f64],
+        l: f64,
+        tilt: f64,
+        ng: usize,
+        margin: f64,
+    ) -> Result<Self, GridError> {
+        Self::build(x, y, l, tilt, ng, margin)
+    }
+
+    #[inline(always)]
+    fn build(
+        x: &[f64],
+        y: &[f64],
+        l: f64,
+        tilt: f64,
+        ng: usize,
+        margin: f64,
+    ) -> Result<Self, GridError> {
         // Fractional coordinates; the triangulation is done on physical
         // positions, where Delaunay gives well-shaped triangles.
         let mut images = Vec::with_capacity(x.len() * (1.0 + 4.5 * margin) as usize);
@@ -100,7 +136,8 @@ impl ObliqueGrid {
         };
         // Each point is a corner of about six triangles: converted once.
         let corners: Vec<(f64, f64)> = points.iter().map(to_grid).collect();
-        let mut nodes = vec![([u32::MAX; 3], [0.0; 3]); ng * ng];
+        // Zeros come from the allocator; a node left uncovered is an error below.
+        let mut nodes = vec![([0u32; 3], [0.0; 3]); ng * ng];
         let mut covered = vec![false; ng * ng];
         for t in triangulation.triangles.chunks_exact(3) {
             let v = [corners[t[0]], corners[t[1]], corners[t[2]]];

@@ -18,15 +18,21 @@ pub struct Fft2 {
 }
 
 /// `to[i * ng + j] = from[j * ng + i]`.
-fn transpose(from: &[Complex<f64>], to: &mut [Complex<f64>], ng: usize) {
+fn transpose<T: Copy>(
+    from: &[Complex<f64>],
+    to: &mut [T],
+    ng: usize,
+    put: impl Fn(Complex<f64>) -> T,
+) {
     // In tiles, so that the strided side stays in the cache.
     const TILE: usize = 16;
+    assert!(from.len() == ng * ng && to.len() == ng * ng, "ng x ng");
     for j0 in (0..ng).step_by(TILE) {
         for i0 in (0..ng).step_by(TILE) {
             for j in j0..(j0 + TILE).min(ng) {
                 let row = &from[j * ng..][..ng];
                 for i in i0..(i0 + TILE).min(ng) {
-                    to[i * ng + j] = row[i];
+                    to[i * ng + j] = put(row[i]);
                 }
             }
         }
@@ -107,10 +113,20 @@ impl Fft2 {
         // Rows (along i), then columns (along j), the columns as rows of
         // the transpose.
         fft.process_with_scratch(data, &mut scratch);
-        let mut columns = vec![zero; ng * ng];
-        transpose(data, &mut columns, ng);
+        // The transpose writes every element, so the columns' buffer is
+        // not zeroed first.
+        let mut columns: Vec<Complex<f64>> = Vec::with_capacity(ng * ng);
+        transpose(
+            data,
+            &mut columns.spare_capacity_mut()[..ng * ng],
+            ng,
+            std::mem::MaybeUninit::new,
+        );
+        // SAFETY: the transpose wrote all ng * ng elements (a permutation
+        // of the indices 0..ng * ng).
+        unsafe { columns.set_len(ng * ng) };
         fft.process_with_scratch(&mut columns, &mut scratch);
-        transpose(&columns, data, ng);
+        transpose(&columns, data, ng, |c| c);
     }
 }
 

@@ -62,12 +62,25 @@ pub fn autocovariance(x: &[f64]) -> Vec<f64> {
     let size = (2 * n).next_power_of_two();
     let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
     buf.resize(size, Complex::new(0.0, 0.0));
-    let mut planner = FftPlanner::new();
-    planner.plan_fft_forward(size).process(&mut buf);
+    // One planner per thread for the life of the process: it keeps its
+    // plans by size, and a report asks for the same few sizes over and over
+    // (planning a size again computed its twiddles again, which took longer
+    // than the transforms in a replay of rheology).
+    thread_local! {
+        static PLANNER: std::cell::RefCell<FftPlanner<f64>> =
+            std::cell::RefCell::new(FftPlanner::new());
+    }
+    let (forward, inverse) = PLANNER.with_borrow_mut(|planner| {
+        (
+            planner.plan_fft_forward(size),
+            planner.plan_fft_inverse(size),
+        )
+    });
+    forward.process(&mut buf);
     for c in buf.iter_mut() {
         *c = Complex::new(c.norm_sqr(), 0.0);
     }
-    planner.plan_fft_inverse(size).process(&mut buf);
+    inverse.process(&mut buf);
     buf[..n]
         .iter()
         .map(|c| c.re / (size as f64 * n as f64))

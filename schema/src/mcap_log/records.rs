@@ -218,6 +218,12 @@ pub(super) fn decompress<'a>(chunk: &Chunk<'a>) -> Result<Cow<'a, [u8]>, String>
             }
             Cow::Borrowed(chunk.records)
         }
+        // Decompressed in one call where the declared size is no more than
+        // the stream would start with: a damaged size cannot make it
+        // allocate more than the records can hold.
+        "zstd" if size <= first_capacity(compressed) => {
+            Cow::Owned(zstd_exactly(chunk.records, size)?)
+        }
         "zstd" => {
             let decoder = zstd::stream::read::Decoder::with_buffer(chunk.records)
                 .map_err(|e| format!("zstd: {e}"))?;
@@ -241,6 +247,38 @@ pub(super) fn decompress<'a>(chunk: &Chunk<'a>) -> Result<Cow<'a, [u8]>, String>
     Ok(out)
 }
 
+/// What a stream's buffer starts with for `compressed` bytes of records: it
+/// grows past that only as the records turn out to hold more.
+fn first_capacity(compressed: u64) -> u64 {
+    compressed.saturating_mul(4).saturating_add(4096)
+}
+
+/// Exactly `size` bytes decompressed from the zstd frames `records`, or an
+/// error. In one call into a buffer of the declared size, not through a
+/// stream: a stream copies through its window, and `read_to_end` zeroes the
+/// buffer it reads into.
+fn zstd_exactly(records: &[u8], size: u64) -> Result<Vec<u8>, String> {
+    let size = usize::try_from(size).map_err(|_| format!("zstd: {size} bytes"))?;
+    let mut out = Vec::with_capacity(size);
+    let got = zstd::bulk::Decompressor::new()
+        .and_then(|mut d| d.decompress_to_buffer(records, &mut out))
+        .map_err(|e| {
+            // The buffer holds exactly the declared size: zstd says too
+            // small when the records hold more.
+            if e.to_string().contains("too small") {
+                format!("zstd: the records decompress to more than {size} bytes, the chunk declares {size}")
+            } else {
+                format!("zstd: {e}")
+            }
+        })?;
+    if got != size {
+        return Err(format!(
+            "zstd: the records decompress to {got} bytes, the chunk declares {size}"
+        ));
+    }
+    Ok(out)
+}
+
 /// Exactly `size` bytes from `decoder`, or an error.
 fn read_bounded(
     decoder: impl Read,
@@ -248,7 +286,7 @@ fn read_bounded(
     compressed: u64,
     name: &str,
 ) -> Result<Vec<u8>, String> {
-    let start = size.min(compressed.saturating_mul(4).saturating_add(4096));
+    let start = size.min(first_capacity(compressed));
     let mut out = Vec::with_capacity(usize::try_from(start).unwrap_or(0));
     let got = decoder
         .take(size.saturating_add(1))
@@ -355,5 +393,51 @@ mod tests {
             records: &[0; 16],
         };
         assert!(decompress(&c).is_err());
+    }
+
+    #[test]
+    fn a_zstd_chunk_decompresses_to_exactly_its_declared_size_or_is_refused() {
+        let content: Vec<u8> = (0..5000u32).flat_map(|k| (k * k).to_le_bytes()).collect();
+        let packed = zstd::encode_all(&content[..], 3).unwrap();
+        let crc = crc32fast::hash(&content);
+        let chunk = |declared: usize, crc: u32| Chunk {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size: declared as u64,
+            uncompressed_crc: crc,
+            compression: "zstd",
+            records: &packed,
+        };
+        let n = content.len();
+        assert_eq!(decompress(&chunk(n, crc)).unwrap().as_ref(), &content[..]);
+        let fewer = decompress(&chunk(n - 1, 0)).err().unwrap();
+        assert!(fewer.contains(&format!("more than {}", n - 1)), "{fewer}");
+        let more = decompress(&chunk(n + 1, 0)).err().unwrap();
+        assert!(more.contains(&format!("decompress to {n} bytes")), "{more}");
+        assert!(
+            decompress(&chunk(n, crc ^ 1)).is_err(),
+            "the CRC is checked"
+        );
+        // Records cut short are refused, not padded.
+        let cut = Chunk {
+            records: &packed[..packed.len() / 2],
+            ..chunk(n, crc)
+        };
+        assert!(decompress(&cut).is_err());
+        // A declared size beyond the one-call bound goes through the
+        // stream, with the same answers.
+        let zeros = vec![0u8; 200_000];
+        let packed = zstd::encode_all(&zeros[..], 3).unwrap();
+        assert!(zeros.len() as u64 > first_capacity(packed.len() as u64));
+        let chunk = |declared: usize| Chunk {
+            records: &packed,
+            ..chunk(declared, 0)
+        };
+        assert_eq!(
+            decompress(&chunk(zeros.len())).unwrap().as_ref(),
+            &zeros[..]
+        );
+        let fewer = decompress(&chunk(zeros.len() - 1)).err().unwrap();
+        assert!(fewer.contains("more than"), "{fewer}");
     }
 }
