@@ -259,14 +259,9 @@ impl MapMean {
         }
     }
 
-    /// Branch-free: a NaN node adds +0, which leaves every sum as it was
-    /// to the bit (a sum that starts at +0 is never -0).
+    /// Adds one frame's map (see [`take`]).
     pub fn add(&mut self, map: &[f64]) {
-        for ((s, c), &v) in self.sum.iter_mut().zip(&mut self.count).zip(map) {
-            let covered = !v.is_nan();
-            *s += if covered { v } else { 0.0 };
-            *c += covered as u32;
-        }
+        take(&mut self.sum, &mut self.count, map);
         self.frames += 1;
     }
 
@@ -277,17 +272,24 @@ impl MapMean {
         let (sum, count) = (&mut self.sum, &mut self.count);
         correlation_rows(c, ng, l, tilt, |start, row| {
             let at = start..start + row.len();
-            for ((s, n), &v) in sum[at.clone()].iter_mut().zip(&mut count[at]).zip(row) {
-                let covered = !v.is_nan();
-                *s += if covered { v } else { 0.0 };
-                *n += covered as u32;
-            }
+            take(&mut sum[at.clone()], &mut count[at], row);
         });
         self.frames += 1;
     }
 
     pub fn mean(&self) -> Vec<f64> {
         mean_of(&self.sum, &self.count)
+    }
+}
+
+/// Adds `values` into `sum` and counts them, node by node, skipping NaN.
+/// Branch-free: a NaN node adds +0, which leaves every sum as it was to the
+/// bit (a sum that starts at +0 is never -0).
+fn take(sum: &mut [f64], count: &mut [u32], values: &[f64]) {
+    for ((s, c), &v) in sum.iter_mut().zip(count).zip(values) {
+        let covered = !v.is_nan();
+        *s += if covered { v } else { 0.0 };
+        *c += covered as u32;
     }
 }
 

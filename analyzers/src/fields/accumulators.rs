@@ -456,6 +456,13 @@ mod tests {
     use crate::spectra::wavevector;
     use durian_schema::rng::Rng;
 
+    /// `n` points scattered uniformly over the square cell of side `l`.
+    fn scattered(n: usize, l: f64, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+        (0..n)
+            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
+            .unzip()
+    }
+
     /// The displacement of one Eshelby inclusion (a point shear source, core
     /// smoothed over `a`) in an incompressible periodic medium, by its
     /// Fourier series on the cell: `u(k) ~ i k_perp (k_y^2 - k_x^2) / k^4`.
@@ -497,9 +504,7 @@ mod tests {
         // A set that declares tau_0 reports for it what a set of eps alone does.
         let (l, ng) = (16.0, 32);
         let mut rng = Rng::new(9);
-        let (x, y): (Vec<f64>, Vec<f64>) = (0..800)
-            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
-            .unzip();
+        let (x, y) = scattered(800, l, &mut rng);
         let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
         let fft = Fft2::new(ng);
         let ux: Vec<f64> = (0..x.len()).map(|_| rng.uniform()).collect();
@@ -536,9 +541,7 @@ mod tests {
         let (l, ng) = (24.0, 48);
         let lambda = l / 7.0;
         let mut rng = Rng::new(5);
-        let (x, y): (Vec<f64>, Vec<f64>) = (0..3000)
-            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
-            .unzip();
+        let (x, y) = scattered(3000, l, &mut rng);
         let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
         let uy = grid.interpolate_with(|image| {
             let (xi, _) = crate::oblique_grid::image_position(
@@ -573,9 +576,7 @@ mod tests {
         // (S(5) / S(3) = 1); averaged first, frame 2 counts 9 times.
         let (l, ng) = (16.0, 32);
         let mut rng = Rng::new(3);
-        let (x, y): (Vec<f64>, Vec<f64>) = (0..800)
-            .map(|_| ((rng.uniform() - 0.5) * l, (rng.uniform() - 0.5) * l))
-            .unzip();
+        let (x, y) = scattered(800, l, &mut rng);
         let grid = ObliqueGrid::new(&x, &y, l, 0.0, ng, 0.1).unwrap();
         let wave = |p: f64, a: f64| {
             crate::spectra::sample(ng, l, 0.0, |x, _| {
