@@ -2,7 +2,8 @@
 //! seeds of a `[sweep]` table, each run a whole pipeline (`durian launch`,
 //! no viewer) in its own directory under `<output_dir>/<name>/`, through a
 //! local pool; resumable (a run is finished when its directory holds
-//! `done`; an unfinished directory is started again from scratch). With
+//! `done`; an unfinished one continues from its last checkpoint, or starts
+//! again from scratch if its launch file changed). With
 //! `--slurm`, a job-array script with one task per run (`--only K`).
 //!
 //! - [`plan`]: the runs of the table and where their files go.
@@ -97,19 +98,11 @@ fn only(sweep: &Sweep, k: usize) -> anyhow::Result<()> {
         sweep.run_file(run, "log").display()
     );
     let t = Instant::now();
-    let status = pool::start(sweep, run)?.wait()?;
-    let finished = pool::finish(sweep, run, status)?;
+    pool::run_these(sweep, vec![run], 1)?;
     eprintln!(
         "durian: {} finished in {:.0} s",
         run.name,
         t.elapsed().as_secs_f64()
     );
-    if finished == pool::Finished::Degraded {
-        return Err(crate::supervise::Degraded {
-            names: format!("run {}", run.name),
-            logs: sweep.run_file(run, "log").display().to_string(),
-        }
-        .into());
-    }
     Ok(())
 }

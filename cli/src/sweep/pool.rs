@@ -47,7 +47,7 @@ impl Going<'_> {
 }
 
 /// Starts run `run` as a `durian launch` in its own process group.
-pub fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
+fn start(sweep: &Sweep, run: &Run) -> anyhow::Result<Process> {
     let rd = sweep.run_dir(run);
     let launch = sweep.run_file(run, "toml");
     // An unfinished run (the sweep was stopped or killed) continues from its
@@ -91,7 +91,7 @@ fn same_run(a: &str, b: &str) -> bool {
 
 /// How a run's pipeline ended, for the sweep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Finished {
+enum Finished {
     Complete,
     /// Finished, but an analyzer missed items of the live run: kept (marked
     /// `degraded`, not run again), and left out of the report.
@@ -100,7 +100,7 @@ pub enum Finished {
 
 /// Marks a run finished if its pipeline succeeded, and degraded too if an
 /// analyzer of it missed items.
-pub fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Finished> {
+fn finish(sweep: &Sweep, run: &Run, status: ExitStatus) -> anyhow::Result<Finished> {
     let degraded = crate::supervise::degraded(&status);
     if !status.success() && !degraded {
         bail!(
@@ -256,6 +256,15 @@ pub fn run(sweep: &Sweep, jobs: usize) -> anyhow::Result<()> {
         sweep.runs.len(),
         sweep.dir.display()
     );
+    run_these(sweep, pending, jobs)
+}
+
+/// Runs `pending`, unfinished runs of `sweep`, `jobs` at a time: each
+/// sitting recorded, a Ctrl-C passed on to every run. `--only` is this with
+/// one run, so that a Slurm task's run has its wall time and stops like a
+/// pool's.
+pub fn run_these(sweep: &Sweep, pending: Vec<&Run>, jobs: usize) -> anyhow::Result<()> {
+    let skipped = sweep.runs.iter().filter(|r| sweep.finished(r)).count();
     // Installs the handler now: a Ctrl-C from here on is a request.
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     let mut status = StatusLine::for_people();

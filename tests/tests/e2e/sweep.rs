@@ -659,6 +659,71 @@ fn a_sweep_stopped_while_a_run_resumes_leaves_no_simulator_running() {
 }
 
 #[test]
+fn an_only_run_stopped_by_a_sigint_to_it_alone_resumes_and_counts_both_sittings() {
+    // A Slurm task, or a user's `kill -INT`, reaches the `durian sweep
+    // --only K` process and not its process group.
+    let dir = scratch("sweep-only-stop");
+    let file = one_run_sweep(&dir);
+    let run = dir.join("runs/kill/mean-n300-g5e-4-s1");
+    let mut first = Command::new(durian_bin())
+        .args(["sweep", "--only", "0"])
+        .arg(&file)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_while_running(&mut first, "a checkpoint", || {
+        run.join("checkpoint.bin").exists()
+    });
+    Command::new("kill")
+        .args(["-INT", &first.id().to_string()])
+        .status()
+        .unwrap();
+    let stopped = Instant::now();
+    let status = first.wait().unwrap();
+    assert!(
+        !status.success(),
+        "an interrupted --only run exited {status}"
+    );
+    let sim = format!("--run-dir {}", run.display());
+    while !processes_naming(&[&sim]).is_empty() {
+        assert!(
+            stopped.elapsed() < Duration::from_secs(5),
+            "the run goes on after its --only process stopped: {:?}",
+            processes_naming(&[&sim])
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !run.join("done").exists(),
+        "the run finished before the stop"
+    );
+    // The pool's record: a line `START SECONDS` per sitting.
+    let record = std::fs::read_to_string(run.join("sittings.txt")).unwrap_or_default();
+    let first_seconds: Vec<f64> = record
+        .lines()
+        .filter_map(|l| l.split_once(' ')?.1.trim().parse().ok())
+        .collect();
+    assert_eq!(
+        first_seconds.len(),
+        1,
+        "the stopped sitting is recorded: {record:?}"
+    );
+
+    let out = durian(&dir, &[&"sweep", &"--only", &"0", &file]);
+    assert_success(&out);
+    assert!(run.join("done").exists());
+    let digest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("digest.json")).unwrap()).unwrap();
+    let cost = &digest["cost"];
+    assert_eq!(cost["sittings"].as_u64(), Some(2), "{cost}");
+    assert!(
+        cost["wall_seconds"].as_f64().unwrap() > first_seconds[0],
+        "the wall time adds the second sitting to the first's {} s: {cost}",
+        first_seconds[0]
+    );
+}
+
+#[test]
 fn a_sweep_without_frames_keeps_the_rest_of_each_log_and_still_reports() {
     let dir = scratch("sweep-thin");
     let sweep = |name: &str, keep: bool| {
