@@ -173,21 +173,23 @@ impl FieldSet {
             work[k] = Some((values, transform, c));
         }
         let tilt = grid.tilt;
-        self.fields
-            .par_iter_mut()
-            .zip(work)
-            .for_each(|(field, work)| {
-                let Some((values, transform, c)) = work else {
-                    return;
-                };
-                if let Some(c) = c {
-                    field.correlation.add_correlation(&c, ng, l, tilt);
-                }
-                let ms = mean_square(&values);
-                field.spectrum.add(&transform, ms, ng, l, tilt);
-                field.mean_square += ms;
-                field.latest = Some(grid.field2d(values, &field.name));
-            });
+        let take = |(field, work): (&mut Field, Option<FieldWork>)| {
+            let Some((values, transform, c)) = work else {
+                return;
+            };
+            if let Some(c) = c {
+                field.correlation.add_correlation(&c, ng, l, tilt);
+            }
+            let ms = mean_square(&values);
+            field.spectrum.add(&transform, ms, ng, l, tilt);
+            field.mean_square += ms;
+            field.latest = Some(grid.field2d(values, &field.name));
+        };
+        if one_thread() {
+            self.fields.iter_mut().zip(work).for_each(take);
+        } else {
+            self.fields.par_iter_mut().zip(work).for_each(take);
+        }
     }
 
     /// Emits every field's results under `prefix/<field>/` (the 2D maps
@@ -351,6 +353,10 @@ impl FieldSet {
     }
 }
 
+/// A field's part of a frame: its values, their transform, and their
+/// correlation if it is correlated.
+type FieldWork = (Vec<f64>, Vec<Complex<f64>>, Option<Vec<f64>>);
+
 /// `two(a, b)` for the items of `indices` two by two (one FFT makes two
 /// fields' transforms or correlations), `one` for an odd one left over, in
 /// parallel: `(index, result)` in the order of `indices`.
@@ -360,16 +366,27 @@ fn in_pairs<T: Send>(
     one: impl Fn(usize) -> T + Sync,
 ) -> Vec<(usize, T)> {
     use rayon::prelude::*;
-    indices
-        .par_chunks(2)
-        .flat_map_iter(|pair| match *pair {
-            [a, b] => {
-                let (ta, tb) = two(a, b);
-                vec![(a, ta), (b, tb)]
-            }
-            _ => vec![(pair[0], one(pair[0]))],
-        })
-        .collect()
+    let make = |pair: &[usize]| match *pair {
+        [a, b] => {
+            let (ta, tb) = two(a, b);
+            vec![(a, ta), (b, tb)]
+        }
+        _ => vec![(pair[0], one(pair[0]))],
+    };
+    if one_thread() {
+        indices.chunks(2).flat_map(make).collect()
+    } else {
+        indices.par_chunks(2).flat_map_iter(make).collect()
+    }
+}
+
+/// Whether the analyzer has one thread (`--threads 1`, as a sweep gives
+/// each run's analyzers on a small machine): then a frame's work stays on
+/// the calling thread. Handed to rayon's one worker instead, each frame
+/// paid a wake-up and the worker's idle spinning after it (about 5% of
+/// displacement_field's CPU in a replay). The same results either way.
+fn one_thread() -> bool {
+    rayon::current_num_threads() == 1
 }
 
 /// `[[x, y], ...]`, with non-finite values as null.
@@ -532,6 +549,50 @@ mod tests {
         );
         assert_eq!(json(&both["tau_0"]), json(&alone["eps"]));
         assert_eq!(both["tau_0"].frames, 1);
+    }
+
+    #[test]
+    fn one_thread_and_three_give_the_same_results_to_the_bit() {
+        // One thread takes the sequential path (one_thread), three rayon's.
+        let (l, ng) = (16.0, 32);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                assert_eq!(one_thread(), threads == 1);
+                let mut rng = Rng::new(4);
+                let names = [
+                    "ux", "uy", "eps", "psi", "omega", "tau_0", "tau_pi8", "tau_pi4",
+                ];
+                let correlated = ["ux", "uy", "eps", "psi", "omega"];
+                let mut set = FieldSet::new(ng, l, &names, &correlated, 2.0, (0.5, 2.5));
+                for frame in 0..3 {
+                    let (x, y) = scattered(600, l, &mut rng);
+                    let tilt = 0.25 * frame as f64;
+                    let grid = ObliqueGrid::new(&x, &y, l, tilt, ng, 0.1).unwrap();
+                    let ux: Vec<f64> = (0..x.len()).map(|_| rng.uniform() - 0.5).collect();
+                    let uy: Vec<f64> = (0..x.len()).map(|_| rng.uniform() - 0.5).collect();
+                    let (gx, gy) = (grid.interpolate(&ux), grid.interpolate(&uy));
+                    let mut items = strain_family(&gx, &gy, &grid, set.fft());
+                    // ux with its transform made already, uy (and omega)
+                    // without; five correlations: two pairs and one alone.
+                    let fx = set.fft().forward(&gx);
+                    items.extend([("ux", gx, Some(fx)), ("uy", gy, None)]);
+                    set.add(items, &grid);
+                }
+                let mut out = Emitter::new("test");
+                let summary = set.emit("", &mut out, true);
+                (
+                    serde_json::to_string(&summary).unwrap(),
+                    format!("{:?}", out.results),
+                )
+            })
+        };
+        let (one, three) = (run(1), run(3));
+        assert!(one.0 == three.0, "summaries differ");
+        assert!(one.1 == three.1, "emitted results differ");
     }
 
     #[test]
