@@ -281,4 +281,28 @@ mod tests {
                 .starts_with("sim.integrator = semi-implicit: ")
         );
     }
+
+    /// A packing FIRE cannot bring below the tolerance (here one below any
+    /// force's rounding) is refused with the force reached and the
+    /// tolerance, not sheared from an unrelaxed state.
+    #[test]
+    fn a_packing_fire_cannot_relax_is_refused_with_the_force_it_reached() {
+        let p = SimParams {
+            // The smallest cell the interaction range allows: 2e6 cheap iterations.
+            n: Some(16),
+            relax_tolerance: 1e-300,
+            steps: Some(1),
+            ..Default::default()
+        };
+        let message = match Simulation::prepare(&p) {
+            Err(RunError::Setup(message)) => message,
+            Err(e) => panic!("refused for another reason: {e}"),
+            Ok(sim) => panic!("accepted: {}", sim.info.packing),
+        };
+        assert!(
+            message.starts_with("FIRE did not relax the packing: largest force ")
+                && message.contains(" > 1.00e-300 after 2000000 iterations"),
+            "{message}"
+        );
+    }
 }
