@@ -90,6 +90,30 @@ impl Cell {
         (dx, dy)
     }
 
+    /// [`Cell::minimum_image`] of four separations at once (AVX2), by the
+    /// same IEEE operations in the same order, so with the same bits.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn minimum_image4(
+        &self,
+        dx: std::arch::x86_64::__m256d,
+        dy: std::arch::x86_64::__m256d,
+    ) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+        use std::arch::x86_64::*;
+        let magic = _mm256_set1_pd(ROUND);
+        let round = |v: __m256d| _mm256_sub_pd(_mm256_add_pd(v, magic), magic);
+        let k = round(_mm256_mul_pd(dy, _mm256_set1_pd(self.inv_ly)));
+        let dy = _mm256_sub_pd(dy, _mm256_mul_pd(k, _mm256_set1_pd(self.ly)));
+        let dx = _mm256_sub_pd(dx, _mm256_mul_pd(k, _mm256_set1_pd(self.tilt)));
+        let n1 = round(_mm256_mul_pd(dx, _mm256_set1_pd(self.inv_lx)));
+        let dx = _mm256_sub_pd(dx, _mm256_mul_pd(_mm256_set1_pd(self.lx), n1));
+        (dx, dy)
+    }
+
     /// Wraps a position into `[-lx/2, lx/2) x [-ly/2, ly/2)`, moving it by
     /// whole Bravais vectors of the current cell.
     #[inline(always)]

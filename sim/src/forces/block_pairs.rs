@@ -1,6 +1,6 @@
 //! The one-pass loop's work on one block of rows, a chunk of entries at a
-//! time: find the touching pairs without a branch (AVX-512 where the CPU
-//! has it), apply the contact law to all of them side by side (AVX2 for
+//! time: find the touching pairs without a branch (AVX-512 or AVX2 where
+//! the CPU has it), apply the contact law to all of them side by side (AVX2 for
 //! the harmonic law), then add each force to both members in entry order.
 
 use super::{BLOCK, Config, HARMONIC, Totals, Width};
@@ -120,6 +120,9 @@ pub(super) fn block_pairs<const LAW: u8>(
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Width::Avx512` is only made where the CPU has it.
             Width::Avx512 => unsafe { find_touching_avx512(c, start, from, to, &mut t) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Width::Avx2` is only made where the CPU has it.
+            Width::Avx2 => unsafe { find_touching_avx2(c, start, from, to, &mut t) },
             _ => find_touching(c, start, from, to, &mut t),
         }
         // Whole lanes only, but at the block's end: a contact's lane is its
@@ -246,6 +249,98 @@ unsafe fn find_touching_avx512(c: &Config, start: usize, from: usize, to: usize,
         m += touching.count_ones() as usize;
     }
     finish_touching(t, m);
+}
+
+/// For each 4-bit mask of touching lanes, the 32-bit lanes that pack the
+/// touching ones of four 64-bit lanes to the front (AVX2 has no compress).
+const PACK_F64: [[u32; 8]; 16] = pack_table(2);
+/// The same for four 32-bit lanes (the row and the target).
+const PACK_U32: [[u32; 8]; 16] = pack_table(1);
+
+const fn pack_table(words: u32) -> [[u32; 8]; 16] {
+    let mut table = [[0u32; 8]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let (mut lane, mut at) = (0, 0);
+        while lane < 4 {
+            if mask & (1 << lane) != 0 {
+                let mut w = 0;
+                while w < words {
+                    table[mask][at] = lane as u32 * words + w;
+                    at += 1;
+                    w += 1;
+                }
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+}
+
+/// [`find_touching`] four entries at a time under AVX2: gathered
+/// positions, the minimum image in vectors, and the touching pairs packed
+/// to the front by a permutation from [`PACK_F64`], [`PACK_U32`]; the last
+/// entries of the chunk one by one. The same operations on the same values,
+/// so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn find_touching_avx2(c: &Config, start: usize, from: usize, to: usize, t: &mut Touching) {
+    use std::arch::x86_64::*;
+    let nl = c.neighbors;
+    assert!(to <= nl.list.len() && to - from <= CHUNK && t.count < LANES);
+    let (x, y) = (c.x.as_ptr(), c.y.as_ptr());
+    let whole = from + (to - from) / 4 * 4;
+    let mut m = t.count;
+    for q in (from..whole).step_by(4) {
+        // SAFETY: the loads read entries q..q + 4 <= to only; the gathers
+        // read particle indices from the list, all below N.
+        let (i, j, s, target) = unsafe {
+            (
+                _mm_loadu_si128(nl.owner.as_ptr().add(q).cast()),
+                _mm_loadu_si128(nl.list.as_ptr().add(q).cast()),
+                _mm256_loadu_pd(nl.reach.as_ptr().add(q)),
+                _mm_loadu_si128(nl.target.as_ptr().add(q).cast()),
+            )
+        };
+        let (dx, dy) = unsafe {
+            let xi = _mm256_i32gather_pd::<8>(x, i);
+            let xj = _mm256_i32gather_pd::<8>(x, j);
+            let yi = _mm256_i32gather_pd::<8>(y, i);
+            let yj = _mm256_i32gather_pd::<8>(y, j);
+            (_mm256_sub_pd(xj, xi), _mm256_sub_pd(yj, yi))
+        };
+        let (dx, dy) = unsafe { c.cell.minimum_image4(dx, dy) };
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+        let touching =
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(s, s))) as usize;
+        let row = _mm_sub_epi32(i, _mm_set1_epi32(start as i32));
+        // SAFETY: m < LANES + (q - from) <= LANES + CHUNK - 4, and the
+        // arrays hold CAP = LANES + CHUNK + 8 for the whole-vector stores.
+        unsafe {
+            let pack = _mm256_loadu_si256(PACK_U32[touching].as_ptr().cast());
+            for (v, out) in [(row, t.row.as_mut_ptr()), (target, t.target.as_mut_ptr())] {
+                let v = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(v), pack);
+                _mm_storeu_si128(out.add(m).cast(), _mm256_castsi256_si128(v));
+            }
+            let pack = _mm256_loadu_si256(PACK_F64[touching].as_ptr().cast());
+            for (v, out) in [
+                (dx, t.dx.as_mut_ptr()),
+                (dy, t.dy.as_mut_ptr()),
+                (r2, t.r2.as_mut_ptr()),
+                (s, t.reach.as_mut_ptr()),
+            ] {
+                let v = _mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pack);
+                _mm256_storeu_pd(out.add(m), _mm256_castps_pd(v));
+            }
+        }
+        m += touching.count_ones() as usize;
+    }
+    t.count = m;
+    find_touching(c, start, whole, to, t);
 }
 
 /// The entries `from..to` whose pair touches, with their minimum-image

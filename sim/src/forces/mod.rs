@@ -305,9 +305,9 @@ pub fn cross_pass<T: Send, R: Send>(
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub(crate) enum Width {
     Baseline,
-    /// AVX2 for the contact law, `v = F / b` and the move.
+    /// AVX2 for the contact search, the contact law, `v = F / b` and the move.
     Avx2,
-    /// AVX-512F for the contact search as well.
+    /// AVX-512F for the contact search (compressed stores), AVX2 for the rest.
     Avx512,
 }
 
