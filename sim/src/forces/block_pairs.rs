@@ -339,7 +339,7 @@ unsafe fn find_touching_avx2(c: &Config, start: usize, from: usize, to: usize, t
         }
         m += touching.count_ones() as usize;
     }
-    t.count = m;
+    finish_touching(t, m);
     find_touching(c, start, whole, to, t);
 }
 

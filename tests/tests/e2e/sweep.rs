@@ -684,12 +684,13 @@ fn an_only_run_stopped_by_a_sigint_to_it_alone_resumes_and_counts_both_sittings(
         !status.success(),
         "an interrupted --only run exited {status}"
     );
-    let sim = format!("--run-dir {}", run.display());
-    while !processes_naming(&[&sim]).is_empty() {
+    // The run's `durian launch` (and through it the rest of its pipeline).
+    let launch = format!("--run-dir {}", run.display());
+    while !processes_naming(&[&launch]).is_empty() {
         assert!(
             stopped.elapsed() < Duration::from_secs(5),
             "the run goes on after its --only process stopped: {:?}",
-            processes_naming(&[&sim])
+            processes_naming(&[&launch])
         );
         std::thread::sleep(Duration::from_millis(20));
     }
