@@ -7,6 +7,7 @@
 use durian_schema::choices::Integrator;
 use durian_schema::mcap_log::{LogMessage, LogReader, TOPIC_END};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The pool's record of a run's sittings in its directory: one line
@@ -115,6 +116,62 @@ pub fn read_sittings(dir: &Path) -> Vec<(u64, f64)> {
         .collect()
 }
 
+/// The sweep directory's record of sittings made outside its pool: one
+/// line `RUN_NAME START_UNIX_SECONDS WALL_SECONDS` per sitting, `#` starts
+/// a comment. A run made by `durian sweep --only` before that command kept
+/// a record in the run's directory has its wall time only here.
+pub const SWEEP_SITTINGS: &str = "only-runs-wall.txt";
+
+/// The sittings of `SWEEP_SITTINGS` in the sweep directory `dir`, by run
+/// name (empty without the file); a line that does not read is an error
+/// that names it, since a study's cost statement rests on it.
+pub fn read_sweep_sittings(dir: &Path) -> Result<BTreeMap<String, Vec<(u64, f64)>>, String> {
+    let path = dir.join(SWEEP_SITTINGS);
+    let mut out: BTreeMap<String, Vec<(u64, f64)>> = BTreeMap::new();
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(out);
+    };
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or_default().trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = || {
+            format!(
+                "{}:{}: expected `RUN_NAME START_UNIX_SECONDS WALL_SECONDS`, found {line:?}",
+                path.display(),
+                i + 1
+            )
+        };
+        let mut words = line.split_whitespace();
+        let (Some(name), Some(start), Some(seconds), None) =
+            (words.next(), words.next(), words.next(), words.next())
+        else {
+            return Err(bad());
+        };
+        let start: u64 = start.parse().map_err(|_| bad())?;
+        let seconds: f64 = seconds.parse().map_err(|_| bad())?;
+        if !(seconds >= 0.0) {
+            return Err(bad());
+        }
+        out.entry(name.into()).or_default().push((start, seconds));
+    }
+    Ok(out)
+}
+
+impl Cost {
+    /// Takes `sittings` recorded outside the run's directory as its wall
+    /// time, unless the run recorded its own (which is then the record).
+    pub fn add_outside_sittings(&mut self, sittings: &[(u64, f64)]) {
+        if self.wall_seconds.is_some() || sittings.is_empty() {
+            return;
+        }
+        self.wall_seconds = Some(sittings.iter().map(|s| s.1).sum());
+        self.sittings = sittings.len();
+        self.sitting_spans = sittings.to_vec();
+    }
+}
+
 /// Records that the sitting that began at `start` (unix seconds) has lasted
 /// `seconds` so far: its line is added when it is `new`, else the last line
 /// is rewritten (two sittings may begin within one second: a sweep killed
@@ -172,5 +229,38 @@ mod tests {
         let spans = [(0, 10.0), (0, 15.0), (20, 2.0), (21, 0.5)];
         assert_eq!(union_seconds(&spans), 17.0);
         assert_eq!(union_seconds(&[]), 0.0);
+    }
+
+    #[test]
+    fn sittings_kept_in_the_sweep_directory_count_only_for_runs_without_their_own() {
+        let dir = std::env::temp_dir().join(format!("durian-sweep-sittings-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join(SWEEP_SITTINGS);
+        std::fs::write(
+            &file,
+            "# made with --only\nmean-n300-g1e-2-s1 100 30\n\nmean-n300-g1e-2-s1 200 12.5 # resumed\npair-n300-g1e-2-s1 150 7\n",
+        )
+        .unwrap();
+        let all = read_sweep_sittings(&dir).unwrap();
+        let mut only = Cost::default();
+        only.add_outside_sittings(&all["mean-n300-g1e-2-s1"]);
+        assert_eq!(
+            (only.wall_seconds, only.sittings, only.sitting_spans.clone()),
+            (Some(42.5), 2, vec![(100, 30.0), (200, 12.5)])
+        );
+        let mut pooled = Cost {
+            wall_seconds: Some(9.0),
+            sittings: 1,
+            sitting_spans: vec![(150, 9.0)],
+            ..Cost::default()
+        };
+        let before = pooled.clone();
+        pooled.add_outside_sittings(&all["pair-n300-g1e-2-s1"]);
+        assert_eq!(pooled, before);
+        std::fs::write(&file, "mean-n300-g1e-2-s1 100\n").unwrap();
+        let err = read_sweep_sittings(&dir).unwrap_err();
+        assert!(err.contains(":1: expected") && err.contains("mean-n300-g1e-2-s1 100"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(read_sweep_sittings(&dir).unwrap().is_empty());
     }
 }

@@ -83,8 +83,14 @@ pub fn read(dir: &Path) -> Result<Runs, String> {
         }
     }
     let mut old = Vec::new();
+    let outside = crate::cost::read_sweep_sittings(dir)?;
     for d in dirs {
-        out.push(digest_or_read(&d, &mut old)?);
+        let mut run = digest_or_read(&d, &mut old)?;
+        let name = d.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        if let (Some(cost), Some(sittings)) = (run.cost.as_mut(), outside.get(name)) {
+            cost.add_outside_sittings(sittings);
+        }
+        out.push(run);
     }
     if !old.is_empty() {
         eprintln!(
