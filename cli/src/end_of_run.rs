@@ -2,7 +2,7 @@
 //! the run's headline numbers read back from the analyzers' summaries, and
 //! where the results, plots and recording are.
 
-use crate::supervise::{Degraded, Report, describe};
+use crate::supervise::{Degraded, Report, describe, interrupted};
 use anyhow::anyhow;
 use durian_analyzers::framework::{Analyzer, summary};
 use durian_sim::terminal_numbers::num;
@@ -113,6 +113,14 @@ pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
     if failed.is_empty() {
         return Ok(());
     }
+    let stopped = names(|r| r.status.as_ref().is_some_and(interrupted));
+    if stopped.len() == failed.len() {
+        return Err(anyhow!(
+            "interrupted before its end: {} (what was recorded is kept in {})",
+            stopped.join(", "),
+            run_dir.display()
+        ));
+    }
     Err(anyhow!(
         "{} process(es) failed: {} (their output is in {})",
         failed.len(),
@@ -134,6 +142,7 @@ pub fn print(reports: &[Report], run_dir: &Path) {
             Some(_) if r.degraded() => {
                 format!("{} DEGRADED (missed items of the live run)", r.name)
             }
+            Some(s) if interrupted(&s) => format!("{} INTERRUPTED ({})", r.name, describe(&s)),
             Some(s) => format!("{} FAILED ({})", r.name, describe(&s)),
             None => format!("{} did not exit", r.name),
         })
@@ -171,6 +180,43 @@ pub fn print(reports: &[Report], run_dir: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_process_stopped_by_a_signal_to_stop_is_interrupted_not_failed() {
+        use std::os::unix::process::ExitStatusExt;
+        use std::process::ExitStatus;
+        // Wait statuses as the kernel gives them: a signal in the low bits,
+        // an exit code in the second byte.
+        let (int, term, kill, code) = (
+            ExitStatus::from_raw(libc::SIGINT),
+            ExitStatus::from_raw(libc::SIGTERM),
+            ExitStatus::from_raw(libc::SIGKILL),
+            ExitStatus::from_raw(1 << 8),
+        );
+        assert!(interrupted(&int) && interrupted(&term));
+        assert!(!interrupted(&kill) && !interrupted(&code));
+        assert_eq!(describe(&int), "stopped by SIGINT (Ctrl-C) before its end");
+        assert_eq!(describe(&kill), "killed by signal 9");
+        assert_eq!(describe(&code), "exit code 1");
+        let dir = std::env::temp_dir().join(format!("durian-stopped-{}", std::process::id()));
+        let report = |name: &str, status| Report {
+            name: name.into(),
+            status: Some(status),
+            notices: Vec::new(),
+        };
+        let ok = ExitStatus::from_raw(0);
+        let e = conclude(&[report("rheology", ok), report("sim", int)], &dir).unwrap_err();
+        assert!(
+            e.to_string().starts_with("interrupted before its end: sim"),
+            "{e}"
+        );
+        let e = conclude(&[report("rheology", kill), report("sim", int)], &dir).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("2 process(es) failed: rheology, sim"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_value_and_its_error_read_short() {

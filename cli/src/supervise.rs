@@ -196,9 +196,19 @@ pub fn describe(status: &ExitStatus) -> String {
             format!("exit code {c}: its strain window held no data")
         }
         (Some(c), _) => format!("exit code {c}"),
+        (None, Some(libc::SIGINT)) => "stopped by SIGINT (Ctrl-C) before its end".into(),
+        (None, Some(libc::SIGTERM)) => "stopped by SIGTERM before its end".into(),
         (None, Some(s)) => format!("killed by signal {s}"),
         _ => "unknown status".into(),
     }
+}
+
+/// Whether a process ended because someone asked it to stop (Ctrl-C, or
+/// SIGTERM from a scheduler) rather than by a fault of its own: a
+/// simulator stopped in its relaxation dies of the signal itself.
+pub fn interrupted(status: &ExitStatus) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    matches!(status.signal(), Some(libc::SIGINT | libc::SIGTERM))
 }
 
 /// A set of processes run until the source ends (or Ctrl-C).

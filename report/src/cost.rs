@@ -233,7 +233,8 @@ mod tests {
 
     #[test]
     fn sittings_kept_in_the_sweep_directory_count_only_for_runs_without_their_own() {
-        let dir = std::env::temp_dir().join(format!("durian-sweep-sittings-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("durian-sweep-sittings-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join(SWEEP_SITTINGS);
         std::fs::write(
@@ -259,7 +260,10 @@ mod tests {
         assert_eq!(pooled, before);
         std::fs::write(&file, "mean-n300-g1e-2-s1 100\n").unwrap();
         let err = read_sweep_sittings(&dir).unwrap_err();
-        assert!(err.contains(":1: expected") && err.contains("mean-n300-g1e-2-s1 100"), "{err}");
+        assert!(
+            err.contains(":1: expected") && err.contains("mean-n300-g1e-2-s1 100"),
+            "{err}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(read_sweep_sittings(&dir).unwrap().is_empty());
     }
