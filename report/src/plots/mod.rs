@@ -101,6 +101,28 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     }
 }
 
+/// The ticks of a log axis over `lo .. hi`: labelled ones (decades; with
+/// 2 and 5 between where fewer than three decades fall inside, and every
+/// digit where even those are fewer than three) and light grid lines at
+/// every digit of each decade. plotters' own log ticks, over a range of
+/// about two decades, label a value twice and crowd grid lines about it.
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let (first, last) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let with = |digits: &[u32]| -> Vec<f64> {
+        (first..=last)
+            .flat_map(|d| digits.iter().map(move |&m| f64::from(m) * 10f64.powi(d)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let every: Vec<u32> = (1..=9).collect();
+    let bold = [&[1][..], &[1, 2, 5], &every]
+        .into_iter()
+        .map(|digits| with(digits))
+        .find(|b| b.len() >= 3)
+        .unwrap_or_else(|| with(&every));
+    (bold, with(&every))
+}
+
 /// A tick label at three significant digits: 0.3, not 0.30000000000000004.
 fn tick(v: f64) -> String {
     let r: f64 = format!("{v:.2e}").parse().unwrap_or(v);
@@ -166,18 +188,6 @@ where
                 .x_desc(p.x_label)
                 .y_desc(p.y_label)
                 .label_style(("sans-serif", 14))
-                // Fewer than ~1.5 decades show few decade labels: ask
-                // for the 2, 3, 5 in between.
-                .x_labels(if p.log_x && (x1 / x0).log10() < 1.5 {
-                    20
-                } else {
-                    10
-                })
-                .y_labels(if p.log_y && (y1 / y0).log10() < 1.5 {
-                    20
-                } else {
-                    10
-                })
                 .x_label_formatter(&|v| tick(*v))
                 .y_label_formatter(&|v| tick(*v))
                 .draw()
@@ -241,20 +251,27 @@ where
                 .map_err(err)?;
         }};
     }
+    let log_axis = |lo: f64, hi: f64| {
+        let (bold, light) = log_ticks(lo, hi);
+        (lo..hi)
+            .log_scale()
+            .with_key_points(bold)
+            .with_light_points(light)
+    };
     match (p.log_x, p.log_y) {
         (true, true) => body!(
             builder
-                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .build_cartesian_2d(log_axis(x0, x1), log_axis(y0, y1))
                 .map_err(err)?
         ),
         (true, false) => body!(
             builder
-                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .build_cartesian_2d(log_axis(x0, x1), y0..y1)
                 .map_err(err)?
         ),
         (false, true) => body!(
             builder
-                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .build_cartesian_2d(x0..x1, log_axis(y0, y1))
                 .map_err(err)?
         ),
         (false, false) => body!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?),
@@ -304,6 +321,28 @@ pub fn write(stem: &Path, p: &Plot) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_log_axis_labels_each_value_once_and_enough_of_them() {
+        use super::log_ticks;
+        let close = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x / y - 1.0).abs() < 1e-12)
+        };
+        // D_e's range in the study's report: labels 2 and 5 between decades.
+        let (bold, light) = log_ticks(0.035, 2.4);
+        assert!(close(&bold, &[0.05, 0.1, 0.2, 0.5, 1.0, 2.0]), "{bold:?}");
+        assert_eq!(light.len(), 6 + 9 + 2);
+        assert!(light.windows(2).all(|w| w[0] < w[1]), "{light:?}");
+        // Six decades of shear rate: decades only.
+        let (bold, _) = log_ticks(6.7e-7, 0.15);
+        assert!(
+            close(&bold, &[1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1]),
+            "{bold:?}"
+        );
+        // Less than half a decade: every digit.
+        let (bold, _) = log_ticks(2.5, 8.5);
+        assert!(close(&bold, &[3.0, 4.0, 5.0, 6.0, 7.0, 8.0]), "{bold:?}");
+    }
+
     use super::{Map, Plot, Series};
 
     /// The PNG's pixels (RGB) and width.
