@@ -2,7 +2,7 @@
 //! the run's headline numbers read back from the analyzers' summaries, and
 //! where the results, plots and recording are.
 
-use crate::supervise::{Degraded, Report, describe, interrupted};
+use crate::supervise::{Degraded, Report, describe};
 use anyhow::anyhow;
 use durian_analyzers::framework::{Analyzer, summary};
 use durian_sim::terminal_numbers::num;
@@ -113,12 +113,20 @@ pub fn conclude(reports: &[Report], run_dir: &Path) -> anyhow::Result<()> {
     if failed.is_empty() {
         return Ok(());
     }
-    let stopped = names(|r| r.status.as_ref().is_some_and(interrupted));
+    let stopped = names(Report::interrupted);
     if stopped.len() == failed.len() {
+        let resume = if run_dir.join("checkpoint.bin").exists() {
+            format!(
+                "; `durian launch --resume --run-dir {}` continues it from its last checkpoint",
+                run_dir.display()
+            )
+        } else {
+            String::new()
+        };
         return Err(anyhow!(
-            "interrupted before its end: {} (what was recorded is kept in {})",
+            "interrupted before its end: {} (what was recorded is kept in {}{resume})",
             stopped.join(", "),
-            run_dir.display()
+            run_dir.display(),
         ));
     }
     Err(anyhow!(
@@ -142,7 +150,7 @@ pub fn print(reports: &[Report], run_dir: &Path) {
             Some(_) if r.degraded() => {
                 format!("{} DEGRADED (missed items of the live run)", r.name)
             }
-            Some(s) if interrupted(&s) => format!("{} INTERRUPTED ({})", r.name, describe(&s)),
+            Some(s) if r.interrupted() => format!("{} INTERRUPTED ({})", r.name, describe(&s)),
             Some(s) => format!("{} FAILED ({})", r.name, describe(&s)),
             None => format!("{} did not exit", r.name),
         })
@@ -193,28 +201,62 @@ mod tests {
             ExitStatus::from_raw(libc::SIGKILL),
             ExitStatus::from_raw(1 << 8),
         );
+        use crate::supervise::interrupted;
         assert!(interrupted(&int) && interrupted(&term));
         assert!(!interrupted(&kill) && !interrupted(&code));
         assert_eq!(describe(&int), "stopped by SIGINT (Ctrl-C) before its end");
         assert_eq!(describe(&kill), "killed by signal 9");
         assert_eq!(describe(&code), "exit code 1");
         let dir = std::env::temp_dir().join(format!("durian-stopped-{}", std::process::id()));
-        let report = |name: &str, status| Report {
+        let report = |name: &str, status, stopped| Report {
             name: name.into(),
             status: Some(status),
             notices: Vec::new(),
+            stopped,
         };
         let ok = ExitStatus::from_raw(0);
-        let e = conclude(&[report("rheology", ok), report("sim", int)], &dir).unwrap_err();
+        // Ctrl-C in the relaxation: the simulator died of it.
+        let e = conclude(
+            &[report("rheology", ok, false), report("sim", int, false)],
+            &dir,
+        )
+        .unwrap_err();
         assert!(
             e.to_string().starts_with("interrupted before its end: sim"),
             "{e}"
         );
-        let e = conclude(&[report("rheology", kill), report("sim", int)], &dir).unwrap_err();
+        // Ctrl-C in the shear: the simulator ends its log and exits 1, the
+        // analyzers find no steady window; all of it the stop's doing.
+        let no_data =
+            ExitStatus::from_raw(i32::from(durian_analyzers::framework::EXIT_NO_DATA) << 8);
+        let e = conclude(
+            &[report("rheology", no_data, true), report("sim", code, true)],
+            &dir,
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("interrupted before its end: rheology, sim"),
+            "{e}"
+        );
+        // One that failed before the stop, of its own doing, is a failure.
+        let e = conclude(
+            &[report("rheology", kill, false), report("sim", int, false)],
+            &dir,
+        )
+        .unwrap_err();
         assert!(
             e.to_string()
                 .starts_with("2 process(es) failed: rheology, sim"),
             "{e}"
+        );
+        // Finished before the stop came: fine whatever the stop did later.
+        assert!(
+            conclude(
+                &[report("rheology", ok, true), report("sim", ok, true)],
+                &dir
+            )
+            .is_ok()
         );
     }
 

@@ -156,11 +156,22 @@ pub struct Report {
     pub status: Option<ExitStatus>,
     /// What it said for the user's terminal.
     pub notices: Vec<String>,
+    /// It was still running when the pipeline was told to stop (Ctrl-C,
+    /// SIGTERM): an unfinished end is the stop's doing, not its own.
+    pub stopped: bool,
 }
 
 impl Report {
     pub fn ok(&self) -> bool {
         self.status.is_some_and(|s| s.success())
+    }
+
+    /// It did not finish because someone stopped it: it was running when
+    /// the pipeline was told to stop, or it died of SIGINT or SIGTERM
+    /// itself (a terminal's Ctrl-C reaches the whole process group, and a
+    /// simulator still relaxing its packing dies of it).
+    pub fn interrupted(&self) -> bool {
+        !self.ok() && (self.stopped || self.status.as_ref().is_some_and(interrupted))
     }
 
     /// It finished but missed items of the live stream.
@@ -250,6 +261,7 @@ impl Pipeline {
     pub fn supervise(&mut self) -> Vec<Report> {
         let mut line = StatusLine::for_people();
         let mut interrupted = false;
+        let mut running_at_stop: Vec<String> = Vec::new();
         let mut source_ended_at: Option<Instant> = None;
         loop {
             for p in &mut self.processes {
@@ -274,6 +286,12 @@ impl Pipeline {
             }
             if !interrupted && iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
                 interrupted = true;
+                running_at_stop = self
+                    .processes
+                    .iter()
+                    .filter(|p| p.exit.is_none())
+                    .map(|p| p.name.clone())
+                    .collect();
                 eprintln!(
                     "\ndurian: stopping: the source first, then the analyzers and the viewer"
                 );
@@ -324,6 +342,7 @@ impl Pipeline {
                 name: p.name.clone(),
                 status: p.exit,
                 notices: p.notices(),
+                stopped: running_at_stop.contains(&p.name),
             })
             .collect()
     }

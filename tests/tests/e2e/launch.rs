@@ -408,6 +408,15 @@ fn ctrl_c_stops_everything_in_order_with_every_file_complete() {
     let out = launcher.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("stopping"), "{stderr}");
+    // The stop's doing, said as such: no process is reported as failed.
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("sim INTERRUPTED")
+            && stderr.contains("interrupted before its end: ")
+            && !stderr.contains("FAILED")
+            && !stderr.contains("process(es) failed"),
+        "{stderr}"
+    );
     let run = run_dir(&dir);
     complete_log(&run.join("frames.mcap"));
     let end = LogReader::open(run.join("frames.mcap"))
