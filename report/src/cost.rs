@@ -151,7 +151,7 @@ pub fn read_sweep_sittings(dir: &Path) -> Result<BTreeMap<String, Vec<(u64, f64)
         };
         let start: u64 = start.parse().map_err(|_| bad())?;
         let seconds: f64 = seconds.parse().map_err(|_| bad())?;
-        if !(seconds >= 0.0) {
+        if seconds.is_nan() || seconds < 0.0 {
             return Err(bad());
         }
         out.entry(name.into()).or_default().push((start, seconds));

@@ -117,7 +117,7 @@ fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
     let every: Vec<u32> = (1..=9).collect();
     let bold = [&[1][..], &[1, 2, 5], &every]
         .into_iter()
-        .map(|digits| with(digits))
+        .map(&with)
         .find(|b| b.len() >= 3)
         .unwrap_or_else(|| with(&every));
     (bold, with(&every))
