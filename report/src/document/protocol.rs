@@ -32,6 +32,13 @@ pub(super) const XI_MIN: f64 = 5.0;
 /// ... and xi(C_uy) over 1e-6 < gdot <= 1e-4 (section 4.2, Fig 4.7b).
 pub(super) const XI_U_RATES: (f64, f64) = (1e-6, 1e-4);
 
+/// Pair drag's D_e follows gdot^-1/2 "for faster rates gdot > 1e-4", and
+/// starts to plateau at gdot <= 1e-4 at L = 160 (chapter 5, Fig 5.2b), so
+/// the thesis fits it above this rate only. Mean drag's D_e follows its law
+/// "for over four decades of rate" at L = 160 (section 4.1, Fig 4.3a): every
+/// rate, as durian's fit.
+pub(super) const PAIR_D_E_ABOVE: f64 = 1e-4;
+
 /// A xi's error is at least this fraction of it: a run's xi is one grid
 /// node of a first minimum (spacing 1/2), and two seeds can agree to the
 /// last digit.
@@ -85,6 +92,7 @@ pub(super) struct ProtocolFits {
     pub total: Option<YieldStress>,
     pub xi_v: Result<power_law::Fit, String>,
     pub xi_u: Result<power_law::Fit, String>,
+    pub d_e: Result<power_law::Fit, String>,
     pub spectra: Vec<SpectrumRow>,
     pub units: Units,
 }
@@ -248,6 +256,7 @@ pub(super) fn fit_family(
     } else {
         xi_fit(&xi_of(|p| p.xi_u), l, 0.0, Some(XI_U_RATES))
     };
+    let d_e = d_e_fit(drag, &fitted);
     let spectra = points
         .iter()
         .map(|p| {
@@ -277,9 +286,22 @@ pub(super) fn fit_family(
         total,
         xi_v,
         xi_u,
+        d_e,
         spectra,
         units,
     }
+}
+
+/// D_e against the rate over the thesis's range of its law (see
+/// [`PAIR_D_E_ABOVE`]).
+fn d_e_fit(drag: Drag, points: &[RatePoint]) -> Result<power_law::Fit, String> {
+    let usable: Vec<(f64, f64, f64)> = points
+        .iter()
+        .filter(|p| drag != Drag::Pair || p.rate > PAIR_D_E_ABOVE * (1.0 + 1e-9))
+        .map(|p| (p.rate, p.d_e, p.d_e_error))
+        .filter(|q| q.1 > 0.0 && q.2 > 0.0)
+        .collect();
+    power_law::fit(&usable)
 }
 
 /// "v +- e" of an estimate, or why there is none.
@@ -495,9 +517,10 @@ pub(super) fn section(
     units_table(md, points, &p.elastic);
     let _ = writeln!(
         md,
-        "| correlation length | durian's protocol | the thesis's protocol |\n| --- | --- | --- |\n\
+        "| power law | durian's protocol | the thesis's protocol |\n| --- | --- | --- |\n\
          | xi (C_vy) ~ gdot^a | {} | {} (xi >= {XI_MIN}: section 3.2) |\n\
-         | xi (C_uy, 1%) ~ gdot^a | {} | {} ({}) |\n",
+         | xi (C_uy, 1%) ~ gdot^a | {} | {} ({}) |\n\
+         | D_e ~ gdot^a | {} | {} ({}) |\n",
         fitted(&durian.xi_v),
         fitted(&p.xi_v),
         fitted(&durian.xi_u),
@@ -509,6 +532,13 @@ pub(super) fn section(
                 "{:e} < gdot <= {:e}: section 4.2",
                 XI_U_RATES.0, XI_U_RATES.1
             )
+        },
+        fitted(&durian.d_e),
+        fitted(&p.d_e),
+        if drag == Drag::Pair {
+            format!("gdot > {PAIR_D_E_ABOVE:e}: chapter 5")
+        } else {
+            "every rate: section 4.1".into()
         },
     );
     let _ = writeln!(
@@ -593,6 +623,7 @@ impl ProtocolFits {
             "yield_stress_total": self.total.as_ref().map(ys),
             "xi_exponent": fit(&self.xi_v),
             "xi_u_exponent": fit(&self.xi_u),
+            "d_e_exponent": fit(&self.d_e),
             "units": {
                 "t_eff_spread_at_thesis_sigma_y": self.units.spread_same,
                 "t_eff_spread_at_twice_thesis_sigma_y": self.units.spread_k_half,
@@ -648,6 +679,46 @@ mod tests {
         // (In a box where 1e-6's xi = 100 is below L/3.)
         let ranged = xi_fit(&points, 320.0, 0.0, Some(XI_U_RATES)).unwrap();
         assert_eq!((ranged.points, ranged.x_min, ranged.x_max), (4, 3e-6, 1e-4));
+    }
+
+    #[test]
+    fn the_thesis_d_e_fit_of_pair_drag_leaves_out_the_plateau() {
+        // D_e = gdot^-1/2 above 1e-4, a plateau at and below it (the box).
+        let rates = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5];
+        let points: Vec<RatePoint> = rates
+            .iter()
+            .map(|&g: &f64| {
+                let d = g.max(1e-4).powf(-0.5);
+                RatePoint {
+                    rate: g,
+                    seeds: 2,
+                    sigma: 0.0,
+                    sigma_error: 0.0,
+                    d_e: d,
+                    d_e_error: 0.02 * d,
+                    xi: None,
+                    xi_u: None,
+                    dgamma_star: None,
+                    first_lag: None,
+                    c_prime_at_1pct: None,
+                    dgamma_star_eulerian: None,
+                    c_prime_eulerian_at_1pct: None,
+                    sigma_total: 0.0,
+                    sigma_total_error: 0.0,
+                    vy_kx: None,
+                    uy_kx: None,
+                    eps_kx_small: None,
+                    eps_kx: None,
+                }
+            })
+            .collect();
+        let pair = d_e_fit(Drag::Pair, &points).unwrap();
+        assert_eq!((pair.points, pair.x_min, pair.x_max), (6, 3e-4, 1e-1));
+        assert!((pair.exponent + 0.5).abs() < 1e-9, "{pair:?}");
+        // Mean drag's law spans every rate: the plateau is in its fit.
+        let mean = d_e_fit(Drag::Mean, &points).unwrap();
+        assert_eq!(mean.points, 9);
+        assert!(mean.exponent > -0.45, "{mean:?}");
     }
 
     #[test]

@@ -298,7 +298,7 @@ fn rows(drag: Drag, points: &[RatePoint], durian: &FamilyFits, p: &ProtocolFits)
         xi_exp,
         Kind::Exponent,
         exponent(&durian.d_e),
-        exponent(&durian.d_e),
+        exponent(&p.d_e),
     ));
     let spread_durian = {
         let t: Vec<f64> = durian
