@@ -690,25 +690,9 @@ mod tests {
             .map(|&g: &f64| {
                 let d = g.max(1e-4).powf(-0.5);
                 RatePoint {
-                    rate: g,
-                    seeds: 2,
-                    sigma: 0.0,
-                    sigma_error: 0.0,
                     d_e: d,
                     d_e_error: 0.02 * d,
-                    xi: None,
-                    xi_u: None,
-                    dgamma_star: None,
-                    first_lag: None,
-                    c_prime_at_1pct: None,
-                    dgamma_star_eulerian: None,
-                    c_prime_eulerian_at_1pct: None,
-                    sigma_total: 0.0,
-                    sigma_total_error: 0.0,
-                    vy_kx: None,
-                    uy_kx: None,
-                    eps_kx_small: None,
-                    eps_kx: None,
+                    ..RatePoint::empty(g)
                 }
             })
             .collect();

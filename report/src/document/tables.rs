@@ -299,25 +299,10 @@ mod tests {
 
     fn point(dgamma_star: f64, first_lag: f64) -> RatePoint {
         RatePoint {
-            rate: 1e-6,
-            seeds: 2,
-            sigma: 0.0,
-            sigma_error: 0.0,
-            d_e: 0.0,
-            d_e_error: 0.0,
-            xi: None,
-            xi_u: None,
             dgamma_star: Some((dgamma_star, 1e-5)),
             first_lag: Some(first_lag),
             c_prime_at_1pct: Some((0.08, 0.01)),
-            dgamma_star_eulerian: None,
-            c_prime_eulerian_at_1pct: None,
-            sigma_total: 0.0,
-            sigma_total_error: 0.0,
-            vy_kx: None,
-            uy_kx: None,
-            eps_kx_small: None,
-            eps_kx: None,
+            ..RatePoint::empty(1e-6)
         }
     }
 

@@ -40,6 +40,35 @@ pub struct RatePoint {
     pub eps_kx: Option<(f64, f64)>,
 }
 
+impl RatePoint {
+    /// A point at `rate` with nothing measured (zeros and None), for tests
+    /// to fill in what they need.
+    #[cfg(test)]
+    pub fn empty(rate: f64) -> Self {
+        Self {
+            rate,
+            seeds: 2,
+            sigma: 0.0,
+            sigma_error: 0.0,
+            d_e: 0.0,
+            d_e_error: 0.0,
+            xi: None,
+            xi_u: None,
+            dgamma_star: None,
+            first_lag: None,
+            c_prime_at_1pct: None,
+            dgamma_star_eulerian: None,
+            c_prime_eulerian_at_1pct: None,
+            sigma_total: 0.0,
+            sigma_total_error: 0.0,
+            vy_kx: None,
+            uy_kx: None,
+            eps_kx_small: None,
+            eps_kx: None,
+        }
+    }
+}
+
 /// An exponent over seeds: the seeds' fits combined as values with errors;
 /// None where no seed has the fit.
 fn combine_exponents(fits: &[Option<PowerLaw>]) -> Option<(f64, f64)> {
