@@ -56,6 +56,19 @@ pub(super) fn in_rates(points: &[RatePoint], fit_rates: Option<(f64, f64)>) -> V
         .collect()
 }
 
+/// The power law of D_e against the rate over `points` (those with a
+/// measured D_e and error).
+pub(super) fn d_e_fit<'a>(
+    points: impl Iterator<Item = &'a RatePoint>,
+) -> Result<power_law::Fit, String> {
+    power_law::fit(
+        &points
+            .map(|p| (p.rate, p.d_e, p.d_e_error))
+            .filter(|q| q.1 > 0.0 && q.2 > 0.0)
+            .collect::<Vec<_>>(),
+    )
+}
+
 /// Everything fitted for one family.
 #[derive(Clone)]
 pub(super) struct FamilyFits {
@@ -93,13 +106,7 @@ pub(super) fn fit_family(
         &fitted.iter().map(|p| (p.rate, p.xi_u)).collect::<Vec<_>>(),
         l,
     );
-    let d_e = power_law::fit(
-        &fitted
-            .iter()
-            .map(|p| (p.rate, p.d_e, p.d_e_error))
-            .filter(|q| q.1 > 0.0 && q.2 > 0.0)
-            .collect::<Vec<_>>(),
-    );
+    let d_e = d_e_fit(fitted.iter());
     let t_eff: Vec<(f64, f64)> = match &hb {
         Ok(f) => points
             .iter()

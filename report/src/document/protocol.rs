@@ -295,13 +295,11 @@ pub(super) fn fit_family(
 /// D_e against the rate over the thesis's range of its law (see
 /// [`PAIR_D_E_ABOVE`]).
 fn d_e_fit(drag: Drag, points: &[RatePoint]) -> Result<power_law::Fit, String> {
-    let usable: Vec<(f64, f64, f64)> = points
-        .iter()
-        .filter(|p| drag != Drag::Pair || p.rate > PAIR_D_E_ABOVE * (1.0 + 1e-9))
-        .map(|p| (p.rate, p.d_e, p.d_e_error))
-        .filter(|q| q.1 > 0.0 && q.2 > 0.0)
-        .collect();
-    power_law::fit(&usable)
+    super::fits::d_e_fit(
+        points
+            .iter()
+            .filter(|p| drag != Drag::Pair || p.rate > PAIR_D_E_ABOVE * (1.0 + 1e-9)),
+    )
 }
 
 /// "v +- e" of an estimate, or why there is none.
